@@ -1,0 +1,52 @@
+"""The ``flaregen`` command line: argparse subcommands over the public API.
+
+Every :class:`~flaregen.errors.FlaregenError` becomes one line on stderr and exit status 2;
+warnings print as ``flaregen: warning: ...``. Commands live in :mod:`flaregen.commands`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+
+from . import __version__
+from .errors import FlaregenError
+
+__all__ = ["main"]
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"flaregen: warning: {message}", file=sys.stderr)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .commands import register_all
+
+    parser = argparse.ArgumentParser(prog="flaregen", description=(
+        "Compile lens prescriptions into polynomial-optics C++ kernels and render "
+        "physically based lens flares."))
+    parser.add_argument("--version", action="version", version=f"flaregen {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    register_all(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit status."""
+    warnings.showwarning = _show_warning
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.run(args)
+    except FlaregenError as exc:
+        print(f"flaregen: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flaregen: interrupted", file=sys.stderr)
+        return 130
+    return int(result or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

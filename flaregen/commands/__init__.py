@@ -1,0 +1,14 @@
+"""CLI subcommands, one module per group; each module has ``register(subparsers)``."""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+__all__ = ["register_all"]
+
+_MODULES = ("lens_commands",)
+
+
+def register_all(subparsers) -> None:
+    for name in _MODULES:
+        import_module(f"{__name__}.{name}").register(subparsers)

@@ -1,0 +1,79 @@
+"""``flaregen lenses``, ``flaregen info LENS`` and ``flaregen ghosts LENS``."""
+
+from __future__ import annotations
+
+import math
+
+from ..ghosts import enumerate_ghosts, path_transmission
+from ..lens import bundled_lenses, load_lens
+from ..lens.paraxial import efl_and_bfl
+
+__all__ = ["register"]
+
+
+def _lenses(args) -> int:
+    for name, description in bundled_lenses().items():
+        print(f"{name:16s} {description}")
+    return 0
+
+
+def _info(args) -> int:
+    lens = load_lens(args.lens)
+    print(f"{lens.name}: {lens.description}  [{lens.source}]")
+    print(f"{'#':>3} {'radius':>10} {'thickness':>10} {'medium':>14} {'n(550)':>8} "
+          f"{'semi-ap':>8}")
+    for i, s in enumerate(lens.surfaces):
+        radius = "inf" if math.isinf(s.radius) else f"{s.radius:.3f}"
+        stop = "  stop" if s.is_stop else ""
+        print(f"{i:3d} {radius:>10} {s.thickness:10.3f} {s.medium.name:>14} "
+              f"{float(s.medium.index(550.0)):8.5f} {s.semi_aperture:8.3f}{stop}")
+    curv = [s.curvature for s in lens.surfaces]
+    thick = [s.thickness for s in lens.surfaces]
+    for wl in (550.0, 587.56):
+        efl, bfl = efl_and_bfl(curv, thick, lens.indices(wl))
+        print(f"EFL {efl:.4f} mm, BFL {bfl:.4f} mm at {wl:g} nm")
+    print(f"sensor plane z = {lens.sensor_z:.4f} mm; sensor {lens.sensor.width_mm:g} mm, "
+          f"{lens.sensor.width_px}x{lens.sensor.height_px} px")
+    print(f"input domain: entrance radius {lens.entrance_radius:.3f} mm, "
+          f"field {lens.field_angle_deg:.3f} deg (half-diagonal)")
+    return 0
+
+
+def _ghosts(args) -> int:
+    lens = load_lens(args.lens)
+    rows = []
+    for bounces in args.bounces:
+        for ghost in enumerate_ghosts(lens, bounces):
+            rows.append((ghost, path_transmission(lens, ghost, args.wavelength)))
+    primary = path_transmission(lens, None, args.wavelength)
+    print(f"{lens.name}: {len(rows)} ghosts; primary path transmits {primary:.4f} "
+          f"at {args.wavelength:g} nm (normal incidence)")
+    print(f"{'ghost':>16} {'bounces':>7} {'intensity':>11} {'relative':>9}")
+    top = max((r[1] for r in rows), default=1.0)
+    for ghost, intensity in sorted(rows, key=lambda r: -r[1]) if args.sort else rows:
+        print(f"{ghost!s:>16} {ghost.bounces:7d} {intensity:11.4e} {intensity / top:9.4f}")
+    return 0
+
+
+def _bounce_list(text: str) -> list[int]:
+    from ..options import parse_int_list
+    return parse_int_list(text, "--bounces", allowed=lambda v: v >= 2 and v % 2 == 0,
+                          accepted="even numbers >= 2, e.g. 2 or 2,4")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("lenses", help="list the bundled lenses")
+    p.set_defaults(run=_lenses)
+
+    p = sub.add_parser("info", help="print a lens's prescription and first-order data")
+    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    p.set_defaults(run=_info)
+
+    p = sub.add_parser("ghosts", help="enumerate a lens's ghosts with intensity estimates")
+    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    p.add_argument("--bounces", type=_bounce_list, default=[2],
+                   help="numbers of reflections, comma separated (default 2)")
+    p.add_argument("--wavelength", type=float, default=550.0,
+                   help="wavelength in nm for the Fresnel estimate (default 550)")
+    p.add_argument("--sort", action="store_true", help="sort by intensity, brightest first")
+    p.set_defaults(run=_ghosts)

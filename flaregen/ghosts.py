@@ -1,0 +1,85 @@
+"""Ghost enumeration and intensity estimates.
+
+Takes a lens and a number of bounces; returns the :class:`Ghost` s of the seed's
+Gamma(n, r, i) (DiIorio 2015, section 3.1):
+
+    Gamma(n, r, i) = {()}                                                   if r = 0
+                   = U_{n > r1 > i} U_{0 <= r2 < r1} (r1, r2) x Gamma(n, r - 2, r2)  otherwise,
+
+started at i = 0 and taken over the surfaces that reflect (those separating two different
+media; an air-to-air stop reflects nothing). For the n reflecting surfaces, 2 bounces give
+n (n - 1) / 2 ghosts.
+
+The intensity estimate of a ghost is the product of the Fresnel reflectances at its bounces
+and the transmittances at every other interface it crosses, at normal incidence, with each
+surface's coating (bare if none), at one wavelength.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import OptionError
+from .lens.coating import reflectance
+from .lens.model import Lens
+from .path import path_events, validate_reflections
+
+__all__ = ["Ghost", "enumerate_ghosts", "path_transmission"]
+
+
+@dataclass(frozen=True, order=True)
+class Ghost:
+    """A reflection path: ``reflections`` are surface indices in order, e.g. ``(2, 0)``."""
+
+    reflections: tuple[int, ...]
+
+    @property
+    def bounces(self) -> int:
+        return len(self.reflections)
+
+    @property
+    def name(self) -> str:
+        """Identifier usable in C++ and file names, e.g. ``g2_0``."""
+        return "g" + "_".join(str(r) for r in self.reflections)
+
+    def __str__(self) -> str:
+        return "(" + ", ".join(str(r) for r in self.reflections) + ")"
+
+
+def _gamma(surfaces: tuple[int, ...], r: int, i: int) -> list[tuple[int, ...]]:
+    if r == 0:
+        return [()]
+    out = []
+    for r1 in (s for s in surfaces if s > i):
+        for r2 in (s for s in surfaces if s < r1):
+            out.extend((r1, r2, *rest) for rest in _gamma(surfaces, r - 2, r2))
+    return out
+
+
+def enumerate_ghosts(lens: Lens, bounces: int = 2) -> list[Ghost]:
+    """All ghosts of ``lens`` with ``bounces`` reflections (even, >= 2), in Gamma's order."""
+    if not isinstance(bounces, int) or bounces < 2 or bounces % 2:
+        raise OptionError(f"bounces must be an even number >= 2, got {bounces!r}")
+    ghosts = [Ghost(validate_reflections(lens, refl))
+              for refl in _gamma(lens.reflecting_surfaces, bounces, 0)]
+    return ghosts
+
+
+def path_transmission(lens: Lens, ghost, wavelength_nm=550.0):
+    """Fraction of the light that follows the path at normal incidence (float or array).
+
+    ``ghost`` is None (primary path: the product of transmittances), a reflection tuple or a
+    :class:`Ghost`.
+    """
+    refl = None if ghost is None else tuple(getattr(ghost, "reflections", ghost))
+    wl = np.asarray(wavelength_nm, dtype=float)
+    total = np.ones_like(wl)
+    for ev in path_events(lens, refl):
+        if ev.medium_in == ev.medium_out:
+            continue
+        r = reflectance(ev.medium_in.index(wl), ev.medium_out.index(wl),
+                        lens.surfaces[ev.surface].coating, wl)
+        total = total * (r if ev.reflect else 1.0 - r)
+    return float(total) if total.ndim == 0 else total

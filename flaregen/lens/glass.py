@@ -1,0 +1,181 @@
+"""Optical media and their dispersion n(lambda).
+
+Takes a glass name (looked up in the bundled catalogue ``data/glasses.toml``), ``"air"``, or a
+``{nd, vd}`` mapping; returns a :class:`Medium` whose :meth:`Medium.index` gives the refractive
+index at wavelengths in nanometres. Formulas (lambda in micrometres inside):
+
+- Sellmeier (Schott form): n^2 = 1 + sum_i B_i l^2 / (l^2 - C_i).
+- Cauchy from (nd, Vd): n = A + B / l^2 with B = (nd - 1) / Vd * lC^2 lF^2 / (lC^2 - lF^2) and
+  A = nd - B / ld^2 (lC = 0.6563, lF = 0.4861, ld = 0.587561 um); about 1e-3 accurate over
+  450-650 nm for a dense flint.
+
+The index methods use only arithmetic and a duck-typed square root, so the same formula runs
+on floats, numpy arrays and truncated power series (used for the wavelength input of the
+polynomial systems).
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from ..errors import GlassError
+
+__all__ = ["AIR", "CauchyGlass", "ConstantMedium", "Medium", "SellmeierGlass",
+           "catalogue", "glass_index", "resolve_medium"]
+
+LAMBDA_C_UM = 0.6563
+LAMBDA_F_UM = 0.4861
+LAMBDA_D_UM = 0.587561
+
+
+def _sqrt(x):
+    """Square root of a float, an array or any object with a ``sqrt()`` method."""
+    return x.sqrt() if hasattr(x, "sqrt") else np.sqrt(x)
+
+
+@dataclass(frozen=True)
+class Medium:
+    """An isotropic optical medium; subclasses define :meth:`index_um`."""
+
+    name: str
+
+    def index_um(self, lam_um):
+        """Refractive index at wavelength ``lam_um`` (micrometres, any arithmetic type)."""
+        raise NotImplementedError
+
+    def index(self, wavelength_nm):
+        """Refractive index at ``wavelength_nm`` (float or array, nanometres)."""
+        return self.index_um(np.asarray(wavelength_nm, dtype=float) * 1e-3)
+
+    @property
+    def is_air(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class ConstantMedium(Medium):
+    """A medium with one index at every wavelength (air is n = 1 relative to itself)."""
+
+    n: float = 1.0
+
+    def index_um(self, lam_um):
+        return lam_um * 0.0 + self.n
+
+    @property
+    def is_air(self) -> bool:
+        return self.name == "air"
+
+
+@dataclass(frozen=True)
+class SellmeierGlass(Medium):
+    """A catalogue glass with three-term Schott Sellmeier coefficients."""
+
+    B: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    C: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    nd: float | None = None
+    vd: float | None = None
+    source: str = ""
+
+    def index_um(self, lam_um):
+        l2 = lam_um * lam_um
+        n2 = 1.0
+        for b, c in zip(self.B, self.C, strict=True):
+            n2 = n2 + b * l2 / (l2 - c)
+        return _sqrt(n2)
+
+
+@dataclass(frozen=True)
+class CauchyGlass(Medium):
+    """A glass known only by its (nd, Vd): two-term Cauchy model."""
+
+    nd: float = 1.5
+    vd: float = 60.0
+
+    @property
+    def coefficients(self) -> tuple[float, float]:
+        """(A, B) of n = A + B / lambda_um^2."""
+        lc2, lf2 = LAMBDA_C_UM**2, LAMBDA_F_UM**2
+        b = (self.nd - 1.0) / self.vd * lc2 * lf2 / (lc2 - lf2)
+        return self.nd - b / LAMBDA_D_UM**2, b
+
+    def index_um(self, lam_um):
+        a, b = self.coefficients
+        return a + b / (lam_um * lam_um)
+
+
+AIR = ConstantMedium("air", 1.0)
+
+
+@functools.cache
+def catalogue() -> dict[str, SellmeierGlass]:
+    """The bundled glass catalogue, keyed by upper-case name."""
+    text = resources.files("flaregen.lens").joinpath("data/glasses.toml").read_text("utf-8")
+    table = tomllib.loads(text)
+    out = {}
+    for name, entry in table.items():
+        out[name.upper()] = SellmeierGlass(
+            name=name, B=tuple(entry["B"]), C=tuple(entry["C"]),
+            nd=entry.get("nd"), vd=entry.get("vd"), source=entry.get("source", ""))
+    return out
+
+
+def _lookup(name: str) -> Medium:
+    key = name.strip().upper()
+    if key == "AIR":
+        return AIR
+    glasses = catalogue()
+    if key in glasses:
+        return glasses[key]
+    close = difflib.get_close_matches(key, list(glasses), n=4, cutoff=0.5)
+    hint = f"closest known: {', '.join(glasses[c].name for c in close)}" if close else \
+        f"known glasses: {', '.join(sorted(g.name for g in glasses.values()))}"
+    raise GlassError(
+        f"unknown glass {name!r}; {hint}; or give the glass as {{nd = ..., vd = ...}}")
+
+
+def resolve_medium(spec: Any) -> Medium:
+    """Turn a medium spec into a :class:`Medium`.
+
+    Accepted: a :class:`Medium`; a name (``"air"`` or a catalogue glass, case-insensitive);
+    a mapping ``{nd, vd}`` (optionally with ``name``) for the Cauchy model.
+    """
+    if isinstance(spec, Medium):
+        return spec
+    if isinstance(spec, str):
+        return _lookup(spec)
+    if isinstance(spec, dict):
+        unknown = set(spec) - {"nd", "vd", "name"}
+        if unknown or not {"nd", "vd"} <= set(spec):
+            raise GlassError(
+                f"a glass given by numbers needs exactly the keys nd and vd (optional name); "
+                f"got {sorted(spec)}")
+        nd, vd = spec["nd"], spec["vd"]
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in (nd, vd)):
+            raise GlassError(f"nd and vd must be finite numbers, got nd={nd!r}, vd={vd!r}")
+        if not 1.0 <= nd <= 3.0 or not 5.0 <= vd <= 120.0:
+            raise GlassError(f"glass nd={nd} vd={vd} is outside the accepted range "
+                             "1 <= nd <= 3, 5 <= vd <= 120")
+        name = spec.get("name") or f"nd{nd:g}/vd{vd:g}"
+        return CauchyGlass(name=str(name), nd=float(nd), vd=float(vd))
+    raise GlassError(f"a medium must be a glass name, 'air' or {{nd, vd}}; got {spec!r}")
+
+
+def glass_index(name_or_spec: Any, wavelength_nm) -> np.ndarray | float:
+    """Refractive index of a glass at one or many wavelengths (nanometres).
+
+    >>> round(float(glass_index("N-BK7", 587.56)), 5)
+    1.5168
+    """
+    wl = np.asarray(wavelength_nm, dtype=float)
+    if np.any(~np.isfinite(wl)) or np.any(wl < 200.0) or np.any(wl > 2500.0):
+        raise GlassError(f"wavelengths must lie in 200-2500 nm, got {wavelength_nm!r}")
+    n = resolve_medium(name_or_spec).index(wl)
+    return float(n) if np.ndim(n) == 0 else n

@@ -1,0 +1,137 @@
+"""The immutable lens model: surfaces, media, stop and sensor.
+
+Conventions (the public contract): lengths in millimetres, wavelengths in nanometres; the
+first vertex lies at z = 0 and light travels +z; a radius R > 0 puts the centre of curvature
+behind the vertex (+z), ``math.inf`` is flat. Surface ``i``'s ``medium`` fills the space after
+it (towards the sensor); the space before surface 0 is air.
+
+A :class:`Lens` is built by :mod:`flaregen.lens.spec`, which validates the input and fixes the
+sensor plane (the paraxial focus of the primary path at 550 nm unless the spec gives it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .coating import Coating
+from .glass import AIR, Medium
+
+__all__ = ["Lens", "Sensor", "Surface"]
+
+
+@dataclass(frozen=True)
+class Surface:
+    """One spherical or flat refracting interface (or the aperture stop)."""
+
+    radius: float
+    thickness: float
+    medium: Medium
+    semi_aperture: float
+    is_stop: bool = False
+    coating: Coating | None = None
+
+    @property
+    def curvature(self) -> float:
+        """1 / R (0 for a flat surface)."""
+        return 0.0 if math.isinf(self.radius) else 1.0 / self.radius
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The image plane: physical width and pixel resolution (pixels are square)."""
+
+    width_mm: float = 36.0
+    width_px: int = 1920
+    height_px: int = 1080
+
+    @property
+    def height_mm(self) -> float:
+        return self.width_mm * self.height_px / self.width_px
+
+    @property
+    def pixel_mm(self) -> float:
+        """Pixel pitch in millimetres."""
+        return self.width_mm / self.width_px
+
+    @property
+    def half_diagonal_mm(self) -> float:
+        return 0.5 * math.hypot(self.width_mm, self.height_mm)
+
+
+@dataclass(frozen=True)
+class Lens:
+    """A rotationally symmetric lens prescription with a sensor plane.
+
+    Attributes:
+        name: short name (e.g. ``"doublet"``).
+        surfaces: the interfaces from the object side to the sensor.
+        sensor: sensor size and resolution.
+        sensor_z: z of the sensor plane (mm behind the first vertex).
+        entrance_radius: radius of the entrance disc on the plane z = 0 that rays are drawn from.
+        field_angle_deg: half-diagonal field angle used as the direction domain.
+        object_distance: distance of the object plane in front of the first vertex (inf allowed).
+        efl: effective focal length at 550 nm (mm).
+        description: free text; ``source``: where the prescription was read from.
+    """
+
+    name: str
+    surfaces: tuple[Surface, ...]
+    sensor: Sensor
+    sensor_z: float
+    entrance_radius: float
+    field_angle_deg: float
+    object_distance: float = math.inf
+    efl: float = math.nan
+    description: str = ""
+    source: str = ""
+    vertex_z: tuple[float, ...] = field(default=(), compare=False)
+
+    def __post_init__(self):
+        if not self.vertex_z:
+            z = np.concatenate([[0.0], np.cumsum([s.thickness for s in self.surfaces[:-1]])])
+            object.__setattr__(self, "vertex_z", tuple(float(v) for v in z))
+
+    @property
+    def stop_index(self) -> int | None:
+        """Index of the aperture stop surface, or None."""
+        for i, s in enumerate(self.surfaces):
+            if s.is_stop:
+                return i
+        return None
+
+    def medium_before(self, i: int) -> Medium:
+        """The medium in front of surface ``i`` (object side)."""
+        return AIR if i == 0 else self.surfaces[i - 1].medium
+
+    def indices(self, wavelength_nm: float) -> np.ndarray:
+        """Refractive indices of the spaces: entry 0 is the object space, entry i + 1 the
+        space after surface i."""
+        values = [1.0] + [float(s.medium.index(wavelength_nm)) for s in self.surfaces]
+        return np.array(values)
+
+    def reflects(self, i: int) -> bool:
+        """Whether surface ``i`` separates two different media (so it can form a ghost)."""
+        return self.medium_before(i) != self.surfaces[i].medium
+
+    @property
+    def reflecting_surfaces(self) -> tuple[int, ...]:
+        return tuple(i for i in range(len(self.surfaces)) if self.reflects(i))
+
+    @property
+    def field_sine(self) -> float:
+        """sin of the half-diagonal field angle: the bound of |(dx, dy)| in the input domain."""
+        return math.sin(math.radians(self.field_angle_deg))
+
+    @property
+    def domain_bounds(self) -> tuple[float, float, float, float]:
+        """Max |x|, |y|, |dx|, |dy| of the input domain."""
+        s = self.field_sine
+        return (self.entrance_radius, self.entrance_radius, s, s)
+
+    def with_entrance_radius(self, radius: float) -> Lens:
+        """A copy with another entrance disc radius (e.g. a stopped-down render)."""
+        from dataclasses import replace
+        return replace(self, entrance_radius=float(radius))

@@ -1,0 +1,36 @@
+"""Parsing of option values shared by the CLI and the API (lists, ranges, pass specs)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+__all__ = ["parse_float_list", "parse_int_list"]
+
+
+def _split(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def parse_int_list(text: str, option: str, allowed: Callable[[int], bool] = lambda v: True,
+                   accepted: str = "integers") -> list[int]:
+    """``"2,4"`` -> ``[2, 4]``; raises ``argparse.ArgumentTypeError`` naming the option."""
+    try:
+        values = [int(t) for t in _split(text)]
+    except ValueError:
+        message = f"{option}: {text!r} is not a list of {accepted}"
+        raise argparse.ArgumentTypeError(message) from None
+    if not values or not all(allowed(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{option}: {text!r}; accepted: {accepted}")
+    return values
+
+
+def parse_float_list(text: str, option: str, count: int | None = None) -> list[float]:
+    """``"1.5,-2"`` -> ``[1.5, -2.0]`` (optionally exactly ``count`` values)."""
+    try:
+        values = [float(t) for t in _split(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{option}: {text!r} is not a list of numbers") from None
+    if count is not None and len(values) != count:
+        raise argparse.ArgumentTypeError(f"{option}: expected {count} numbers, got {text!r}")
+    return values
