@@ -34,3 +34,41 @@ def parse_float_list(text: str, option: str, count: int | None = None) -> list[f
     if count is not None and len(values) != count:
         raise argparse.ArgumentTypeError(f"{option}: expected {count} numbers, got {text!r}")
     return values
+
+
+def parse_ghost_selection(tokens: list[str], lens, default_bounces: int = 2) -> list:
+    """Ghost selection words: ``primary``, ``all`` (primary + every 2-bounce ghost),
+    ``bounces:N`` (every N-bounce ghost) or a reflection list such as ``2,0``.
+
+    Returns a list of reflection tuples, ``None`` standing for the primary path.
+    """
+    from .errors import OptionError
+    from .ghosts import enumerate_ghosts
+    from .path import validate_reflections
+
+    out: list = []
+    for token in tokens or ["all"]:
+        word = token.strip().lower()
+        if word == "primary":
+            out.append(None)
+        elif word == "all":
+            out.append(None)
+            out.extend(g.reflections for g in enumerate_ghosts(lens, default_bounces))
+        elif word.startswith("bounces:"):
+            try:
+                bounces = int(word.split(":", 1)[1])
+            except ValueError:
+                raise OptionError(f"ghost selection {token!r}: expected bounces:N") from None
+            out.extend(g.reflections for g in enumerate_ghosts(lens, bounces))
+        else:
+            try:
+                refl = tuple(int(v) for v in word.strip("()").split(","))
+            except ValueError:
+                raise OptionError(f"ghost selection {token!r}: accepted are 'primary', 'all', "
+                                  "'bounces:N' or surface indices such as 2,0") from None
+            out.append(validate_reflections(lens, refl))
+    unique = []
+    for item in out:
+        if item not in unique:
+            unique.append(item)
+    return unique

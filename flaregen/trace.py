@@ -21,6 +21,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from . import raymath
 from .errors import InputError
 from .lens.model import Lens
 from .path import Event, path_events
@@ -129,34 +130,27 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
             surf = lens.surfaces[ev.surface]
             c = surf.curvature
             qx, qy, qz = px, py, pz - lens.vertex_z[ev.surface]
-            b = c * (qx * dx + qy * dy + qz * dz) - dz
-            cc = c * (qx * qx + qy * qy + qz * qz) - 2.0 * qz
-            disc = b * b - c * cc
-            fail(~(disc >= 0.0), Status.MISSED, k)
-            t = -cc / (b - np.sign(dz) * np.sqrt(disc))
-            fail(~np.isfinite(t), Status.MISSED, k)
+            t, disc = raymath.intersect(qx, qy, qz, dx, dy, dz, c, np.sign(dz))
+            fail(~(disc >= 0.0) | ~np.isfinite(t), Status.MISSED, k)
             qx, qy, qz = qx + t * dx, qy + t * dy, qz + t * dz
             px, py, pz = qx, qy, qz + lens.vertex_z[ev.surface]
-            if clip and ev.surface == stop:
-                fail(qx * qx + qy * qy > surf.semi_aperture**2, Status.STOPPED, k)
-            elif clip:
-                fail(qx * qx + qy * qy > surf.semi_aperture**2, Status.CLIPPED, k)
+            if clip:
+                outside = qx * qx + qy * qy > surf.semi_aperture**2
+                fail(outside, Status.STOPPED if ev.surface == stop else Status.CLIPPED, k)
             if ev.surface == stop:
                 stop_points.append(np.column_stack([qx, qy]))
             if return_hits:
                 hits.append(np.column_stack([px, py, pz]))
-            nx, ny, nz = c * qx, c * qy, c * qz - 1.0
+            nx, ny, nz = raymath.normal(qx, qy, qz, c)
             cos_i = -(nx * dx + ny * dy + nz * dz)
             if ev.reflect:
-                dx, dy, dz = dx + 2.0 * cos_i * nx, dy + 2.0 * cos_i * ny, dz + 2.0 * cos_i * nz
+                dx, dy, dz = raymath.reflect(dx, dy, dz, nx, ny, nz, cos_i)
                 continue
             flip = np.where(cos_i < 0.0, -1.0, 1.0)
-            nx, ny, nz, cos_i = nx * flip, ny * flip, nz * flip, cos_i * flip
             eta = index_of(ev.medium_in) / index_of(ev.medium_out)
-            kk = 1.0 - eta * eta * (1.0 - cos_i * cos_i)
+            (dx, dy, dz), kk = raymath.refract(dx, dy, dz, nx * flip, ny * flip, nz * flip,
+                                               cos_i * flip, eta)
             fail(kk < 0.0, Status.TIR, k)
-            g = eta * cos_i - np.sqrt(kk)
-            dx, dy, dz = eta * dx + g * nx, eta * dy + g * ny, eta * dz + g * nz
         fail(~(dz > 0.0), Status.BACKWARDS, len(events))
         t = (lens.sensor_z - pz) / dz
         out = np.column_stack([px + t * dx, py + t * dy, dx, dy])

@@ -11,6 +11,8 @@ import pytest
 import flaregen as fg
 from flaregen.trace import Status
 
+from .reference import abcd_matrix
+
 
 def _lens(surfaces, **extra):
     return fg.lens.lens_from_dict({"name": "t", "surfaces": surfaces, **extra})
@@ -122,25 +124,6 @@ def test_snell_and_mirror_law_hold_at_every_hit(name, ghost):
                                        atol=1e-9)
 
 
-def _abcd(lens, ghost, wl):
-    """Paraxial matrix in (x, dx) built here from first principles."""
-    m = np.eye(2)
-    z = 0.0
-    for ev in fg.trace(lens, np.zeros((1, 4)), wl, ghost=ghost, clip=False).events:
-        zv = lens.vertex_z[ev.surface]
-        m = np.array([[1.0, abs(zv - z)], [0.0, 1.0]]) @ m
-        z = zv
-        c = lens.surfaces[ev.surface].curvature
-        s = ev.direction
-        if ev.reflect:
-            m = np.array([[1.0, 0.0], [2 * s * c, 1.0]]) @ m
-        else:
-            n1, n2 = float(ev.medium_in.index(wl)), float(ev.medium_out.index(wl))
-            # tangential direction component is conserved: n1 (dx1 + s c x) = n2 (dx2 + s c x)
-            m = np.array([[1.0, 0.0], [s * c * (n1 - n2) / n2, n1 / n2]]) @ m
-    return np.array([[1.0, lens.sensor_z - z], [0.0, 1.0]]) @ m
-
-
 @pytest.mark.parametrize("ghost", [None, (1, 0), (2, 0), (2, 1)])
 def test_paraxial_limit_equals_ray_transfer_matrix(doublet, ghost):
     eps = 1e-5
@@ -152,7 +135,7 @@ def test_paraxial_limit_equals_ray_transfer_matrix(doublet, ghost):
         out_p = fg.trace(doublet, plus, 550.0, ghost=ghost).rays[0]
         out_m = fg.trace(doublet, minus, 550.0, ghost=ghost).rays[0]
         jac[:, j] = (out_p[[0, 2]] - out_m[[0, 2]]) / (2 * eps)
-    np.testing.assert_allclose(jac, _abcd(doublet, ghost, 550.0), rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(jac, abcd_matrix(doublet, ghost, 550.0), rtol=1e-7, atol=1e-10)
 
 
 def test_invalid_rays_have_a_reason_not_a_silent_nan():

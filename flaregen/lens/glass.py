@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GlassError
+from ..numeric import sqrt
 
 __all__ = ["AIR", "CauchyGlass", "ConstantMedium", "Medium", "SellmeierGlass",
            "catalogue", "glass_index", "resolve_medium"]
@@ -34,11 +35,6 @@ __all__ = ["AIR", "CauchyGlass", "ConstantMedium", "Medium", "SellmeierGlass",
 LAMBDA_C_UM = 0.6563
 LAMBDA_F_UM = 0.4861
 LAMBDA_D_UM = 0.587561
-
-
-def _sqrt(x):
-    """Square root of a float, an array or any object with a ``sqrt()`` method."""
-    return x.sqrt() if hasattr(x, "sqrt") else np.sqrt(x)
 
 
 @dataclass(frozen=True)
@@ -89,7 +85,7 @@ class SellmeierGlass(Medium):
         n2 = 1.0
         for b, c in zip(self.B, self.C, strict=True):
             n2 = n2 + b * l2 / (l2 - c)
-        return _sqrt(n2)
+        return sqrt(n2)
 
 
 @dataclass(frozen=True)

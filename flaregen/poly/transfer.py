@@ -1,0 +1,113 @@
+"""Ghost ray-transfer systems: the Taylor polynomial of a light path, to any degree.
+
+Takes a lens, a path (a ghost or ``None`` for the primary path), a degree and a wavelength;
+returns the :class:`~flaregen.poly.system.PolySystem` that maps a ray ``(x, y, dx, dy)`` on the
+entrance plane z = 0 to the sensor plane. It runs the exact ray equations of
+:mod:`flaregen.raymath` (the tracer's) on truncated power series about the axial ray
+(differential algebra), so the result is the exact Taylor polynomial of the traced path: no
+hand-derived element expansions and none of their sign traps.
+
+Outputs: ``x, y, dx, dy`` on the sensor plane, then ``stop{k}_x, stop{k}_y`` for the k-th time
+the path meets the aperture stop (k = 0, 1, ... in path order; none when the lens has no stop).
+
+With ``wavelength_nm=None`` the wavelength is a fifth input ``lambda`` in nanometres; the
+polynomial variable is u = (lambda - 550) / 110, so 440-660 nm maps onto [-1, 1] (the system's
+``input_offset`` / ``input_scale`` record this and kernels apply it in their prologue).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .. import raymath
+from ..lens.model import Lens
+from ..path import path_events
+from .algebra import TPS, variables
+from .system import PolySystem, SystemInfo
+
+__all__ = ["MAX_DEGREE", "WAVELENGTH_CENTRE_NM", "WAVELENGTH_SCALE_NM", "ghost_system",
+           "stop_output_names"]
+
+WAVELENGTH_CENTRE_NM = 550.0
+WAVELENGTH_SCALE_NM = 110.0
+MAX_DEGREE = 15
+
+
+def stop_output_names(count: int) -> tuple[str, ...]:
+    """Names of the stop-crossing outputs for a path that meets the stop ``count`` times."""
+    return tuple(f"stop{k}_{axis}" for k in range(count) for axis in ("x", "y"))
+
+
+def _reflections(ghost) -> tuple[int, ...] | None:
+    if ghost is None:
+        return None
+    return tuple(int(r) for r in getattr(ghost, "reflections", ghost))
+
+
+def ghost_system(lens: Lens, ghost=None, degree: int = 3,
+                 wavelength_nm: float | None = 550.0) -> PolySystem:
+    """Taylor polynomial system of the primary path (``ghost=None``) or a ghost.
+
+    Args:
+        lens: the lens.
+        ghost: None, a reflection tuple such as ``(2, 0)``, or a :class:`~flaregen.Ghost`.
+        degree: total degree of the truncation (1 to 15).
+        wavelength_nm: the wavelength, or None to make it the fifth input ``lambda``.
+    """
+    from ..errors import OptionError
+
+    if not isinstance(degree, int | np.integer) or not 1 <= degree <= MAX_DEGREE:
+        raise OptionError(f"degree must be an integer in 1..{MAX_DEGREE}, got {degree!r}")
+    wl = None if wavelength_nm is None else float(wavelength_nm)
+    return _ghost_system(lens, _reflections(ghost), int(degree), wl)
+
+
+@functools.lru_cache(maxsize=512)
+def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None) -> PolySystem:
+    events = path_events(lens, refl)
+    spectral = wavelength_nm is None
+    x, y, dx, dy, *extra = variables(5 if spectral else 4, degree)
+    if spectral:
+        lam_um = (extra[0] * WAVELENGTH_SCALE_NM + WAVELENGTH_CENTRE_NM) * 1e-3
+        indices = {}
+
+        def index(medium):
+            if medium not in indices:
+                indices[medium] = medium.index_um(lam_um)
+            return indices[medium]
+    else:
+        def index(medium):
+            return float(medium.index(wavelength_nm))
+
+    dz = raymath.sqrt(1.0 - dx * dx - dy * dy)
+    px, py, pz = x, y, 0.0
+    stop_hits: list[TPS] = []
+    for ev in events:
+        c = lens.surfaces[ev.surface].curvature
+        s = float(ev.direction)
+        qx, qy, qz = px, py, pz - lens.vertex_z[ev.surface]
+        t, _ = raymath.intersect(qx, qy, qz, dx, dy, dz, c, s)
+        qx, qy, qz = qx + t * dx, qy + t * dy, qz + t * dz
+        px, py, pz = qx, qy, qz + lens.vertex_z[ev.surface]
+        if ev.surface == lens.stop_index:
+            stop_hits.extend((qx, qy))
+        nx, ny, nz = raymath.normal(qx, qy, qz, c)
+        cos_i = -(nx * dx + ny * dy + nz * dz)
+        if ev.reflect:
+            dx, dy, dz = raymath.reflect(dx, dy, dz, nx, ny, nz, cos_i)
+        else:
+            eta = index(ev.medium_in) / index(ev.medium_out)
+            (dx, dy, dz), _ = raymath.refract(dx, dy, dz, s * nx, s * ny, s * nz, s * cos_i,
+                                              eta)
+    t = (lens.sensor_z - pz) / dz
+    outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits]
+    names = ("x", "y", "dx", "dy", *stop_output_names(len(stop_hits) // 2))
+    b = outputs[0].basis
+    inputs = ("x", "y", "dx", "dy", "lambda") if spectral else ("x", "y", "dx", "dy")
+    offset = (0.0, 0.0, 0.0, 0.0, WAVELENGTH_CENTRE_NM) if spectral else ()
+    scale = (1.0, 1.0, 1.0, 1.0, WAVELENGTH_SCALE_NM) if spectral else ()
+    info = SystemInfo(lens=lens, ghost=refl, wavelength_nm=wavelength_nm, taylor_degree=degree)
+    return PolySystem(inputs, names, tuple(b.exponents for _ in outputs),
+                      tuple(o.coeffs for o in outputs), offset, scale, info)
