@@ -3,6 +3,7 @@ parts against the paraxial matrices, Taylor error against the exact tracer."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -157,7 +158,7 @@ def test_degree_one_part_is_the_paraxial_matrix(name, ghost):
 def test_error_falls_with_degree_on_the_doublet(doublet, ghost):
     errors = [measure_accuracy(ghost_system(doublet, ghost, d), samples=3000).max_px
               for d in (1, 3, 5, 7)]
-    assert all(a > 3 * b for a, b in zip(errors, errors[1:], strict=False)), errors
+    assert all(a > 3 * b for a, b in itertools.pairwise(errors)), errors
 
 
 def test_doublet_primary_taylor_errors_near_independent_figures(doublet):

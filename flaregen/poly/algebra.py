@@ -16,6 +16,7 @@ TPS for the variables), and vectorised evaluation at many points. A product cost
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 
 from .basis import Basis, basis

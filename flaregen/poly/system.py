@@ -127,7 +127,7 @@ class PolySystem:
         exps, coefs = [], []
         for name, rows in terms.items():
             rows = list(rows)
-            for coef, e in rows:
+            for _, e in rows:
                 if len(e) != len(inputs):
                     raise InputError(f"output {name!r}: exponent {tuple(e)} has {len(e)} "
                                      f"entries for {len(inputs)} inputs {inputs}")
