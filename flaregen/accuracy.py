@@ -68,7 +68,7 @@ def measure_accuracy(system: PolySystem, lens=None, ghost="auto", wavelength_nm=
     pixel = lens.sensor.pixel_mm
     max_mm, rms_mm = float(err_mm.max()), float(np.sqrt(np.mean(err_mm**2)))
     refl = None if ghost is None else tuple(getattr(ghost, "reflections", ghost))
-    return AccuracyReport(ghost=refl,
-                          degree=system.degree, terms=system.terms, samples=data.count,
-                          drawn=data.drawn, landing_fraction=data.landing_fraction, max_um=max_mm * 1e3, rms_um=rms_mm * 1e3,
-                          max_px=max_mm / pixel, rms_px=rms_mm / pixel)
+    return AccuracyReport(ghost=refl, degree=system.degree, terms=system.terms,
+                          samples=data.count, drawn=data.drawn,
+                          landing_fraction=data.landing_fraction, max_um=max_mm * 1e3,
+                          rms_um=rms_mm * 1e3, max_px=max_mm / pixel, rms_px=rms_mm / pixel)
