@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..accuracy import measure_accuracy
 from ..lens import load_lens
 from ..options import parse_ghost_selection, parse_int_list
+from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
 
@@ -16,23 +17,50 @@ def _degrees(text: str) -> list[int]:
                           accepted=f"degrees 1..{MAX_DEGREE}, e.g. 3,5,7")
 
 
+def pass_specs(args) -> list:
+    """The --prune/--refit options as an ordered list of pass specs."""
+    specs = [parse_pass(text) for text in args.prune or []]
+    if args.refit:
+        specs.append(parse_pass(f"refit:{args.refit_samples}"))
+    return specs
+
+
+def add_pass_options(p) -> None:
+    """--prune SPEC (repeatable) and --refit, shared by accuracy and generate."""
+    p.add_argument("--prune", action="append", metavar="SPEC",
+                   help="pruning pass, repeatable: budget:0.25px, budget:5um, bound:1e-3, "
+                        "coefficient:1e-6, parity")
+    p.add_argument("--refit", action="store_true",
+                   help="least-squares refit of the kept terms against the exact tracer")
+    p.add_argument("--refit-samples", type=int, default=20000, metavar="N",
+                   help="landing rays per refit (default 20000)")
+
+
 def _accuracy(args) -> int:
     lens = load_lens(args.lens)
     paths = parse_ghost_selection(args.ghosts, lens)
+    specs = pass_specs(args)
+    label = "+".join(str(s) for s in specs)
     rows = []
     with Progress(len(paths) * len(args.degree), "accuracy", enabled=not args.quiet) as bar:
         for ghost in paths:
             for degree in args.degree:
                 system = ghost_system(lens, ghost, degree, args.wavelength)
-                rows.append(measure_accuracy(system, samples=args.samples, seed=args.seed))
+                rows.append(("taylor", measure_accuracy(system, samples=args.samples,
+                                                        seed=args.seed)))
+                if specs:
+                    processed = apply_passes(system, specs, lens=lens)
+                    rows.append((label, measure_accuracy(processed, samples=args.samples,
+                                                         seed=args.seed)))
                 bar.advance()
     pixel_um = lens.sensor.pixel_mm * 1e3
-    print(f"{lens.name}: Taylor polynomial vs exact tracer at {args.wavelength:g} nm, "
-          f"sensor positions of rays that land (1 px = {pixel_um:.4g} um)")
-    print(f"{'path':>14} {'deg':>3} {'terms':>6} {'rays':>7} {'landed':>7} {'max um':>10} "
-          f"{'rms um':>10} {'max px':>9} {'rms px':>9}")
-    for r in rows:
-        print(f"{r.path:>14} {r.degree:3d} {r.terms:6d} {r.samples:7d} "
+    print(f"{lens.name}: polynomial vs exact tracer at {args.wavelength:g} nm, sensor "
+          f"positions of rays that pass and land (1 px = {pixel_um:.4g} um)")
+    width = max(len(name) for name, _ in rows)
+    print(f"{'path':>10} {'deg':>3} {'system':<{width}} {'terms':>6} {'rays':>7} {'landed':>7} "
+          f"{'max um':>10} {'rms um':>10} {'max px':>9} {'rms px':>9}")
+    for name, r in rows:
+        print(f"{r.path:>10} {r.degree:3d} {name:<{width}} {r.terms:6d} {r.samples:7d} "
               f"{100 * r.landing_fraction:6.2f}% {r.max_um:10.3f} {r.rms_um:10.3f} "
               f"{r.max_px:9.3f} {r.rms_px:9.3f}")
     return 0
@@ -51,5 +79,6 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, default=20000,
                    help="landing rays per row (default 20000)")
     p.add_argument("--seed", type=int, default=1_000_003, help="sampling seed")
+    add_pass_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(run=_accuracy)

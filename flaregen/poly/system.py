@@ -19,7 +19,21 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["PolySystem", "SystemInfo"]
+__all__ = ["PolySystem", "SystemInfo", "monomial_values", "power_table"]
+
+
+def power_table(u: np.ndarray, degree: int) -> list[np.ndarray]:
+    """Per input v, the (N, degree + 1) table of u[:, v] ** e."""
+    return [np.power.outer(u[:, v], np.arange(degree + 1)) for v in range(u.shape[1])]
+
+
+def monomial_values(powers: list[np.ndarray], exps: np.ndarray) -> np.ndarray:
+    """Values (N, T) of the monomials ``exps`` (T, n) from a :func:`power_table`."""
+    values = np.ones((powers[0].shape[0], len(exps))) if powers else np.ones((1, len(exps)))
+    for v, table in enumerate(powers):
+        if exps[:, v].any():
+            values *= table[:, exps[:, v]]
+    return values
 
 
 @dataclass(frozen=True)
@@ -202,15 +216,10 @@ class PolySystem:
             raise InputError(f"evaluate needs shape (N, {self.n_inputs}) for inputs "
                              f"{self.inputs}, got {np.shape(x)}")
         u = self.normalise_inputs(arr)
-        top = self.degree
-        powers = [np.power.outer(u[:, v], np.arange(top + 1)) for v in range(self.n_inputs)]
+        powers = power_table(u, self.degree)
         out = np.empty((arr.shape[0], self.n_outputs))
         for k, (e, c) in enumerate(zip(self.exponents, self.coefficients, strict=True)):
-            values = np.ones((arr.shape[0], len(c)))
-            for v in range(self.n_inputs):
-                if e[:, v].any():
-                    values *= powers[v][:, e[:, v]]
-            out[:, k] = values @ c
+            out[:, k] = monomial_values(powers, e) @ c
         return out[0] if single else out
 
     # inspection --------------------------------------------------------------------------
