@@ -148,7 +148,8 @@ class PolySystem:
             exps.append(np.array([e for _, e in rows], dtype=np.int64).reshape(-1, len(inputs)))
             coefs.append(np.array([c for c, _ in rows], dtype=np.float64))
         return cls(inputs, tuple(terms), tuple(exps), tuple(coefs),
-                   tuple(input_offset or ()), tuple(input_scale or ()), info or SystemInfo())
+                   () if input_offset is None else tuple(input_offset),
+                   () if input_scale is None else tuple(input_scale), info or SystemInfo())
 
     def with_terms(self, exponents: Sequence[np.ndarray], coefficients: Sequence[np.ndarray],
                    description: str, **changes) -> PolySystem:

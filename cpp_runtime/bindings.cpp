@@ -1,0 +1,265 @@
+// flaregen native module: pybind11 bindings over the kernel registry (fg_registry), the
+// benchmark timers and the renderer. This unit does not depend on any generated kernel, so
+// it is compiled once per (pybind11, Python, compiler, flags) and cached; each module links
+// it with its own kernel and registry objects.
+//
+// Only module-level functions are bound (no classes), so that several flaregen modules can be
+// imported into one process side by side.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "flaregen_kernel.h"
+#include "render.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+const fg_kernel_info& kernel_at(int index) {
+    int count = 0;
+    const fg_kernel_info* table = fg_registry(&count);
+    if (index < 0 || index >= count)
+        throw std::out_of_range("kernel index " + std::to_string(index) + " outside 0.." +
+                                std::to_string(count - 1));
+    return table[index];
+}
+
+py::list registry() {
+    int count = 0;
+    const fg_kernel_info* table = fg_registry(&count);
+    py::list out;
+    for (int i = 0; i < count; ++i) {
+        const fg_kernel_info& k = table[i];
+        py::dict d;
+        d["name"] = k.name;
+        d["form"] = k.form;
+        d["dtype"] = k.dtype;
+        std::vector<std::string> ins(k.input_names, k.input_names + k.n_inputs);
+        std::vector<std::string> outs(k.output_names, k.output_names + k.n_outputs);
+        d["inputs"] = ins;
+        d["outputs"] = outs;
+        d["terms_per_output"] = std::vector<int>(k.terms_per_output,
+                                                 k.terms_per_output + k.n_outputs);
+        d["reflections"] = std::vector<int>(k.reflections, k.reflections + k.n_reflections);
+        d["wavelength_nm"] = k.wavelength_nm;
+        d["muls"] = k.muls;
+        d["adds"] = k.adds;
+        d["fmas"] = k.fmas;
+        out.append(d);
+    }
+    return out;
+}
+
+// A (rows, n) C-contiguous array of T, checked; returns row pointers.
+template <typename T>
+std::vector<T*> rows_of(py::array& a, long rows, const char* what, long* n) {
+    if (!py::isinstance<py::array_t<T>>(a) || a.ndim() != 2 || a.shape(0) != rows ||
+        !(a.flags() & py::array::c_style))
+        throw std::invalid_argument(std::string(what) + ": need a C-contiguous (" +
+                                    std::to_string(rows) + ", N) array of the kernel's dtype");
+    if (*n >= 0 && a.shape(1) != *n)
+        throw std::invalid_argument(std::string(what) + ": inputs and outputs differ in N");
+    *n = a.shape(1);
+    std::vector<T*> ptrs(rows);
+    T* base = static_cast<T*>(a.mutable_data());
+    for (long r = 0; r < rows; ++r) ptrs[r] = base + r * (*n);
+    return ptrs;
+}
+
+template <typename T>
+void call_batch(const fg_kernel_info& k, const T* const* in, T* const* out, long n);
+
+template <>
+void call_batch<float>(const fg_kernel_info& k, const float* const* in, float* const* out,
+                       long n) {
+    k.batch_f32(in, out, n);
+}
+template <>
+void call_batch<double>(const fg_kernel_info& k, const double* const* in, double* const* out,
+                        long n) {
+    k.batch_f64(in, out, n);
+}
+
+template <typename T>
+void call_scalar(const fg_kernel_info& k, const T* in, T* out);
+template <>
+void call_scalar<float>(const fg_kernel_info& k, const float* in, float* out) {
+    k.scalar_f32(in, out);
+}
+template <>
+void call_scalar<double>(const fg_kernel_info& k, const double* in, double* out) {
+    k.scalar_f64(in, out);
+}
+
+// Run the batch kernel over n rays split into `threads` contiguous chunks.
+template <typename T>
+void run_batch(const fg_kernel_info& k, const std::vector<T*>& in, const std::vector<T*>& out,
+               long n, int threads) {
+    if (threads <= 1 || n < 4096) {
+        call_batch<T>(k, in.data(), out.data(), n);
+        return;
+    }
+    std::vector<std::thread> pool;
+    long chunk = (n + threads - 1) / threads;
+    chunk = (chunk + 63) / 64 * 64;
+    for (int t = 0; t < threads; ++t) {
+        long lo = t * chunk, hi = std::min(n, lo + chunk);
+        if (lo >= hi) break;
+        pool.emplace_back([&, lo, hi]() {
+            std::vector<const T*> i2(in.size());
+            std::vector<T*> o2(out.size());
+            for (size_t r = 0; r < in.size(); ++r) i2[r] = in[r] + lo;
+            for (size_t r = 0; r < out.size(); ++r) o2[r] = out[r] + lo;
+            call_batch<T>(k, i2.data(), o2.data(), hi - lo);
+        });
+    }
+    for (auto& th : pool) th.join();
+}
+
+template <typename T>
+void evaluate_t(const fg_kernel_info& k, py::array& inputs, py::array& outputs, int threads) {
+    long n = -1;
+    auto in = rows_of<T>(inputs, k.n_inputs, "inputs", &n);
+    auto out = rows_of<T>(outputs, k.n_outputs, "outputs", &n);
+    py::gil_scoped_release release;
+    run_batch<T>(k, in, out, n, threads);
+}
+
+void evaluate(int index, py::array inputs, py::array outputs, int threads) {
+    const fg_kernel_info& k = kernel_at(index);
+    if (k.batch_f32)
+        evaluate_t<float>(k, inputs, outputs, threads);
+    else
+        evaluate_t<double>(k, inputs, outputs, threads);
+}
+
+// Per-ray calls on array-of-structures data: inputs (N, n_inputs), outputs (N, n_outputs).
+template <typename T>
+void evaluate_scalar_t(const fg_kernel_info& k, py::array& inputs, py::array& outputs) {
+    if (!py::isinstance<py::array_t<T>>(inputs) || !py::isinstance<py::array_t<T>>(outputs) ||
+        inputs.ndim() != 2 || outputs.ndim() != 2 || inputs.shape(1) != k.n_inputs ||
+        outputs.shape(1) != k.n_outputs || inputs.shape(0) != outputs.shape(0) ||
+        !(inputs.flags() & py::array::c_style) || !(outputs.flags() & py::array::c_style))
+        throw std::invalid_argument("evaluate_scalar: need C-contiguous (N, n_inputs) and "
+                                    "(N, n_outputs) arrays of the kernel's dtype");
+    const T* in = static_cast<const T*>(inputs.data());
+    T* out = static_cast<T*>(outputs.mutable_data());
+    long n = inputs.shape(0);
+    py::gil_scoped_release release;
+    for (long r = 0; r < n; ++r) call_scalar<T>(k, in + r * k.n_inputs, out + r * k.n_outputs);
+}
+
+void evaluate_scalar(int index, py::array inputs, py::array outputs) {
+    const fg_kernel_info& k = kernel_at(index);
+    if (k.scalar_f32)
+        evaluate_scalar_t<float>(k, inputs, outputs);
+    else
+        evaluate_scalar_t<double>(k, inputs, outputs);
+}
+
+double now_ns() {
+    return std::chrono::duration<double, std::nano>(
+               std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Nanoseconds per ray of `repeats` timed batch runs (after one warm-up run).
+std::vector<double> time_batch(int index, py::array inputs, py::array outputs, int repeats,
+                               int threads) {
+    const fg_kernel_info& k = kernel_at(index);
+    std::vector<double> times;
+    auto body = [&](auto tag) {
+        using T = decltype(tag);
+        long n = -1;
+        auto in = rows_of<T>(inputs, k.n_inputs, "inputs", &n);
+        auto out = rows_of<T>(outputs, k.n_outputs, "outputs", &n);
+        py::gil_scoped_release release;
+        run_batch<T>(k, in, out, n, threads);
+        for (int r = 0; r < repeats; ++r) {
+            double t0 = now_ns();
+            run_batch<T>(k, in, out, n, threads);
+            times.push_back((now_ns() - t0) / double(n));
+        }
+    };
+    if (k.batch_f32) body(float{}); else body(double{});
+    return times;
+}
+
+// Nanoseconds per ray of per-ray (scalar) calls over AoS data.
+std::vector<double> time_scalar(int index, py::array inputs, py::array outputs, int repeats) {
+    const fg_kernel_info& k = kernel_at(index);
+    std::vector<double> times;
+    evaluate_scalar(index, inputs, outputs);  // warm-up and argument check
+    long n = inputs.shape(0);
+    for (int r = 0; r < repeats; ++r) {
+        double t0 = now_ns();
+        evaluate_scalar(index, inputs, outputs);
+        times.push_back((now_ns() - t0) / double(n));
+    }
+    (void)k;
+    return times;
+}
+
+// Measured float32 FMA throughput of one core, in G FMA/s: 16 independent chains of 16-wide
+// vectors (the compiler maps them to the widest vector unit the flags allow).
+typedef float fg_v16 __attribute__((vector_size(64)));
+
+__attribute__((noinline)) float fma_loop(long iterations, float seed) {
+    fg_v16 acc[16];
+    fg_v16 mul, add;
+    for (int l = 0; l < 16; ++l) {
+        mul[l] = 0.999999f;
+        add[l] = 1e-7f * seed;
+    }
+    for (int c = 0; c < 16; ++c)
+        for (int l = 0; l < 16; ++l) acc[c][l] = seed + float(c + l);
+    for (long it = 0; it < iterations; ++it)
+        for (int c = 0; c < 16; ++c) acc[c] = acc[c] * mul + add;
+    float sum = 0.0f;
+    for (int c = 0; c < 16; ++c)
+        for (int l = 0; l < 16; ++l) sum += acc[c][l];
+    return sum;
+}
+
+std::vector<double> fma_peak(int repeats, long iterations) {
+    std::vector<double> rates;
+    float seed = 1.0f;
+    py::gil_scoped_release release;
+    fma_loop(iterations / 10 + 1, seed);
+    for (int r = 0; r < repeats; ++r) {
+        double t0 = now_ns();
+        float s = fma_loop(iterations, seed);
+        double dt = now_ns() - t0;
+        seed += s * 1e-30f;  // keep the result alive
+        rates.push_back(double(iterations) * 16.0 * 16.0 / dt);
+    }
+    return rates;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_flaregen_native, m) {
+    m.doc() = "flaregen generated kernels, benchmark timers and renderer";
+    m.def("registry", &registry, "metadata of every kernel in this module");
+    m.def("evaluate", &evaluate, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
+          py::arg("threads") = 1,
+          "batch evaluation: inputs (n_inputs, N), outputs (n_outputs, N), in place");
+    m.def("evaluate_scalar", &evaluate_scalar, py::arg("index"), py::arg("inputs"),
+          py::arg("outputs"), "per-ray calls: inputs (N, n_inputs), outputs (N, n_outputs)");
+    m.def("time_batch", &time_batch, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
+          py::arg("repeats"), py::arg("threads") = 1, "ns per ray of repeated batch runs");
+    m.def("time_scalar", &time_scalar, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
+          py::arg("repeats"), "ns per ray of repeated per-ray calls");
+    m.def("fma_peak", &fma_peak, py::arg("repeats") = 5, py::arg("iterations") = 20000000,
+          "measured float32 FMA throughput of one core (G FMA/s) per repeat");
+    flaregen_render::bind(m);
+}

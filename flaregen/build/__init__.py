@@ -1,0 +1,159 @@
+"""Build stage: generated C++ sources in, an imported native :class:`Module` out.
+
+:func:`build` takes :class:`~flaregen.codegen.sources.GeneratedSources` (its ``.cpp`` units)
+and compiles them with the runtime's pybind11 bindings into ``_flaregen_native``, through a
+content-addressed cache (see :mod:`.cache`): keys first (:mod:`.signature`, no compiler run),
+then a published module if there is one, else a locked build of the missing objects in
+parallel (:mod:`.objects`), a link, an atomic publish, and an explicit-path import
+(:mod:`.loader`). Environment: ``FLAREGEN_CXX`` / ``CXX`` (compiler), ``FLAREGEN_CXXFLAGS``
+(extra flags), ``FLAREGEN_CACHE`` (cache directory).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import sysconfig
+import threading
+import time
+from dataclasses import replace
+from datetime import UTC, datetime
+from pathlib import Path
+
+from .. import __version__
+from ..errors import CompilationError, InputError, OptionError
+from ..resources import runtime_dir as default_runtime_dir
+from .cache import Cache
+from .compiler import Compiler, find_compiler, link_shared, portable_flags, requested_flags
+from .loader import MODULE_NAME, load_extension
+from .module import KernelInfo, Module
+from .objects import ProgressFn, compile_units
+from .signature import BuildPlan, plan_build
+
+__all__ = ["KernelInfo", "Module", "build"]
+
+_loaded: dict[str, Module] = {}
+_loaded_lock = threading.Lock()
+
+
+def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressFn | None = None,
+          runtime_dir=None) -> Module:
+    """Compile (or fetch from the cache) and import the module of ``sources``.
+
+    Args:
+        sources: a GeneratedSources (anything with ``files``: (file name, text) pairs).
+        cache_dir: the cache root; default ``FLAREGEN_CACHE`` or the user cache directory.
+        flags: None (defaults), a string of extra flags, or a list replacing the defaults;
+            ``FLAREGEN_CXXFLAGS`` is appended either way.
+        jobs: parallel compilations (default: the number of CPUs).
+        progress: ``progress(done, total, label)``, called as units finish and after linking.
+        runtime_dir: the C++ runtime headers and ``bindings.cpp`` (default: the installed ones).
+
+    Raises CompilerNotFoundError, CompilationError, or InputError/OptionError for bad input.
+    """
+    start = time.perf_counter()
+    files = _files_of(sources)
+    jobs = _jobs(jobs)
+    runtime = Path(runtime_dir) if runtime_dir is not None else default_runtime_dir()
+    compiler = find_compiler()
+    cache = Cache(cache_dir)
+    choice = requested_flags(flags)
+
+    plan = plan_build(files, compiler, choice.flags, runtime)
+    found = _lookup(plan.key, cache)
+    if found is None and choice.portable:
+        # Probe only on a miss: a published module proves its flags were accepted.
+        fallback = portable_flags(compiler, choice.flags)
+        if fallback != choice.flags:
+            plan = plan_build(files, compiler, fallback, runtime)
+            found = _lookup(plan.key, cache)
+    from_cache = True
+    if found is None:
+        with cache.lock(plan.key):
+            found = cache.published(plan.key)
+            if found is None:
+                from_cache = False
+                found = _build_module(plan, compiler, cache, jobs, progress)
+    return _import(plan.key, found, from_cache, start, cache)
+
+
+def _lookup(key: str, cache: Cache) -> Module | Path | None:
+    with _loaded_lock:
+        module = _loaded.get(key)
+    return module if module is not None else cache.published(key)
+
+
+def _build_module(plan: BuildPlan, compiler: Compiler, cache: Cache, jobs: int,
+                  progress: ProgressFn | None) -> Path:
+    cache.sweep()
+    total = len(plan.units) + 1
+    objects = compile_units(plan, compiler, cache, jobs, progress, total)
+    so_name = MODULE_NAME + _ext_suffix()
+    with cache.staging(f"module-{plan.key[:16]}") as stage:
+        link_cmd = link_shared(compiler, objects, stage / so_name, plan.link_flags,
+                               cache.log_path("link", plan.key))
+        manifest = {
+            "files": [u.name for u in plan.units if not u.bindings],
+            "objects": {("runtime/" if u.bindings else "") + u.name: u.key for u in plan.units},
+            "flags": list(plan.flags), "link_command": link_cmd,
+            "compiler": list(compiler.argv), "compiler_version": compiler.version,
+            "flaregen": __version__, "python": sys.version,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+        published = cache.publish(stage, plan.key, so_name, manifest)
+    if progress is not None:
+        progress(total, total, "link")
+    return published
+
+
+def _import(key: str, found: Module | Path, from_cache: bool, start: float,
+            cache: Cache) -> Module:
+    """The Module of ``key``: imported from ``found`` the first time in this process, then
+    the same native module again (with this call's ``from_cache`` and timing)."""
+    with _loaded_lock:
+        module = _loaded.get(key)
+        if module is not None:
+            return replace(module, from_cache=True, build_seconds=time.perf_counter() - start)
+        try:
+            native = load_extension(found, key)
+        except ImportError as exc:
+            raise _import_failure(key, found, exc, cache) from exc
+        module = Module.wrap(native, found, key, from_cache, time.perf_counter() - start)
+        _loaded[key] = module
+        return module
+
+
+def _import_failure(key: str, so: Path, exc: ImportError, cache: Cache) -> CompilationError:
+    """Unpublish a module that links but does not import (e.g. a function declared in one
+    unit and defined in none: shared libraries may keep undefined symbols) and explain."""
+    manifest = cache.manifest(key) or {}
+    cmd = manifest.get("link_command") or [str(so)]
+    log = cache.log_path("import", key)
+    log.write_text(f"importing {so}\nlink command: {' '.join(cmd)}\n\n{exc}\n")
+    cache.unpublish(key, so)
+    return CompilationError(f"the linked module does not import: {exc}\n"
+                            "  (is a function declared in one unit but defined in none?)",
+                            cmd, str(log))
+
+
+def _files_of(sources) -> tuple[tuple[str, str], ...]:
+    files = getattr(sources, "files", None)
+    if files is None:
+        raise InputError(f"build() takes GeneratedSources (with .files); "
+                         f"got {type(sources).__name__}")
+    try:
+        return tuple((name, text) for name, text in files)
+    except (TypeError, ValueError):
+        raise InputError("GeneratedSources.files must be (file name, text) pairs") from None
+
+
+def _jobs(jobs) -> int:
+    if jobs is None:
+        return os.cpu_count() or 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise OptionError(f"jobs must be a positive integer; got {jobs!r}")
+    return jobs
+
+
+def _ext_suffix() -> str:
+    return sysconfig.get_config_var("EXT_SUFFIX") or ".so"

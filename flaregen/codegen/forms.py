@@ -1,0 +1,249 @@
+"""Lowerings of a PolySystem to kernel bodies in the IR of :mod:`flaregen.codegen.ir`.
+
+Each form takes a :class:`~flaregen.poly.PolySystem` and returns a :class:`Lowered`: the
+per-ray statements (reading ``in[i]``, writing ``out[k]``), the packed coefficient array the
+statements index as ``C[k]``, integer tables (``table`` form only) and the cost per ray.
+
+- ``naive``: every term as its coefficient times ``fg_ipow(u, e)`` per variable (a run-time
+  repeated-squaring loop, the seed's faster pow), summed per output.
+- ``table``: the seed's ``memo_all``: a table of every power of every input, then a loop over
+  a coefficient/exponent table per output (data-driven, not straight-line).
+- ``shared``: every monomial any output uses computed once, each as a lower monomial times one
+  input, shared by all outputs; then per output a sum of coefficient * monomial as FMAs
+  (split over up to four accumulators so the sum is not one long dependency chain).
+- ``horner``: nested multivariate Horner per output, factoring at each level the variable
+  that occurs in the most remaining terms (ties: the lowest input index).
+
+Every form starts with the prologue u_i = (in[i] - offset_i) * (1 / scale_i) when the system
+normalises its inputs. ``shared`` and ``horner`` are straight-line: no loop, branch or pow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import OptionError
+from ..poly.system import PolySystem
+from . import ir
+
+__all__ = ["FORMS", "Lowered", "lower"]
+
+
+@dataclass(frozen=True)
+class Lowered:
+    """A lowered kernel body."""
+
+    form: str
+    statements: tuple
+    coefficients: np.ndarray
+    int_tables: dict[str, tuple[int, ...]] = field(default_factory=dict)
+
+    @property
+    def cost(self) -> ir.Cost:
+        return ir.cost(self.statements)
+
+
+class _Builder:
+    """Collects statements and packed coefficients; names SSA temporaries."""
+
+    def __init__(self):
+        self.statements: list = []
+        self.coefs: list[float] = []
+        self._temps = 0
+
+    def coef(self, value: float) -> ir.Coef:
+        self.coefs.append(float(value))
+        return ir.Coef(len(self.coefs) - 1)
+
+    def let(self, expr, prefix: str = "t") -> ir.Var:
+        name = f"{prefix}{self._temps}"
+        self._temps += 1
+        self.statements.append(ir.Let(name, expr))
+        return ir.Var(name)
+
+
+def _prologue(b: _Builder, system: PolySystem) -> list[ir.Var]:
+    inputs = []
+    for v, (off, scale) in enumerate(zip(system.input_offset, system.input_scale, strict=True)):
+        raw = ir.Index("in", ir.Int(v))
+        if off != 0.0:
+            raw = ir.Add(raw, ir.Num(-off))
+        if scale != 1.0:
+            raw = ir.Mul(raw, ir.Num(1.0 / scale))
+        name = f"u{v}"
+        b.statements.append(ir.Let(name, raw))
+        inputs.append(ir.Var(name))
+    return inputs
+
+
+def _finish(form: str, b: _Builder, tables=None) -> Lowered:
+    coefs = np.array(b.coefs, dtype=np.float64)
+    return Lowered(form, tuple(b.statements), coefs, dict(tables or {}))
+
+
+# naive ----------------------------------------------------------------------------------
+def _lower_naive(system: PolySystem) -> Lowered:
+    b = _Builder()
+    u = _prologue(b, system)
+    for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
+        acc = f"acc{k}"
+        b.statements.append(ir.Acc(acc, ir.Num(0.0)))
+        for row, c in zip(exps, coefs, strict=True):
+            term = b.coef(c)
+            factors = [ir.Call("fg_ipow", (u[v], ir.Int(int(e)))) for v, e in enumerate(row) if e]
+            if not factors:
+                b.statements.append(ir.AddTo(acc, term))
+                continue
+            prod = factors[0]
+            for f in factors[1:]:
+                prod = ir.Mul(prod, f)
+            b.statements.append(ir.AddTo(acc, ir.Mul(term, prod)))
+        b.statements.append(ir.Out(k, ir.Var(acc)))
+    return _finish("naive", b)
+
+
+# table ----------------------------------------------------------------------------------
+def _lower_table(system: PolySystem) -> Lowered:
+    b = _Builder()
+    u = _prologue(b, system)
+    n_in = system.n_inputs
+    top = max(system.degree, 1)
+    stride = top + 1
+    b.statements.append(ir.Array("P", n_in * stride))
+    for v in range(n_in):
+        b.statements.append(ir.SetAt("P", ir.Int(v * stride), ir.Num(1.0)))
+        b.statements.append(ir.SetAt("P", ir.Int(v * stride + 1), u[v]))
+        for e in range(2, stride):
+            b.statements.append(ir.SetAt("P", ir.Int(v * stride + e),
+                                         ir.Mul(ir.Index("P", ir.Int(v * stride + e - 1)), u[v])))
+    exps_flat: list[int] = []
+    starts = [0]
+    for exps, coefs in zip(system.exponents, system.coefficients, strict=True):
+        for row, c in zip(exps, coefs, strict=True):
+            b.coef(c)
+            exps_flat.extend(int(e) for e in row)
+        starts.append(len(b.coefs))
+    for k in range(system.n_outputs):
+        acc = f"acc{k}"
+        b.statements.append(ir.Acc(acc, ir.Num(0.0)))
+        prod = ir.Index("C", ir.Var("t"))
+        for v in range(n_in):
+            power = ir.Index("P", ir.Add(ir.Int(v * stride),
+                                         ir.Index("E", ir.Add(ir.Mul(ir.Var("t"), ir.Int(n_in)),
+                                                              ir.Int(v)))))
+            prod = ir.Mul(prod, power)
+        loop = ir.For("t", ir.Index("S", ir.Int(k)), ir.Index("S", ir.Int(k + 1)),
+                      starts[k + 1] - starts[k], (ir.AddTo(acc, prod),))
+        b.statements.append(loop)
+        b.statements.append(ir.Out(k, ir.Var(acc)))
+    return _finish("table", b, {"E": tuple(exps_flat), "S": tuple(starts)})
+
+
+# shared ---------------------------------------------------------------------------------
+def _monomial_names(b: _Builder, system: PolySystem, u: list[ir.Var]) -> dict:
+    """Emit every monomial the system uses (and the parents they need), degree by degree."""
+    names: dict[tuple[int, ...], object] = {}
+    n_in = system.n_inputs
+    for v in range(n_in):
+        unit = [0] * n_in
+        unit[v] = 1
+        names[tuple(unit)] = u[v]
+
+    def ensure(m: tuple[int, ...]):
+        if m in names:
+            return names[m]
+        options = [v for v in range(n_in) if m[v] and _lowered(m, v) in names]
+        v = options[0] if options else max(i for i in range(n_in) if m[i])
+        parent = ensure(_lowered(m, v))
+        names[m] = b.let(ir.Mul(parent, u[v]), prefix="m")
+        return names[m]
+
+    for row in system.monomials():
+        if row.sum() >= 1:
+            ensure(tuple(int(e) for e in row))
+    return names
+
+
+def _lowered(m: tuple[int, ...], v: int) -> tuple[int, ...]:
+    return (*m[:v], m[v] - 1, *m[v + 1:])
+
+
+def _lower_shared(system: PolySystem) -> Lowered:
+    b = _Builder()
+    u = _prologue(b, system)
+    names = _monomial_names(b, system, u)
+    chains = []
+    for exps, coefs in zip(system.exponents, system.coefficients, strict=True):
+        terms = [(tuple(int(e) for e in row), c) for row, c in zip(exps, coefs, strict=True)]
+        n_acc = 1 if len(terms) <= 8 else 2 if len(terms) <= 32 else 4
+        chains.append([terms[j::n_acc] for j in range(n_acc)])
+    accs: list[list] = [[None] * len(c) for c in chains]
+    depth = max((len(part) for c in chains for part in c), default=0)
+    for step in range(depth):  # interleave the outputs' sums step by step
+        for k, parts in enumerate(chains):
+            for j, part in enumerate(parts):
+                if step >= len(part):
+                    continue
+                m, c = part[step]
+                coef = b.coef(c)
+                mono = names.get(m)
+                prev = accs[k][j]
+                if mono is None:  # the constant term
+                    expr = coef if prev is None else ir.Add(prev, coef)
+                else:
+                    expr = ir.Mul(coef, mono) if prev is None else ir.Fma(coef, mono, prev)
+                accs[k][j] = b.let(expr, prefix=f"s{k}_")
+    for k, parts in enumerate(accs):
+        present = [a for a in parts if a is not None]
+        if not present:
+            b.statements.append(ir.Out(k, ir.Num(0.0)))
+            continue
+        total = present[0]
+        for a in present[1:]:
+            total = b.let(ir.Add(total, a), prefix=f"s{k}_")
+        b.statements.append(ir.Out(k, total))
+    return _finish("shared", b)
+
+
+# horner ---------------------------------------------------------------------------------
+def _horner(b: _Builder, terms: list[tuple[tuple[int, ...], float]], u: list[ir.Var]):
+    """Greedy multivariate Horner scheme of ``terms``; returns an expression (SSA emitted)."""
+    counts = [sum(1 for m, _ in terms if m[v]) for v in range(len(u))]
+    best = max(range(len(u)), key=lambda v: (counts[v], -v)) if u else 0
+    if not u or counts[best] == 0:
+        total = None
+        for _, c in terms:  # only constant terms remain (canonical systems have one)
+            coef = b.coef(c)
+            total = coef if total is None else b.let(ir.Add(total, coef))
+        return total
+    rest = [(m, c) for m, c in terms if not m[best]]
+    inner = [(_lowered(m, best), c) for m, c in terms if m[best]]
+    factor = _horner(b, inner, u)
+    if not rest:
+        return b.let(ir.Mul(u[best], factor))
+    return b.let(ir.Fma(u[best], factor, _horner(b, rest, u)))
+
+
+def _lower_horner(system: PolySystem) -> Lowered:
+    b = _Builder()
+    u = _prologue(b, system)
+    for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
+        terms = [(tuple(int(e) for e in row), c) for row, c in zip(exps, coefs, strict=True)]
+        value = _horner(b, terms, u) if terms else ir.Num(0.0)
+        b.statements.append(ir.Out(k, value))
+    return _finish("horner", b)
+
+
+FORMS = {"naive": _lower_naive, "table": _lower_table, "shared": _lower_shared,
+         "horner": _lower_horner}
+
+
+def lower(system: PolySystem, form: str) -> Lowered:
+    """Lower ``system`` to the named form (see :data:`FORMS`)."""
+    try:
+        fn = FORMS[form]
+    except KeyError:
+        raise OptionError(f"unknown form {form!r}; accepted: {', '.join(FORMS)}") from None
+    return fn(system)

@@ -1,0 +1,126 @@
+"""C++ printer of the kernel IR: one method per node type, deterministic literals.
+
+Floating literals have 17 significant digits (enough to round-trip a double) and an ``f``
+suffix for float32, so the same system always prints the same bytes. ``a * b + c`` is
+printed as such and contracted to an FMA by the compiler (``-ffp-contract=fast``); no ``pow``
+is ever printed. Unknown nodes raise ``TypeError`` (strict printing).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import singledispatchmethod
+
+from . import ir
+
+__all__ = ["CppPrinter", "format_literal"]
+
+CTYPES = {"float32": "float", "float64": "double"}
+
+
+def format_literal(value: float, dtype: str) -> str:
+    """17-significant-digit C++ literal of ``value`` for ``dtype``."""
+    if not math.isfinite(value):
+        raise ValueError(f"cannot print non-finite coefficient {value!r}")
+    text = f"{value:.17g}"
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text + ("f" if dtype == "float32" else "")
+
+
+class CppPrinter:
+    """Prints IR expressions and statements for one dtype."""
+
+    def __init__(self, dtype: str):
+        if dtype not in CTYPES:
+            raise ValueError(f"unknown dtype {dtype!r}; accepted: {', '.join(CTYPES)}")
+        self.dtype = dtype
+        self.ctype = CTYPES[dtype]
+
+    # expressions -----------------------------------------------------------------------
+    @singledispatchmethod
+    def expr(self, node) -> str:
+        raise TypeError(f"cannot print {type(node).__name__} node {node!r}")
+
+    @expr.register
+    def _(self, node: ir.Var) -> str:
+        return node.name
+
+    @expr.register
+    def _(self, node: ir.Coef) -> str:
+        return f"C[{node.index}]"
+
+    @expr.register
+    def _(self, node: ir.Num) -> str:
+        return format_literal(node.value, self.dtype)
+
+    @expr.register
+    def _(self, node: ir.Int) -> str:
+        return str(int(node.value))
+
+    @expr.register
+    def _(self, node: ir.Index) -> str:
+        return f"{node.array}[{self.expr(node.index)}]"
+
+    @expr.register
+    def _(self, node: ir.Call) -> str:
+        return f"{node.fn}({', '.join(self.expr(a) for a in node.args)})"
+
+    @expr.register
+    def _(self, node: ir.Mul) -> str:
+        return f"{self._factor(node.a)} * {self._factor(node.b)}"
+
+    @expr.register
+    def _(self, node: ir.Add) -> str:
+        return f"{self.expr(node.a)} + {self.expr(node.b)}"
+
+    @expr.register
+    def _(self, node: ir.Fma) -> str:
+        return f"{self._factor(node.a)} * {self._factor(node.b)} + {self.expr(node.c)}"
+
+    def _factor(self, node) -> str:
+        text = self.expr(node)
+        return f"({text})" if isinstance(node, ir.Add | ir.Fma) else text
+
+    # statements ------------------------------------------------------------------------
+    def statements(self, nodes, indent: int = 1) -> list[str]:
+        lines: list[str] = []
+        for node in nodes:
+            lines.extend(self.statement(node, indent))
+        return lines
+
+    @singledispatchmethod
+    def statement(self, node, indent: int = 1) -> list[str]:
+        raise TypeError(f"cannot print {type(node).__name__} statement {node!r}")
+
+    @statement.register
+    def _(self, node: ir.Let, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}const {self.ctype} {node.name} = {self.expr(node.expr)};"]
+
+    @statement.register
+    def _(self, node: ir.Acc, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}{self.ctype} {node.name} = {self.expr(node.expr)};"]
+
+    @statement.register
+    def _(self, node: ir.AddTo, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}{node.name} += {self.expr(node.expr)};"]
+
+    @statement.register
+    def _(self, node: ir.Out, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}out[{node.index}] = {self.expr(node.expr)};"]
+
+    @statement.register
+    def _(self, node: ir.Array, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}{self.ctype} {node.name}[{node.size}];"]
+
+    @statement.register
+    def _(self, node: ir.SetAt, indent: int = 1) -> list[str]:
+        return [f"{'    ' * indent}{node.array}[{self.expr(node.index)}] = "
+                f"{self.expr(node.expr)};"]
+
+    @statement.register
+    def _(self, node: ir.For, indent: int = 1) -> list[str]:
+        pad = "    " * indent
+        head = (f"{pad}for (int {node.var} = {self.expr(node.start)}; {node.var} < "
+                f"{self.expr(node.stop)}; ++{node.var}) {{")
+        return [head, *self.statements(node.body, indent + 1), f"{pad}}}"]

@@ -1,0 +1,245 @@
+"""Code generation: golden strings, structure of each form, determinism, and compiled kernels of
+every form and dtype against PolySystem.evaluate."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import flaregen as fg
+from flaregen.build import build
+from flaregen.codegen import FORMS, generate, lower
+from flaregen.codegen.printer import CppPrinter, format_literal
+from flaregen.errors import OptionError
+from flaregen.poly import PolySystem, ghost_system
+
+TINY = PolySystem.from_terms(("a", "b"), {
+    "f": [(2.0, (0, 0)), (0.5, (1, 0)), (-1.25, (1, 1))],
+    "g": [(3.0, (0, 2))],
+})
+
+
+def test_literals_are_17_digit_and_suffixed():
+    assert format_literal(0.1, "float32") == "0.10000000000000001f"
+    assert format_literal(2.0, "float64") == "2.0"
+    assert format_literal(-1.5e-20, "float64") == "-1.5000000000000001e-20"
+    with pytest.raises(ValueError):
+        format_literal(float("nan"), "float32")
+
+
+def test_golden_horner_body_of_a_tiny_system():
+    lowered = lower(TINY, "horner")
+    lines = CppPrinter("float64").statements(lowered.statements)
+    assert lines == [
+        "    const double u0 = in[0];",
+        "    const double u1 = in[1];",
+        "    const double t0 = u1 * C[0] + C[1];",
+        "    const double t1 = u0 * t0 + C[2];",
+        "    out[0] = t1;",
+        "    const double t2 = u1 * C[3];",
+        "    const double t3 = u1 * t2;",
+        "    out[1] = t3;",
+    ]
+    np.testing.assert_array_equal(lowered.coefficients, [-1.25, 0.5, 2.0, 3.0])
+
+
+def test_golden_shared_body_of_a_tiny_system():
+    lines = CppPrinter("float32").statements(lower(TINY, "shared").statements)
+    assert lines == [
+        "    const float u0 = in[0];",
+        "    const float u1 = in[1];",
+        "    const float m0 = u1 * u0;",
+        "    const float m1 = u1 * u1;",
+        "    const float s0_2 = C[0];",
+        "    const float s1_3 = C[1] * m1;",
+        "    const float s0_4 = C[2] * u0 + s0_2;",
+        "    const float s0_5 = C[3] * m0 + s0_4;",
+        "    out[0] = s0_5;",
+        "    out[1] = s1_3;",
+    ]
+
+
+def _kernel_text(system, form, dtype="float32"):
+    return generate({"k": system}, form=form, dtype=dtype).text("k_k.cpp")
+
+
+def _body(text: str) -> str:
+    start = text.index("inline void body(")
+    return text[start:text.index("}  // namespace", start)]
+
+
+@pytest.fixture(scope="module")
+def ghost5(doublet):
+    return ghost_system(doublet, (2, 0), 5)
+
+
+@pytest.mark.parametrize("form", ["shared", "horner"])
+def test_straight_line_forms_have_no_pow_branch_or_loop(ghost5, form):
+    body = _body(_kernel_text(ghost5, form))
+    for banned in (r"\bpow\b", r"\bif\b", r"\?", r"\bfor\b", r"\bwhile\b", "fg_ipow"):
+        assert not re.search(banned, body), banned
+    # one output store per output, coefficients read from the packed array
+    assert len(re.findall(r"out\[\d+\] = ", body)) == ghost5.n_outputs
+    assert "C[" in body
+
+
+def test_naive_and_table_are_what_they_claim(ghost5):
+    naive = _body(_kernel_text(ghost5, "naive"))
+    assert naive.count("fg_ipow(") >= ghost5.terms and "for (" not in naive
+    table = _kernel_text(ghost5, "table")
+    body = _body(table)
+    assert body.count("for (int t = S[") == ghost5.n_outputs  # one term loop per output
+    assert "const int E[" in table and "const int S[" in table
+    assert "fg_ipow" not in body
+
+
+def test_coefficients_live_in_a_packed_array(ghost5):
+    text = _kernel_text(ghost5, "horner")
+    assert f"fg_coef[{ghost5.terms}]" in text
+    assert "fg_launder(fg_coef)" in text
+    # the body holds no floating literal other than those in the prologue
+    assert not re.search(r"\d\.\d+e?-?\d*f", _body(text))
+
+
+def test_generation_is_deterministic(ghost5, tmp_path):
+    a = generate({"g": ghost5, "h": TINY}, form="shared", out=tmp_path / "a")
+    b = generate({"g": ghost5, "h": TINY}, form="shared", out=tmp_path / "b")
+    assert a.files == b.files
+    for name, text in a.files:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+        assert text.encode() == (tmp_path / "a" / name).read_bytes()
+
+
+def test_bad_generate_input():
+    with pytest.raises(OptionError, match="C identifier"):
+        generate({"not ok": TINY})
+    with pytest.raises(OptionError, match="unknown form"):
+        generate({"k": TINY}, form="fast")
+    with pytest.raises(OptionError, match="dtype"):
+        generate({"k": TINY}, dtype="float16")
+
+
+def test_cost_model_counts(ghost5):
+    costs = {form: lower(ghost5, form).cost for form in FORMS}
+    # every form does at least one multiply-add per term; Horner about one FMA per term
+    for form, c in costs.items():
+        assert c.fmas + c.adds >= ghost5.terms - ghost5.n_outputs, form
+    assert costs["horner"].muls + costs["horner"].fmas <= 2 * ghost5.terms
+    assert costs["naive"].muls > costs["shared"].muls
+
+
+# --- compiled kernels against PolySystem.evaluate -------------------------------------------
+def _random_system(rng, n_in, n_out, degree, density):
+    from flaregen.poly.basis import monomial_exponents
+    exps = monomial_exponents(n_in, degree)
+    names = [f"v{i}" for i in range(n_in)]
+    terms = {}
+    for k in range(n_out):
+        keep = rng.uniform(size=len(exps)) < density
+        keep[0] = True
+        terms[f"o{k}"] = [(float(rng.normal() * 10.0 ** rng.uniform(-3, 1)), tuple(e))
+                          for e, on in zip(exps, keep, strict=True) if on]
+    offset = rng.uniform(-0.5, 0.5, n_in) if rng.uniform() < 0.5 else None
+    scale = rng.uniform(0.5, 2.0, n_in) if offset is not None else None
+    return PolySystem.from_terms(names, terms, input_offset=offset, input_scale=scale)
+
+
+def _systems():
+    rng = np.random.default_rng(2024)
+    doublet = fg.load_lens("doublet")
+    dg = fg.load_lens("double-gauss")
+    out = {
+        "r3": _random_system(rng, 3, 1, 4, 0.6),
+        "r4": _random_system(rng, 4, 8, 3, 0.9),
+        "r5": _random_system(rng, 5, 3, 5, 0.3),
+        "r6": _random_system(rng, 6, 2, 4, 0.2),
+        "ghost": ghost_system(doublet, (2, 1), 5),
+        "dgghost": ghost_system(dg, (8, 2), 3, wavelength_nm=None),
+    }
+    return out
+
+
+@pytest.fixture(scope="session")
+def compiled(tmp_path_factory):
+    pytest.importorskip("pybind11")
+    systems = _systems()
+    modules = {}
+    for dtype in ("float32", "float64"):
+        named = {}
+        forms = {}
+        for name, system in systems.items():
+            for form in FORMS:
+                named[f"{name}_{form}"] = system
+                forms[f"{name}_{form}"] = form
+        modules[dtype] = build(generate(named, form=forms, dtype=dtype))
+    return systems, modules
+
+
+def _inputs(system, rng, n=257):
+    x = rng.uniform(-1.0, 1.0, (n, system.n_inputs))
+    if "lambda" in system.inputs:
+        x[:, system.inputs.index("lambda")] = rng.uniform(440, 660, n)
+    return x
+
+
+def _bound(system, x, eps):
+    """Rounding bound: 8 * degree * eps * sum over terms of |c * m(u)|, per output."""
+    from flaregen.poly.system import monomial_values, power_table
+    u = system.normalise_inputs(x)
+    powers = power_table(u, system.degree)
+    sums = np.column_stack([np.abs(monomial_values(powers, e) * c).sum(axis=1)
+                            for e, c in zip(system.exponents, system.coefficients, strict=True)])
+    return 8 * max(system.degree, 1) * eps * (sums + 1e-30) + 4 * eps * np.abs(
+        system.evaluate(x))
+
+
+@pytest.mark.parametrize("dtype,eps", [("float32", np.finfo(np.float32).eps),
+                                       ("float64", np.finfo(np.float64).eps)])
+def test_compiled_kernels_match_evaluate_in_batch_and_per_ray(compiled, dtype, eps):
+    systems, modules = compiled
+    module = modules[dtype]
+    rng = np.random.default_rng(7)
+    for name, system in systems.items():
+        x = _inputs(system, rng)
+        want = system.evaluate(x)
+        if dtype == "float32":
+            x = x.astype(np.float32).astype(np.float64)  # the kernel sees rounded inputs
+            want = system.evaluate(x)
+        tol = _bound(system, x, eps)
+        for form in FORMS:
+            kname = f"{name}_{form}"
+            batch = module.evaluate(kname, x)
+            scalar = module.evaluate_scalar(kname, x)
+            assert batch.dtype == np.dtype(dtype)
+            assert np.all(np.abs(batch - want) <= tol), (kname, np.abs(batch - want).max())
+            assert np.all(np.abs(scalar - want) <= tol), (kname, np.abs(scalar - want).max())
+
+
+def test_registry_describes_the_kernels(compiled):
+    systems, modules = compiled
+    info = modules["float32"].kernel("ghost_horner")
+    ghost = systems["ghost"]
+    assert info.form == "horner" and info.dtype == "float32"
+    assert info.inputs == ghost.inputs and info.outputs == ghost.outputs
+    assert info.terms_per_output == ghost.terms_per_output
+    assert info.reflections == (2, 1) and info.wavelength_nm == 550.0
+    assert modules["float64"].kernel("dgghost_shared").wavelength_nm is None
+    assert info.fmas > 0
+
+
+def test_batch_kernels_are_vectorised(compiled):
+    """The batch loop of a straight-line kernel uses 512-bit (zmm) or at least 256-bit
+    registers when the compiler targets this machine."""
+    import shutil
+    import subprocess
+    systems, modules = compiled
+    if shutil.which("objdump") is None:
+        pytest.skip("objdump not available")
+    so = modules["float32"].path
+    dump = subprocess.run(["objdump", "-d", "--no-show-raw-insn", str(so)], capture_output=True,
+                          text=True).stdout
+    section = dump[dump.index("<fgk_ghost_horner_batch>:"):]
+    section = section[:section.index("\n\n")]
+    assert re.search(r"%[yz]mm\d+", section), "batch loop is not vectorised"
