@@ -1,4 +1,4 @@
-"""Shared fixtures: bundled lenses (loaded once per session)."""
+"""Shared fixtures: the session build cache and bundled lenses (loaded once per session)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,20 @@ import pytest
 import flaregen as fg
 
 DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session")
+def cache_root(tmp_path_factory) -> Path:
+    """One build cache for the whole session: the pybind11 bindings compile once."""
+    return tmp_path_factory.mktemp("flaregen-cache")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_cache(cache_root):
+    """Every build in the tests goes to the session cache, never the user's."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("FLAREGEN_CACHE", str(cache_root))
+        yield
 
 
 @pytest.fixture(scope="session")

@@ -82,11 +82,6 @@ def _no_user_flags():
 
 
 @pytest.fixture(scope="session")
-def cache_root(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("flaregen-cache")
-
-
-@pytest.fixture(scope="session")
 def first_build(cache_root):
     """The session's first build (compiles bindings.cpp); returns (module, progress calls)."""
     calls = []

@@ -234,7 +234,7 @@ def test_batch_kernels_are_vectorised(compiled):
     registers when the compiler targets this machine."""
     import shutil
     import subprocess
-    systems, modules = compiled
+    _, modules = compiled
     if shutil.which("objdump") is None:
         pytest.skip("objdump not available")
     so = modules["float32"].path

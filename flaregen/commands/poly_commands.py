@@ -8,6 +8,7 @@ from ..options import parse_ghost_selection, parse_int_list
 from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -23,17 +24,6 @@ def pass_specs(args) -> list:
     if args.refit:
         specs.append(parse_pass(f"refit:{args.refit_samples}"))
     return specs
-
-
-def add_pass_options(p) -> None:
-    """--prune SPEC (repeatable) and --refit, shared by accuracy and generate."""
-    p.add_argument("--prune", action="append", metavar="SPEC",
-                   help="pruning pass, repeatable: budget:0.25px, budget:5um, bound:1e-3, "
-                        "coefficient:1e-6, parity")
-    p.add_argument("--refit", action="store_true",
-                   help="least-squares refit of the kept terms against the exact tracer")
-    p.add_argument("--refit-samples", type=int, default=20000, metavar="N",
-                   help="landing rays per refit (default 20000)")
 
 
 def _accuracy(args) -> int:
@@ -79,6 +69,8 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, default=20000,
                    help="landing rays per row (default 20000)")
     p.add_argument("--seed", type=int, default=1_000_003, help="sampling seed")
-    add_pass_options(p)
+    add_options(p, ("prune", "refit"))
+    p.add_argument("--refit-samples", type=int, default=20000, metavar="N",
+                   help="landing rays per refit (default 20000)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(run=_accuracy)

@@ -24,12 +24,13 @@ import numpy as np
 
 from .. import __version__
 from ..errors import OptionError
-from ..ghosts import path_transmission
+from ..ghosts import enumerate_ghosts, path_transmission
 from ..kernels import LAYOUTS, lens_kernels, path_name, render_wavelengths
 from ..lens import load_lens
 from ..lens.model import Lens
-from ..path import path_events
+from ..path import path_events, validate_reflections
 from ..progress import Progress
+from ..settings import DTYPE_CHOICES, FORM_CHOICES, OPTIONS, kernel_passes
 from ..trace import trace
 from .scene import Emitters, PointLight, emitters_from_image, emitters_from_lights, sample_counts
 from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
@@ -37,36 +38,43 @@ from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 __all__ = ["RenderResult", "RenderSettings", "render", "render_scene"]
 
 
+def _default(name: str):
+    return OPTIONS[name].default
+
+
 @dataclass(frozen=True)
 class RenderSettings:
-    """Everything a render can be asked for (the CLI's options map onto these fields)."""
+    """Everything a render can be asked for; defaults and help come from
+    :data:`flaregen.settings.OPTIONS` (the CLI's flags are the same table)."""
 
-    width: int | None = None
-    height: int | None = None
-    wavelengths: int = 12
-    bounces: tuple[int, ...] = (2,)
-    degree: int = 3
-    form: str = "horner"
-    dtype: str = "float32"
-    samples: int = 400_000
-    blades: int = 0
-    iris_rotation_deg: float = 0.0
-    ghosts_only: bool = False
-    exact: bool = False
-    prune: tuple[str, ...] = ()
-    layout: str = "baked"
-    threads: int | None = None
-    seed: int = 0
+    width: int | None = _default("width")
+    height: int | None = _default("height")
+    wavelengths: int = _default("wavelengths")
+    bounces: tuple[int, ...] = _default("bounces")
+    degree: int = _default("degree")
+    form: str = _default("form")
+    dtype: str = _default("dtype")
+    samples: int = _default("samples")
+    blades: int = _default("blades")
+    iris_rotation_deg: float = _default("iris_rotation_deg")
+    ghosts_only: bool = _default("ghosts_only")
+    exact: bool = _default("exact")
+    prune: tuple[str, ...] = _default("prune")
+    refit: bool = _default("refit")
+    layout: str = _default("layout")
+    threads: int | None = _default("threads")
+    seed: int = _default("seed")
+    threshold: float = _default("threshold")
+    ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     lambert: bool = True
     restrict_pupil: bool = True
     gamut_fix: bool = True
-    threshold: float = 1e-3
     packet: int = 256
 
     def validated(self) -> RenderSettings:
         for name in ("wavelengths", "degree", "samples", "packet"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise OptionError(f"{name} must be a positive integer, got {value!r}")
         for name in ("width", "height"):
             value = getattr(self, name)
@@ -74,11 +82,18 @@ class RenderSettings:
                 raise OptionError(f"{name} must be an integer in 1..16384, got {value!r}")
         if self.blades != 0 and not 3 <= self.blades <= 64:
             raise OptionError(f"blades must be 0 (round) or 3..64, got {self.blades}")
-        if not set(self.bounces) <= {2, 4} or not self.bounces:
+        if not self.bounces or not set(self.bounces) <= {2, 4}:
             raise OptionError(f"bounces must be 2 and/or 4, got {self.bounces}")
-        if self.layout not in LAYOUTS:
-            raise OptionError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        for name, choices in (("form", FORM_CHOICES), ("dtype", DTYPE_CHOICES),
+                              ("layout", LAYOUTS)):
+            if getattr(self, name) not in choices:
+                raise OptionError(f"{name} must be one of {', '.join(choices)}, got "
+                                  f"{getattr(self, name)!r}")
         return self
+
+    @property
+    def passes(self) -> list[str]:
+        return kernel_passes(self.prune, self.refit)
 
 
 @dataclass(frozen=True)
@@ -91,9 +106,10 @@ class RenderResult:
 
 
 def _paths(lens: Lens, settings: RenderSettings) -> list:
-    from ..ghosts import enumerate_ghosts
-
     paths: list = [] if settings.ghosts_only else [None]
+    if settings.ghosts is not None:
+        paths.extend(validate_reflections(lens, g) for g in settings.ghosts)
+        return paths
     for b in settings.bounces:
         paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
     return paths
@@ -104,7 +120,7 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, progress: bool):
 
     ghosts = [p for p in paths if p is not None]
     systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
-                           prune=list(settings.prune), layout=settings.layout,
+                           prune=settings.passes, layout=settings.layout,
                            primary=None in paths, ghosts=ghosts)
     with Progress(len(systems) + 2, "build", enabled=progress) as bar:
         def report(done, total, label):
@@ -141,6 +157,17 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
                 "stop_cols": list(range(4, 4 + 2 * n_stop)) if settings.exact else stop_cols,
                 "path_id": path_id})
     return jobs
+
+
+def _probe_jobs(jobs: list, n_paths: int, n_wavelengths: int) -> list[list[int]]:
+    """Per path, the jobs whose kernels the pupil pre-pass probes: the first, middle and last
+    wavelength (the kept region is their union, so lateral colour is covered)."""
+    wanted = sorted({0, n_wavelengths // 2, n_wavelengths - 1})
+    out: list[list[int]] = [[] for _ in range(n_paths)]
+    for index, job in enumerate(jobs):
+        if job["lambda_index"] in wanted:
+            out[job["path_id"]].append(index)
+    return out
 
 
 def _exact_evaluator(lens: Lens, paths: list):
@@ -219,23 +246,26 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "coarse_margin_mm": 0.5 * width * pixel_mm, "fine_margin_mm": 4.0 * pixel_mm,
         "restrict_pupil": settings.restrict_pupil, "lambert": settings.lambert,
         "seed": settings.seed, "threads": settings.threads or os.cpu_count() or 1,
-        "packet": settings.packet, "chunk": 32768,
+        "packet": settings.packet, "cells_per_unit": 256,
     }
-    if settings.exact:
+    if settings.exact:  # the tracer runs in Python: one thread, large packets
         config["threads"] = 1
+        config["packet"] = max(settings.packet, 8192)
     jobs = _jobs(lens, paths, wls, settings, module)
     with Progress(1, "render", enabled=progress) as bar:
         def report(done, total):
             bar.total = max(total, 1)
             bar.advance(done - bar.done)
 
+        t_native = time.perf_counter()
         image, raw = module.native.render(
-            config, jobs, emitters.packed(), counts,
+            config, jobs, _probe_jobs(jobs, len(paths), len(wls)), emitters.packed(), counts,
             np.ascontiguousarray(emitters.probes, dtype=np.float64),
             np.ascontiguousarray(spectra, dtype=np.float64),
             np.ascontiguousarray(weights, dtype=np.float64),
             _exact_evaluator(lens, paths) if settings.exact else None,
             report if progress else None)
+        raw["native_seconds"] = time.perf_counter() - t_native
     if settings.gamut_fix:
         image = gamut_fix(image)
     t_end = time.perf_counter()
@@ -246,7 +276,7 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": str(settings.samples),
         "form": settings.form, "dtype": settings.dtype, "degree": str(settings.degree),
         "layout": settings.layout, "blades": str(settings.blades), "seed": str(settings.seed),
-        "passes": "+".join(settings.prune) or "none", "flaregen_version": __version__,
+        "passes": "+".join(settings.passes) or "none", "flaregen_version": __version__,
     }
     return RenderResult(image=np.ascontiguousarray(image, dtype=np.float32), metadata=metadata,
                         stats=stats)
@@ -260,7 +290,8 @@ def _stats(raw: dict, jobs: list, paths: list, t0: float, t_setup: float, t_end:
     ghost_evals = int(evaluated[ghost].sum() + prepass[ghost].sum())
     return {
         "wall_seconds": t_end - t0, "setup_seconds": t_setup - t0,
-        "render_seconds": t_end - t_setup, "kernel_seconds": raw["kernel_seconds"],
+        "render_seconds": t_end - t_setup, "native_seconds": raw["native_seconds"],
+        "kernel_seconds": raw["kernel_seconds"],
         "threads": raw["threads"], "evaluated": int(evaluated.sum()),
         "prepass": int(prepass.sum()), "landed": int(landed.sum()),
         "ghost_evaluated": ghost_evals, "ghost_landed": int(landed[ghost].sum()),

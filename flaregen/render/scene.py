@@ -31,7 +31,7 @@ __all__ = ["Emitters", "PointLight", "emitters_from_image", "emitters_from_light
            "sample_counts", "sensor_directions"]
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # linear sRGB -> Y
-GROUP_TILE_PX = 8
+GROUP_TILE_PX = 32
 
 
 @dataclass(frozen=True)

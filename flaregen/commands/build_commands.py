@@ -1,0 +1,74 @@
+"""``flaregen generate LENS`` (emit C++) and ``flaregen build LENS|DIR`` (compile and cache)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..build import build
+from ..codegen import GeneratedSources, generate
+from ..errors import OptionError
+from ..kernels import lens_kernels
+from ..lens import load_lens
+from ..progress import Progress
+from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_args
+
+__all__ = ["register", "sources_for_lens"]
+
+
+def sources_for_lens(lens_name: str, values: dict, out=None) -> GeneratedSources:
+    """Systems of a lens by the kernel options, generated (and written to ``out`` if given)."""
+    lens = load_lens(lens_name)
+    systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
+                           wavelengths=values["wavelengths"], layout=values["layout"],
+                           prune=kernel_passes(values["prune"], values["refit"]))
+    return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
+
+
+def _generate(args) -> int:
+    values = values_from_args(args, KERNEL_OPTIONS)
+    sources = sources_for_lens(args.lens, values, out=args.out)
+    terms = sum(sum(k.terms_per_output) for k in sources.kernels)
+    print(f"generated {len(sources.kernels)} {values['form']} {values['dtype']} kernels "
+          f"({terms} terms) in {len(sources.files)} files under {Path(args.out).resolve()}")
+    return 0
+
+
+def _sources_from_dir(folder: Path) -> GeneratedSources:
+    files = sorted(folder.glob("*.cpp"))
+    if not (folder / "registry.cpp").is_file():
+        raise OptionError(f"{folder}: not a folder of generated sources (no registry.cpp)")
+    return GeneratedSources(tuple((f.name, f.read_text("utf-8")) for f in files))
+
+
+def _build(args) -> int:
+    target = Path(args.lens)
+    if target.is_dir():
+        sources = _sources_from_dir(target)
+    else:
+        sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS))
+    with Progress(len(sources.files) + 1, "build", enabled=not args.quiet) as bar:
+        def report(done, total, label):
+            bar.total = max(total, 1)
+            bar.advance(done - bar.done, label)
+        module = build(sources, cache_dir=args.cache, progress=report)
+    how = "cache hit" if module.from_cache else f"compiled in {module.build_seconds:.1f} s"
+    print(f"built {len(module.kernels)} kernels into {module.path} ({how}; key {module.key[:16]})")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("generate", help="emit the C++ kernels of a lens")
+    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    add_options(p, KERNEL_OPTIONS)
+    p.add_argument("--out", default="generated", help="output folder (default: generated)")
+    p.set_defaults(run=_generate)
+
+    p = sub.add_parser("build", help="compile a lens's kernels (or a folder of generated "
+                                     "sources) into a cached native module")
+    p.add_argument("lens", help="bundled lens name, .toml / .fx file, or a folder from "
+                                "flaregen generate")
+    add_options(p, KERNEL_OPTIONS)
+    p.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE or "
+                                                 "~/.cache/flaregen)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(run=_build)
