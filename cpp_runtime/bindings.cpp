@@ -10,6 +10,7 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -24,6 +25,11 @@
 namespace py = pybind11;
 
 namespace {
+
+double now_ns() {
+    return std::chrono::duration<double, std::nano>(
+               std::chrono::steady_clock::now().time_since_epoch()).count();
+}
 
 const fg_kernel_info& kernel_at(int index) {
     int count = 0;
@@ -167,12 +173,57 @@ void evaluate_scalar(int index, py::array inputs, py::array outputs) {
         evaluate_scalar_t<double>(k, inputs, outputs);
 }
 
-double now_ns() {
-    return std::chrono::duration<double, std::nano>(
-               std::chrono::steady_clock::now().time_since_epoch()).count();
+// A reusable spinning barrier for the benchmark's timed runs (threads are created once).
+class SpinBarrier {
+public:
+    explicit SpinBarrier(int count) : count_(count) {}
+    void wait() {
+        const int gen = generation_.load();
+        if (arrived_.fetch_add(1) + 1 == count_) {
+            arrived_ = 0;
+            generation_.fetch_add(1);
+        } else {
+            while (generation_.load() == gen) std::this_thread::yield();
+        }
+    }
+
+private:
+    const int count_;
+    std::atomic<int> arrived_{0};
+    std::atomic<int> generation_{0};
+};
+
+// Nanoseconds per ray of `repeats` timed batch runs over n rays split into `threads` chunks
+// (after one warm-up run); the threads are started once, outside the timed region.
+template <typename T>
+std::vector<double> timed_runs(const fg_kernel_info& k, const std::vector<T*>& in,
+                               const std::vector<T*>& out, long n, int threads, int repeats) {
+    std::vector<double> times(repeats, 0.0);
+    threads = std::max(1, std::min<int>(threads, int(n / 64) + 1));
+    const long chunk = ((n + threads - 1) / threads + 63) / 64 * 64;
+    SpinBarrier barrier(threads);
+    auto worker = [&](int t) {
+        const long lo = std::min(n, t * chunk), hi = std::min(n, lo + chunk);
+        std::vector<const T*> i2(in.size());
+        std::vector<T*> o2(out.size());
+        for (size_t r = 0; r < in.size(); ++r) i2[r] = in[r] + lo;
+        for (size_t r = 0; r < out.size(); ++r) o2[r] = out[r] + lo;
+        if (hi > lo) call_batch<T>(k, i2.data(), o2.data(), hi - lo);
+        for (int rep = 0; rep < repeats; ++rep) {
+            barrier.wait();
+            const double t0 = now_ns();
+            if (hi > lo) call_batch<T>(k, i2.data(), o2.data(), hi - lo);
+            barrier.wait();
+            if (t == 0) times[rep] = (now_ns() - t0) / double(n);
+        }
+    };
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker, t);
+    worker(0);
+    for (auto& th : pool) th.join();
+    return times;
 }
 
-// Nanoseconds per ray of `repeats` timed batch runs (after one warm-up run).
 std::vector<double> time_batch(int index, py::array inputs, py::array outputs, int repeats,
                                int threads) {
     const fg_kernel_info& k = kernel_at(index);
@@ -183,12 +234,7 @@ std::vector<double> time_batch(int index, py::array inputs, py::array outputs, i
         auto in = rows_of<T>(inputs, k.n_inputs, "inputs", &n);
         auto out = rows_of<T>(outputs, k.n_outputs, "outputs", &n);
         py::gil_scoped_release release;
-        run_batch<T>(k, in, out, n, threads);
-        for (int r = 0; r < repeats; ++r) {
-            double t0 = now_ns();
-            run_batch<T>(k, in, out, n, threads);
-            times.push_back((now_ns() - t0) / double(n));
-        }
+        times = timed_runs<T>(k, in, out, n, threads, repeats);
     };
     if (k.batch_f32) body(float{}); else body(double{});
     return times;
@@ -230,16 +276,18 @@ __attribute__((noinline)) float fma_loop(long iterations, float seed) {
     return sum;
 }
 
+volatile float fma_sink = 0.0f;  // keeps the timed loop's result observable
+
 std::vector<double> fma_peak(int repeats, long iterations) {
     std::vector<double> rates;
     float seed = 1.0f;
     py::gil_scoped_release release;
-    fma_loop(iterations / 10 + 1, seed);
+    fma_sink = fma_loop(iterations / 10 + 1, seed);
     for (int r = 0; r < repeats; ++r) {
         double t0 = now_ns();
         float s = fma_loop(iterations, seed);
         double dt = now_ns() - t0;
-        seed += s * 1e-30f;  // keep the result alive
+        fma_sink = s;
         rates.push_back(double(iterations) * 16.0 * 16.0 / dt);
     }
     return rates;

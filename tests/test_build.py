@@ -132,8 +132,9 @@ def test_first_build_compiles_and_reports_progress(first_build, cache_root):
     module, calls = first_build
     assert not module.from_cache
     assert module.path.is_file() and module.path.parent == Cache(cache_root).module_dir(module.key)
-    labels = [label for _, _, label in calls]
-    assert {"bindings.cpp", "registry.cpp", "link"} <= set(labels)
+    # bindings.cpp may come from the session cache when another test file built first
+    labels = {label.split(" (")[0] for _, _, label in calls}
+    assert {"bindings.cpp", "registry.cpp", "link"} <= labels
     assert [done for done, _, _ in calls] == list(range(1, len(calls) + 1))
     assert calls[-1][0] == calls[-1][1] == 5
     manifest = json.loads((module.path.parent / MANIFEST).read_text())

@@ -91,7 +91,8 @@ def test_naive_and_table_are_what_they_claim(ghost5):
     table = _kernel_text(ghost5, "table")
     body = _body(table)
     assert body.count("for (int t = S[") == ghost5.n_outputs  # one term loop per output
-    assert "const int E[" in table and "const int S[" in table
+    assert "const int E_data[" in table and "const int S_data[" in table
+    assert "fg_launder(E_data)" in table  # the tables stay data: no constant folding
     assert "fg_ipow" not in body
 
 

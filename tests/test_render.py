@@ -12,8 +12,14 @@ import flaregen as fg
 from flaregen.cli import main
 from flaregen.domain import on_sensor
 from flaregen.errors import ImageError, OptionError
-from flaregen.render import (PointLight, compare_images, read_exr, read_exr_header,
-                             render_scene, write_exr)
+from flaregen.render import (
+    PointLight,
+    compare_images,
+    read_exr,
+    read_exr_header,
+    render_scene,
+    write_exr,
+)
 from flaregen.render.spectrum import channel_weights, rgb_to_spectra
 
 SMALL = {"width": 192, "height": 108, "wavelengths": 3, "samples": 20000}

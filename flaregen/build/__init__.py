@@ -30,7 +30,7 @@ from .module import KernelInfo, Module
 from .objects import ProgressFn, compile_units
 from .signature import BuildPlan, plan_build
 
-__all__ = ["KernelInfo", "Module", "build"]
+__all__ = ["KernelInfo", "Module", "build", "compile_seconds"]
 
 _loaded: dict[str, Module] = {}
 _loaded_lock = threading.Lock()
@@ -75,6 +75,17 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
                 from_cache = False
                 found = _build_module(plan, compiler, cache, jobs, progress)
     return _import(plan.key, found, from_cache, start, cache)
+
+
+def compile_seconds(sources, *, cache_dir=None, flags=None, runtime_dir=None) -> dict:
+    """Per translation unit of ``sources`` (file name), the recorded wall time of compiling
+    it into the cache, or None where it was never compiled there (no compiler run)."""
+    runtime = Path(runtime_dir) if runtime_dir is not None else default_runtime_dir()
+    compiler = find_compiler()
+    flag_list = portable_flags(compiler, requested_flags(flags).flags)
+    plan = plan_build(_files_of(sources), compiler, flag_list, runtime)
+    cache = Cache(cache_dir)
+    return {u.name: cache.object_seconds(u.key) for u in plan.units if not u.bindings}
 
 
 def _lookup(key: str, cache: Cache) -> Module | Path | None:

@@ -117,11 +117,25 @@ class Cache:
         os.close(fd)
         return Path(tmp)
 
-    def store_object(self, tmp: Path, key: str) -> Path:
-        """Move a complete object into ``objects/`` atomically."""
+    def store_object(self, tmp: Path, key: str, seconds: float | None = None) -> Path:
+        """Move a complete object into ``objects/`` atomically (with its compile time in a
+        small ``.json`` beside it, written first)."""
         target = self.object_path(key)
+        if seconds is not None:
+            info = target.with_suffix(".json")
+            scratch = Path(str(tmp) + ".json")
+            scratch.write_text(json.dumps({"compile_seconds": seconds}))
+            os.replace(scratch, info)
         os.replace(tmp, target)
         return target
+
+    def object_seconds(self, key: str) -> float | None:
+        """How long the object ``key`` took to compile, if recorded."""
+        try:
+            return float(json.loads(self.object_path(key).with_suffix(".json").read_text())[
+                "compile_seconds"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
 
     # --- modules -----------------------------------------------------------------------
 

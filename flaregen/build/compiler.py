@@ -24,6 +24,7 @@ from ..errors import CompilationError, CompilerNotFoundError, OptionError
 
 __all__ = [
     "DEFAULT_FLAGS",
+    "GCC_TUNING",
     "NATIVE_FLAGS",
     "Compiler",
     "FlagChoice",
@@ -37,8 +38,12 @@ __all__ = [
 ]
 
 NATIVE_FLAGS = ("-march=native", "-mprefer-vector-width=512")
-DEFAULT_FLAGS = ("-O3", *NATIVE_FLAGS, "-ffp-contract=fast", "-fno-math-errno", "-fPIC",
-                 "-fvisibility=hidden", "-std=c++17")
+# GCC gives up vectorising a loop with more memory references than this parameter (default
+# 40); a batch kernel reads every coefficient from the packed array, so large kernels need it.
+GCC_TUNING = ("--param=loop-max-datarefs-for-datadeps=100000",)
+OPTIONAL_FLAGS = (NATIVE_FLAGS, GCC_TUNING)
+DEFAULT_FLAGS = ("-O3", *NATIVE_FLAGS, *GCC_TUNING, "-ffp-contract=fast", "-fno-math-errno",
+                 "-fPIC", "-fvisibility=hidden", "-std=c++17")
 _CANDIDATES = ("c++", "g++", "clang++")
 _INSTALL_HINT = ("install a C++17 compiler (e.g. `apt-get install g++`) or set FLAREGEN_CXX "
                  "to its path")
@@ -127,26 +132,34 @@ def requested_flags(flags: str | list[str] | tuple[str, ...] | None) -> FlagChoi
 
 
 def portable_flags(compiler: Compiler, flags: tuple[str, ...]) -> tuple[str, ...]:
-    """``flags`` without the native-CPU flags if ``compiler`` rejects them (probed once per
-    process and compiler by compiling a one-line file; warns when they are dropped)."""
-    with _memo_lock:
-        ok = _accepts.get(compiler.argv)
-    if ok is None:
-        cmd = [*compiler.argv, *NATIVE_FLAGS, "-x", "c++", "-c", "-", "-o", os.devnull]
-        try:
-            run = subprocess.run(cmd, input="int flaregen_probe;\n", capture_output=True,
-                                 text=True, timeout=60, check=False)
-            ok = run.returncode == 0
-        except (OSError, subprocess.TimeoutExpired):
-            ok = False
+    """``flags`` without the optional groups (native-CPU flags, GCC tuning) that ``compiler``
+    rejects (each probed once per process and compiler by compiling a one-line file; warns
+    when the native flags are dropped)."""
+    dropped: set[str] = set()
+    for group in OPTIONAL_FLAGS:
+        if not set(group) & set(flags):
+            continue
+        key = (*compiler.argv, *group)
         with _memo_lock:
-            first = compiler.argv not in _accepts
-            _accepts[compiler.argv] = ok
-        if first and not ok:
-            warnings.warn(f"{compiler.version}: does not accept {' '.join(NATIVE_FLAGS)}; "
-                          "building portable (slower) kernels without them",
-                          RuntimeWarning, stacklevel=3)
-    return flags if ok else tuple(f for f in flags if f not in NATIVE_FLAGS)
+            ok = _accepts.get(key)
+        if ok is None:
+            cmd = [*compiler.argv, *group, "-x", "c++", "-c", "-", "-o", os.devnull]
+            try:
+                run = subprocess.run(cmd, input="int flaregen_probe;\n", capture_output=True,
+                                     text=True, timeout=60, check=False)
+                ok = run.returncode == 0 and "unrecognized" not in run.stderr
+            except (OSError, subprocess.TimeoutExpired):
+                ok = False
+            with _memo_lock:
+                first = key not in _accepts
+                _accepts[key] = ok
+            if first and not ok and group is NATIVE_FLAGS:
+                warnings.warn(f"{compiler.version}: does not accept {' '.join(group)}; "
+                              "building portable (slower) kernels without them",
+                              RuntimeWarning, stacklevel=3)
+        if not ok:
+            dropped.update(group)
+    return tuple(f for f in flags if f not in dropped)
 
 
 def include_dirs(runtime_dir: Path, bindings: bool) -> tuple[Path, ...]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -73,9 +74,10 @@ def _compile_one(unit: Unit, compiler: Compiler, flags: tuple[str, ...], cache: 
         source = folder / unit.name
         tmp = cache.new_object_path(unit.key)
         try:
+            start = time.perf_counter()
             compile_object(compiler, source, tmp, flags, unit.includes,
                            cache.log_path(unit.name, unit.key), unit.name)
-            cache.store_object(tmp, unit.key)
+            cache.store_object(tmp, unit.key, time.perf_counter() - start)
         finally:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()

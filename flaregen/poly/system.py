@@ -23,8 +23,15 @@ __all__ = ["PolySystem", "SystemInfo", "monomial_values", "power_table"]
 
 
 def power_table(u: np.ndarray, degree: int) -> list[np.ndarray]:
-    """Per input v, the (N, degree + 1) table of u[:, v] ** e."""
-    return [np.power.outer(u[:, v], np.arange(degree + 1)) for v in range(u.shape[1])]
+    """Per input v, the (N, degree + 1) table of u[:, v] ** e (by repeated products)."""
+    tables = []
+    for v in range(u.shape[1]):
+        table = np.empty((u.shape[0], degree + 1))
+        table[:, 0] = 1.0
+        for e in range(1, degree + 1):
+            np.multiply(table[:, e - 1], u[:, v], out=table[:, e])
+        tables.append(table)
+    return tables
 
 
 def monomial_values(powers: list[np.ndarray], exps: np.ndarray) -> np.ndarray:

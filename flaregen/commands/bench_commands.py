@@ -1,0 +1,161 @@
+"""``flaregen bench [LENS]``: speed and fidelity of the generated variants, side by side."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
+from ..errors import OptionError
+from ..lens import load_lens
+from ..options import parse_int_list
+from ..passes import apply_passes
+from ..poly.transfer import ghost_system
+
+__all__ = ["register"]
+
+
+def _forms(text: str) -> list[str]:
+    forms = [f.strip() for f in text.split(",") if f.strip()]
+    bad = [f for f in forms if f not in FORMS]
+    if bad or not forms:
+        import argparse
+        raise argparse.ArgumentTypeError(f"--forms: {text!r}; accepted: {', '.join(FORMS)}")
+    return forms
+
+
+def _threads(text: str) -> list[int]:
+    out = []
+    for token in text.split(","):
+        token = token.strip().lower()
+        if token == "all":
+            out.append(os.cpu_count() or 1)
+        elif token:
+            out.extend(parse_int_list(token, "--threads", allowed=lambda v: v >= 1,
+                                      accepted="thread counts or 'all', e.g. 1,all"))
+    return sorted(set(out))
+
+
+def _fmt(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _print(report, sweep) -> None:
+    m = report.machine
+    print(f"measured FMA peak: {m['fma_peak_gfma_per_s_per_core']:.1f} G FMA/s per core "
+          f"(float32, {m['cores']} cores)")
+    print(f"{'system':>10} {'deg':>3} {'form':>7} {'thr':>3} {'terms':>6} {'ns/ray':>9} "
+          f"{'Mray/s':>8} {'scalar':>8} {'numpy':>8} {'mul':>5} {'fma':>5} {'peak':>6} "
+          f"{'xtable':>7} {'xnumpy':>7} {'max px':>8} {'comp s':>6}")
+    for r in report.rows:
+        print(f"{r.system:>10} {r.degree:3d} {r.form:>7} {r.threads:3d} {r.terms:6d} "
+              f"{r.ns_per_ray:9.2f} {r.rays_per_s / 1e6:8.1f} {r.scalar_ns_per_ray:8.1f} "
+              f"{r.numpy_ns_per_ray:8.1f} {r.muls + r.adds:5d} {r.fmas:5d} "
+              f"{100 * r.fma_peak_fraction:5.1f}% {_fmt(r.speedup_vs_table, '7.1f')} "
+              f"{r.speedup_vs_numpy:7.1f} {_fmt(r.max_error_px, '8.3f')} "
+              f"{_fmt(r.compile_s, '6.2f')}")
+    if sweep:
+        print("pruning sweep (Horner, one thread): time vs image L-infinity to all terms")
+        print(f"{'pass':>16} {'terms':>6} {'ns/ray':>8} {'speedup':>8} {'max px':>8} "
+              f"{'Linf':>10} {'Linf rel':>9}")
+        for s in sweep:
+            print(f"{s.method + ':' + s.level:>16} {s.terms:6d} {s.ns_per_ray:8.2f} "
+                  f"{s.speedup:8.2f} {s.max_error_px:8.3f} {s.image_linf:10.3g} "
+                  f"{s.image_linf_relative:9.4f}")
+
+
+def _plot(report, sweep, path: str) -> None:
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise OptionError("--plot needs matplotlib: pip install 'flaregen[plot]'") from None
+    fig, axes = plt.subplots(1, 2 if sweep else 1, figsize=(11 if sweep else 6, 4),
+                             squeeze=False)
+    ax = axes[0][0]
+    for form in sorted({r.form for r in report.rows}):
+        pts = sorted((r.degree, r.ns_per_ray) for r in report.rows
+                     if r.form == form and r.threads == 1 and r.system.startswith("ghost"))
+        if pts:
+            ax.plot(*zip(*pts, strict=True), marker="o", label=form)
+    ax.set_yscale("log")
+    ax.set_xlabel("degree")
+    ax.set_ylabel("ns per ray (batch, 1 thread)")
+    ax.legend()
+    if sweep:
+        ax = axes[0][1]
+        for method in ("bound", "budget"):
+            pts = [(s.ns_per_ray, s.image_linf_relative) for s in sweep if s.method == method]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), marker="o", label=method)
+        ax.set_xlabel("ns per ray")
+        ax.set_ylabel("image L-infinity / max (vs all terms)")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def _bench(args) -> int:
+    lens = load_lens(args.lens)
+    ghost = brightest_ghost(lens) if args.ghost is None else tuple(
+        parse_int_list(args.ghost, "--ghost"))
+    say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
+    systems = []
+    for degree in args.degree:
+        system = ghost_system(lens, ghost, degree)
+        if args.prune:
+            system = apply_passes(system, args.prune, lens=lens)
+        systems.append((f"ghost{degree}", system, lens))
+    if not args.no_dense:
+        systems.append(("dense5x4", dense_system(), None))
+    report = run_bench(systems, forms=args.forms, dtype=args.dtype, threads=args.threads,
+                       rays=args.rays, repeats=args.repeats, progress=say)
+    sweep = ()
+    if not args.no_sweep:
+        degree = 5 if 5 in args.degree else args.degree[0]
+        sweep = run_sweep(lens, ghost, degree, dtype=args.dtype, rays=args.rays,
+                          repeats=args.repeats, progress=say)
+    report = type(report)(lens=lens.name, machine=report.machine, rows=report.rows,
+                          sweep=sweep, settings={"ghost": list(ghost), "degrees": args.degree,
+                                                 "forms": args.forms, "dtype": args.dtype,
+                                                 "threads": args.threads, "rays": args.rays,
+                                                 "repeats": args.repeats,
+                                                 "prune": args.prune or []})
+    print(f"{lens.name}: ghost {ghost} at 550 nm; dense5x4 = dense degree-5, 5-input, "
+          "4-output system")
+    _print(report, sweep)
+    if args.json:
+        Path(args.json).write_text(json.dumps(report.as_dict(), indent=2) + "\n", "utf-8")
+        print(f"wrote {args.json}")
+    if args.plot:
+        _plot(report, sweep, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="compare the generated kernels' speed and fidelity")
+    p.add_argument("lens", nargs="?", default="doublet", help="lens (default: doublet)")
+    p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree", lambda v: 1 <= v
+                                                             <= 11, "degrees 1..11"),
+                   default=[3, 5, 7], help="degrees (default 3,5,7)")
+    p.add_argument("--forms", type=_forms, default=list(FORMS),
+                   help="forms (default naive,table,shared,horner)")
+    p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    p.add_argument("--prune", action="append", metavar="SPEC",
+                   help="passes applied to every benchmarked system, e.g. budget:0.25px")
+    p.add_argument("--threads", type=_threads, default=[1, os.cpu_count() or 1],
+                   help="thread counts, e.g. 1,all (default)")
+    p.add_argument("--ghost", default=None, help="ghost to time, e.g. 2,0 (default: the "
+                                                 "brightest 2-bounce ghost)")
+    p.add_argument("--rays", type=int, default=1 << 16, help="rays per timed batch")
+    p.add_argument("--repeats", type=int, default=7, help="timed repeats (median reported)")
+    p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
+    p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
+    p.add_argument("--json", default=None, help="write the report as JSON")
+    p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(run=_bench)

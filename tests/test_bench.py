@@ -1,0 +1,52 @@
+"""The benchmark on a tiny system: its structure and the consistency of what it reports."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import flaregen as fg
+from flaregen.bench import run_bench
+from flaregen.cli import main
+from flaregen.poly import PolySystem, ghost_system
+
+TINY = PolySystem.from_terms(("a", "b", "c"), {
+    "f": [(1.0, (0, 0, 0)), (0.5, (1, 1, 0)), (-2.0, (0, 0, 2))],
+    "g": [(3.0, (1, 0, 1)), (0.25, (2, 0, 0))],
+})
+
+
+def test_bench_report_is_consistent():
+    doublet = fg.load_lens("doublet")
+    systems = [("tiny", TINY, None), ("ghost3", ghost_system(doublet, (2, 0), 3), doublet)]
+    report = run_bench(systems, threads=(1, 2), rays=4096, repeats=3)
+    assert len(report.rows) == 2 * 4 * 2
+    peak = report.machine["fma_peak_gfma_per_s_per_core"]
+    assert peak > 0
+    by_key = {(r.system, r.form, r.threads): r for r in report.rows}
+    for r in report.rows:
+        assert r.rays_per_s == pytest.approx(1e9 / r.ns_per_ray)
+        table = by_key[(r.system, "table", r.threads)]
+        assert r.speedup_vs_table == pytest.approx(table.ns_per_ray / r.ns_per_ray)
+        assert r.speedup_vs_numpy == pytest.approx(r.numpy_ns_per_ray / r.ns_per_ray)
+        ops = r.muls + r.adds + r.fmas
+        assert r.fma_peak_fraction == pytest.approx(ops / r.ns_per_ray / (peak * r.threads))
+        assert r.compile_s > 0 and r.scalar_ns_per_ray > 0  # a fresh session cache
+        if r.system == "tiny":
+            assert r.terms == 5 and r.max_error_px is None
+        else:
+            assert r.terms == systems[1][1].terms and r.max_error_px >= 0
+
+
+def test_bench_command_writes_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    code = main(["bench", "doublet", "--degree", "3", "--forms", "table,horner", "--threads",
+                 "1", "--rays", "2048", "--repeats", "2", "--no-sweep", "--no-dense",
+                 "--json", str(out), "--quiet"])
+    assert code == 0
+    data = json.loads(out.read_text())
+    keys = {"ns_per_ray", "speedup_vs_table", "speedup_vs_numpy", "fma_peak_fraction",
+            "max_error_px", "terms", "compile_s", "form", "degree"}
+    assert len(data["rows"]) == 2 and all(keys <= set(row) for row in data["rows"])
+    assert "horner" in capsys.readouterr().out
