@@ -17,3 +17,26 @@ def test_committed_generated_sources_are_current(tmp_path, capsys):
     assert sorted(committed) == sorted(fresh), "regenerate with: flaregen generate doublet"
     stale = [name for name in fresh if fresh[name] != committed[name]]
     assert not stale, f"stale generated sources {stale}; regenerate: flaregen generate doublet"
+
+
+def test_cli_generate_options_and_build_a_folder(tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert main(["generate", "doublet", "--wavelengths", "1", "--degree", "5", "--form",
+                 "shared", "--dtype", "float64", "--prune", "parity", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.glob("*.cpp"))
+    assert names == ["k_g1_0_w00.cpp", "k_g2_0_w00.cpp", "k_g2_1_w00.cpp", "k_p_w00.cpp",
+                     "registry.cpp"]
+    text = (out / "k_g2_0_w00.cpp").read_text()
+    assert "form shared, float64" in text and "pass: parity" in text
+    capsys.readouterr()
+    assert main(["build", str(out), "--quiet"]) == 0
+    first = capsys.readouterr().out
+    assert "built 4 kernels" in first
+    assert main(["build", str(out), "--quiet"]) == 0
+    assert "cache hit" in capsys.readouterr().out
+
+
+def test_cli_build_refuses_a_folder_without_registry(tmp_path, capsys):
+    (tmp_path / "k_x.cpp").write_text("int x;\n")
+    assert main(["build", str(tmp_path), "--quiet"]) == 2
+    assert "no registry.cpp" in capsys.readouterr().err

@@ -19,6 +19,7 @@ from types import ModuleType
 
 import numpy as np
 
+from ..codegen.sources import KernelSpec
 from ..errors import InputError, OptionError
 
 __all__ = ["KernelInfo", "Module"]
@@ -27,21 +28,11 @@ _SHOWN_NAMES = 20
 
 
 @dataclass(frozen=True)
-class KernelInfo:
-    """One kernel's registry entry; ``wavelength_nm`` is None when wavelength is an input."""
+class KernelInfo(KernelSpec):
+    """One kernel's registry entry (a :class:`KernelSpec` plus its index in the module);
+    ``wavelength_nm`` is None when wavelength is an input."""
 
-    index: int
-    name: str
-    form: str
-    dtype: str
-    inputs: tuple[str, ...]
-    outputs: tuple[str, ...]
-    terms_per_output: tuple[int, ...]
-    reflections: tuple[int, ...]
-    wavelength_nm: float | None
-    muls: int
-    adds: int
-    fmas: int
+    index: int = -1
 
     @classmethod
     def from_registry(cls, index: int, entry: dict) -> KernelInfo:
@@ -54,19 +45,6 @@ class KernelInfo:
                    reflections=tuple(int(r) for r in entry["reflections"]),
                    wavelength_nm=None if wavelength < 0 else wavelength,
                    muls=int(entry["muls"]), adds=int(entry["adds"]), fmas=int(entry["fmas"]))
-
-    @property
-    def terms(self) -> int:
-        """Terms over all outputs."""
-        return sum(self.terms_per_output)
-
-    @property
-    def n_inputs(self) -> int:
-        return len(self.inputs)
-
-    @property
-    def n_outputs(self) -> int:
-        return len(self.outputs)
 
     @property
     def numpy_dtype(self) -> np.dtype:

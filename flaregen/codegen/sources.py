@@ -27,6 +27,19 @@ class KernelSpec:
     adds: int = 0
     fmas: int = 0
 
+    @property
+    def terms(self) -> int:
+        """Terms over all outputs."""
+        return sum(self.terms_per_output)
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.outputs)
+
 
 @dataclass(frozen=True)
 class GeneratedSources:

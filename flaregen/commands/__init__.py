@@ -6,7 +6,8 @@ from importlib import import_module
 
 __all__ = ["register_all"]
 
-_MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands", "bench_commands")
+_MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands",
+            "bench_commands", "report_commands")
 
 
 def register_all(subparsers) -> None:
