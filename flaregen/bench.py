@@ -46,6 +46,8 @@ __all__ = ["BenchReport", "BenchRow", "SweepRow", "brightest_ghost", "dense_syst
            "run_bench", "run_sweep"]
 
 FORMS = ("naive", "table", "shared", "horner")
+PEAK_REPEATS, PEAK_ITERATIONS = 41, 100_000
+NUMPY_RAYS = 8192
 SWEEP_LEVELS = (("bound", "1e-4"), ("bound", "1e-3"), ("bound", "1e-2"), ("bound", "1e-1"),
                 ("bound", "1"), ("budget", "0.25px"), ("budget", "1px"), ("budget", "4px"),
                 ("budget", "16px"), ("budget", "64px"), ("budget", "256px"))
@@ -118,6 +120,14 @@ def _median(values: Sequence[float]) -> float:
     return float(statistics.median(values))
 
 
+def _batch_size(module, index: int, soa: np.ndarray, out: np.ndarray, rays: int) -> int:
+    """Rays per timed batch: ``rays``, fewer for slow kernels (about 20 ms a run at most)."""
+    probe = min(rays, 1024)
+    ns = _median(module.native.time_batch(index, np.ascontiguousarray(soa[:, :probe]),
+                                          np.ascontiguousarray(out[:, :probe]), 3, 1))
+    return int(min(rays, max(probe, 2e7 / max(ns, 1e-3))) // 64 * 64)
+
+
 def _numpy_ns(system: PolySystem, x: np.ndarray, repeats: int) -> float:
     system.evaluate(x[:64])
     times = []
@@ -155,8 +165,9 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
               progress: Callable[[str], None] | None = None) -> BenchReport:
     """Time and check ``systems`` (label, system, lens or None) in every form.
 
-    The FMA peak is measured before and after each system's timings and the best value is
-    used (a shared machine only ever slows a measurement down).
+    The FMA peak is measured in short runs (about a millisecond each, like one timed batch)
+    before and after each system's timings, and the best run is the peak: a shared machine
+    only ever slows a measurement down, and long runs are the likeliest to be preempted.
     """
     for form in forms:
         if form not in FORMS:
@@ -171,7 +182,7 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
     module = build(sources)
     compile_s = compile_seconds(sources)
     np_dtype = np.float32 if dtype == "float32" else np.float64
-    peaks = list(module.native.fma_peak(3, 20_000_000))
+    peaks = list(module.native.fma_peak(PEAK_REPEATS, PEAK_ITERATIONS))
     measured = []
     for label, system, lens in systems:
         say(f"timing {label}")
@@ -181,16 +192,19 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
         n_scalar = min(rays, 4096)
         aos = np.ascontiguousarray(x[:n_scalar], dtype=np_dtype)
         aos_out = np.empty((n_scalar, system.n_outputs), np_dtype)
-        numpy_ns = _numpy_ns(system, x, max(3, repeats // 2))
+        numpy_ns = _numpy_ns(system, x[:NUMPY_RAYS], max(3, repeats // 2))
         for form in forms:
             name = f"{label}_{form}"
             index = module.kernel(name).index
-            batch = {t: _median(module.native.time_batch(index, soa, out, repeats, t))
+            n = _batch_size(module, index, soa, out, rays)
+            soa_n = np.ascontiguousarray(soa[:, :n])
+            out_n = np.empty((system.n_outputs, n), dtype=np_dtype)
+            batch = {t: _median(module.native.time_batch(index, soa_n, out_n, repeats, t))
                      for t in threads}
             scalar = _median(module.native.time_scalar(index, aos, aos_out, repeats))
             fidelity = _fidelity(module, name, system, lens, accuracy_samples)
             measured.append((label, system, form, batch, scalar, numpy_ns, fidelity))
-        peaks.extend(module.native.fma_peak(3, 20_000_000))
+        peaks.extend(module.native.fma_peak(PEAK_REPEATS, PEAK_ITERATIONS))
     peak = max(peaks)
     table = {(label, t): batch[t] for label, _, form, batch, *_ in measured if form == "table"
              for t in batch}
@@ -209,7 +223,7 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
                 speedup_vs_numpy=numpy_ns / ns, max_error_px=max_px, rms_error_px=rms_px,
                 compile_s=compile_s.get(f"k_{label}_{form}.cpp")))
     machine = {"cores": os.cpu_count(), "fma_peak_gfma_per_s_per_core": peak,
-               "fma_peak_measurements": peaks,
+               "fma_peak_median_run": _median(peaks), "fma_peak_runs": len(peaks),
                "compiler_flags": "default (see flaregen.build.compiler.DEFAULT_FLAGS)"}
     return BenchReport(lens=None, machine=machine, rows=tuple(rows))
 
