@@ -203,6 +203,7 @@ private:
                       double slack, std::vector<char>& any_pass,
                       std::vector<std::vector<char>>* per_eval);
     void render_unit(ThreadState& st, long job, int group, long c0, long c1);
+    void render_sparse(ThreadState& st, long job, int group);
     void flush(ThreadState& st, const Job& job, Evaluator& ev, Packet& pk, long job_index,
                const double* rgb);
 
@@ -424,7 +425,7 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
     for (long c = c0; c < c1; ++c) {
         const double x0 = -R + m.cells[2 * c] * m.cell, y0 = -R + m.cells[2 * c + 1] * m.cell;
         for (size_t k = 0; k < members.size(); ++k) {
-            if (weight[k] == 0.0) continue;
+            if (weight[k] == 0.0 || expect[k] < 1.0) continue;  // sparse ones: render_sparse
             const size_t e_index = members[k];
             const Emitter& e = emitters_[e_index];
             const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(e_index) << 20) ^ uint64_t(c);
@@ -462,6 +463,57 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
         }
     }
     flush(st, job, *ev, pk, j, rgb);
+}
+
+// Emitters with fewer samples than kept cells: each sample picks its cell from a golden-ratio
+// sequence over the kept cells (so a faint emitter costs its samples, not a pass over every
+// cell), its position in the cell from R2; the weights are those of the dense path.
+inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
+    const Job& job = jobs_[j];
+    const Mask& m = mask(job.path_id, group);
+    const long K = m.count();
+    if (K == 0) return;
+    const double R = cfg_.entrance_radius;
+    const double pi = 3.14159265358979323846;
+    const double cell_fraction = m.cell * m.cell / (pi * R * R);
+    const double golden = 0.61803398874989484820;
+    const double* rgb = &rgb_[size_t(job.lambda_index) * 3];
+    std::unique_ptr<Evaluator> ev;
+    Packet pk;
+    for (size_t e_index : members_[group]) {
+        const Emitter& e = emitters_[e_index];
+        const double expect = double(e.samples) / double(K);
+        if (e.samples <= 0 || expect >= 1.0) continue;
+        if (!ev) {
+            ev = evaluator(job);
+            pk.reset(job.n_inputs, job.n_outputs, cfg_.packet);
+        }
+        const double spectrum = spectra_[e_index * n_lambda_ + job.lambda_index];
+        const float w = float(cell_fraction / expect * e.cos_in * job.transmission * spectrum);
+        const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(e_index) << 20) ^ 0xFFFFFull;
+        const double sc = hash_u01(cfg_.seed, stream, 1), su = hash_u01(cfg_.seed, stream, 2),
+                     sv = hash_u01(cfg_.seed, stream, 3);
+        for (long i = 0; i < e.samples; ++i) {
+            double t = sc + double(i) * golden, u = su + double(i) * R2::a1,
+                   v = sv + double(i) * R2::a2;
+            t -= std::floor(t);
+            u -= std::floor(u);
+            v -= std::floor(v);
+            const long c = std::min(K - 1, long(t * double(K)));
+            const double x = -R + (m.cells[2 * c] + u) * m.cell;
+            const double y = -R + (m.cells[2 * c + 1] + v) * m.cell;
+            if (x * x + y * y > R * R) continue;
+            const long r = pk.size++;
+            pk.in[0][r] = float(x);
+            pk.in[1][r] = float(y);
+            pk.in[2][r] = float(e.dx + (2.0 * hash_u01(cfg_.seed, stream, 4, i) - 1.0) * e.jx);
+            pk.in[3][r] = float(e.dy + (2.0 * hash_u01(cfg_.seed, stream, 5, i) - 1.0) * e.jy);
+            if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+            pk.weight[r] = w;
+            if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
+        }
+    }
+    if (ev) flush(st, job, *ev, pk, j, rgb);
 }
 
 inline py::tuple Renderer::run(py::object progress) {
@@ -523,10 +575,14 @@ inline py::tuple Renderer::run(py::object progress) {
                     long K = mask(jobs_[j].path_id, g).count();
                     for (long c = 0; c < K; c += cfg_.cells_per_unit)
                         units.push_back({long(j), g, c, std::min(K, c + cfg_.cells_per_unit)});
+                    if (K > 0) units.push_back({long(j), g, -1, -1});  // the sparse emitters
                 }
             total = n_pre + long(units.size());
             run_phase(long(units.size()), [&](ThreadState& st, long u) {
-                render_unit(st, units[u][0], int(units[u][1]), units[u][2], units[u][3]);
+                if (units[u][2] < 0)
+                    render_sparse(st, units[u][0], int(units[u][1]));
+                else
+                    render_unit(st, units[u][0], int(units[u][1]), units[u][2], units[u][3]);
             });
         }
     }

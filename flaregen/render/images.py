@@ -83,15 +83,15 @@ def read_exr_header(path: str | Path) -> dict:
 def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     """8-bit sRGB preview: exposure (default: the 99.9th percentile of non-zero luminance
     maps to 1), Reinhard x / (1 + x), sRGB encoding."""
-    img = np.maximum(np.asarray(image, dtype=np.float64), 0.0)
+    img = np.maximum(np.asarray(image, dtype=np.float32), 0.0)
     if exposure is None:
         lum = img.mean(axis=-1)
         nonzero = lum[lum > 0]
-        exposure = 1.0 / np.percentile(nonzero, 99.9) if nonzero.size else 1.0
-    x = img * exposure
-    x = x / (1.0 + x)
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.clip(np.round(srgb * 255.0), 0, 255).astype(np.uint8)
+        exposure = 1.0 / float(np.percentile(nonzero, 99.9)) if nonzero.size else 1.0
+    x = img * np.float32(exposure)
+    x /= 1.0 + x
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, np.float32(1 / 2.4)) - 0.055)
+    return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
 
 
 def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
