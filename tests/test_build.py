@@ -259,6 +259,20 @@ def test_runtime_header_change_changes_the_keys(base, cache_root, tmp_path):
     assert all(u.includes[0] == runtime for u in after.units)
 
 
+def test_renderer_header_change_keeps_the_kernel_objects(tmp_path):
+    """Kernel units include only the kernel ABI headers: editing the renderer recompiles the
+    bindings alone."""
+    runtime = tmp_path / "runtime"
+    shutil.copytree(runtime_dir(), runtime)
+    sources = GeneratedSources(BASE_FILES)
+    before = plan_build(sources.files, COMPILER, requested_flags(None).flags, runtime)
+    with open(runtime / "fg_renderer.hpp", "a") as header:
+        header.write("// a renderer change\n")
+    after = plan_build(sources.files, COMPILER, requested_flags(None).flags, runtime)
+    changed = {u.name for u, v in zip(before.units, after.units, strict=True) if u.key != v.key}
+    assert changed == {"bindings.cpp"} and after.key != before.key
+
+
 def test_generated_header_is_part_of_the_key():
     sources = with_unit("scale.h", "#define S 1\n")
     changed = with_unit("scale.h", "#define S 2\n")

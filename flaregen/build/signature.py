@@ -29,6 +29,7 @@ from .compiler import Compiler, include_dirs, link_flags
 __all__ = ["BINDINGS", "BuildPlan", "Unit", "plan_build"]
 
 BINDINGS = "bindings.cpp"
+KERNEL_HEADERS = "flaregen_kernel"  # flaregen_kernel.h, flaregen_kernel_impl.h
 _HEADER_SUFFIXES = (".h", ".hpp")
 
 
@@ -61,18 +62,22 @@ def plan_build(files: tuple[tuple[str, str], ...], compiler: Compiler, flags: tu
     """Keys of every unit and of the module for ``files`` ((name, text) pairs)."""
     sources, side = _split(files)
     headers = _headers_digest(runtime_dir)
-    common = {"headers": headers, "flags": list(flags), "compiler": compiler.version,
-              "flaregen": __version__, "host": _host(flags)}
+    common = {"flags": list(flags), "compiler": compiler.version, "flaregen": __version__,
+              "host": _host(flags)}
+    # kernel units include only the kernel ABI headers; the bindings unit includes them all
+    kernel_headers = [h for h in headers if PurePath(h[0]).name.startswith(KERNEL_HEADERS)]
     bindings_path = runtime_dir / BINDINGS
     if not bindings_path.is_file():
         raise InputError(f"runtime directory {runtime_dir} has no {BINDINGS}")
     bindings_text = bindings_path.read_text()
     units = [Unit(BINDINGS, bindings_text,
-                  _digest({**common, "source": _sha(bindings_text), **_python_versions()}),
+                  _digest({**common, "headers": headers, "source": _sha(bindings_text),
+                           **_python_versions()}),
                   include_dirs(runtime_dir, True), bindings=True)]
     side_digest = [[name, _sha(text)] for name, text in side]
     for name, text in sources:
-        key = _digest({**common, "source": _sha(text), "side_files": side_digest})
+        key = _digest({**common, "headers": kernel_headers, "source": _sha(text),
+                       "side_files": side_digest})
         units.append(Unit(name, text, key, include_dirs(runtime_dir, False), side))
     linked = link_flags(flags)
     # The bindings unit is named apart from the generated ones, which may also be bindings.cpp.
