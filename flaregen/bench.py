@@ -228,6 +228,13 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
     return BenchReport(lens=None, machine=machine, rows=tuple(rows))
 
 
+def _max_error_px(system: PolySystem, lens: Lens, ghost) -> float:
+    data = landing_samples(lens, ghost, 550.0, 5000, ACCURACY_SEED)
+    got = system.evaluate(data.inputs)
+    err = np.hypot(got[:, 0] - data.exact[:, 0], got[:, 1] - data.exact[:, 1])
+    return float(err.max() / lens.sensor.pixel_mm)
+
+
 def run_sweep(lens: Lens, ghost, degree: int, dtype: str = "float32", rays: int = 1 << 16,
               repeats: int = 7, levels=SWEEP_LEVELS, samples: int = 400_000,
               progress: Callable[[str], None] | None = None) -> tuple[SweepRow, ...]:
@@ -258,17 +265,16 @@ def run_sweep(lens: Lens, ghost, degree: int, dtype: str = "float32", rays: int 
                "dtype": dtype, "restrict_pupil": False}
     say("sweep: rendering the all-terms image")
     reference = render_scene(lens, light, **options).image
-    rows = []
+    rows = [SweepRow(method="none", level="-", terms=base.terms, ns_per_ray=times["all"],
+                     speedup=1.0, max_error_px=_max_error_px(base, lens, ghost),
+                     image_linf=0.0, image_linf_relative=0.0)]
     for (method, level), name in zip(levels, list(systems)[1:], strict=True):
         say(f"sweep: {method}:{level}")
         image = render_scene(lens, light, prune=(f"{method}:{level}",), **options).image
         metrics = compare_images(image, reference)
-        data = landing_samples(lens, ghost, 550.0, 5000, ACCURACY_SEED)
-        got = systems[name].evaluate(data.inputs)
-        err = np.hypot(got[:, 0] - data.exact[:, 0], got[:, 1] - data.exact[:, 1])
         rows.append(SweepRow(method=method, level=level, terms=systems[name].terms,
                              ns_per_ray=times[name], speedup=times["all"] / times[name],
-                             max_error_px=float(err.max() / lens.sensor.pixel_mm),
+                             max_error_px=_max_error_px(systems[name], lens, ghost),
                              image_linf=metrics.linf,
                              image_linf_relative=metrics.linf / max(metrics.reference_max,
                                                                     1e-300)))

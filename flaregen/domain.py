@@ -18,8 +18,8 @@ import numpy as np
 from .lens.model import Lens
 from .trace import trace
 
-__all__ = ["SPECTRAL_RANGE_NM", "LandingSamples", "domain_bounds", "landing_samples",
-           "on_sensor", "sample_domain"]
+__all__ = ["SPECTRAL_RANGE_NM", "LandingSamples", "landing_samples", "on_sensor",
+           "sample_domain"]
 
 SPECTRAL_RANGE_NM = (440.0, 660.0)
 
@@ -37,14 +37,6 @@ def sample_domain(lens: Lens, n: int, rng: np.random.Generator,
     if spectral:
         cols.append(rng.uniform(*SPECTRAL_RANGE_NM, n)[:, None])
     return np.hstack(cols)
-
-
-def domain_bounds(lens: Lens, spectral: bool = False) -> np.ndarray:
-    """Max |value| of each input over the domain (x, y, dx, dy[, lambda])."""
-    bounds = [lens.entrance_radius, lens.entrance_radius, lens.field_sine, lens.field_sine]
-    if spectral:
-        bounds.append(SPECTRAL_RANGE_NM[1])
-    return np.array(bounds)
 
 
 def on_sensor(lens: Lens, xy: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from .module import KernelInfo, Module
 from .objects import ProgressFn, compile_units
 from .signature import BuildPlan, plan_build
 
-__all__ = ["KernelInfo", "Module", "build", "compile_seconds"]
+__all__ = ["KernelInfo", "Module", "build", "build_recipe", "compile_seconds"]
 
 _loaded: dict[str, Module] = {}
 _loaded_lock = threading.Lock()
@@ -75,6 +75,46 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
                 from_cache = False
                 found = _build_module(plan, compiler, cache, jobs, progress)
     return _import(plan.key, found, from_cache, start, cache)
+
+
+def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None) -> Module:
+    """The module of a *recipe*: a JSON-able description of what ``make_sources()`` generates.
+
+    A warm cache maps the recipe (with the compiler, flags, runtime headers and the text of
+    flaregen's own code and templates) straight to its published module, so a repeated render
+    skips deriving, pruning and printing hundreds of kernels; otherwise ``make_sources()`` is
+    called, built as usual and the mapping recorded.
+    """
+    compiler = find_compiler()
+    choice = requested_flags(None)
+    runtime = default_runtime_dir()
+    digest = _recipe_hash(recipe, compiler, choice.flags, runtime)
+    cache = Cache(cache_dir)
+    key = cache.recipe_module(digest)
+    if key is not None:
+        found = _lookup(key, cache)
+        if found is not None:
+            return _import(key, found, True, time.perf_counter(), cache)
+    module = build(make_sources(), cache_dir=cache_dir, progress=progress)
+    cache.record_recipe(digest, module.key)
+    return module
+
+
+def _recipe_hash(recipe: dict, compiler: Compiler, flags, runtime: Path) -> str:
+    import hashlib
+    import json
+
+    from ..resources import templates_dir
+
+    h = hashlib.sha256(json.dumps(recipe, sort_keys=True, default=str).encode())
+    h.update(compiler.version.encode())
+    h.update(" ".join(flags).encode())
+    package = Path(__file__).resolve().parent.parent
+    for folder, pattern in ((package, "*.py"), (templates_dir(), "*.j2"), (runtime, "*.h*")):
+        for path in sorted(folder.rglob(pattern)):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def compile_seconds(sources, *, cache_dir=None, flags=None, runtime_dir=None) -> dict:

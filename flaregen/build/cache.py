@@ -9,6 +9,7 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
     modules/<key>/           a published module: the extension plus manifest.json
     locks/<key>.lock         fcntl.flock locks, one per module or object key
     logs/                    full compiler output of failed runs
+    recipes/<hash>.json      recipe -> module key (a lens's kernel set, to skip regenerating)
     tmp/                     staging; entries older than a day are swept
 
 A module directory counts only with a valid manifest (written last, naming the key and the
@@ -136,6 +137,25 @@ class Cache:
                 "compile_seconds"])
         except (OSError, ValueError, KeyError, TypeError):
             return None
+
+    # --- recipes -----------------------------------------------------------------------
+
+    def recipe_module(self, recipe_hash: str) -> str | None:
+        """The module key recorded for a recipe, or None."""
+        try:
+            return str(json.loads((self.root / "recipes" / f"{recipe_hash}.json").read_text())[
+                "module"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
+    def record_recipe(self, recipe_hash: str, module_key: str) -> None:
+        """Remember that a recipe builds the module ``module_key`` (atomic write)."""
+        folder = self.root / "recipes"
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=recipe_hash[:16], suffix=".json", dir=folder)
+        with os.fdopen(fd, "w") as f:
+            json.dump({"module": module_key}, f)
+        os.replace(tmp, folder / f"{recipe_hash}.json")
 
     # --- modules -----------------------------------------------------------------------
 

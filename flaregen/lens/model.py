@@ -124,14 +124,3 @@ class Lens:
     def field_sine(self) -> float:
         """sin of the half-diagonal field angle: the bound of |(dx, dy)| in the input domain."""
         return math.sin(math.radians(self.field_angle_deg))
-
-    @property
-    def domain_bounds(self) -> tuple[float, float, float, float]:
-        """Max |x|, |y|, |dx|, |dy| of the input domain."""
-        s = self.field_sine
-        return (self.entrance_radius, self.entrance_radius, s, s)
-
-    def with_entrance_radius(self, radius: float) -> Lens:
-        """A copy with another entrance disc radius (e.g. a stopped-down render)."""
-        from dataclasses import replace
-        return replace(self, entrance_radius=float(radius))

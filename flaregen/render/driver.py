@@ -116,18 +116,26 @@ def _paths(lens: Lens, settings: RenderSettings) -> list:
 
 
 def _module(lens: Lens, settings: RenderSettings, paths: list, progress: bool):
-    from ..jit import compile_systems
+    """The kernel module of this render (from the cache's recipe index when warm)."""
+    from ..build import build_recipe
+    from ..codegen import generate
 
     ghosts = [p for p in paths if p is not None]
-    systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
-                           prune=settings.passes, layout=settings.layout,
-                           primary=None in paths, ghosts=ghosts)
-    with Progress(len(systems) + 2, "build", enabled=progress) as bar:
+    recipe = {"lens": repr(lens), "degree": settings.degree, "wavelengths": settings.wavelengths,
+              "passes": settings.passes, "layout": settings.layout, "paths": repr(paths),
+              "form": settings.form, "dtype": settings.dtype}
+
+    def sources():
+        systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
+                               prune=settings.passes, layout=settings.layout,
+                               primary=None in paths, ghosts=ghosts)
+        return generate(systems, form=settings.form, dtype=settings.dtype)
+
+    with Progress(len(paths) * settings.wavelengths + 2, "build", enabled=progress) as bar:
         def report(done, total, label):
             bar.total = max(total, 1)
             bar.advance(done - bar.done, label)
-        return compile_systems(systems, form=settings.form, dtype=settings.dtype,
-                               progress=report)
+        return build_recipe(recipe, sources, progress=report)
 
 
 def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module) -> list:
