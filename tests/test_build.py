@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flaregen.build import build
+from flaregen.build import build, build_recipe
 from flaregen.build.cache import MANIFEST, Cache
 from flaregen.build.compiler import (
     NATIVE_FLAGS,
@@ -417,3 +417,18 @@ def test_missing_compiler(monkeypatch, tmp_path):
     with pytest.raises(CompilerNotFoundError, match="FLAREGEN_CXX") as caught:
         build(GeneratedSources(BASE_FILES), cache_dir=tmp_path)
     assert isinstance(caught.value, FlaregenError)
+
+
+def test_recipe_maps_straight_to_the_published_module(base, cache_root):
+    calls = []
+
+    def make():
+        calls.append(1)
+        return GeneratedSources(BASE_FILES)
+
+    recipe = {"what": "the test kernels", "nonce": uuid.uuid4().hex}
+    first = build_recipe(recipe, make, cache_dir=cache_root)
+    again = build_recipe(recipe, make, cache_dir=cache_root)
+    assert len(calls) == 1 and first.key == again.key == base.key and again.from_cache
+    other = build_recipe({**recipe, "what": "other"}, make, cache_dir=cache_root)
+    assert len(calls) == 2 and other.key == base.key
