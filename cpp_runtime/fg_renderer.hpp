@@ -12,8 +12,9 @@
 //      and clipped to the disc. Rays from skipped cells cannot reach the sensor.
 //   2. per (job, group, range of kept cells): each cell gets, per emitter of the group,
 //      floor(N_e / K + u) samples (K kept cells, N_e the emitter's samples, u a hashed uniform),
-//      stratified in the cell by a shifted R2 sequence; directions are jittered over the
-//      emitter's footprint. A sample carries (cell area / disc area) / (N_e / K) * cos(theta_in)
+//      stratified in the cell by a shifted 4-D Kronecker sequence that also jitters the
+//      directions over the emitter's footprint; emitters with fewer samples than cells pick
+//      cells by systematic sampling instead. A sample carries (cell area / disc area) / (N_e / K) * cos(theta_in)
 //      * transmission * spectrum, which keeps the estimate unbiased. Samples of one cell land
 //      close together on the sensor, so splatting stays in cache. Packets go to the kernel;
 //      the accept mask (sensor bounds, iris at every stop crossing, finite output) is computed
@@ -415,49 +416,37 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
     pk.reset(job.n_inputs, job.n_outputs, cfg_.packet);
     const auto& members = members_[group];
     std::vector<double> weight(members.size()), expect(members.size());
+    std::vector<size_t> dense;  // emitters with at least a sample per cell (the rest: sparse)
     for (size_t k = 0; k < members.size(); ++k) {
         const Emitter& e = emitters_[members[k]];
         expect[k] = double(e.samples) / double(K);
         double spectrum = spectra_[members[k] * n_lambda_ + job.lambda_index];
         weight[k] = expect[k] > 0 ? cell_fraction / expect[k] * e.cos_in * job.transmission *
                                         spectrum : 0.0;
+        if (weight[k] != 0.0 && expect[k] >= 1.0) dense.push_back(k);
     }
+    if (dense.empty()) return;
     for (long c = c0; c < c1; ++c) {
         const double x0 = -R + m.cells[2 * c] * m.cell, y0 = -R + m.cells[2 * c + 1] * m.cell;
-        for (size_t k = 0; k < members.size(); ++k) {
-            if (weight[k] == 0.0 || expect[k] < 1.0) continue;  // sparse ones: render_sparse
+        for (size_t k : dense) {
             const size_t e_index = members[k];
             const Emitter& e = emitters_[e_index];
             const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(e_index) << 20) ^ uint64_t(c);
             const long n = long(std::floor(expect[k] + hash_u01(cfg_.seed, stream, 1)));
-            const double su = hash_u01(cfg_.seed, stream, 2), sv = hash_u01(cfg_.seed, stream, 3);
-            const bool jitter = e.jx != 0.0 || e.jy != 0.0;
-            const float fdx = float(e.dx), fdy = float(e.dy), fw = float(weight[k]);
-            for (long i0 = 0; i0 < n;) {
-                const long batch = std::min(n - i0, pk.capacity - pk.size);
-                long r = pk.size;
-                for (long i = i0; i < i0 + batch; ++i) {  // branch-free compaction
-                    double u = su + double(i) * R2::a1, v = sv + double(i) * R2::a2;
-                    u -= std::floor(u);
-                    v -= std::floor(v);
-                    const double x = x0 + u * m.cell, y = y0 + v * m.cell;
-                    pk.in[0][r] = float(x);
-                    pk.in[1][r] = float(y);
-                    pk.in[2][r] = fdx;
-                    pk.in[3][r] = fdy;
-                    pk.weight[r] = fw;
-                    r += long(x * x + y * y <= R * R);
-                }
-                if (jitter)
-                    for (long q = pk.size; q < r; ++q) {
-                        const uint64_t id = uint64_t(i0) * 1315423911ull + uint64_t(q);
-                        pk.in[2][q] += float((2.0 * hash_u01(cfg_.seed, stream, 4, id) - 1.0) * e.jx);
-                        pk.in[3][q] += float((2.0 * hash_u01(cfg_.seed, stream, 5, id) - 1.0) * e.jy);
-                    }
-                if (job.n_inputs > 4)
-                    for (long q = pk.size; q < r; ++q) pk.in[4][q] = float(job.wavelength_nm);
-                pk.size = r;
-                i0 += batch;
+            const Kronecker4 seq = kronecker4(cfg_.seed, stream);
+            const float fw = float(weight[k]);
+            double p[4];
+            for (long i = 0; i < n; ++i) {
+                seq.at(i, p);
+                const double x = x0 + p[0] * m.cell, y = y0 + p[1] * m.cell;
+                const long r = pk.size;  // branch-free compaction: keep inside-disc points
+                pk.in[0][r] = float(x);
+                pk.in[1][r] = float(y);
+                pk.in[2][r] = float(e.dx + (2.0 * p[2] - 1.0) * e.jx);
+                pk.in[3][r] = float(e.dy + (2.0 * p[3] - 1.0) * e.jy);
+                if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+                pk.weight[r] = fw;
+                pk.size += long(x * x + y * y <= R * R);
                 if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
             }
         }
@@ -465,9 +454,10 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
     flush(st, job, *ev, pk, j, rgb);
 }
 
-// Emitters with fewer samples than kept cells: each sample picks its cell from a golden-ratio
-// sequence over the kept cells (so a faint emitter costs its samples, not a pass over every
-// cell), its position in the cell from R2; the weights are those of the dense path.
+// Emitters with fewer samples than kept cells: systematic sampling picks N of the K cells,
+// cell floor((i + u) K / N) for sample i (each cell chosen with probability N / K, so the
+// weights are those of the dense path), and the samples of all such emitters are visited in
+// cell order (a counting sort), so that splats stay close together on the sensor.
 inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
     const Job& job = jobs_[j];
     const Mask& m = mask(job.path_id, group);
@@ -476,44 +466,55 @@ inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
     const double R = cfg_.entrance_radius;
     const double pi = 3.14159265358979323846;
     const double cell_fraction = m.cell * m.cell / (pi * R * R);
-    const double golden = 0.61803398874989484820;
     const double* rgb = &rgb_[size_t(job.lambda_index) * 3];
-    std::unique_ptr<Evaluator> ev;
-    Packet pk;
-    for (size_t e_index : members_[group]) {
-        const Emitter& e = emitters_[e_index];
+    struct Pick {
+        long cell;
+        uint32_t member;
+        uint32_t index;
+    };
+    const auto& members = members_[group];
+    std::vector<Pick> picks;
+    std::vector<Kronecker4> seqs(members.size());
+    std::vector<float> weights(members.size(), 0.0f);
+    for (size_t k = 0; k < members.size(); ++k) {
+        const Emitter& e = emitters_[members[k]];
         const double expect = double(e.samples) / double(K);
         if (e.samples <= 0 || expect >= 1.0) continue;
-        if (!ev) {
-            ev = evaluator(job);
-            pk.reset(job.n_inputs, job.n_outputs, cfg_.packet);
-        }
-        const double spectrum = spectra_[e_index * n_lambda_ + job.lambda_index];
-        const float w = float(cell_fraction / expect * e.cos_in * job.transmission * spectrum);
-        const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(e_index) << 20) ^ 0xFFFFFull;
-        const double sc = hash_u01(cfg_.seed, stream, 1), su = hash_u01(cfg_.seed, stream, 2),
-                     sv = hash_u01(cfg_.seed, stream, 3);
-        for (long i = 0; i < e.samples; ++i) {
-            double t = sc + double(i) * golden, u = su + double(i) * R2::a1,
-                   v = sv + double(i) * R2::a2;
-            t -= std::floor(t);
-            u -= std::floor(u);
-            v -= std::floor(v);
-            const long c = std::min(K - 1, long(t * double(K)));
-            const double x = -R + (m.cells[2 * c] + u) * m.cell;
-            const double y = -R + (m.cells[2 * c + 1] + v) * m.cell;
-            if (x * x + y * y > R * R) continue;
-            const long r = pk.size++;
-            pk.in[0][r] = float(x);
-            pk.in[1][r] = float(y);
-            pk.in[2][r] = float(e.dx + (2.0 * hash_u01(cfg_.seed, stream, 4, i) - 1.0) * e.jx);
-            pk.in[3][r] = float(e.dy + (2.0 * hash_u01(cfg_.seed, stream, 5, i) - 1.0) * e.jy);
-            if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
-            pk.weight[r] = w;
-            if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
-        }
+        const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(members[k]) << 20) ^ 0xFFFFFull;
+        seqs[k] = kronecker4(cfg_.seed, stream);
+        const double spectrum = spectra_[members[k] * n_lambda_ + job.lambda_index];
+        weights[k] = float(cell_fraction / expect * e.cos_in * job.transmission * spectrum);
+        const double offset = hash_u01(cfg_.seed, stream, 1), step = double(K) / e.samples;
+        for (long i = 0; i < e.samples; ++i)
+            picks.push_back({std::min(K - 1, long((double(i) + offset) * step)), uint32_t(k),
+                             uint32_t(i)});
     }
-    if (ev) flush(st, job, *ev, pk, j, rgb);
+    if (picks.empty()) return;
+    std::vector<long> start(K + 1, 0);  // counting sort by cell
+    for (const Pick& p : picks) ++start[p.cell + 1];
+    for (long c = 0; c < K; ++c) start[c + 1] += start[c];
+    std::vector<Pick> sorted(picks.size());
+    for (const Pick& p : picks) sorted[start[p.cell]++] = p;
+    auto ev = evaluator(job);
+    Packet pk;
+    pk.reset(job.n_inputs, job.n_outputs, cfg_.packet);
+    double q[4];
+    for (const Pick& p : sorted) {
+        const Emitter& e = emitters_[members[p.member]];
+        seqs[p.member].at(p.index, q);
+        const double x = -R + (m.cells[2 * p.cell] + q[0]) * m.cell;
+        const double y = -R + (m.cells[2 * p.cell + 1] + q[1]) * m.cell;
+        const long r = pk.size;
+        pk.in[0][r] = float(x);
+        pk.in[1][r] = float(y);
+        pk.in[2][r] = float(e.dx + (2.0 * q[2] - 1.0) * e.jx);
+        pk.in[3][r] = float(e.dy + (2.0 * q[3] - 1.0) * e.jy);
+        if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+        pk.weight[r] = weights[p.member];
+        pk.size += long(x * x + y * y <= R * R);
+        if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
+    }
+    flush(st, job, *ev, pk, j, rgb);
 }
 
 inline py::tuple Renderer::run(py::object progress) {

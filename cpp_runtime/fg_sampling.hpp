@@ -20,19 +20,26 @@ inline double hash_u01(uint64_t a, uint64_t b, uint64_t c, uint64_t d = 0) {
     return double(h >> 11) * (1.0 / 9007199254740992.0);
 }
 
-// Roberts' R2 sequence: x_i = frac(shift + i (1/g, 1/g^2)), g the plastic number; with a
-// random shift per cell it stratifies the cell's samples (Cranley-Patterson rotation).
-struct R2 {
-    static constexpr double a1 = 0.75487766624669276005;  // 1 / 1.32471795724474602596
-    static constexpr double a2 = 0.56984029099805326591;  // 1 / 1.32471795724474602596^2
-    double u, v;
-    R2(double shift_u, double shift_v) : u(shift_u), v(shift_v) {}
-    void next() {
-        u += a1;
-        v += a2;
-        u -= std::floor(u);
-        v -= std::floor(v);
+// Roberts' generalised golden-ratio (Kronecker) sequence in four dimensions:
+// x_i = frac(shift + i * alpha), alpha_k = 1 / phi^k with phi the root of x^5 = x + 1. With a
+// random shift per cell and emitter it stratifies the samples' positions in the cell (two
+// dimensions) and their directions over the emitter's footprint (two more).
+struct Kronecker4 {
+    static constexpr double alpha[4] = {0.8566748838545029, 0.733891856627126,
+                                        0.6287067210378086, 0.53859725722361};
+    double shift[4];
+    void at(long i, double* out) const {
+        for (int k = 0; k < 4; ++k) {
+            const double v = shift[k] + double(i) * alpha[k];
+            out[k] = v - std::floor(v);
+        }
     }
 };
+
+inline Kronecker4 kronecker4(uint64_t seed, uint64_t stream) {
+    Kronecker4 k;
+    for (int d = 0; d < 4; ++d) k.shift[d] = hash_u01(seed, stream, uint64_t(10 + d));
+    return k;
+}
 
 }  // namespace flaregen_render
