@@ -26,10 +26,7 @@ namespace py = pybind11;
 
 namespace {
 
-double now_ns() {
-    return std::chrono::duration<double, std::nano>(
-               std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+using flaregen_render::now_ns;
 
 const fg_kernel_info& kernel_at(int index) {
     int count = 0;
@@ -242,7 +239,6 @@ std::vector<double> time_batch(int index, py::array inputs, py::array outputs, i
 
 // Nanoseconds per ray of per-ray (scalar) calls over AoS data.
 std::vector<double> time_scalar(int index, py::array inputs, py::array outputs, int repeats) {
-    const fg_kernel_info& k = kernel_at(index);
     std::vector<double> times;
     evaluate_scalar(index, inputs, outputs);  // warm-up and argument check
     long n = inputs.shape(0);
@@ -251,7 +247,6 @@ std::vector<double> time_scalar(int index, py::array inputs, py::array outputs, 
         evaluate_scalar(index, inputs, outputs);
         times.push_back((now_ns() - t0) / double(n));
     }
-    (void)k;
     return times;
 }
 

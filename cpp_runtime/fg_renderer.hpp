@@ -17,8 +17,8 @@
 //      cells by systematic sampling instead. A sample carries (cell area / disc area) / (N_e / K) * cos(theta_in)
 //      * transmission * spectrum, which keeps the estimate unbiased. Samples of one cell land
 //      close together on the sensor, so splatting stays in cache. Packets go to the kernel;
-//      the accept mask (sensor bounds, iris at every stop crossing, finite output) is computed
-//      without branches; the Lambert cosine weights; bilinear splats go into a padded float
+//      the pass mask (sensor bounds, iris at every stop crossing, the rims that vignette the
+//      path, finite output) is computed without branches; the Lambert cosine weights; bilinear splats go into a padded float
 //      image, one channel per RGB.
 #pragma once
 
@@ -29,6 +29,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdint>
 #include <exception>
 #include <memory>
@@ -69,6 +70,8 @@ struct Job {
     double transmission = 1.0;
     int out_x = 0, out_y = 1, out_dx = 2, out_dy = 3;
     std::vector<int> stop_cols;  // (x, y) output columns per stop crossing
+    std::vector<int> rim_cols;   // squared-radius output columns of vignetting rims
+    std::vector<double> rim_r2;  // their squared semi-apertures
     int path_id = 0;
 };
 
@@ -142,11 +145,12 @@ public:
         }
         int count = 0;
         registry_ = fg_registry(&count);
-        for (const auto& j : jobs_) {
-            if (j.kernel >= count) throw std::out_of_range("a job names a kernel outside the registry");
-            if (j.path_id < 0 || size_t(j.path_id) >= probe_jobs_.size())
-                throw std::out_of_range("a job names an unknown path");
-        }
+        for (const auto& j : jobs_) check_job(j, count);
+        for (const auto& e : emitters_)
+            if (e.group < 0) throw std::out_of_range("an emitter has a negative group");
+        for (const auto& p : probes_)
+            if (p.group < 0 || p.group >= n_groups_)
+                throw std::out_of_range("a probe names an unknown emitter group");
         for (const auto& list : probe_jobs_)
             for (int j : list)
                 if (j < 0 || size_t(j) >= jobs_.size()) throw std::out_of_range("bad probe job");
@@ -155,7 +159,29 @@ public:
     py::tuple run(py::object progress);
 
 private:
-    Mask& mask(int path, int group) { return masks_[size_t(path) * n_groups_ + group]; }
+    // A job must match its kernel: four or five inputs (x, y, dx, dy, lambda) and every output
+    // column it names inside the kernel's outputs; the packet code relies on it.
+    void check_job(const Job& j, int registry_count) const {
+        if (j.kernel >= registry_count)
+            throw std::out_of_range("a job names a kernel outside the registry");
+        if (j.kernel >= 0 && (registry_[j.kernel].n_inputs != j.n_inputs ||
+                              registry_[j.kernel].n_outputs != j.n_outputs))
+            throw std::invalid_argument("a job's input/output counts differ from its kernel's");
+        if (j.n_inputs < 4 || j.n_inputs > 5)
+            throw std::invalid_argument("a render job needs 4 or 5 kernel inputs");
+        std::vector<int> cols = {j.out_x, j.out_y, j.out_dx, j.out_dy};
+        cols.insert(cols.end(), j.stop_cols.begin(), j.stop_cols.end());
+        cols.insert(cols.end(), j.rim_cols.begin(), j.rim_cols.end());
+        for (int c : cols)
+            if (c < 0 || c >= j.n_outputs)
+                throw std::out_of_range("a job names an output column outside its kernel's");
+        if (j.stop_cols.size() % 2 || j.rim_cols.size() != j.rim_r2.size())
+            throw std::invalid_argument("a job's stop or rim columns do not pair up");
+        if (j.path_id < 0 || size_t(j.path_id) >= probe_jobs_.size())
+            throw std::out_of_range("a job names an unknown path");
+    }
+
+    Mask& kept(int path, int group) { return masks_[size_t(path) * n_groups_ + group]; }
 
     std::unique_ptr<Evaluator> evaluator(const Job& job) {
         if (job.kernel < 0) {
@@ -166,30 +192,41 @@ private:
         return std::make_unique<KernelEvaluator>(&registry_[job.kernel]);
     }
 
-    // 1 if the evaluated ray r lands (sensor bounds widened by margin) and passes the iris
-    // (the stop radius scaled by slack; the polygon only when slack is 1), else 0.
-    float accept(const Job& job, const Packet& pk, long r, double margin, double slack) const {
-        const float x = pk.out[job.out_x][r], y = pk.out[job.out_y][r];
-        float ok = float(std::fabs(x) <= float(cfg_.half_w + margin)) *
-                   float(std::fabs(y) <= float(cfg_.half_h + margin));
-        const float rs = float(cfg_.stop_radius * slack);
-        const bool polygon = cfg_.blades >= 3 && slack == 1.0;
-        auto iris = [&](float sx, float sy) -> float {
-            if (polygon) {
-                float in = 1.0f;
-                for (const auto& n : normals_)
-                    in *= float(n[0] * sx + n[1] * sy <= rs * float(apothem_));
-                return in;
+    // pass[r] = 1 for an evaluated ray that lands on the sensor (bounds widened by margin, in
+    // mm), passes the iris at every stop crossing (the polygon only when slack is 1, else a
+    // circle of the stop radius times slack) and every vignetting rim (radius times slack),
+    // and has finite outputs; else 0. Branch-free loops over the packet.
+    void pass_mask(const Job& job, const Packet& pk, double margin, double slack,
+                   float* __restrict pass) const {
+        const long n = pk.size;
+        const float* __restrict ox = pk.out[job.out_x];
+        const float* __restrict oy = pk.out[job.out_y];
+        const float hw = float(cfg_.half_w + margin), hh = float(cfg_.half_h + margin);
+        for (long r = 0; r < n; ++r)  // NaN fails both comparisons
+            pass[r] = float(std::fabs(ox[r]) <= hw) * float(std::fabs(oy[r]) <= hh);
+        const float rs = float(cfg_.stop_radius * slack), ap = float(rs * apothem_);
+        const bool polygon = !normals_.empty() && slack == 1.0;
+        auto iris = [&](const float* __restrict sx, const float* __restrict sy) {
+            if (!polygon) {
+                for (long r = 0; r < n; ++r) pass[r] *= float(sx[r] * sx[r] + sy[r] * sy[r] <= rs * rs);
+                return;
             }
-            return float(sx * sx + sy * sy <= rs * rs);
+            for (const auto& nv : normals_) {
+                const float a = nv[0], b = nv[1];
+                for (long r = 0; r < n; ++r) pass[r] *= float(a * sx[r] + b * sy[r] <= ap);
+            }
         };
         if (cfg_.has_stop) {
             for (size_t c = 0; c + 1 < job.stop_cols.size(); c += 2)
-                ok *= iris(pk.out[job.stop_cols[c]][r], pk.out[job.stop_cols[c + 1]][r]);
-        } else if (cfg_.blades >= 3) {
-            ok *= iris(pk.in[0][r], pk.in[1][r]);  // no stop: the iris shapes the entrance disc
+                iris(pk.out[job.stop_cols[c]], pk.out[job.stop_cols[c + 1]]);
+        } else if (!normals_.empty()) {
+            iris(pk.in[0], pk.in[1]);  // no stop: the iris shapes the entrance disc
         }
-        return ok * float(std::isfinite(x) && std::isfinite(y));
+        for (size_t c = 0; c < job.rim_cols.size(); ++c) {
+            const float* __restrict r2 = pk.out[job.rim_cols[c]];
+            const float limit = float(job.rim_r2[c] * slack * slack);
+            for (long r = 0; r < n; ++r) pass[r] *= float(r2[r] <= limit);
+        }
     }
 
     void evaluate(ThreadState& st, Evaluator& ev, Packet& pk) {
@@ -250,7 +287,8 @@ inline void Renderer::corner_flags(ThreadState& st, int path, int group,
                 }
                 evaluate(st, *ev, pk);
                 st.prepass[j] += pk.size;
-                for (long r = 0; r < pk.size; ++r) flags[s + r] = accept(job, pk, r, margin, slack) > 0;
+                pass_mask(job, pk, margin, slack, pk.pass.data());
+                for (long r = 0; r < pk.size; ++r) flags[s + r] = pk.pass[r] > 0.0f;
             }
             for (long i = 0; i < n; ++i) any_pass[i] |= flags[i];
             if (per_eval) per_eval->push_back(std::move(flags));
@@ -260,7 +298,7 @@ inline void Renderer::corner_flags(ThreadState& st, int path, int group,
 
 inline void Renderer::prepass(ThreadState& st, long unit) {
     const int path = int(unit / n_groups_), group = int(unit % n_groups_);
-    Mask& m = mask(path, group);
+    Mask& m = kept(path, group);
     const int G0 = cfg_.coarse, G1 = cfg_.fine, G = G0 * G1;
     const double R = cfg_.entrance_radius;
     m.cell = 2.0 * R / G;
@@ -345,34 +383,10 @@ inline void Renderer::flush(ThreadState& st, const Job& job, Evaluator& ev, Pack
     const float* __restrict oy_ = pk.out[job.out_y];
     const float* __restrict odx = pk.out[job.out_dx];
     const float* __restrict ody = pk.out[job.out_dy];
-    const float hw = float(cfg_.half_w), hh = float(cfg_.half_h);
-    // sensor bounds (NaN fails both tests) and the Lambert cosine, vectorisable
-    for (long r = 0; r < n; ++r) {
-        const float lam = cfg_.lambert ? std::sqrt(std::max(0.0f, 1.0f - odx[r] * odx[r] -
-                                                                  ody[r] * ody[r]))
-                                       : 1.0f;
-        const float ok = float(std::fabs(ox_[r]) <= hw) * float(std::fabs(oy_[r]) <= hh);
-        pass[r] = ok;
-        w[r] *= lam;
-    }
-    // the iris at every stop crossing (or at the entrance when the lens has no stop)
-    const float rs = float(cfg_.stop_radius), ap = float(cfg_.stop_radius * apothem_);
-    auto clip = [&](const float* __restrict sx, const float* __restrict sy) {
-        if (normals_.empty()) {
-            for (long r = 0; r < n; ++r) pass[r] *= float(sx[r] * sx[r] + sy[r] * sy[r] <= rs * rs);
-            return;
-        }
-        for (const auto& nv : normals_) {
-            const float a = nv[0], b = nv[1];
-            for (long r = 0; r < n; ++r) pass[r] *= float(a * sx[r] + b * sy[r] <= ap);
-        }
-    };
-    if (cfg_.has_stop) {
-        for (size_t c = 0; c + 1 < job.stop_cols.size(); c += 2)
-            clip(pk.out[job.stop_cols[c]], pk.out[job.stop_cols[c + 1]]);
-    } else if (!normals_.empty()) {
-        clip(pk.in[0], pk.in[1]);
-    }
+    pass_mask(job, pk, 0.0, 1.0, pass);
+    if (cfg_.lambert)
+        for (long r = 0; r < n; ++r)
+            w[r] *= std::sqrt(std::max(0.0f, 1.0f - odx[r] * odx[r] - ody[r] * ody[r]));
     const float inv = float(1.0 / cfg_.pixel_mm);
     const int W = cfg_.width + 2;
     const float cx = 0.5f * cfg_.width + 0.5f, cy = 0.5f * cfg_.height + 0.5f;
@@ -404,7 +418,7 @@ inline void Renderer::flush(ThreadState& st, const Job& job, Evaluator& ev, Pack
 
 inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, long c1) {
     const Job& job = jobs_[j];
-    const Mask& m = mask(job.path_id, group);
+    const Mask& m = kept(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
     const double R = cfg_.entrance_radius;
@@ -431,7 +445,7 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
         for (size_t k : dense) {
             const size_t e_index = members[k];
             const Emitter& e = emitters_[e_index];
-            const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(e_index) << 20) ^ uint64_t(c);
+            const uint64_t stream = stream_key(uint64_t(j), uint64_t(e_index), uint64_t(c));
             const long n = long(std::floor(expect[k] + hash_u01(cfg_.seed, stream, 1)));
             const Kronecker4 seq = kronecker4(cfg_.seed, stream);
             const float fw = float(weight[k]);
@@ -460,7 +474,7 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
 // cell order (a counting sort), so that splats stay close together on the sensor.
 inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
     const Job& job = jobs_[j];
-    const Mask& m = mask(job.path_id, group);
+    const Mask& m = kept(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
     const double R = cfg_.entrance_radius;
@@ -480,7 +494,7 @@ inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
         const Emitter& e = emitters_[members[k]];
         const double expect = double(e.samples) / double(K);
         if (e.samples <= 0 || expect >= 1.0) continue;
-        const uint64_t stream = (uint64_t(j) << 40) ^ (uint64_t(members[k]) << 20) ^ 0xFFFFFull;
+        const uint64_t stream = stream_key(uint64_t(j), uint64_t(members[k]), ~0ull);
         seqs[k] = kronecker4(cfg_.seed, stream);
         const double spectrum = spectra_[members[k] * n_lambda_ + job.lambda_index];
         weights[k] = float(cell_fraction / expect * e.cos_in * job.transmission * spectrum);
@@ -546,7 +560,9 @@ inline py::tuple Renderer::run(py::object progress) {
     };
     auto run_phase = [&](long count, auto&& work) {
         std::vector<std::thread> pool;
-        std::atomic<int> running{threads};
+        int running = threads;
+        std::mutex lock;
+        std::condition_variable finished;
         for (int t = 0; t < threads; ++t)
             pool.emplace_back([&, t]() {
                 guarded([&]() {
@@ -555,14 +571,25 @@ inline py::tuple Renderer::run(py::object progress) {
                         ++done;
                     }
                 });
-                --running;
+                std::lock_guard<std::mutex> hold(lock);
+                if (--running == 0) finished.notify_all();
             });
-        while (running.load() > 0) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(50));
-            if (!progress.is_none() && !failed) {
+        // report progress every 100 ms until the workers are done (without waiting longer)
+        std::unique_lock<std::mutex> hold(lock);
+        while (!finished.wait_for(hold, std::chrono::milliseconds(100),
+                                  [&] { return running == 0; })) {
+            if (progress.is_none() || failed) continue;
+            hold.unlock();
+            {
                 py::gil_scoped_acquire gil;
                 guarded([&]() { progress(done.load(), total.load()); });
             }
+            hold.lock();
+        }
+        hold.unlock();
+        if (!progress.is_none() && !failed) {
+            py::gil_scoped_acquire gil;
+            guarded([&]() { progress(done.load(), total.load()); });
         }
         for (auto& th : pool) th.join();
     };
@@ -573,7 +600,7 @@ inline py::tuple Renderer::run(py::object progress) {
         if (!failed) {
             for (size_t j = 0; j < jobs_.size(); ++j)
                 for (int g = 0; g < n_groups_; ++g) {
-                    long K = mask(jobs_[j].path_id, g).count();
+                    long K = kept(jobs_[j].path_id, g).count();
                     for (long c = 0; c < K; c += cfg_.cells_per_unit)
                         units.push_back({long(j), g, c, std::min(K, c + cfg_.cells_per_unit)});
                     if (K > 0) units.push_back({long(j), g, -1, -1});  // the sparse emitters
@@ -609,14 +636,14 @@ inline py::tuple Renderer::run(py::object progress) {
         }
         kernel_ns += s.kernel_ns;
     }
-    std::vector<long> kept;
+    std::vector<long> kept_cells;
     for (size_t p = 0; p < n_paths; ++p)
-        for (int g = 0; g < n_groups_; ++g) kept.push_back(mask(int(p), g).count());
+        for (int g = 0; g < n_groups_; ++g) kept_cells.push_back(kept(int(p), g).count());
     py::dict stats;
     stats["evaluated"] = evaluated;
     stats["landed"] = landed;
     stats["prepass"] = pre;
-    stats["kept_cells"] = kept;
+    stats["kept_cells"] = kept_cells;
     stats["fine_cells"] = long(cfg_.coarse) * cfg_.fine * cfg_.coarse * cfg_.fine;
     stats["kernel_seconds"] = kernel_ns * 1e-9;
     stats["threads"] = threads;

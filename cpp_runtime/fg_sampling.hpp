@@ -20,6 +20,11 @@ inline double hash_u01(uint64_t a, uint64_t b, uint64_t c, uint64_t d = 0) {
     return double(h >> 11) * (1.0 / 9007199254740992.0);
 }
 
+// The key of a random stream from up to three counters, each mixed in separately.
+inline uint64_t stream_key(uint64_t a, uint64_t b, uint64_t c) {
+    return splitmix64(splitmix64(splitmix64(a) ^ b) ^ c);
+}
+
 // Roberts' generalised golden-ratio (Kronecker) sequence in four dimensions:
 // x_i = frac(shift + i * alpha), alpha_k = 1 / phi^k with phi the root of x^5 = x + 1. With a
 // random shift per cell and emitter it stratifies the samples' positions in the cell (two

@@ -54,6 +54,8 @@ inline Job parse_job(const py::dict& d) {
     j.out_dx = d["out_dx"].cast<int>();
     j.out_dy = d["out_dy"].cast<int>();
     j.stop_cols = d["stop_cols"].cast<std::vector<int>>();
+    j.rim_cols = d["rim_cols"].cast<std::vector<int>>();
+    j.rim_r2 = d["rim_r2"].cast<std::vector<double>>();
     j.path_id = d["path_id"].cast<int>();
     return j;
 }

@@ -16,6 +16,7 @@ import numpy as np
 
 from .domain import landing_samples
 from .errors import FitError, OptionError
+from .path import path_label, reflections_of
 from .poly.system import PolySystem
 
 __all__ = ["ACCURACY_SEED", "AccuracyReport", "measure_accuracy", "sensor_error"]
@@ -40,13 +41,15 @@ class AccuracyReport:
 
     @property
     def path(self) -> str:
-        return "primary" if self.ghost is None else "(" + ", ".join(map(str, self.ghost)) + ")"
+        return path_label(self.ghost)
 
 
-def sensor_error(system: PolySystem, inputs: np.ndarray, exact: np.ndarray) -> np.ndarray:
-    """Distance (mm) between the system's (x, y) and the exact sensor positions."""
+def sensor_error(system: PolySystem, inputs: np.ndarray, exact: np.ndarray,
+                 outputs: np.ndarray | None = None) -> np.ndarray:
+    """Distance (mm) between the system's (x, y) (``outputs`` if given, e.g. a compiled
+    kernel's, else ``system.evaluate(inputs)``) and the exact sensor positions."""
     xi, yi = system.output_index("x"), system.output_index("y")
-    got = system.evaluate(inputs)
+    got = system.evaluate(inputs) if outputs is None else np.asarray(outputs, dtype=float)
     return np.hypot(got[:, xi] - exact[:, 0], got[:, yi] - exact[:, 1])
 
 
@@ -67,8 +70,7 @@ def measure_accuracy(system: PolySystem, lens=None, ghost="auto", wavelength_nm=
     err_mm = sensor_error(system, data.inputs, data.exact)
     pixel = lens.sensor.pixel_mm
     max_mm, rms_mm = float(err_mm.max()), float(np.sqrt(np.mean(err_mm**2)))
-    refl = None if ghost is None else tuple(getattr(ghost, "reflections", ghost))
-    return AccuracyReport(ghost=refl, degree=system.degree, terms=system.terms,
+    return AccuracyReport(ghost=reflections_of(ghost), degree=system.degree, terms=system.terms,
                           samples=data.count, drawn=data.drawn,
                           landing_fraction=data.landing_fraction, max_um=max_mm * 1e3,
                           rms_um=rms_mm * 1e3, max_px=max_mm / pixel, rms_px=rms_mm / pixel)

@@ -29,8 +29,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .accuracy import ACCURACY_SEED
+from .accuracy import ACCURACY_SEED, sensor_error
 from .build import build, compile_seconds
+from .codegen import FORMS as FORM_TABLE
 from .codegen import generate, lower
 from .domain import landing_samples, sample_domain
 from .errors import OptionError
@@ -45,7 +46,7 @@ from .poly.transfer import ghost_system
 __all__ = ["BenchReport", "BenchRow", "SweepRow", "brightest_ghost", "dense_system",
            "run_bench", "run_sweep"]
 
-FORMS = ("naive", "table", "shared", "horner")
+FORMS = tuple(FORM_TABLE)
 PEAK_REPEATS, PEAK_ITERATIONS = 41, 100_000
 NUMPY_RAYS = 8192
 SWEEP_LEVELS = (("bound", "1e-4"), ("bound", "1e-3"), ("bound", "1e-2"), ("bound", "1e-1"),
@@ -143,9 +144,8 @@ def _fidelity(module, name: str, system: PolySystem, lens, samples: int):
         return None, None
     data = landing_samples(lens, system.info.ghost, system.info.wavelength_nm, samples,
                            ACCURACY_SEED)
-    got = module.evaluate(name, data.inputs[:, :system.n_inputs]).astype(np.float64)
-    xi, yi = system.output_index("x"), system.output_index("y")
-    err = np.hypot(got[:, xi] - data.exact[:, 0], got[:, yi] - data.exact[:, 1])
+    inputs = data.inputs[:, :system.n_inputs]
+    err = sensor_error(system, inputs, data.exact, outputs=module.evaluate(name, inputs))
     pixel = lens.sensor.pixel_mm
     return float(err.max() / pixel), float(np.sqrt(np.mean(err**2)) / pixel)
 
@@ -230,9 +230,7 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
 
 def _max_error_px(system: PolySystem, lens: Lens, ghost) -> float:
     data = landing_samples(lens, ghost, 550.0, 5000, ACCURACY_SEED)
-    got = system.evaluate(data.inputs)
-    err = np.hypot(got[:, 0] - data.exact[:, 0], got[:, 1] - data.exact[:, 1])
-    return float(err.max() / lens.sensor.pixel_mm)
+    return float(sensor_error(system, data.inputs, data.exact).max() / lens.sensor.pixel_mm)
 
 
 def run_sweep(lens: Lens, ghost, degree: int, dtype: str = "float32", rays: int = 1 << 16,

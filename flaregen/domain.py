@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lens.model import Lens
+from .path import reflections_of
 from .trace import trace
 
 __all__ = ["SPECTRAL_RANGE_NM", "LandingSamples", "landing_samples", "on_sensor",
@@ -54,6 +55,7 @@ class LandingSamples:
         inputs: (N, 4) rays, or (N, 5) with the wavelength in nm.
         exact: (N, 4) exact sensor-plane rays.
         stop_points: (N, k, 2) exact stop crossings.
+        hits: (N, events, 2) exact (x, y) at every event of the path.
         drawn: how many domain rays were drawn to find them.
         landed: how many of the drawn rays landed (>= len(inputs): the last batch may overshoot).
     """
@@ -61,6 +63,7 @@ class LandingSamples:
     inputs: np.ndarray
     exact: np.ndarray
     stop_points: np.ndarray
+    hits: np.ndarray
     drawn: int
     landed: int
 
@@ -81,7 +84,7 @@ def landing_samples(lens: Lens, ghost, wavelength_nm: float | None, count: int, 
     cached per arguments (read-only arrays), so measuring several degrees of one path traces
     once.
     """
-    refl = None if ghost is None else tuple(getattr(ghost, "reflections", ghost))
+    refl = reflections_of(ghost)
     wl = None if wavelength_nm is None else float(wavelength_nm)
     return _landing_samples(lens, refl, wl, int(count), int(seed), int(max_draws), int(batch))
 
@@ -90,20 +93,22 @@ def landing_samples(lens: Lens, ghost, wavelength_nm: float | None, count: int, 
 def _landing_samples(lens, ghost, wavelength_nm, count, seed, max_draws, batch):
     rng = np.random.default_rng(seed)
     spectral = wavelength_nm is None
-    kept_in, kept_out, kept_stop, drawn = [], [], [], 0
+    kept_in, kept_out, kept_stop, kept_hits, drawn = [], [], [], [], 0
     have = 0
     while have < count and drawn < max_draws:
         n = int(min(batch, max_draws - drawn))
         x = sample_domain(lens, n, rng, spectral)
         wl = x[:, 4] if spectral else wavelength_nm
-        result = trace(lens, x[:, :4], wl, ghost=ghost)
+        result = trace(lens, x[:, :4], wl, ghost=ghost, return_hits=True)
         ok = result.valid & on_sensor(lens, result.rays[:, :2])
         kept_in.append(x[ok])
         kept_out.append(result.rays[ok])
         kept_stop.append(result.stop_points[ok])
+        kept_hits.append(np.stack([h[ok, :2] for h in result.hits], axis=1))
         have += int(ok.sum())
         drawn += n
-    arrays = [np.concatenate(kept)[:count] for kept in (kept_in, kept_out, kept_stop)]
+    arrays = [np.concatenate(kept)[:count]
+              for kept in (kept_in, kept_out, kept_stop, kept_hits)]
     for arr in arrays:
         arr.setflags(write=False)
     return LandingSamples(*arrays, drawn=drawn, landed=have)

@@ -23,10 +23,13 @@ import numpy as np
 
 from .errors import OptionError
 from .lens.coating import reflectance
+from .lens.glass import checked_wavelengths
 from .lens.model import Lens
-from .path import path_events, validate_reflections
+from .path import path_events, path_label, path_name, reflections_of, validate_reflections
 
-__all__ = ["Ghost", "enumerate_ghosts", "path_transmission"]
+__all__ = ["MAX_BOUNCES", "Ghost", "enumerate_ghosts", "path_transmission"]
+
+MAX_BOUNCES = 6
 
 
 @dataclass(frozen=True, order=True)
@@ -42,10 +45,10 @@ class Ghost:
     @property
     def name(self) -> str:
         """Identifier usable in C++ and file names, e.g. ``g2_0``."""
-        return "g" + "_".join(str(r) for r in self.reflections)
+        return path_name(self)
 
     def __str__(self) -> str:
-        return "(" + ", ".join(str(r) for r in self.reflections) + ")"
+        return path_label(self)
 
 
 def _gamma(surfaces: tuple[int, ...], r: int, i: int) -> list[tuple[int, ...]]:
@@ -60,8 +63,9 @@ def _gamma(surfaces: tuple[int, ...], r: int, i: int) -> list[tuple[int, ...]]:
 
 def enumerate_ghosts(lens: Lens, bounces: int = 2) -> list[Ghost]:
     """All ghosts of ``lens`` with ``bounces`` reflections (even, >= 2), in Gamma's order."""
-    if not isinstance(bounces, int) or bounces < 2 or bounces % 2:
-        raise OptionError(f"bounces must be an even number >= 2, got {bounces!r}")
+    if not isinstance(bounces, int) or bounces not in range(2, MAX_BOUNCES + 1, 2):
+        raise OptionError(f"bounces must be an even number from 2 to {MAX_BOUNCES}, got "
+                          f"{bounces!r} (the number of ghosts grows combinatorially)")
     ghosts = [Ghost(validate_reflections(lens, refl))
               for refl in _gamma(lens.reflecting_surfaces, bounces, 0)]
     return ghosts
@@ -73,8 +77,8 @@ def path_transmission(lens: Lens, ghost, wavelength_nm=550.0):
     ``ghost`` is None (primary path: the product of transmittances), a reflection tuple or a
     :class:`Ghost`.
     """
-    refl = None if ghost is None else tuple(getattr(ghost, "reflections", ghost))
-    wl = np.asarray(wavelength_nm, dtype=float)
+    refl = reflections_of(ghost)
+    wl = checked_wavelengths(wavelength_nm)
     total = np.ones_like(wl)
     for ev in path_events(lens, refl):
         if ev.medium_in == ev.medium_out:

@@ -14,21 +14,23 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .domain import SPECTRAL_RANGE_NM
 from .errors import OptionError
 from .ghosts import enumerate_ghosts
 from .lens.model import Lens
 from .passes import apply_passes
+from .path import path_name, reflections_of
 from .poly.system import PolySystem
 from .poly.transfer import ghost_system
+from .vignetting import clipping_events
 
-__all__ = ["LAYOUTS", "lens_kernels", "path_name", "render_wavelengths"]
+__all__ = ["LAYOUTS", "lens_kernels", "render_wavelengths"]
 
 LAYOUTS = ("baked", "spectral")
-DEFAULT_RANGE_NM = (440.0, 660.0)
 
 
-def render_wavelengths(count: int, lo: float = DEFAULT_RANGE_NM[0],
-                       hi: float = DEFAULT_RANGE_NM[1]) -> np.ndarray:
+def render_wavelengths(count: int, lo: float = SPECTRAL_RANGE_NM[0],
+                       hi: float = SPECTRAL_RANGE_NM[1]) -> np.ndarray:
     """``count`` wavelengths evenly over [lo, hi] (550 nm alone for one), as the seed did."""
     if not isinstance(count, int | np.integer) or count < 1:
         raise OptionError(f"the number of wavelengths must be a positive integer, got {count!r}")
@@ -37,18 +39,11 @@ def render_wavelengths(count: int, lo: float = DEFAULT_RANGE_NM[0],
     return np.linspace(lo, hi, int(count))
 
 
-def path_name(ghost) -> str:
-    """``p`` for the primary path, ``g2_0`` for the ghost (2, 0)."""
-    if ghost is None:
-        return "p"
-    refl = tuple(getattr(ghost, "reflections", ghost))
-    return "g" + "_".join(str(r) for r in refl)
-
-
 def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
                  wavelengths: int | Sequence[float] = 12, form: str = "horner",
                  prune: Sequence[str] | None = None, layout: str = "baked",
-                 primary: bool = True, ghosts: Sequence | None = None) -> dict[str, PolySystem]:
+                 primary: bool = True, ghosts: Sequence | None = None,
+                 rims: bool = True) -> dict[str, PolySystem]:
     """The systems the renderer needs for ``lens``.
 
     Args:
@@ -60,6 +55,8 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
         layout: ``baked`` (a kernel per path and wavelength) or ``spectral`` (lambda input).
         primary: include the primary path (the light's own image).
         ghosts: explicit reflection tuples instead of ``bounces``.
+        rims: add the squared hit radius at the rims that vignette each path
+            (:func:`flaregen.vignetting.clipping_events`), so renders clip there too.
     """
     del form  # the form is chosen when generating code; kept in the signature for callers
     if layout not in LAYOUTS:
@@ -68,23 +65,24 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
            else np.asarray(wavelengths, dtype=float))
     paths: list = [None] if primary else []
     if ghosts is not None:
-        paths.extend(tuple(getattr(g, "reflections", g)) for g in ghosts)
+        paths.extend(reflections_of(g) for g in ghosts)
     else:
         for b in bounces:
             paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
     systems: dict[str, PolySystem] = {}
     for path in paths:
+        clipped = clipping_events(lens, path) if rims else ()
         if layout == "spectral":
-            systems[path_name(path)] = _processed(lens, path, degree, None, prune)
+            systems[path_name(path)] = _processed(lens, path, degree, None, prune, clipped)
             continue
         for k, wl in enumerate(wls):
             systems[f"{path_name(path)}_w{k:02d}"] = _processed(lens, path, degree, float(wl),
-                                                                prune)
+                                                                prune, clipped)
     return systems
 
 
-def _processed(lens, path, degree, wavelength, prune) -> PolySystem:
-    system = ghost_system(lens, path, degree, wavelength)
+def _processed(lens, path, degree, wavelength, prune, rims) -> PolySystem:
+    system = ghost_system(lens, path, degree, wavelength, rims=rims)
     if not prune:
         return system
     specs = [prune] if isinstance(prune, str) else list(prune)

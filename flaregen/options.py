@@ -1,11 +1,34 @@
-"""Parsing of option values shared by the CLI and the API (lists, ranges, pass specs)."""
+"""Parsing of option values shared by the CLI and the API: number lists, ghost selections."""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
 
-__all__ = ["parse_float_list", "parse_int_list"]
+__all__ = ["parse_float_list", "parse_ghost_selection", "parse_int_list", "positive_int",
+           "unit_fraction"]
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def unit_fraction(text: str) -> float:
+    """An argparse type: a number in (0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} must lie in (0, 1]")
+    return value
 
 
 def _split(text: str) -> list[str]:

@@ -16,7 +16,8 @@ from .errors import GhostError
 from .lens.glass import Medium
 from .lens.model import Lens
 
-__all__ = ["Event", "path_events", "validate_reflections"]
+__all__ = ["Event", "path_events", "path_label", "path_name", "reflections_of",
+           "validate_reflections"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,25 @@ class Event:
     def crosses(self) -> bool:
         """Whether the ray passes through the surface (refraction or a plain crossing)."""
         return not self.reflect
+
+
+def reflections_of(ghost) -> tuple[int, ...] | None:
+    """None for the primary path, else the reflection tuple of a Ghost or a sequence."""
+    if ghost is None:
+        return None
+    return tuple(int(r) for r in getattr(ghost, "reflections", ghost))
+
+
+def path_label(ghost) -> str:
+    """``primary`` or ``(2, 0)``: how reports name a path."""
+    refl = reflections_of(ghost)
+    return "primary" if refl is None else "(" + ", ".join(map(str, refl)) + ")"
+
+
+def path_name(ghost) -> str:
+    """``p`` or ``g2_0``: a path's name in kernel and file names."""
+    refl = reflections_of(ghost)
+    return "p" if refl is None else "g" + "_".join(map(str, refl))
 
 
 def validate_reflections(lens: Lens, reflections: Sequence[int]) -> tuple[int, ...]:
@@ -63,7 +83,8 @@ def validate_reflections(lens: Lens, reflections: Sequence[int]) -> tuple[int, .
 
 def path_events(lens: Lens, reflections: Sequence[int] | None = None) -> tuple[Event, ...]:
     """The events of the primary path (``None``) or of a ghost, in order."""
-    refl = () if reflections is None else validate_reflections(lens, reflections)
+    refl = reflections_of(reflections)
+    refl = () if refl is None else validate_reflections(lens, refl)
     n = len(lens.surfaces)
     events: list[Event] = []
     position, direction = 0, +1  # next surface to meet, direction of travel

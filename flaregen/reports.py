@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from .accuracy import measure_accuracy
 from .lens.model import Lens
 from .passes import prune, refit
+from .path import path_label
 from .poly.system import PolySystem
 from .poly.transfer import ghost_system
 
@@ -45,10 +46,6 @@ def prune_to_terms(system: PolySystem, method: str, target: int, lens: Lens) -> 
     return best
 
 
-def _label(ghost) -> str:
-    return "primary" if ghost is None else "(" + ", ".join(map(str, ghost)) + ")"
-
-
 def pruning_rows(lens: Lens, paths: Sequence, degrees: Sequence[int], keep: float = 0.6,
                  samples: int = 5000, progress: Callable[[str], None] | None = None) -> list:
     """Terms kept and max error (px) of each pruning method at about ``keep`` of the terms."""
@@ -56,14 +53,14 @@ def pruning_rows(lens: Lens, paths: Sequence, degrees: Sequence[int], keep: floa
     for ghost in paths:
         for degree in degrees:
             if progress:
-                progress(f"{_label(ghost)} degree {degree}")
+                progress(f"{path_label(ghost)} degree {degree}")
             base = ghost_system(lens, ghost, degree)
             target = max(1, round(keep * base.terms))
             variants = [("none", base)] + [(m, prune_to_terms(base, m, target, lens))
                                            for m in ("coefficient", "bound", "budget")]
             for method, system in variants:
                 rows.append({
-                    "path": _label(ghost), "degree": degree, "method": method,
+                    "path": path_label(ghost), "degree": degree, "method": method,
                     "level": system.info.passes[-1] if system.info.passes else "-",
                     "terms": system.terms,
                     "max_px": measure_accuracy(system, samples=samples).max_px,
@@ -76,10 +73,10 @@ def refit_rows(lens: Lens, paths: Sequence, degrees: Sequence[int], samples: int
     """Taylor against refit max error (px) per path and degree."""
     rows = []
     for ghost in paths:
-        row = {"path": _label(ghost)}
+        row = {"path": path_label(ghost)}
         for degree in degrees:
             if progress:
-                progress(f"{_label(ghost)} degree {degree}")
+                progress(f"{path_label(ghost)} degree {degree}")
             system = ghost_system(lens, ghost, degree)
             taylor = measure_accuracy(system, samples=samples).max_px
             fitted = measure_accuracy(refit(system), samples=samples).max_px

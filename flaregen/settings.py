@@ -11,14 +11,18 @@ import argparse
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from .codegen.forms import FORMS
+from .codegen.printer import CTYPES
+from .kernels import LAYOUTS
 from .options import parse_int_list
+from .options import positive_int as _positive
 
 __all__ = ["KERNEL_OPTIONS", "OPTIONS", "RENDER_OPTIONS", "Option", "add_options",
            "kernel_passes", "values_from_args"]
 
-FORM_CHOICES = ("naive", "table", "shared", "horner")
-DTYPE_CHOICES = ("float32", "float64")
-LAYOUT_CHOICES = ("baked", "spectral")
+FORM_CHOICES = tuple(FORMS)
+DTYPE_CHOICES = tuple(CTYPES)
+LAYOUT_CHOICES = LAYOUTS
 
 
 @dataclass(frozen=True)
@@ -34,16 +38,6 @@ class Option:
     choices: tuple[str, ...] | None = None
     append: bool = False
     metavar: str | None = None
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
 
 
 def _bounces(text: str) -> tuple[int, ...]:

@@ -23,6 +23,7 @@ import numpy as np
 
 from . import raymath
 from .errors import InputError
+from .lens.glass import checked_wavelengths
 from .lens.model import Lens
 from .path import Event, path_events
 
@@ -71,12 +72,6 @@ class TraceResult:
         return np.column_stack([d, np.sqrt(1.0 - (d * d).sum(axis=1))])
 
 
-def _reflections(ghost) -> tuple[int, ...] | None:
-    if ghost is None:
-        return None
-    return tuple(getattr(ghost, "reflections", ghost))
-
-
 def _as_rays(rays) -> np.ndarray:
     arr = np.asarray(rays, dtype=np.float64)
     if arr.ndim == 1 and arr.shape[0] == 4:
@@ -99,8 +94,8 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
         return_hits: also return every hit point.
     """
     arr = _as_rays(rays)
-    events = path_events(lens, _reflections(ghost))
-    wl = np.asarray(wavelength_nm, dtype=np.float64)
+    events = path_events(lens, ghost)
+    wl = checked_wavelengths(wavelength_nm)
     n_rays = arr.shape[0]
     status = np.zeros(n_rays, dtype=np.int8)
     failed_at = np.full(n_rays, -1, dtype=np.int16)

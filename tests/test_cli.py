@@ -75,3 +75,29 @@ def test_console_script_help_and_error_without_traceback(tmp_path):
     done = subprocess.run([*exe, "ghosts", str(bad)], capture_output=True, text=True)
     assert done.returncode == 2
     assert "Traceback" not in done.stderr and "glass?" in done.stderr
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    (["render", "--seed", "-1", "--quiet"], "seed"),
+    (["render", "--threshold", "1", "--quiet"], "threshold"),
+    (["render", "--light", "inf,0", "--quiet"], "finite"),
+    (["render", "--light", "nan,0", "--quiet"], "finite"),
+    (["render", "--prune", "bake:x=0", "--quiet"], "bake is not a render pass"),
+    (["render", "--iris-rotation", "nan", "--quiet"], "iris rotation"),
+    (["render", "--threads", "100000", "--quiet"], "threads"),
+    (["accuracy", "doublet", "--wavelength", "100", "--quiet"], "wavelengths must lie"),
+    (["ghosts", "doublet", "--wavelength", "-5"], "wavelengths must lie"),
+    (["accuracy", "doublet", "--samples", "0"], "must be >= 1"),
+    (["ghosts", "doublet", "--bounces", "8"], "--bounces"),
+    (["bench", "--ghost", "a,b"], "--ghost"),
+    (["bench", "--ghost", "5,9", "--quiet"], "does not exist"),
+    (["report", "pruning", "doublet", "--keep", "5"], "(0, 1]"),
+])
+def test_bad_options_are_one_line_errors(argv, fragment, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse rejects malformed values itself, with exit 2
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and fragment in err and "Traceback" not in err

@@ -63,6 +63,21 @@ def test_polynomial_render_agrees_with_exact_render():
     assert metrics.linf <= 0.05 * metrics.reference_max, metrics
 
 
+def test_vignetting_rims_make_polynomial_renders_match_exact_ones(double_gauss):
+    """On the double Gauss the element rims clip many rays besides the stop (39 % of the light
+    of ghost (9, 1) when only the stop clipped); the kernels output the squared radius at the
+    vignetting rims and the renderer clips there, so energy and image match the exact render."""
+    light = PointLight(6.0, 3.0)
+    for ghosts_only in (False, True):
+        options = {"width": 160, "height": 90, "wavelengths": 1, "samples": 100000,
+                   "degree": 5, "restrict_pupil": False, "ghosts": () if not ghosts_only
+                   else ((9, 1),), "ghosts_only": ghosts_only}
+        poly = render_scene(double_gauss, light, **options).image
+        exact = render_scene(double_gauss, light, exact=True, **options).image
+        assert poly.sum() == pytest.approx(exact.sum(), rel=0.02)
+        assert compare_images(poly, exact).cosine >= 0.99
+
+
 def test_ghost_energy_is_fresnel_product_times_entering_energy(doublet):
     ghost, wl, intensity, angle = (2, 0), 550.0, 3.0, (2.0, -1.0)
     light = PointLight(*angle, intensity)

@@ -4,8 +4,10 @@ Takes generated sources, the compiler, the flags and the runtime directory; retu
 :class:`BuildPlan`: one :class:`Unit` per translation unit (each ``.cpp`` of the sources, and
 the runtime's ``bindings.cpp``) with its object key, and the module key over them.
 
-An object key hashes the unit's text, every runtime header (``*.h``, ``*.hpp``), the
-generated non-``.cpp`` files (for generated units), the flags, the compiler's version line,
+An object key hashes the unit's text, the runtime headers it can include (every ``*.h`` and
+``*.hpp`` for the bindings unit; the kernel ABI headers ``flaregen_kernel*.h`` for generated
+units, so a renderer change recompiles only the bindings), the generated non-``.cpp`` files
+(for generated units), the flags, the compiler's version line,
 the host CPU (when a flag says ``native``), flaregen's version and, for the bindings unit,
 pybind11's and Python's versions and the extension suffix. The module key hashes the object
 keys (by file name) and the link flags. Include directories' paths are left out: their

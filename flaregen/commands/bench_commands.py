@@ -10,8 +10,9 @@ from pathlib import Path
 from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
-from ..options import parse_int_list
+from ..options import parse_int_list, positive_int
 from ..passes import apply_passes
+from ..path import validate_reflections
 from ..poly.transfer import ghost_system
 
 __all__ = ["register"]
@@ -100,8 +101,8 @@ def _plot(report, sweep, path: str) -> None:
 
 def _bench(args) -> int:
     lens = load_lens(args.lens)
-    ghost = brightest_ghost(lens) if args.ghost is None else tuple(
-        parse_int_list(args.ghost, "--ghost"))
+    ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
+                                                                                  args.ghost)
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
     systems = []
     for degree in args.degree:
@@ -149,10 +150,13 @@ def register(sub) -> None:
                    help="passes applied to every benchmarked system, e.g. budget:0.25px")
     p.add_argument("--threads", type=_threads, default=[1, os.cpu_count() or 1],
                    help="thread counts, e.g. 1,all (default)")
-    p.add_argument("--ghost", default=None, help="ghost to time, e.g. 2,0 (default: the "
-                                                 "brightest 2-bounce ghost)")
-    p.add_argument("--rays", type=int, default=1 << 16, help="rays per timed batch")
-    p.add_argument("--repeats", type=int, default=7, help="timed repeats (median reported)")
+    p.add_argument("--ghost", default=None,
+                   type=lambda t: tuple(parse_int_list(t, "--ghost", accepted="surface indices, "
+                                                       "e.g. 2,0")),
+                   help="ghost to time, e.g. 2,0 (default: the brightest 2-bounce ghost)")
+    p.add_argument("--rays", type=positive_int, default=1 << 16, help="rays per timed batch")
+    p.add_argument("--repeats", type=positive_int, default=7,
+                   help="timed repeats (median reported)")
     p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
     p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
     p.add_argument("--json", default=None, help="write the report as JSON")

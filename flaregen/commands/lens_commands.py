@@ -57,8 +57,8 @@ def _ghosts(args) -> int:
 
 def _bounce_list(text: str) -> list[int]:
     from ..options import parse_int_list
-    return parse_int_list(text, "--bounces", allowed=lambda v: v >= 2 and v % 2 == 0,
-                          accepted="even numbers >= 2, e.g. 2 or 2,4")
+    return parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4, 6),
+                          accepted="2, 4 or 6, e.g. 2 or 2,4")
 
 
 def register(sub) -> None:

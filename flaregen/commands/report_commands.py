@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..lens import load_lens
-from ..options import parse_ghost_selection, parse_int_list
+from ..options import parse_ghost_selection, parse_int_list, positive_int, unit_fraction
 from ..reports import pruning_rows, refit_rows
 
 __all__ = ["register"]
@@ -53,8 +53,9 @@ def register(sub) -> None:
                    default=[3, 5], help="degrees (default 3,5)")
     p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
                    help="paths as in flaregen accuracy (default: primary and 2-bounce ghosts)")
-    p.add_argument("--keep", type=float, default=0.6,
+    p.add_argument("--keep", type=unit_fraction, default=0.6,
                    help="pruning target: this fraction of the terms (default 0.6)")
-    p.add_argument("--samples", type=int, default=5000, help="landing rays per measurement")
+    p.add_argument("--samples", type=positive_int, default=5000,
+                   help="landing rays per measurement")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(run=_report)

@@ -29,8 +29,9 @@ import numpy as np
 from ..errors import GlassError
 from ..numeric import sqrt
 
-__all__ = ["AIR", "CauchyGlass", "ConstantMedium", "Medium", "SellmeierGlass",
-           "catalogue", "glass_index", "resolve_medium"]
+__all__ = ["AIR", "WAVELENGTH_RANGE_NM", "CauchyGlass", "ConstantMedium", "Medium",
+           "SellmeierGlass", "catalogue", "checked_wavelengths", "glass_index",
+           "resolve_medium"]
 
 LAMBDA_C_UM = 0.6563
 LAMBDA_F_UM = 0.4861
@@ -164,14 +165,30 @@ def resolve_medium(spec: Any) -> Medium:
     raise GlassError(f"a medium must be a glass name, 'air' or {{nd, vd}}; got {spec!r}")
 
 
+WAVELENGTH_RANGE_NM = (200.0, 2500.0)
+
+
+def checked_wavelengths(wavelength_nm) -> np.ndarray:
+    """The wavelengths as an array; raises OptionError outside 200-2500 nm (where the
+    dispersion formulas hold)."""
+    from ..errors import OptionError
+
+    try:
+        wl = np.asarray(wavelength_nm, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError(f"wavelengths must be numbers in nm, got {wavelength_nm!r}") from None
+    lo, hi = WAVELENGTH_RANGE_NM
+    if wl.size == 0 or not np.all((wl >= lo) & (wl <= hi)):
+        raise OptionError(f"wavelengths must lie in {lo:g}-{hi:g} nm, got {wavelength_nm!r}")
+    return wl
+
+
 def glass_index(name_or_spec: Any, wavelength_nm) -> np.ndarray | float:
     """Refractive index of a glass at one or many wavelengths (nanometres).
 
     >>> round(float(glass_index("N-BK7", 587.56)), 5)
     1.5168
     """
-    wl = np.asarray(wavelength_nm, dtype=float)
-    if np.any(~np.isfinite(wl)) or np.any(wl < 200.0) or np.any(wl > 2500.0):
-        raise GlassError(f"wavelengths must lie in 200-2500 nm, got {wavelength_nm!r}")
+    wl = checked_wavelengths(wavelength_nm)
     n = resolve_medium(name_or_spec).index(wl)
     return float(n) if np.ndim(n) == 0 else n

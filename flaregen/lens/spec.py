@@ -167,8 +167,11 @@ def lens_from_dict(data: dict, source: str = "<dict>") -> Lens:
         field = _number(data["field_angle"], where, "field 'field_angle'")
         if not 0.0 < field < 60.0:
             raise where.error("field 'field_angle'", f"{field} deg must lie in (0, 60)")
-    else:
+    elif math.isfinite(efl) and efl != 0.0:
         field = math.degrees(math.atan(sensor.half_diagonal_mm / abs(efl)))
+    else:
+        raise where.error("field 'field_angle'", "the lens is afocal (infinite EFL), so the "
+                          "field cannot be derived from the sensor; give field_angle in deg")
     name = data.get("name", Path(source).stem if source != "<dict>" else "lens")
     return Lens(name=str(name), surfaces=surfaces, sensor=sensor, sensor_z=float(sensor_z),
                 entrance_radius=float(entrance), field_angle_deg=float(field),

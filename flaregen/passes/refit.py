@@ -30,6 +30,7 @@ __all__ = ["MIN_SAMPLES_PER_TERM", "refit"]
 
 MIN_SAMPLES_PER_TERM = 10
 _STOP = re.compile(r"^stop(\d+)_([xy])$")
+_RIM = re.compile(r"^rim(\d+)_r2$")
 
 
 def _targets(system: PolySystem, data) -> list[np.ndarray]:
@@ -43,8 +44,14 @@ def _targets(system: PolySystem, data) -> list[np.ndarray]:
         if m and int(m.group(1)) < data.stop_points.shape[1]:
             out.append(data.stop_points[:, int(m.group(1)), 0 if m.group(2) == "x" else 1])
             continue
-        raise FitError(f"cannot refit output {name!r}: the exact tracer gives x, y, dx, dy and "
-                       f"{data.stop_points.shape[1]} stop crossing(s) for this path")
+        m = _RIM.match(name)
+        if m and int(m.group(1)) < data.hits.shape[1]:
+            hit = data.hits[:, int(m.group(1))]
+            out.append(hit[:, 0] ** 2 + hit[:, 1] ** 2)
+            continue
+        raise FitError(f"cannot refit output {name!r}: the exact tracer gives x, y, dx, dy, "
+                       f"{data.stop_points.shape[1]} stop crossing(s) and "
+                       f"{data.hits.shape[1]} event hit points (rim0..) for this path")
     return out
 
 

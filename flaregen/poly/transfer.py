@@ -8,7 +8,10 @@ entrance plane z = 0 to the sensor plane. It runs the exact ray equations of
 hand-derived element expansions and none of their sign traps.
 
 Outputs: ``x, y, dx, dy`` on the sensor plane, then ``stop{k}_x, stop{k}_y`` for the k-th time
-the path meets the aperture stop (k = 0, 1, ... in path order; none when the lens has no stop).
+the path meets the aperture stop (k = 0, 1, ... in path order; none when the lens has no stop),
+then ``rim{e}_r2``, the squared radius of the hit point at event e of the path, for the events
+asked for in ``rims`` (the renderer asks for the rims that vignette the path, see
+:mod:`flaregen.vignetting`).
 
 With ``wavelength_nm=None`` the wavelength is a fifth input ``lambda`` in nanometres; the
 polynomial variable is u = (lambda - 550) / 110, so 440-660 nm maps onto [-1, 1] (the system's
@@ -22,13 +25,15 @@ import functools
 import numpy as np
 
 from .. import raymath
+from ..errors import OptionError
+from ..lens.glass import checked_wavelengths
 from ..lens.model import Lens
-from ..path import path_events
+from ..path import path_events, reflections_of
 from .algebra import TPS, variables
 from .system import PolySystem, SystemInfo
 
 __all__ = ["MAX_DEGREE", "WAVELENGTH_CENTRE_NM", "WAVELENGTH_SCALE_NM", "ghost_system",
-           "stop_output_names"]
+           "rim_output_names", "stop_output_names"]
 
 WAVELENGTH_CENTRE_NM = 550.0
 WAVELENGTH_SCALE_NM = 110.0
@@ -40,14 +45,13 @@ def stop_output_names(count: int) -> tuple[str, ...]:
     return tuple(f"stop{k}_{axis}" for k in range(count) for axis in ("x", "y"))
 
 
-def _reflections(ghost) -> tuple[int, ...] | None:
-    if ghost is None:
-        return None
-    return tuple(int(r) for r in getattr(ghost, "reflections", ghost))
+def rim_output_names(events) -> tuple[str, ...]:
+    """Names of the rim outputs (squared hit radius) for the given event indices."""
+    return tuple(f"rim{e}_r2" for e in events)
 
 
 def ghost_system(lens: Lens, ghost=None, degree: int = 3,
-                 wavelength_nm: float | None = 550.0) -> PolySystem:
+                 wavelength_nm: float | None = 550.0, rims=()) -> PolySystem:
     """Taylor polynomial system of the primary path (``ghost=None``) or a ghost.
 
     Args:
@@ -55,17 +59,21 @@ def ghost_system(lens: Lens, ghost=None, degree: int = 3,
         ghost: None, a reflection tuple such as ``(2, 0)``, or a :class:`~flaregen.Ghost`.
         degree: total degree of the truncation (1 to 15).
         wavelength_nm: the wavelength, or None to make it the fifth input ``lambda``.
+        rims: indices of path events whose squared hit radius to output as ``rim{e}_r2``.
     """
-    from ..errors import OptionError
-
     if not isinstance(degree, int | np.integer) or not 1 <= degree <= MAX_DEGREE:
         raise OptionError(f"degree must be an integer in 1..{MAX_DEGREE}, got {degree!r}")
-    wl = None if wavelength_nm is None else float(wavelength_nm)
-    return _ghost_system(lens, _reflections(ghost), int(degree), wl)
+    wl = None if wavelength_nm is None else float(checked_wavelengths(wavelength_nm))
+    events = path_events(lens, ghost)
+    rim_events = tuple(sorted({int(e) for e in rims}))
+    if any(not 0 <= e < len(events) for e in rim_events):
+        raise OptionError(f"rim events {rim_events} outside the path's 0..{len(events) - 1}")
+    return _ghost_system(lens, reflections_of(ghost), int(degree), wl, rim_events)
 
 
 @functools.lru_cache(maxsize=512)
-def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None) -> PolySystem:
+def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None,
+                  rims: tuple[int, ...]) -> PolySystem:
     events = path_events(lens, refl)
     spectral = wavelength_nm is None
     x, y, dx, dy, *extra = variables(5 if spectral else 4, degree)
@@ -84,7 +92,8 @@ def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None) ->
     dz = raymath.sqrt(1.0 - dx * dx - dy * dy)
     px, py, pz = x, y, 0.0
     stop_hits: list[TPS] = []
-    for ev in events:
+    rim_hits: list[TPS] = []
+    for k, ev in enumerate(events):
         c = lens.surfaces[ev.surface].curvature
         s = float(ev.direction)
         qx, qy, qz = px, py, pz - lens.vertex_z[ev.surface]
@@ -93,6 +102,8 @@ def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None) ->
         px, py, pz = qx, qy, qz + lens.vertex_z[ev.surface]
         if ev.surface == lens.stop_index:
             stop_hits.extend((qx, qy))
+        if k in rims:
+            rim_hits.append(qx * qx + qy * qy)
         nx, ny, nz = raymath.normal(qx, qy, qz, c)
         cos_i = -(nx * dx + ny * dy + nz * dz)
         if ev.reflect:
@@ -102,8 +113,9 @@ def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None) ->
             (dx, dy, dz), _ = raymath.refract(dx, dy, dz, s * nx, s * ny, s * nz, s * cos_i,
                                               eta)
     t = (lens.sensor_z - pz) / dz
-    outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits]
-    names = ("x", "y", "dx", "dy", *stop_output_names(len(stop_hits) // 2))
+    outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits, *rim_hits]
+    names = ("x", "y", "dx", "dy", *stop_output_names(len(stop_hits) // 2),
+             *rim_output_names(rims))
     b = outputs[0].basis
     inputs = ("x", "y", "dx", "dy", "lambda") if spectral else ("x", "y", "dx", "dy")
     offset = (0.0, 0.0, 0.0, 0.0, WAVELENGTH_CENTRE_NM) if spectral else ()

@@ -8,7 +8,8 @@ the exact tracer instead of the kernels (slow; for validation).
 
 Image frame: columns along sensor +x, rows downwards along sensor -y; the image spans the
 sensor's width (``width`` pixels) and ``height`` pixels of the same pitch. Pixel values are
-the light's power deposited per pixel, with a light's power entering the entrance disc equal
+the light's power deposited per pixel (times the Lambert cosine of the arriving ray, the
+seed's term, unless ``lambert=False``), with a light's power entering the entrance disc equal
 to its intensity (RGB) times cos(theta_in).
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,10 +27,10 @@ import numpy as np
 from .. import __version__
 from ..errors import OptionError
 from ..ghosts import enumerate_ghosts, path_transmission
-from ..kernels import LAYOUTS, lens_kernels, path_name, render_wavelengths
+from ..kernels import LAYOUTS, lens_kernels, render_wavelengths
 from ..lens import load_lens
 from ..lens.model import Lens
-from ..path import path_events, validate_reflections
+from ..path import path_events, path_name, validate_reflections
 from ..progress import Progress
 from ..settings import DTYPE_CHOICES, FORM_CHOICES, OPTIONS, kernel_passes
 from ..trace import trace
@@ -82,6 +84,16 @@ class RenderSettings:
                 raise OptionError(f"{name} must be an integer in 1..16384, got {value!r}")
         if self.blades != 0 and not 3 <= self.blades <= 64:
             raise OptionError(f"blades must be 0 (round) or 3..64, got {self.blades}")
+        if not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
+            raise OptionError(f"seed must be an integer in 0..2^63-1, got {self.seed!r}")
+        if not math.isfinite(self.iris_rotation_deg):
+            raise OptionError(f"iris rotation must be finite, got {self.iris_rotation_deg!r}")
+        cores = os.cpu_count() or 1
+        if self.threads is not None and not 1 <= self.threads <= 4 * cores:
+            raise OptionError(f"threads must lie in 1..{4 * cores}, got {self.threads}")
+        if any(p.strip().lower().startswith("bake") for p in self.prune):
+            raise OptionError("bake is not a render pass: it removes a kernel input the "
+                              "renderer drives (use --wavelengths or --layout instead)")
         if not self.bounces or not set(self.bounces) <= {2, 4}:
             raise OptionError(f"bounces must be 2 and/or 4, got {self.bounces}")
         for name, choices in (("form", FORM_CHOICES), ("dtype", DTYPE_CHOICES),
@@ -138,20 +150,41 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, progress: bool):
         return build_recipe(recipe, sources, progress=report)
 
 
+_RIM = re.compile(r"^rim(\d+)_r2$")
+
+
+def _check_kernel(kernel, n_stop: int) -> None:
+    """The renderer drives inputs x, y, dx, dy (and lambda) and reads x, y, dx, dy and the
+    stop crossings: refuse kernels that do not have them."""
+    inputs = tuple(kernel.inputs)
+    if inputs[:4] != ("x", "y", "dx", "dy") or inputs[4:] not in ((), ("lambda",)):
+        raise OptionError(f"kernel {kernel.name!r} has inputs {inputs}; a render needs "
+                          "x, y, dx, dy (and lambda)")
+    needed = {"x", "y", "dx", "dy"} | {f"stop{k}_{a}" for k in range(n_stop) for a in "xy"}
+    if not needed <= set(kernel.outputs):
+        raise OptionError(f"kernel {kernel.name!r} lacks outputs "
+                          f"{sorted(needed - set(kernel.outputs))} a render needs")
+
+
 def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module) -> list:
     jobs = []
     index = {k.name: k for k in module.kernels}
     for path_id, path in enumerate(paths):
-        n_stop = sum(1 for ev in path_events(lens, path) if ev.surface == lens.stop_index)
+        events = path_events(lens, path)
+        n_stop = sum(1 for ev in events if ev.surface == lens.stop_index)
         transmission = np.atleast_1d(path_transmission(lens, path, wls))
         for li, wl in enumerate(wls):
             name = path_name(path) if settings.layout == "spectral" else \
                 f"{path_name(path)}_w{li:02d}"
             kernel = index[name]
+            _check_kernel(kernel, n_stop)
             outputs = list(kernel.outputs)
             stop_cols = []
             for k in range(n_stop):
                 stop_cols += [outputs.index(f"stop{k}_x"), outputs.index(f"stop{k}_y")]
+            rim_cols = [i for i, o in enumerate(outputs) if _RIM.match(o)]
+            rim_r2 = [lens.surfaces[events[int(_RIM.match(outputs[i]).group(1))].surface]
+                      .semi_aperture ** 2 for i in rim_cols]
             jobs.append({
                 "kernel": -1 if settings.exact else kernel.index,
                 "n_inputs": 4 if settings.exact else len(kernel.inputs),
@@ -163,6 +196,9 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
                 "out_dx": 2 if settings.exact else outputs.index("dx"),
                 "out_dy": 3 if settings.exact else outputs.index("dy"),
                 "stop_cols": list(range(4, 4 + 2 * n_stop)) if settings.exact else stop_cols,
+                # the exact tracer clips at every rim itself
+                "rim_cols": [] if settings.exact else rim_cols,
+                "rim_r2": [] if settings.exact else rim_r2,
                 "path_id": path_id})
     return jobs
 

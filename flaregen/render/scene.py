@@ -75,8 +75,8 @@ class Emitters:
 
 def _check_in_field(lens: Lens, directions: np.ndarray, what: str) -> None:
     sines = np.hypot(directions[:, 0], directions[:, 1])
-    if np.any(sines > lens.field_sine * (1 + 1e-9)):
-        worst = math.degrees(math.asin(min(1.0, float(sines.max()))))
+    if not np.all(sines <= lens.field_sine * (1 + 1e-9)):  # NaN fails too
+        worst = math.degrees(math.asin(min(1.0, float(np.nanmax(sines)))))
         raise OptionError(f"{what} at {worst:.2f} deg lies outside the lens's field "
                           f"({lens.field_angle_deg:.2f} deg, the sensor's half-diagonal)")
 
@@ -85,11 +85,15 @@ def emitters_from_lights(lens: Lens, lights: list[PointLight]) -> Emitters:
     """One emitter (and one pre-pass group) per point light."""
     if not lights:
         raise OptionError("no light given")
-    dirs = np.array([light.direction()[:2] for light in lights])
     for light in lights:
+        angles = (light.theta_x_deg, light.theta_y_deg)
+        if not all(math.isfinite(a) and abs(a) < 90.0 for a in angles):
+            raise OptionError(f"light field angles must be finite and within (-90, 90) deg, "
+                              f"got {angles}")
         if not (light.intensity > 0 and math.isfinite(light.intensity)):
             raise OptionError(f"light intensity must be a positive number, got "
                               f"{light.intensity!r}")
+    dirs = np.array([light.direction()[:2] for light in lights])
     _check_in_field(lens, dirs, "the light")
     rgb = np.array([np.asarray(light.colour, float) * light.intensity for light in lights])
     group = np.arange(len(lights))
@@ -137,6 +141,8 @@ def emitters_from_image(lens: Lens, pixels: np.ndarray, threshold: float = 1e-3,
     top = lum.max()
     if not top > 0.0:
         raise ImageError(f"{name}: the source is black (no pixel emits)")
+    if not 0.0 <= threshold < 1.0:
+        raise OptionError(f"threshold must lie in [0, 1), got {threshold!r}")
     rows, cols = np.nonzero(lum > threshold * top)
     pitch = lens.sensor.width_mm / w
     points = np.column_stack([(cols + 0.5 - 0.5 * w) * pitch, (0.5 * h - rows - 0.5) * pitch])
