@@ -235,6 +235,30 @@ private:
         st.kernel_ns += now_ns() - t0;
     }
 
+    // The weight of one sample of an emitter that expects `expect` samples per kept cell:
+    // (cell area / disc area) / expect * cos(theta_in) * transmission * spectrum.
+    double sample_weight(const Job& job, size_t e_index, double cell_fraction,
+                         double expect) const {
+        const Emitter& e = emitters_[e_index];
+        const double spectrum = spectra_[e_index * n_lambda_ + job.lambda_index];
+        return cell_fraction / expect * e.cos_in * job.transmission * spectrum;
+    }
+
+    // Append a sample at entrance point (x, y), its direction jittered by q[2], q[3] in [0, 1)
+    // over the emitter's footprint; the branch-free compaction keeps it only inside the disc.
+    void push(Packet& pk, const Job& job, const Emitter& e, double x, double y, const double* q,
+              float w) const {
+        const long r = pk.size;
+        pk.in[0][r] = float(x);
+        pk.in[1][r] = float(y);
+        pk.in[2][r] = float(e.dx + (2.0 * q[2] - 1.0) * e.jx);
+        pk.in[3][r] = float(e.dy + (2.0 * q[3] - 1.0) * e.jy);
+        if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+        pk.weight[r] = w;
+        const double R = cfg_.entrance_radius;
+        pk.size += long(x * x + y * y <= R * R);
+    }
+
     void prepass(ThreadState& st, long unit);
     void corner_flags(ThreadState& st, int path, int group,
                       const std::vector<std::array<double, 2>>& pts, double margin,
@@ -429,15 +453,13 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
     Packet pk;
     pk.reset(job.n_inputs, job.n_outputs, cfg_.packet);
     const auto& members = members_[group];
-    std::vector<double> weight(members.size()), expect(members.size());
+    std::vector<double> weight(members.size(), 0.0), expect(members.size());
     std::vector<size_t> dense;  // emitters with at least a sample per cell (the rest: sparse)
     for (size_t k = 0; k < members.size(); ++k) {
-        const Emitter& e = emitters_[members[k]];
-        expect[k] = double(e.samples) / double(K);
-        double spectrum = spectra_[members[k] * n_lambda_ + job.lambda_index];
-        weight[k] = expect[k] > 0 ? cell_fraction / expect[k] * e.cos_in * job.transmission *
-                                        spectrum : 0.0;
-        if (weight[k] != 0.0 && expect[k] >= 1.0) dense.push_back(k);
+        expect[k] = double(emitters_[members[k]].samples) / double(K);
+        if (expect[k] < 1.0) continue;
+        weight[k] = sample_weight(job, members[k], cell_fraction, expect[k]);
+        if (weight[k] != 0.0) dense.push_back(k);
     }
     if (dense.empty()) return;
     for (long c = c0; c < c1; ++c) {
@@ -452,15 +474,7 @@ inline void Renderer::render_unit(ThreadState& st, long j, int group, long c0, l
             double p[4];
             for (long i = 0; i < n; ++i) {
                 seq.at(i, p);
-                const double x = x0 + p[0] * m.cell, y = y0 + p[1] * m.cell;
-                const long r = pk.size;  // branch-free compaction: keep inside-disc points
-                pk.in[0][r] = float(x);
-                pk.in[1][r] = float(y);
-                pk.in[2][r] = float(e.dx + (2.0 * p[2] - 1.0) * e.jx);
-                pk.in[3][r] = float(e.dy + (2.0 * p[3] - 1.0) * e.jy);
-                if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
-                pk.weight[r] = fw;
-                pk.size += long(x * x + y * y <= R * R);
+                push(pk, job, e, x0 + p[0] * m.cell, y0 + p[1] * m.cell, p, fw);
                 if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
             }
         }
@@ -496,8 +510,7 @@ inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
         if (e.samples <= 0 || expect >= 1.0) continue;
         const uint64_t stream = stream_key(uint64_t(j), uint64_t(members[k]), ~0ull);
         seqs[k] = kronecker4(cfg_.seed, stream);
-        const double spectrum = spectra_[members[k] * n_lambda_ + job.lambda_index];
-        weights[k] = float(cell_fraction / expect * e.cos_in * job.transmission * spectrum);
+        weights[k] = float(sample_weight(job, members[k], cell_fraction, expect));
         const double offset = hash_u01(cfg_.seed, stream, 1), step = double(K) / e.samples;
         for (long i = 0; i < e.samples; ++i)
             picks.push_back({std::min(K - 1, long((double(i) + offset) * step)), uint32_t(k),
@@ -516,16 +529,8 @@ inline void Renderer::render_sparse(ThreadState& st, long j, int group) {
     for (const Pick& p : sorted) {
         const Emitter& e = emitters_[members[p.member]];
         seqs[p.member].at(p.index, q);
-        const double x = -R + (m.cells[2 * p.cell] + q[0]) * m.cell;
-        const double y = -R + (m.cells[2 * p.cell + 1] + q[1]) * m.cell;
-        const long r = pk.size;
-        pk.in[0][r] = float(x);
-        pk.in[1][r] = float(y);
-        pk.in[2][r] = float(e.dx + (2.0 * q[2] - 1.0) * e.jx);
-        pk.in[3][r] = float(e.dy + (2.0 * q[3] - 1.0) * e.jy);
-        if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
-        pk.weight[r] = weights[p.member];
-        pk.size += long(x * x + y * y <= R * R);
+        push(pk, job, e, -R + (m.cells[2 * p.cell] + q[0]) * m.cell,
+             -R + (m.cells[2 * p.cell + 1] + q[1]) * m.cell, q, weights[p.member]);
         if (pk.size == pk.capacity) flush(st, job, *ev, pk, j, rgb);
     }
     flush(st, job, *ev, pk, j, rgb);
