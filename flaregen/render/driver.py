@@ -166,7 +166,29 @@ def _check_kernel(kernel, n_stop: int) -> None:
                           f"{sorted(needed - set(kernel.outputs))} a render needs")
 
 
+def _kernel_columns(lens: Lens, events, kernel, n_stop: int) -> dict:
+    """Where a job finds its inputs and outputs in the kernel's rows."""
+    _check_kernel(kernel, n_stop)
+    outputs = list(kernel.outputs)
+    stop_cols = [outputs.index(f"stop{k}_{axis}") for k in range(n_stop) for axis in "xy"]
+    rims = [(i, int(m.group(1))) for i, o in enumerate(outputs) if (m := _RIM.match(o))]
+    return {"kernel": kernel.index, "n_inputs": len(kernel.inputs), "n_outputs": len(outputs),
+            "out_x": outputs.index("x"), "out_y": outputs.index("y"),
+            "out_dx": outputs.index("dx"), "out_dy": outputs.index("dy"),
+            "stop_cols": stop_cols, "rim_cols": [i for i, _ in rims],
+            "rim_r2": [lens.surfaces[events[e].surface].semi_aperture ** 2 for _, e in rims]}
+
+
+def _exact_columns(n_stop: int) -> dict:
+    """The exact evaluator's rows: x, y, dx, dy, then the stop crossings; it clips at every
+    rim itself."""
+    return {"kernel": -1, "n_inputs": 4, "n_outputs": 4 + 2 * n_stop, "out_x": 0, "out_y": 1,
+            "out_dx": 2, "out_dy": 3, "stop_cols": list(range(4, 4 + 2 * n_stop)),
+            "rim_cols": [], "rim_r2": []}
+
+
 def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module) -> list:
+    """One job per path and wavelength: its kernel's columns, Fresnel transmission, indices."""
     jobs = []
     index = {k.name: k for k in module.kernels}
     for path_id, path in enumerate(paths):
@@ -176,30 +198,10 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
         for li, wl in enumerate(wls):
             name = path_name(path) if settings.layout == "spectral" else \
                 f"{path_name(path)}_w{li:02d}"
-            kernel = index[name]
-            _check_kernel(kernel, n_stop)
-            outputs = list(kernel.outputs)
-            stop_cols = []
-            for k in range(n_stop):
-                stop_cols += [outputs.index(f"stop{k}_x"), outputs.index(f"stop{k}_y")]
-            rim_cols = [i for i, o in enumerate(outputs) if _RIM.match(o)]
-            rim_r2 = [lens.surfaces[events[int(_RIM.match(outputs[i]).group(1))].surface]
-                      .semi_aperture ** 2 for i in rim_cols]
-            jobs.append({
-                "kernel": -1 if settings.exact else kernel.index,
-                "n_inputs": 4 if settings.exact else len(kernel.inputs),
-                "n_outputs": 4 + 2 * n_stop if settings.exact else len(outputs),
-                "wavelength_nm": float(wl), "lambda_index": li,
-                "transmission": float(transmission[li]),
-                "out_x": 0 if settings.exact else outputs.index("x"),
-                "out_y": 1 if settings.exact else outputs.index("y"),
-                "out_dx": 2 if settings.exact else outputs.index("dx"),
-                "out_dy": 3 if settings.exact else outputs.index("dy"),
-                "stop_cols": list(range(4, 4 + 2 * n_stop)) if settings.exact else stop_cols,
-                # the exact tracer clips at every rim itself
-                "rim_cols": [] if settings.exact else rim_cols,
-                "rim_r2": [] if settings.exact else rim_r2,
-                "path_id": path_id})
+            columns = _exact_columns(n_stop) if settings.exact else \
+                _kernel_columns(lens, events, index[name], n_stop)
+            jobs.append({**columns, "wavelength_nm": float(wl), "lambda_index": li,
+                         "transmission": float(transmission[li]), "path_id": path_id})
     return jobs
 
 
