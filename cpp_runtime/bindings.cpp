@@ -43,65 +43,62 @@ py::list registry() {
     py::list out;
     for (int i = 0; i < count; ++i) {
         const fg_kernel_info& k = table[i];
+        const fg_unit_info& u = *k.unit;
         py::dict d;
         d["name"] = k.name;
-        d["form"] = k.form;
-        d["dtype"] = k.dtype;
-        std::vector<std::string> ins(k.input_names, k.input_names + k.n_inputs);
-        std::vector<std::string> outs(k.output_names, k.output_names + k.n_outputs);
+        d["unit"] = u.name;
+        d["form"] = u.form;
+        d["dtype"] = u.dtype;
+        std::vector<std::string> ins(k.input_names, k.input_names + u.n_inputs);
+        std::vector<std::string> outs(k.output_names, k.output_names + u.n_outputs);
         d["inputs"] = ins;
         d["outputs"] = outs;
-        d["terms_per_output"] = std::vector<int>(k.terms_per_output,
-                                                 k.terms_per_output + k.n_outputs);
+        d["terms_per_output"] = std::vector<int>(u.terms_per_output,
+                                                 u.terms_per_output + u.n_outputs);
         d["reflections"] = std::vector<int>(k.reflections, k.reflections + k.n_reflections);
         d["wavelength_nm"] = k.wavelength_nm;
-        d["muls"] = k.muls;
-        d["adds"] = k.adds;
-        d["fmas"] = k.fmas;
+        d["n_coefficients"] = u.n_coefficients;
+        d["muls"] = u.muls;
+        d["adds"] = u.adds;
+        d["fmas"] = u.fmas;
         out.append(d);
     }
     return out;
 }
 
-// A (rows, n) C-contiguous array of T, checked; returns row pointers.
+int unit_count() {
+    int count = 0;
+    fg_units(&count);
+    return count;
+}
+
+// A (rows, n) C-contiguous array of T, checked; returns row pointers. Inputs may be
+// read-only; outputs must be writeable.
 template <typename T>
-std::vector<T*> rows_of(py::array& a, long rows, const char* what, long* n) {
+std::vector<T*> rows_of(py::array& a, long rows, const char* what, long* n, bool write) {
     if (!py::isinstance<py::array_t<T>>(a) || a.ndim() != 2 || a.shape(0) != rows ||
         !(a.flags() & py::array::c_style))
         throw std::invalid_argument(std::string(what) + ": need a C-contiguous (" +
                                     std::to_string(rows) + ", N) array of the kernel's dtype");
+    if (write && !a.writeable())
+        throw std::invalid_argument(std::string(what) + ": the array is not writeable");
     if (*n >= 0 && a.shape(1) != *n)
         throw std::invalid_argument(std::string(what) + ": inputs and outputs differ in N");
     *n = a.shape(1);
     std::vector<T*> ptrs(rows);
-    T* base = static_cast<T*>(a.mutable_data());
+    T* base = const_cast<T*>(static_cast<const T*>(a.data()));
     for (long r = 0; r < rows; ++r) ptrs[r] = base + r * (*n);
     return ptrs;
 }
 
 template <typename T>
-void call_batch(const fg_kernel_info& k, const T* const* in, T* const* out, long n);
-
-template <>
-void call_batch<float>(const fg_kernel_info& k, const float* const* in, float* const* out,
-                       long n) {
-    k.batch_f32(in, out, n);
-}
-template <>
-void call_batch<double>(const fg_kernel_info& k, const double* const* in, double* const* out,
-                        long n) {
-    k.batch_f64(in, out, n);
+void call_batch(const fg_kernel_info& k, const T* const* in, T* const* out, long n) {
+    fg_run_batch(k, in, out, n);
 }
 
 template <typename T>
-void call_scalar(const fg_kernel_info& k, const T* in, T* out);
-template <>
-void call_scalar<float>(const fg_kernel_info& k, const float* in, float* out) {
-    k.scalar_f32(in, out);
-}
-template <>
-void call_scalar<double>(const fg_kernel_info& k, const double* in, double* out) {
-    k.scalar_f64(in, out);
+void call_scalar(const fg_kernel_info& k, const T* in, T* out) {
+    fg_run_scalar(k, in, out);
 }
 
 // Run the batch kernel over n rays split into `threads` contiguous chunks.
@@ -132,15 +129,15 @@ void run_batch(const fg_kernel_info& k, const std::vector<T*>& in, const std::ve
 template <typename T>
 void evaluate_t(const fg_kernel_info& k, py::array& inputs, py::array& outputs, int threads) {
     long n = -1;
-    auto in = rows_of<T>(inputs, k.n_inputs, "inputs", &n);
-    auto out = rows_of<T>(outputs, k.n_outputs, "outputs", &n);
+    auto in = rows_of<T>(inputs, k.unit->n_inputs, "inputs", &n, false);
+    auto out = rows_of<T>(outputs, k.unit->n_outputs, "outputs", &n, true);
     py::gil_scoped_release release;
     run_batch<T>(k, in, out, n, threads);
 }
 
 void evaluate(int index, py::array inputs, py::array outputs, int threads) {
     const fg_kernel_info& k = kernel_at(index);
-    if (k.batch_f32)
+    if (k.unit->batch_f32)
         evaluate_t<float>(k, inputs, outputs, threads);
     else
         evaluate_t<double>(k, inputs, outputs, threads);
@@ -150,21 +147,22 @@ void evaluate(int index, py::array inputs, py::array outputs, int threads) {
 template <typename T>
 void evaluate_scalar_t(const fg_kernel_info& k, py::array& inputs, py::array& outputs) {
     if (!py::isinstance<py::array_t<T>>(inputs) || !py::isinstance<py::array_t<T>>(outputs) ||
-        inputs.ndim() != 2 || outputs.ndim() != 2 || inputs.shape(1) != k.n_inputs ||
-        outputs.shape(1) != k.n_outputs || inputs.shape(0) != outputs.shape(0) ||
-        !(inputs.flags() & py::array::c_style) || !(outputs.flags() & py::array::c_style))
+        inputs.ndim() != 2 || outputs.ndim() != 2 || inputs.shape(1) != k.unit->n_inputs ||
+        outputs.shape(1) != k.unit->n_outputs || inputs.shape(0) != outputs.shape(0) ||
+        !(inputs.flags() & py::array::c_style) || !(outputs.flags() & py::array::c_style) ||
+        !outputs.writeable())
         throw std::invalid_argument("evaluate_scalar: need C-contiguous (N, n_inputs) and "
                                     "(N, n_outputs) arrays of the kernel's dtype");
     const T* in = static_cast<const T*>(inputs.data());
     T* out = static_cast<T*>(outputs.mutable_data());
     long n = inputs.shape(0);
     py::gil_scoped_release release;
-    for (long r = 0; r < n; ++r) call_scalar<T>(k, in + r * k.n_inputs, out + r * k.n_outputs);
+    for (long r = 0; r < n; ++r) call_scalar<T>(k, in + r * k.unit->n_inputs, out + r * k.unit->n_outputs);
 }
 
 void evaluate_scalar(int index, py::array inputs, py::array outputs) {
     const fg_kernel_info& k = kernel_at(index);
-    if (k.scalar_f32)
+    if (k.unit->scalar_f32)
         evaluate_scalar_t<float>(k, inputs, outputs);
     else
         evaluate_scalar_t<double>(k, inputs, outputs);
@@ -228,12 +226,12 @@ std::vector<double> time_batch(int index, py::array inputs, py::array outputs, i
     auto body = [&](auto tag) {
         using T = decltype(tag);
         long n = -1;
-        auto in = rows_of<T>(inputs, k.n_inputs, "inputs", &n);
-        auto out = rows_of<T>(outputs, k.n_outputs, "outputs", &n);
+        auto in = rows_of<T>(inputs, k.unit->n_inputs, "inputs", &n, false);
+        auto out = rows_of<T>(outputs, k.unit->n_outputs, "outputs", &n, true);
         py::gil_scoped_release release;
         times = timed_runs<T>(k, in, out, n, threads, repeats);
     };
-    if (k.batch_f32) body(float{}); else body(double{});
+    if (k.unit->batch_f32) body(float{}); else body(double{});
     return times;
 }
 
@@ -322,6 +320,7 @@ std::vector<double> fma_peak(int repeats, long iterations) {
 PYBIND11_MODULE(_flaregen_native, m) {
     m.doc() = "flaregen generated kernels, benchmark timers and renderer";
     m.def("registry", &registry, "metadata of every kernel in this module");
+    m.def("unit_count", &unit_count, "number of compiled units (structures) in this module");
     m.def("evaluate", &evaluate, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
           py::arg("threads") = 1,
           "batch evaluation: inputs (n_inputs, N), outputs (n_outputs, N), in place");

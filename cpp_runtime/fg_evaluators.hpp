@@ -26,22 +26,23 @@ class KernelEvaluator : public Evaluator {
 public:
     explicit KernelEvaluator(const fg_kernel_info* k) : k_(k) {}
     void eval(float* const* in, float* const* out, long n) override {
-        if (k_->batch_f32) {
-            k_->batch_f32(in, out, n);
+        const fg_unit_info& u = *k_->unit;
+        if (u.batch_f32) {
+            fg_run_batch(*k_, in, out, n);
             return;
         }
-        in64_.resize(size_t(k_->n_inputs) * n);
-        out64_.resize(size_t(k_->n_outputs) * n);
-        std::vector<const double*> ip(k_->n_inputs);
-        std::vector<double*> op(k_->n_outputs);
-        for (int i = 0; i < k_->n_inputs; ++i) {
+        in64_.resize(size_t(u.n_inputs) * n);
+        out64_.resize(size_t(u.n_outputs) * n);
+        std::vector<const double*> ip(u.n_inputs);
+        std::vector<double*> op(u.n_outputs);
+        for (int i = 0; i < u.n_inputs; ++i) {
             double* row = in64_.data() + size_t(i) * n;
             for (long r = 0; r < n; ++r) row[r] = in[i][r];
             ip[i] = row;
         }
-        for (int o = 0; o < k_->n_outputs; ++o) op[o] = out64_.data() + size_t(o) * n;
-        k_->batch_f64(ip.data(), op.data(), n);
-        for (int o = 0; o < k_->n_outputs; ++o)
+        for (int o = 0; o < u.n_outputs; ++o) op[o] = out64_.data() + size_t(o) * n;
+        fg_run_batch(*k_, ip.data(), op.data(), n);
+        for (int o = 0; o < u.n_outputs; ++o)
             for (long r = 0; r < n; ++r) out[o][r] = float(op[o][r]);
     }
 

@@ -164,8 +164,8 @@ private:
     void check_job(const Job& j, int registry_count) const {
         if (j.kernel >= registry_count)
             throw std::out_of_range("a job names a kernel outside the registry");
-        if (j.kernel >= 0 && (registry_[j.kernel].n_inputs != j.n_inputs ||
-                              registry_[j.kernel].n_outputs != j.n_outputs))
+        if (j.kernel >= 0 && (registry_[j.kernel].unit->n_inputs != j.n_inputs ||
+                              registry_[j.kernel].unit->n_outputs != j.n_outputs))
             throw std::invalid_argument("a job's input/output counts differ from its kernel's");
         if (j.n_inputs < 4 || j.n_inputs > 5)
             throw std::invalid_argument("a render job needs 4 or 5 kernel inputs");

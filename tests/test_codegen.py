@@ -62,7 +62,8 @@ def test_golden_shared_body_of_a_tiny_system():
 
 
 def _kernel_text(system, form, dtype="float32"):
-    return generate({"k": system}, form=form, dtype=dtype).text("k_k.cpp")
+    sources = generate({"k": system}, form=form, dtype=dtype)
+    return sources.text(f"{sources.kernels[0].unit}.cpp")
 
 
 def _body(text: str) -> str:
@@ -97,11 +98,12 @@ def test_naive_and_table_are_what_they_claim(ghost5):
 
 
 def test_coefficients_live_in_a_packed_array(ghost5):
-    text = _kernel_text(ghost5, "horner")
-    assert f"fg_coef[{ghost5.terms}]" in text
-    assert "fg_launder(fg_coef)" in text
-    # the body holds no floating literal other than those in the prologue
-    assert not re.search(r"\d\.\d+e?-?\d*f", _body(text))
+    sources = generate({"k": ghost5}, form="horner")
+    text = sources.text(f"{sources.kernels[0].unit}.cpp")
+    assert "fg_launder(coef)" in text
+    # the unit holds no floating literal: its coefficients are data in the registry
+    assert not re.search(r"\d\.\d+e?-?\d*f", text)
+    assert f"kn_k_coef[{ghost5.terms}]" in sources.text("registry.cpp")
 
 
 def test_generation_is_deterministic(ghost5, tmp_path):
@@ -114,7 +116,7 @@ def test_generation_is_deterministic(ghost5, tmp_path):
 
 
 def test_bad_generate_input():
-    with pytest.raises(OptionError, match="C identifier"):
+    with pytest.raises(OptionError, match=r"\[A-Za-z_\]"):
         generate({"not ok": TINY})
     with pytest.raises(OptionError, match="unknown form"):
         generate({"k": TINY}, form="fast")
@@ -241,6 +243,7 @@ def test_batch_kernels_are_vectorised(compiled):
     so = modules["float32"].path
     dump = subprocess.run(["objdump", "-d", "--no-show-raw-insn", str(so)], capture_output=True,
                           text=True).stdout
-    section = dump[dump.index("<fgk_ghost_horner_batch>:"):]
+    unit = modules["float32"].kernel("ghost_horner").unit
+    section = dump[dump.index(f"<{unit}_batch>:"):]
     section = section[:section.index("\n\n")]
     assert re.search(r"%[yz]mm\d+", section), "batch loop is not vectorised"

@@ -13,7 +13,8 @@ def test_committed_generated_sources_are_current(tmp_path, capsys):
     assert main(["generate", "doublet", "--out", str(tmp_path)]) == 0
     fresh = {p.name: p.read_bytes() for p in tmp_path.glob("*.cpp")}
     committed = {p.name: p.read_bytes() for p in COMMITTED.glob("*.cpp")}
-    assert "registry.cpp" in fresh and len(fresh) == 49  # 4 paths x 12 wavelengths + registry
+    # one unit (every path and wavelength has the same degree-3 structure) and the registry
+    assert "registry.cpp" in fresh and len(fresh) == 2
     assert sorted(committed) == sorted(fresh), "regenerate with: flaregen generate doublet"
     stale = [name for name in fresh if fresh[name] != committed[name]]
     assert not stale, f"stale generated sources {stale}; regenerate: flaregen generate doublet"
@@ -24,10 +25,11 @@ def test_cli_generate_options_and_build_a_folder(tmp_path, capsys):
     assert main(["generate", "doublet", "--wavelengths", "1", "--degree", "5", "--form",
                  "shared", "--dtype", "float64", "--prune", "parity", "--out", str(out)]) == 0
     names = sorted(p.name for p in out.glob("*.cpp"))
-    assert names == ["k_g1_0_w00.cpp", "k_g2_0_w00.cpp", "k_g2_1_w00.cpp", "k_p_w00.cpp",
-                     "registry.cpp"]
-    text = (out / "k_g2_0_w00.cpp").read_text()
-    assert "form shared, float64" in text and "pass: parity" in text
+    units = [n for n in names if n.startswith("u_")]
+    assert len(names) == 2 and "registry.cpp" in names and len(units) == 1
+    text = (out / units[0]).read_text()
+    assert "form shared, float64" in text
+    assert '{"g2_0_w00", &fg_unit_table[0]' in (out / "registry.cpp").read_text()
     capsys.readouterr()
     assert main(["build", str(out), "--quiet"]) == 0
     first = capsys.readouterr().out

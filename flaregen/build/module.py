@@ -44,7 +44,8 @@ class KernelInfo(KernelSpec):
                    terms_per_output=tuple(int(t) for t in entry["terms_per_output"]),
                    reflections=tuple(int(r) for r in entry["reflections"]),
                    wavelength_nm=None if wavelength < 0 else wavelength,
-                   muls=int(entry["muls"]), adds=int(entry["adds"]), fmas=int(entry["fmas"]))
+                   muls=int(entry["muls"]), adds=int(entry["adds"]), fmas=int(entry["fmas"]),
+                   unit=str(entry["unit"]))
 
     @property
     def numpy_dtype(self) -> np.dtype:
@@ -55,7 +56,8 @@ class KernelInfo(KernelSpec):
 class Module:
     """A built, imported module: ``native`` the extension, ``path`` its file, ``key`` the
     cache key, ``from_cache`` True when this build compiled nothing, ``build_seconds`` the
-    time the build call took, ``kernels`` the registry."""
+    time the build call took, ``kernels`` the registry (each names the compiled unit of its
+    structure: kernels with equal structure share one)."""
 
     native: ModuleType
     path: Path
@@ -75,6 +77,11 @@ class Module:
         kernels = tuple(KernelInfo.from_registry(i, entry)
                         for i, entry in enumerate(native.registry()))
         return cls(native, path, key, from_cache, build_seconds, kernels)
+
+    @property
+    def unit_count(self) -> int:
+        """How many compiled units (distinct structures) the module holds."""
+        return int(self.native.unit_count())
 
     def kernel(self, name: str) -> KernelInfo:
         """The kernel called ``name``; OptionError listing the known names otherwise."""

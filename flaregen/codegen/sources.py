@@ -1,6 +1,7 @@
 """GeneratedSources: the C++ files the code generator emits for one module.
 
-The build stage needs only ``files``; ``kernels`` carries what each kernel is, for reports.
+The build stage needs only ``files``; ``units`` and ``kernels`` say what each unit and kernel
+is, for reports and tests.
 """
 
 from __future__ import annotations
@@ -8,12 +9,34 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["GeneratedSources", "KernelSpec"]
+__all__ = ["GeneratedSources", "KernelSpec", "UnitSpec"]
+
+
+@dataclass(frozen=True)
+class UnitSpec:
+    """One compiled unit: the code of an exponent structure in a form and dtype.
+
+    ``name`` is ``u_`` and a digest of (form, dtype, inputs normalised or not, the exponents
+    of every output), so kernels with equal structure share it whatever their coefficients.
+    """
+
+    name: str
+    form: str
+    dtype: str
+    n_inputs: int
+    n_outputs: int
+    normalised: bool
+    n_coefficients: int
+    terms_per_output: tuple[int, ...]
+    muls: int = 0
+    adds: int = 0
+    fmas: int = 0
 
 
 @dataclass(frozen=True)
 class KernelSpec:
-    """What one generated kernel evaluates (mirrors its registry entry)."""
+    """What one generated kernel evaluates (mirrors its registry entry): a unit and the
+    packed coefficient block it runs on."""
 
     name: str
     form: str
@@ -26,6 +49,7 @@ class KernelSpec:
     muls: int = 0
     adds: int = 0
     fmas: int = 0
+    unit: str = ""
 
     @property
     def terms(self) -> int:
@@ -44,11 +68,12 @@ class KernelSpec:
 @dataclass(frozen=True)
 class GeneratedSources:
     """Emitted translation units: ``files`` is a tuple of (file name, text); every ``.cpp``
-    is compiled on its own (one per kernel, plus ``registry.cpp``) against the runtime
-    headers and linked with the cached bindings object."""
+    is compiled on its own (one per unit, plus ``registry.cpp`` with the kernels'
+    coefficients) against the runtime headers and linked with the cached bindings object."""
 
     files: tuple[tuple[str, str], ...]
     kernels: tuple[KernelSpec, ...] = ()
+    units: tuple[UnitSpec, ...] = ()
     out_dir: Path | None = field(default=None, compare=False)
 
     def text(self, name: str) -> str:
