@@ -19,6 +19,7 @@ from __future__ import annotations
 import difflib
 import functools
 import math
+import reprlib
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -29,9 +30,24 @@ import numpy as np
 from ..errors import GlassError
 from ..numeric import sqrt
 
-__all__ = ["AIR", "WAVELENGTH_RANGE_NM", "CauchyGlass", "ConstantMedium", "Medium",
-           "SellmeierGlass", "catalogue", "checked_wavelengths", "glass_index",
-           "resolve_medium"]
+__all__ = ["AIR", "ND_RANGE", "VD_RANGE", "WAVELENGTH_RANGE_NM", "CauchyGlass",
+           "ConstantMedium", "Medium", "SellmeierGlass", "catalogue", "checked_wavelengths",
+           "glass_index", "resolve_medium", "show_value"]
+
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+_REPR.maxlevel = 3
+
+
+def show_value(value: Any) -> str:
+    """A short repr for error messages: truncated, safe for deep nesting and huge ints."""
+    try:
+        return _REPR.repr(value)
+    except (ValueError, RecursionError):
+        if isinstance(value, int):
+            return f"an integer of {value.bit_length()} bits"
+        return f"a {type(value).__name__}"
+
 
 LAMBDA_C_UM = 0.6563
 LAMBDA_F_UM = 0.4861
@@ -134,8 +150,8 @@ def _lookup(name: str) -> Medium:
     close = difflib.get_close_matches(key, list(glasses), n=4, cutoff=0.5)
     hint = f"closest known: {', '.join(glasses[c].name for c in close)}" if close else \
         f"known glasses: {', '.join(sorted(g.name for g in glasses.values()))}"
-    raise GlassError(
-        f"unknown glass {name!r}; {hint}; or give the glass as {{nd = ..., vd = ...}}")
+    raise GlassError(f"unknown glass {show_value(name)}; {hint}; or give the glass as "
+                     "{nd = ..., vd = ...}")
 
 
 def resolve_medium(spec: Any) -> Medium:
@@ -149,20 +165,45 @@ def resolve_medium(spec: Any) -> Medium:
     if isinstance(spec, str):
         return _lookup(spec)
     if isinstance(spec, dict):
-        unknown = set(spec) - {"nd", "vd", "name"}
-        if unknown or not {"nd", "vd"} <= set(spec):
-            raise GlassError(
-                f"a glass given by numbers needs exactly the keys nd and vd (optional name); "
-                f"got {sorted(spec)}")
-        nd, vd = spec["nd"], spec["vd"]
-        if not all(isinstance(v, int | float) and math.isfinite(v) for v in (nd, vd)):
-            raise GlassError(f"nd and vd must be finite numbers, got nd={nd!r}, vd={vd!r}")
-        if not 1.0 <= nd <= 3.0 or not 5.0 <= vd <= 120.0:
-            raise GlassError(f"glass nd={nd} vd={vd} is outside the accepted range "
-                             "1 <= nd <= 3, 5 <= vd <= 120")
-        name = spec.get("name") or f"nd{nd:g}/vd{vd:g}"
-        return CauchyGlass(name=str(name), nd=float(nd), vd=float(vd))
-    raise GlassError(f"a medium must be a glass name, 'air' or {{nd, vd}}; got {spec!r}")
+        return _numeric_glass(spec)
+    raise GlassError(f"a medium must be a glass name, 'air' or {{nd, vd}}; "
+                     f"got {show_value(spec)}")
+
+
+ND_RANGE = (1.0, 3.0)
+VD_RANGE = (5.0, 120.0)
+
+
+def _finite(value: Any) -> float | None:
+    """``value`` as a finite float, or None for bools, non-numbers, overflow and nan/inf."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _numeric_glass(spec: dict) -> CauchyGlass:
+    """A Cauchy glass from ``{nd, vd[, name]}`` within :data:`ND_RANGE` and :data:`VD_RANGE`."""
+    keys = sorted(show_value(k) if not isinstance(k, str) else k for k in spec)
+    unknown = set(spec) - {"nd", "vd", "name"}
+    if unknown or not {"nd", "vd"} <= set(spec):
+        raise GlassError(
+            f"a glass given by numbers needs exactly the keys nd and vd (optional name); "
+            f"got {show_value(keys)}")
+    nd, vd = _finite(spec["nd"]), _finite(spec["vd"])
+    if nd is None or vd is None:
+        raise GlassError(f"nd and vd must be finite numbers, got nd={show_value(spec['nd'])}, "
+                         f"vd={show_value(spec['vd'])}")
+    if not ND_RANGE[0] <= nd <= ND_RANGE[1] or not VD_RANGE[0] <= vd <= VD_RANGE[1]:
+        raise GlassError(f"glass nd={nd:g} vd={vd:g} is outside the accepted range "
+                         "1 <= nd <= 3, 5 <= vd <= 120")
+    name = spec.get("name")
+    if name is not None and not isinstance(name, str):
+        raise GlassError(f"a glass name must be a string, got {show_value(name)}")
+    return CauchyGlass(name=name or f"nd{nd:g}/vd{vd:g}", nd=nd, vd=vd)
 
 
 WAVELENGTH_RANGE_NM = (200.0, 2500.0)

@@ -4,25 +4,45 @@ Reads the TOML lens format (documented in ``flaregen/lens/library/README.md``), 
 ``.fx`` text format (via :mod:`flaregen.lens.fx`), a bundled lens by name, or a plain
 dictionary. Every problem raises :class:`~flaregen.errors.LensSpecError` (or ``GlassError``)
 with the file, the surface and the field, the bad value and what is accepted.
+
+Files: only a regular file (no FIFO, directory or device) of at most :data:`MAX_FILE_BYTES`
+of UTF-8 text is read. Fields: numbers are ints or floats (not booleans) and finite (a radius
+may be ``inf``); lengths lie within :data:`MIN_LENGTH_MM` - :data:`MAX_LENGTH_MM` (a
+thickness may be 0); a lens has at most
+:data:`MAX_SURFACES` surfaces. The built lens then goes through the physics checks of
+:mod:`flaregen.lens.validate`. ``lenient=True`` (see :func:`lens_from_dict`) clamps the small
+inconsistencies of real lens databases with a :class:`LensWarning` instead of failing.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ..errors import GlassError, LensSpecError
-from . import paraxial
-from .coating import parse_coating
-from .glass import resolve_medium
-from .model import Lens, Sensor, Surface
+import numpy as np
 
-__all__ = ["bundled_lenses", "lens_from_dict", "load_lens"]
+from ..errors import GlassError, LensSpecError
+from . import paraxial, validate
+from .coating import parse_coating
+from .glass import resolve_medium, show_value
+from .model import Lens, Sensor, Surface
+from .validate import LensWarning, surface_label
+
+__all__ = ["MAX_FILE_BYTES", "MAX_LENGTH_MM", "MAX_SURFACES", "MIN_LENGTH_MM", "LensWarning",
+           "bundled_lenses", "lens_from_dict", "load_lens"]
 
 DESIGN_WAVELENGTH_NM = 550.0
+MAX_FILE_BYTES = 10 * 1024 * 1024
+MAX_LENGTH_MM = 1e6
+MIN_LENGTH_MM = 1e-6
+MAX_SURFACES = 500
+MAX_RESOLUTION_PX = 1 << 16
 
 _TOP_KEYS = {"name", "description", "object_distance", "entrance_radius", "field_angle",
              "coating", "sensor", "surfaces"}
@@ -44,24 +64,70 @@ def _number(value: Any, where: _Where, field: str, *, allow_inf: bool = False) -
     if isinstance(value, str) and value.strip().lower() in ("inf", "infinity", "flat"):
         value = math.inf
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise where.error(field, f"{value!r} is not a number")
-    value = float(value)
+        raise where.error(field, f"{show_value(value)} is not a number")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise where.error(field, f"{show_value(value)} is too large for a float") from None
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
         raise where.error(field, f"{value!r} must be a finite number")
     return value
 
 
+def _length(value: Any, where: _Where, field: str, *, zero_ok: bool = False) -> float:
+    """A finite length in mm, at most MAX_LENGTH_MM, and at least MIN_LENGTH_MM (or >= 0 with
+    ``zero_ok``)."""
+    length = _number(value, where, field)
+    if length < 0.0 or (length == 0.0 and not zero_ok):
+        raise where.error(field, f"{length} must be {'>=' if zero_ok else '>'} 0 mm")
+    if 0.0 < length < MIN_LENGTH_MM and not zero_ok:
+        raise where.error(field, f"{length:g} mm is smaller than the accepted "
+                                 f"{MIN_LENGTH_MM:g} mm")
+    if length > MAX_LENGTH_MM:
+        raise where.error(field, f"{length:g} mm is larger than the accepted "
+                                 f"{MAX_LENGTH_MM:g} mm")
+    return length
+
+
 def _check_keys(table: dict, accepted: set[str], where: _Where, field: str) -> None:
-    unknown = sorted(set(table) - accepted)
+    unknown = sorted(show_value(k) if not isinstance(k, str) else k[:60]
+                     for k in set(table) - accepted)
     if unknown:
         raise where.error(field, f"unknown key(s) {', '.join(unknown)}; accepted: "
                                  f"{', '.join(sorted(accepted))}")
 
 
-def _surface(entry: Any, i: int, where: _Where, default_coating) -> Surface:
-    label = f"surfaces[{i}] (surface {i + 1})"
+def _text(data: dict, key: str, default: str, where: _Where) -> str:
+    value = data.get(key, default)
+    if not isinstance(value, str):
+        raise where.error(f"field {key!r}", f"{show_value(value)} must be a string")
+    return value
+
+
+def _semi_aperture(entry: dict, radius: float, label: str, where: _Where,
+                   lenient: bool) -> float:
+    """The clear radius: > 0 and at most |radius| (lenient mode clamps it to |radius|)."""
+    field = f"{label} field 'semi_aperture'"
+    sa = _length(entry["semi_aperture"], where, field)
+    if sa <= abs(radius):
+        return sa
+    message = (f"{sa} mm is larger than |radius| = {abs(radius)} mm; a spherical surface "
+               "cannot be wider than its radius")
+    if not lenient:
+        raise where.error(field, message)
+    if abs(radius) < (1.0 - validate.LENIENT_MAX_SHRINK) * sa:
+        raise where.error(field, f"{message}; clamping it is more than lenient mode's "
+                                 f"{validate.LENIENT_MAX_SHRINK:.0%} reduction")
+    warnings.warn(f"{where.source}: {field}: {sa:g} mm is larger than |radius| = "
+                  f"{abs(radius):g} mm; lenient mode clamped it to {abs(radius):g} mm",
+                  LensWarning, stacklevel=4)
+    return abs(radius)
+
+
+def _surface(entry: Any, i: int, where: _Where, default_coating, lenient: bool) -> Surface:
+    label = surface_label(i)
     if not isinstance(entry, dict):
-        raise where.error(label, f"must be a table, got {entry!r}")
+        raise where.error(label, f"must be a table, got {show_value(entry)}")
     _check_keys(entry, _SURFACE_KEYS, where, label)
     for key in ("radius", "thickness", "medium", "semi_aperture"):
         if key not in entry:
@@ -69,23 +135,15 @@ def _surface(entry: Any, i: int, where: _Where, default_coating) -> Surface:
     radius = _number(entry["radius"], where, f"{label} field 'radius'", allow_inf=True)
     if radius == 0.0:
         radius = math.inf
-    thickness = _number(entry["thickness"], where, f"{label} field 'thickness'")
-    if thickness < 0.0:
-        raise where.error(f"{label} field 'thickness'", f"{thickness} must be >= 0 mm")
-    sa = _number(entry["semi_aperture"], where, f"{label} field 'semi_aperture'")
-    if sa <= 0.0:
-        raise where.error(f"{label} field 'semi_aperture'", f"{sa} must be > 0 mm")
-    if sa > abs(radius):
-        raise where.error(f"{label} field 'semi_aperture'",
-                          f"{sa} mm is larger than |radius| = {abs(radius)} mm; a spherical "
-                          "surface cannot be wider than its radius")
+    thickness = _length(entry["thickness"], where, f"{label} field 'thickness'", zero_ok=True)
+    sa = _semi_aperture(entry, radius, label, where, lenient)
     try:
         medium = resolve_medium(entry["medium"])
     except GlassError as exc:
         raise GlassError(f"{where.source}: {label} field 'medium': {exc}") from None
     stop = entry.get("stop", False)
     if not isinstance(stop, bool):
-        raise where.error(f"{label} field 'stop'", f"{stop!r} must be true or false")
+        raise where.error(f"{label} field 'stop'", f"{show_value(stop)} must be true or false")
     try:
         coating = parse_coating(entry["coating"]) if "coating" in entry else default_coating
     except LensSpecError as exc:
@@ -94,34 +152,33 @@ def _surface(entry: Any, i: int, where: _Where, default_coating) -> Surface:
                    is_stop=stop, coating=coating)
 
 
+def _resolution(res: Any, where: _Where) -> tuple[int, int]:
+    if (not isinstance(res, list) or len(res) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool)
+                       and 0 < v <= MAX_RESOLUTION_PX for v in res)):
+        raise where.error("sensor field 'resolution'",
+                          f"{show_value(res)} must be [width_px, height_px], two integers in "
+                          f"1-{MAX_RESOLUTION_PX}")
+    return res[0], res[1]
+
+
 def _sensor(table: Any, where: _Where) -> tuple[Sensor, float | None]:
     if table is None:
         return Sensor(), None
     if not isinstance(table, dict):
-        raise where.error("sensor", f"must be a table, got {table!r}")
+        raise where.error("sensor", f"must be a table, got {show_value(table)}")
     _check_keys(table, _SENSOR_KEYS, where, "sensor")
-    width = _number(table.get("width", 36.0), where, "sensor field 'width'")
-    if width <= 0.0:
-        raise where.error("sensor field 'width'", f"{width} must be > 0 mm")
-    res = table.get("resolution", [1920, 1080])
-    if (not isinstance(res, list) or len(res) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res)):
-        raise where.error("sensor field 'resolution'",
-                          f"{res!r} must be [width_px, height_px], two positive integers")
+    width = _length(table.get("width", 36.0), where, "sensor field 'width'")
+    width_px, height_px = _resolution(table.get("resolution", [1920, 1080]), where)
     distance = None
     if "distance" in table:
-        distance = _number(table["distance"], where, "sensor field 'distance'")
-        if distance <= 0.0:
-            raise where.error("sensor field 'distance'", f"{distance} must be > 0 mm")
-    return Sensor(width_mm=width, width_px=res[0], height_px=res[1]), distance
+        distance = _length(table["distance"], where, "sensor field 'distance'")
+    return Sensor(width_mm=width, width_px=width_px, height_px=height_px), distance
 
 
-def lens_from_dict(data: dict, source: str = "<dict>") -> Lens:
-    """Validate a lens spec (the TOML structure as a dictionary) and build the :class:`Lens`."""
-    where = _Where(source)
-    if not isinstance(data, dict):
-        raise where.error("top level", "a lens spec must be a table")
-    _check_keys(data, _TOP_KEYS, where, "top level")
+def _surfaces(data: dict, where: _Where, lenient: bool) -> tuple[Surface, ...]:
+    """Parse and check the ``surfaces`` list: the per-surface fields, the stop, the last medium
+    and the lens physics of :func:`flaregen.lens.validate.check_surfaces`."""
     try:
         default_coating = parse_coating(data.get("coating"))
     except LensSpecError as exc:
@@ -129,13 +186,64 @@ def lens_from_dict(data: dict, source: str = "<dict>") -> Lens:
     entries = data.get("surfaces")
     if not isinstance(entries, list) or not entries:
         raise where.error("surfaces", "a lens needs at least one [[surfaces]] entry")
-    surfaces = tuple(_surface(e, i, where, default_coating) for i, e in enumerate(entries))
+    if len(entries) > MAX_SURFACES:
+        raise where.error("surfaces", f"{len(entries)} surfaces; at most {MAX_SURFACES}")
+    surfaces = tuple(_surface(e, i, where, default_coating, lenient)
+                     for i, e in enumerate(entries))
     stops = [i for i, s in enumerate(surfaces) if s.is_stop]
     if len(stops) > 1:
         raise where.error("surfaces", f"more than one stop (surfaces {stops}); at most one")
     if not surfaces[-1].medium.is_air:
-        raise where.error(f"surfaces[{len(surfaces) - 1}] field 'medium'",
+        raise where.error(f"{surface_label(len(surfaces) - 1)} field 'medium'",
                           "the last surface must exit into air")
+    return validate.check_surfaces(surfaces, where.source, lenient=lenient)
+
+
+def _entrance(data: dict, surfaces, curv, thick, indices, object_distance, where) -> float:
+    if "entrance_radius" in data:
+        return _length(data["entrance_radius"], where, "field 'entrance_radius'")
+    stop = next((i for i, s in enumerate(surfaces) if s.is_stop), None)
+    if stop is None:
+        return surfaces[0].semi_aperture
+    pupil = paraxial.entrance_pupil_radius(curv, thick, indices, stop,
+                                           surfaces[stop].semi_aperture, object_distance)
+    return min(surfaces[0].semi_aperture, float(pupil)) if math.isfinite(pupil) else \
+        surfaces[0].semi_aperture
+
+
+def _field(data: dict, efl: float, sensor: Sensor, where: _Where) -> float:
+    """The half-diagonal field angle (deg): ``field_angle`` or derived from sensor and EFL."""
+    if "field_angle" in data:
+        field = _number(data["field_angle"], where, "field 'field_angle'")
+        if not 0.0 < field < 60.0:
+            raise where.error("field 'field_angle'", f"{field} deg must lie in (0, 60)")
+        return field
+    if math.isfinite(efl) and efl != 0.0:
+        return math.degrees(math.atan(sensor.half_diagonal_mm / abs(efl)))
+    raise where.error("field 'field_angle'", "the lens is afocal (infinite EFL), so the "
+                      "field cannot be derived from the sensor; give field_angle in deg")
+
+
+def lens_from_dict(data: dict, source: str = "<dict>", *, lenient: bool = False) -> Lens:
+    """Validate a lens spec (the TOML structure as a dictionary) and build the :class:`Lens`.
+
+    Strict by default: any malformed field or physically impossible lens (overlapping
+    surfaces, zero-thickness glass, wild dispersion, a sensor in front of the last vertex, a
+    field angle of 85 deg or more, see :mod:`flaregen.lens.validate`) raises
+    :class:`~flaregen.errors.LensSpecError` or ``GlassError``, naming the source, the surface
+    and field and the bad value.
+
+    With ``lenient=True`` the small inconsistencies of real lens databases are clamped
+    instead, each with a :class:`LensWarning` naming the surface and the old and new values:
+    a semi-aperture larger than ``|radius|`` becomes ``|radius|``, and semi-apertures whose
+    edge thickness is negative shrink (by at most 25 %) until it is zero. Everything else is
+    an error in both modes, and a lenient lens is one that strict mode accepts.
+    """
+    where = _Where(source)
+    if not isinstance(data, dict):
+        raise where.error("top level", "a lens spec must be a table")
+    _check_keys(data, _TOP_KEYS, where, "top level")
+    surfaces = _surfaces(data, where, lenient)
     sensor, sensor_distance = _sensor(data.get("sensor"), where)
     object_distance = _number(data.get("object_distance", math.inf), where,
                               "field 'object_distance'", allow_inf=True)
@@ -145,38 +253,25 @@ def lens_from_dict(data: dict, source: str = "<dict>") -> Lens:
     curv = [s.curvature for s in surfaces]
     thick = [s.thickness for s in surfaces]
     indices = [1.0] + [float(s.medium.index(DESIGN_WAVELENGTH_NM)) for s in surfaces]
-    efl, _ = paraxial.efl_and_bfl(curv, thick, indices)
-    if sensor_distance is None:
-        sensor_distance = paraxial.image_distance(curv, thick, indices, object_distance)
-        if not math.isfinite(sensor_distance) or sensor_distance <= 0.0:
-            raise where.error("sensor", f"the paraxial image lies at {sensor_distance:.4g} mm "
-                                        "from the last vertex (not a real image); give "
-                                        "sensor.distance")
+    with np.errstate(all="ignore"):
+        efl, _ = paraxial.efl_and_bfl(curv, thick, indices)
+        if sensor_distance is None:
+            sensor_distance = float(paraxial.image_distance(curv, thick, indices,
+                                                            object_distance))
+            if not (math.isfinite(sensor_distance) and 0.0 < sensor_distance <= MAX_LENGTH_MM):
+                raise where.error("sensor", f"the paraxial image lies at {sensor_distance:.4g} "
+                                            "mm from the last vertex (not a real image within "
+                                            f"{MAX_LENGTH_MM:g} mm); give sensor.distance")
+        entrance = _entrance(data, surfaces, curv, thick, indices, object_distance, where)
     sensor_z = sum(thick[:-1]) + sensor_distance
-
-    if "entrance_radius" in data:
-        entrance = _number(data["entrance_radius"], where, "field 'entrance_radius'")
-        if entrance <= 0.0:
-            raise where.error("field 'entrance_radius'", f"{entrance} must be > 0 mm")
-    elif stops:
-        entrance = min(surfaces[0].semi_aperture, paraxial.entrance_pupil_radius(
-            curv, thick, indices, stops[0], surfaces[stops[0]].semi_aperture, object_distance))
-    else:
-        entrance = surfaces[0].semi_aperture
-    if "field_angle" in data:
-        field = _number(data["field_angle"], where, "field 'field_angle'")
-        if not 0.0 < field < 60.0:
-            raise where.error("field 'field_angle'", f"{field} deg must lie in (0, 60)")
-    elif math.isfinite(efl) and efl != 0.0:
-        field = math.degrees(math.atan(sensor.half_diagonal_mm / abs(efl)))
-    else:
-        raise where.error("field 'field_angle'", "the lens is afocal (infinite EFL), so the "
-                          "field cannot be derived from the sensor; give field_angle in deg")
-    name = data.get("name", Path(source).stem if source != "<dict>" else "lens")
-    return Lens(name=str(name), surfaces=surfaces, sensor=sensor, sensor_z=float(sensor_z),
-                entrance_radius=float(entrance), field_angle_deg=float(field),
-                object_distance=object_distance, efl=float(efl),
-                description=str(data.get("description", "")), source=source)
+    field = _field(data, efl, sensor, where)
+    default_name = Path(source).stem if source != "<dict>" else "lens"
+    lens = Lens(name=_text(data, "name", default_name, where), surfaces=surfaces,
+                sensor=sensor, sensor_z=float(sensor_z), entrance_radius=float(entrance),
+                field_angle_deg=float(field), object_distance=object_distance,
+                efl=float(efl), description=_text(data, "description", "", where),
+                source=source)
+    return validate.check_lens(lens, source, field_derived="field_angle" not in data)
 
 
 def _library():
@@ -193,31 +288,93 @@ def bundled_lenses() -> dict[str, str]:
     return out
 
 
-def _read_toml(text: str, source: str) -> Lens:
+def _read_toml(text: str, source: str, lenient: bool = False) -> Lens:
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
         raise LensSpecError(f"{source}: not valid TOML: {exc}") from None
-    return lens_from_dict(data, source)
+    except RecursionError:
+        raise LensSpecError(f"{source}: not valid TOML: arrays or tables nested too deeply "
+                            "for the parser") from None
+    return lens_from_dict(data, source, lenient=lenient)
 
 
-def load_lens(name_or_path: str | Path | Lens) -> Lens:
-    """Load a lens: a bundled name (``flaregen lenses``), a ``.toml`` file or a ``.fx`` file."""
+def _read_regular(fd: int, path: Path) -> bytes:
+    """Up to MAX_FILE_BYTES + 1 bytes of the open file ``fd`` if it is a regular file."""
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        raise LensSpecError(f"{path}: not a regular file (a directory, FIFO or device); a "
+                            "lens file must be a .toml or .fx file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise LensSpecError(f"{path}: {info.st_size} bytes; a lens file may have at most "
+                            f"{MAX_FILE_BYTES} bytes")
+    try:
+        with os.fdopen(fd, "rb", closefd=False) as handle:
+            return handle.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise LensSpecError(f"{path}: cannot read: {exc}") from None
+
+
+def _read_bytes(path: Path) -> bytes:
+    """The bytes of a regular file of at most MAX_FILE_BYTES; LensSpecError otherwise.
+
+    Opens without blocking (a FIFO would otherwise wait for a writer) and checks the opened
+    file itself, so that a FIFO, directory or device is refused rather than read.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        names = ", ".join(bundled_lenses())
+        raise LensSpecError(f"{path}: no such file, and not a bundled lens ({names})") from None
+    except (OSError, ValueError) as exc:
+        raise LensSpecError(f"{path}: cannot read: {exc}") from None
+    try:
+        raw = _read_regular(fd, path)
+    finally:
+        os.close(fd)
+    if len(raw) > MAX_FILE_BYTES:
+        raise LensSpecError(f"{path}: more than {MAX_FILE_BYTES} bytes; too large for a lens")
+    return raw
+
+
+def _read_file(path: Path) -> str:
+    """The UTF-8 text of a lens file (see :func:`_read_bytes`); LensSpecError otherwise."""
+    raw = _read_bytes(path)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise LensSpecError(f"{path}: not UTF-8 text: {exc}") from None
+
+
+def _bundled(name: str):
+    """The bundled lens file called ``name``, or None."""
+    if "/" in name or "\\" in name or "\0" in name or name.endswith((".toml", ".fx")):
+        return None
+    entry = _library().joinpath(f"{name}.toml")
+    try:
+        return entry if entry.is_file() else None
+    except (OSError, ValueError):
+        return None
+
+
+def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens:
+    """Load a lens: a bundled name (``flaregen lenses``), a ``.toml`` file or a ``.fx`` file.
+
+    Only a regular file of at most :data:`MAX_FILE_BYTES` (10 MiB) of UTF-8 text is read.
+    ``lenient`` is passed to :func:`lens_from_dict`: strict (the default) refuses any
+    inconsistency; lenient clamps an over-wide semi-aperture and a negative edge thickness,
+    with a :class:`LensWarning` each.
+    """
     if isinstance(name_or_path, Lens):
         return name_or_path
     text_name = str(name_or_path)
-    bundled = _library().joinpath(f"{text_name}.toml")
-    if "/" not in text_name and not text_name.endswith((".toml", ".fx")) and bundled.is_file():
-        return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)")
+    bundled = _bundled(text_name)
+    if bundled is not None:
+        return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
     path = Path(text_name)
-    if not path.exists():
-        names = ", ".join(bundled_lenses())
-        raise LensSpecError(f"{text_name}: no such file, and not a bundled lens ({names})")
-    try:
-        text = path.read_text("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LensSpecError(f"{path}: cannot read: {exc}") from None
+    text = _read_file(path)
     if path.suffix.lower() == ".fx":
         from .fx import parse_fx
-        return lens_from_dict(parse_fx(text, str(path)), str(path))
-    return _read_toml(text, str(path))
+        return lens_from_dict(parse_fx(text, str(path)), str(path), lenient=lenient)
+    return _read_toml(text, str(path), lenient)
