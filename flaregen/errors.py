@@ -13,12 +13,18 @@ single-line message and exit status 2. Errors about user input also derive from
     │   └── OptionError                 a bad option value (CLI or API)
     ├── FitError(ValueError)            a refit that cannot be done (too few valid samples)
     ├── CompilerNotFoundError           no C++ compiler
-    └── CompilationError                the compiler failed; carries the command and log path
+    ├── CompilationError                the compiler failed; carries the command and log path
+    └── CacheError                      the build cache cannot be used (unwritable, not a
+                                        folder, a lock not obtained in time)
+
+:class:`CacheWarning` (a RuntimeWarning) reports a damaged cache entry that was set aside.
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "CacheError",
+    "CacheWarning",
     "CompilationError",
     "CompilerNotFoundError",
     "FitError",
@@ -80,3 +86,12 @@ class CompilationError(FlaregenError):
         super().__init__(f"{message}\n  command: {' '.join(cmd)}\n  compiler log: {log_path}")
         self.cmd = cmd
         self.log_path = log_path
+
+
+class CacheError(FlaregenError):
+    """The build cache cannot be used; the message names the folder or file, what failed,
+    and ``FLAREGEN_CACHE`` (to choose another folder)."""
+
+
+class CacheWarning(RuntimeWarning):
+    """A damaged cache entry was moved to the cache's ``quarantine/`` and will be rebuilt."""

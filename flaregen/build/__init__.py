@@ -3,10 +3,12 @@
 :func:`build` takes :class:`~flaregen.codegen.sources.GeneratedSources` (its ``.cpp`` units)
 and compiles them with the runtime's pybind11 bindings into ``_flaregen_native``, through a
 content-addressed cache (see :mod:`.cache`): keys first (:mod:`.signature`, no compiler run),
-then a published module if there is one, else a locked build of the missing objects in
-parallel (:mod:`.objects`), a link, an atomic publish, and an explicit-path import
-(:mod:`.loader`). Environment: ``FLAREGEN_CXX`` / ``CXX`` (compiler), ``FLAREGEN_CXXFLAGS``
-(extra flags), ``FLAREGEN_CACHE`` (cache directory).
+then a published module if there is one (checked against its sha256), else a locked build
+of the missing objects in parallel (:mod:`.objects`), a link, an atomic publish, and an
+explicit-path import (:mod:`.loader`); a damaged entry is quarantined and rebuilt.
+Environment: ``FLAREGEN_CXX`` / ``CXX`` (compiler), ``FLAREGEN_CXXFLAGS`` (extra flags),
+``FLAREGEN_CACHE`` (cache directory), ``FLAREGEN_LOCK_TIMEOUT`` and
+``FLAREGEN_COMPILE_TIMEOUT`` (seconds).
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
         progress: ``progress(done, total, label)``, called as units finish and after linking.
         runtime_dir: the C++ runtime headers and ``bindings.cpp`` (default: the installed ones).
 
-    Raises CompilerNotFoundError, CompilationError, or InputError/OptionError for bad input.
+    Raises CompilerNotFoundError, CompilationError, CacheError (unusable cache folder, lock
+    not obtained in time), or InputError/OptionError for bad input.
     """
     start = time.perf_counter()
     files = _files_of(sources)
@@ -70,7 +73,7 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
     from_cache = True
     if found is None:
         with cache.lock(plan.key):
-            found = cache.published(plan.key)
+            found = cache.published(plan.key, heal=True)
             if found is None:
                 from_cache = False
                 found = _build_module(plan, compiler, cache, jobs, progress)

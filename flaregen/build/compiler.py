@@ -5,13 +5,21 @@ caller's ``flags``; gives a :class:`Compiler` (command prefix and version line),
 to compile with, and two runners: :func:`compile_object` (one translation unit to one object)
 and :func:`link_shared` (objects to a shared library). A failed run writes the full compiler
 output to a log file and raises :class:`~flaregen.errors.CompilationError`.
+
+Each compiler process runs in its own process group, dies with the thread that started it
+(Linux: ``PR_SET_PDEATHSIG``), is killed with its group when the caller is interrupted, and is
+stopped after ``FLAREGEN_COMPILE_TIMEOUT`` seconds (default 600). A :class:`Processes` set
+lets a parallel build kill the compilers its other threads are waiting on.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import sysconfig
@@ -20,7 +28,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import CompilationError, CompilerNotFoundError, OptionError
+from ..errors import CompilationError, CompilerNotFoundError, FlaregenError, OptionError
 
 __all__ = [
     "DEFAULT_FLAGS",
@@ -28,7 +36,10 @@ __all__ = [
     "NATIVE_FLAGS",
     "Compiler",
     "FlagChoice",
+    "Processes",
     "compile_object",
+    "compile_timeout",
+    "env_seconds",
     "find_compiler",
     "include_dirs",
     "link_flags",
@@ -48,6 +59,8 @@ _CANDIDATES = ("c++", "g++", "clang++")
 _INSTALL_HINT = ("install a C++17 compiler (e.g. `apt-get install g++`) or set FLAREGEN_CXX "
                  "to its path")
 _ERROR_LINES = 20
+_COMPILE_TIMEOUT = 600.0
+_PR_SET_PDEATHSIG = 1
 
 _memo_lock = threading.Lock()
 _versions: dict[tuple[str, ...], str] = {}
@@ -173,20 +186,22 @@ def include_dirs(runtime_dir: Path, bindings: bool) -> tuple[Path, ...]:
 
 
 def compile_object(compiler: Compiler, source: Path, output: Path, flags: tuple[str, ...],
-                   includes: tuple[Path, ...], log_path: Path, label: str) -> None:
+                   includes: tuple[Path, ...], log_path: Path, label: str,
+                   processes: Processes | None = None) -> None:
     """Compile ``source`` to the object file ``output``; raise CompilationError naming
     ``label`` (the unit's file name) on failure. Runs in the source's directory, so that the
     compiler's messages name the file briefly."""
     cmd = [*compiler.argv, *flags, *(f"-I{d}" for d in includes), "-c", source.name,
            "-o", str(output)]
-    _run(cmd, log_path, f"compiling {label} failed", cwd=source.parent)
+    _run(cmd, log_path, f"compiling {label} failed", cwd=source.parent, processes=processes)
 
 
 def link_shared(compiler: Compiler, objects: list[Path], output: Path,
-                link_flags: tuple[str, ...], log_path: Path) -> list[str]:
+                link_flags: tuple[str, ...], log_path: Path,
+                processes: Processes | None = None) -> list[str]:
     """Link ``objects`` into the shared library ``output``; returns the command run."""
     cmd = [*compiler.argv, *link_flags, *map(str, objects), "-o", str(output)]
-    _run(cmd, log_path, f"linking {output.name} failed")
+    _run(cmd, log_path, f"linking {output.name} failed", processes=processes)
     return cmd
 
 
@@ -197,25 +212,142 @@ def link_flags(flags: tuple[str, ...]) -> tuple[str, ...]:
     return (*flags, *extra)
 
 
-def _run(cmd: list[str], log_path: Path, what: str, cwd: Path | None = None) -> None:
+def env_seconds(name: str, default: float) -> float:
+    """A positive number of seconds from the environment variable ``name`` (else
+    ``default``); OptionError naming the variable for anything else."""
+    value = os.environ.get(name, "").strip()
+    if not value:
+        return default
     try:
-        run = subprocess.run(cmd, capture_output=True, text=True, errors="replace", check=False,
-                             cwd=cwd)
+        seconds = float(value)
+    except ValueError:
+        seconds = -1.0
+    if not seconds > 0:
+        raise OptionError(f"{name}={value!r}: expected a number of seconds > 0")
+    return seconds
+
+
+def compile_timeout() -> float:
+    """Seconds one compiler run may take: ``FLAREGEN_COMPILE_TIMEOUT``, default 600."""
+    return env_seconds("FLAREGEN_COMPILE_TIMEOUT", _COMPILE_TIMEOUT)
+
+
+class Processes:
+    """The compiler processes of one build. :meth:`kill_all` kills those running (with
+    their process groups) and makes later :meth:`start` calls fail."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._running: set[subprocess.Popen] = set()
+        self._killed = False
+
+    def start(self, cmd: list[str], cwd: Path | None) -> subprocess.Popen:
+        with self._lock:
+            if self._killed:
+                raise FlaregenError("build cancelled")
+            proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, errors="replace",
+                                    process_group=0,
+                                    preexec_fn=_die_with_parent(os.getpid()))
+            self._running.add(proc)
+            return proc
+
+    def forget(self, proc: subprocess.Popen) -> None:
+        with self._lock:
+            self._running.discard(proc)
+
+    @property
+    def killed(self) -> bool:
+        return self._killed
+
+    def kill_all(self) -> None:
+        with self._lock:
+            self._killed = True
+            for proc in self._running:
+                _kill(proc)
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    """SIGKILL ``proc`` and its process group, unless it has been reaped."""
+    if proc.returncode is not None:
+        return
+    with contextlib.suppress(OSError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(OSError):
+        proc.kill()
+
+
+def _load_prctl():
+    """libc's prctl on Linux (loaded before any fork), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _load_prctl()
+
+
+def _die_with_parent(parent: int):
+    """A preexec_fn making the child get SIGKILL when the thread that started it dies
+    (Linux only; None elsewhere)."""
+    if _PRCTL is None:
+        return None
+
+    def preexec() -> None:
+        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+
+    return preexec
+
+
+def _run(cmd: list[str], log_path: Path, what: str, cwd: Path | None = None,
+         processes: Processes | None = None) -> None:
+    """Run one compiler command; raise CompilationError with its output on failure."""
+    processes = processes or Processes()
+    timeout = compile_timeout()
+    try:
+        proc = processes.start(cmd, cwd)
     except OSError as exc:
         raise CompilerNotFoundError(f"{what}: cannot run {cmd[0]} ({exc}): "
                                     f"{_INSTALL_HINT}") from exc
-    if run.returncode == 0:
-        return
-    output = (run.stderr + run.stdout).rstrip()
-    log_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        _kill(proc)
+        stdout, stderr = proc.communicate()
+        _fail(cmd, log_path, f"{what}: the compiler did not finish within {timeout:g} s "
+              "(FLAREGEN_COMPILE_TIMEOUT sets the limit in seconds)", None, stdout + stderr, cwd)
+    except BaseException:
+        _kill(proc)
+        proc.wait()
+        raise
+    finally:
+        processes.forget(proc)
+    if processes.killed:
+        raise FlaregenError("build cancelled")  # the caller is raising its own error
+    if proc.returncode != 0:
+        _fail(cmd, log_path, what, proc.returncode, stderr + stdout, cwd)
+
+
+def _fail(cmd: list[str], log_path: Path, what: str, status: int | None, output: str,
+          cwd: Path | None) -> None:
+    """Log a failed run's output and raise CompilationError showing its first lines."""
+    output = output.rstrip()
     where = f"directory: {cwd}\n" if cwd is not None else ""
-    log_path.write_text(f"{where}command: {shlex.join(cmd)}\nexit status: {run.returncode}\n\n"
-                        f"{output}\n")
+    with contextlib.suppress(OSError):
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        log_path.write_text(f"{where}command: {shlex.join(cmd)}\nexit status: "
+                            f"{'killed (timeout)' if status is None else status}\n\n"
+                            f"{output}\n")
     lines = output.splitlines()
     shown = "\n".join(f"    {line}" for line in lines[:_ERROR_LINES])
     more = len(lines) - _ERROR_LINES
     if more > 0:
         shown += f"\n    ... ({more} more lines in the log)"
     where = f" in {cwd}" if cwd is not None else ""
-    raise CompilationError(f"{what} (exit status {run.returncode}){where}:\n{shown}", cmd,
-                           str(log_path))
+    status_text = f" (exit status {status})" if status is not None else ""
+    raise CompilationError(f"{what}{status_text}{where}:\n{shown}", cmd, str(log_path))

@@ -4,7 +4,9 @@ Takes a :class:`~flaregen.build.signature.BuildPlan`, the compiler, the cache, a
 and an optional progress callback; returns the object file of every unit (in plan order).
 Units already in ``objects/`` are not compiled. Each compilation holds the lock of its object
 key and re-checks, so processes sharing a cache compile a unit (notably the slow bindings)
-once. The bindings unit, the slowest, is submitted first.
+once. The bindings unit, the slowest, is submitted first. A cached object that does not match
+its recorded sha256 is quarantined (with a warning, from the calling thread) and compiled
+again. If the build fails or is interrupted, the compilers still running are killed.
 """
 
 from __future__ import annotations
@@ -12,11 +14,13 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+from ..errors import CacheWarning
 from .cache import Cache
-from .compiler import Compiler, compile_object
+from .compiler import Compiler, Processes, compile_object
 from .signature import BuildPlan, Unit
 
 __all__ = ["ProgressFn", "compile_units"]
@@ -40,7 +44,7 @@ def compile_units(plan: BuildPlan, compiler: Compiler, cache: Cache, jobs: int,
 
     todo: dict[str, Unit] = {}
     for unit in plan.units:
-        if cache.object_path(unit.key).exists():
+        if cache.object_ok(unit.key):
             report(f"{unit.name} (cached)")
         elif unit.key in todo:
             report(f"{unit.name} (same text as {todo[unit.key].name})")
@@ -54,30 +58,40 @@ def compile_units(plan: BuildPlan, compiler: Compiler, cache: Cache, jobs: int,
 def _compile_all(units: list[Unit], compiler: Compiler, flags: tuple[str, ...], cache: Cache,
                  jobs: int, report: Callable[[str], None]) -> None:
     units.sort(key=lambda u: not u.bindings)
+    processes = Processes()
     with cf.ThreadPoolExecutor(max_workers=max(1, min(jobs, len(units)))) as pool:
-        futures = {pool.submit(_compile_one, u, compiler, flags, cache): u for u in units}
+        futures = {pool.submit(_compile_one, u, compiler, flags, cache, processes): u
+                   for u in units}
         try:
             for future in cf.as_completed(futures):
-                future.result()
+                note = future.result()
+                if note is not None:
+                    warnings.warn(note, CacheWarning, stacklevel=4)
                 report(futures[future].name)
         except BaseException:
             for future in futures:
                 future.cancel()
+            processes.kill_all()
             raise
 
 
-def _compile_one(unit: Unit, compiler: Compiler, flags: tuple[str, ...], cache: Cache) -> None:
+def _compile_one(unit: Unit, compiler: Compiler, flags: tuple[str, ...], cache: Cache,
+                 processes: Processes) -> str | None:
+    """Compile ``unit`` into the cache unless a good object is there by the time its lock is
+    held; returns the warning about a damaged object that was set aside, if any."""
     with cache.lock(unit.key):
-        if cache.object_path(unit.key).exists():
-            return
+        if cache.object_ok(unit.key):
+            return None
+        note = cache.heal_object(unit.key)
         folder = cache.write_source(unit.key, [*unit.side_files, (unit.name, unit.text)])
         source = folder / unit.name
         tmp = cache.new_object_path(unit.key)
         try:
             start = time.perf_counter()
             compile_object(compiler, source, tmp, flags, unit.includes,
-                           cache.log_path(unit.name, unit.key), unit.name)
+                           cache.log_path(unit.name, unit.key), unit.name, processes)
             cache.store_object(tmp, unit.key, time.perf_counter() - start)
         finally:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
+    return note
