@@ -24,4 +24,22 @@ __attribute__((noinline)) T fg_ipow(T base, int exponent) {
     return result;
 }
 
+// Integer power with a compile-time exponent, for the `monomial` form (lentil-style sums of
+// coefficient times power products): unrolled by the templates into repeated squaring and
+// always inlined, so that no call survives in a batch loop at any degree.
+template <int E, typename T>
+__attribute__((always_inline)) inline T fg_pow(T base) {
+    static_assert(E >= 0, "fg_pow needs a non-negative exponent");
+    if constexpr (E == 0) {
+        return T(1);
+    } else if constexpr (E == 1) {
+        return base;
+    } else if constexpr (E % 2 == 0) {
+        const T half = fg_pow<E / 2>(base);
+        return half * half;
+    } else {
+        return base * fg_pow<E - 1>(base);
+    }
+}
+
 #endif  // FLAREGEN_KERNEL_IMPL_H

@@ -7,7 +7,7 @@ import json
 import pytest
 
 import flaregen as fg
-from flaregen.bench import run_bench
+from flaregen.bench import FORMS, run_bench
 from flaregen.cli import main
 from flaregen.poly import PolySystem, ghost_system
 
@@ -21,7 +21,7 @@ def test_bench_report_is_consistent():
     doublet = fg.load_lens("doublet")
     systems = [("tiny", TINY, None), ("ghost3", ghost_system(doublet, (2, 0), 3), doublet)]
     report = run_bench(systems, threads=(1, 2), rays=4096, repeats=3)
-    assert len(report.rows) == 2 * 4 * 2
+    assert len(report.rows) == 2 * len(FORMS) * 2
     peak = report.machine["fma_peak_gfma_per_s_per_core"]
     assert peak > 0
     by_key = {(r.system, r.form, r.threads): r for r in report.rows}

@@ -6,6 +6,9 @@ statements index as ``C[k]``, integer tables (``table`` form only) and the cost 
 
 - ``naive``: every term as its coefficient times ``fg_ipow(u, e)`` per variable (a run-time
   repeated-squaring loop, the seed's faster pow), summed per output.
+- ``monomial``: lentil-style: per output a sum of coefficient times ``fg_pow<e>(u)`` per
+  variable, with compile-time exponents that the runtime unrolls and always inlines (the
+  strongest plain-sum baseline: what a good compiler makes of emitted power products).
 - ``table``: the seed's ``memo_all``: a table of every power of every input, then a loop over
   a coefficient/exponent table per output (data-driven, not straight-line).
 - ``shared``: every monomial any output uses computed once, each as a lower monomial times one
@@ -15,7 +18,8 @@ statements index as ``C[k]``, integer tables (``table`` form only) and the cost 
   that occurs in the most remaining terms (ties: the lowest input index).
 
 Every form starts with the prologue u_i = (in[i] - offset_i) * (1 / scale_i) when the system
-normalises its inputs. ``shared`` and ``horner`` are straight-line: no loop, branch or pow.
+normalises its inputs. ``monomial``, ``shared`` and ``horner`` are straight-line: no loop,
+branch or run-time pow.
 """
 
 from __future__ import annotations
@@ -102,6 +106,23 @@ def _lower_naive(system: PolySystem) -> Lowered:
             b.statements.append(ir.AddTo(acc, ir.Mul(term, prod)))
         b.statements.append(ir.Out(k, ir.Var(acc)))
     return _finish("naive", b)
+
+
+# monomial -------------------------------------------------------------------------------
+def _lower_monomial(system: PolySystem) -> Lowered:
+    b = _Builder()
+    u = _prologue(b, system)
+    for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
+        acc = f"acc{k}"
+        b.statements.append(ir.Acc(acc, ir.Num(0.0)))
+        for row, c in zip(exps, coefs, strict=True):
+            term = b.coef(c)
+            for v, e in enumerate(row):
+                if e:
+                    term = ir.Mul(term, u[v] if e == 1 else ir.Pow(u[v], int(e)))
+            b.statements.append(ir.AddTo(acc, term))
+        b.statements.append(ir.Out(k, ir.Var(acc)))
+    return _finish("monomial", b)
 
 
 # table ----------------------------------------------------------------------------------
@@ -236,8 +257,8 @@ def _lower_horner(system: PolySystem) -> Lowered:
     return _finish("horner", b)
 
 
-FORMS = {"naive": _lower_naive, "table": _lower_table, "shared": _lower_shared,
-         "horner": _lower_horner}
+FORMS = {"naive": _lower_naive, "table": _lower_table, "monomial": _lower_monomial,
+         "shared": _lower_shared, "horner": _lower_horner}
 
 
 def lower(system: PolySystem, form: str) -> Lowered:

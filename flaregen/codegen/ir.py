@@ -6,7 +6,8 @@ immutable NamedTuples.
 
 Expressions: ``Var`` (a named value), ``Coef`` (entry of the kernel's packed coefficient
 array), ``Num`` (a floating literal), ``Int`` (an integer literal), ``Mul``, ``Add``,
-``Fma`` (a * b + c), ``Call`` (a runtime helper), ``Index`` (array element).
+``Fma`` (a * b + c), ``Call`` (a runtime helper), ``Pow`` (an integer power with a
+compile-time exponent, unrolled by the C++ runtime's ``fg_pow``), ``Index`` (array element).
 Statements: ``Let`` (a new constant), ``Acc`` (a new mutable accumulator), ``AddTo``
 (accumulate), ``Out`` (store output k), ``Array`` (a local array), ``SetAt`` (store to an
 array element), ``For`` (a counted loop; only the data-driven ``table`` form uses it).
@@ -17,7 +18,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 __all__ = ["Acc", "Add", "AddTo", "Array", "Call", "Coef", "Cost", "Fma", "For", "Index", "Int",
-           "Let", "Mul", "Num", "Out", "SetAt", "Var", "cost"]
+           "Let", "Mul", "Num", "Out", "Pow", "SetAt", "Var", "cost", "pow_multiplies"]
 
 
 class Var(NamedTuple):
@@ -57,6 +58,13 @@ class Fma(NamedTuple):
 class Call(NamedTuple):
     fn: str
     args: tuple
+
+
+class Pow(NamedTuple):
+    """base ** exponent, exponent a compile-time integer >= 1."""
+
+    base: object
+    exponent: int
 
 
 class Index(NamedTuple):
@@ -126,6 +134,34 @@ def _ipow_cost(exponent: int) -> int:
     return exponent.bit_length() + bin(exponent).count("1")
 
 
+def _pow_chain(exponent: int) -> list[int]:
+    """The powers ``fg_pow<exponent>`` multiplies out: squaring halves an even exponent, one
+    multiplication lowers an odd one."""
+    chain = []
+    while exponent > 1:
+        chain.append(exponent)
+        exponent = exponent // 2 if exponent % 2 == 0 else exponent - 1
+    return chain
+
+
+def pow_multiplies(exponent: int) -> int:
+    """Multiplications of one ``fg_pow<exponent>``."""
+    return len(_pow_chain(exponent))
+
+
+def _collect_pows(e, seen: set) -> None:
+    """Add the (base, power) products of every Pow in ``e`` to ``seen``."""
+    if isinstance(e, Pow):
+        seen.update((e.base, p) for p in _pow_chain(e.exponent))
+        _collect_pows(e.base, seen)
+    elif isinstance(e, Mul | Add | Fma):
+        for part in e:
+            _collect_pows(part, seen)
+    elif isinstance(e, Call):
+        for a in e.args:
+            _collect_pows(a, seen)
+
+
 def _expr_cost(e) -> Cost:
     if isinstance(e, Mul):
         return Cost(1, 0, 0) + _expr_cost(e.a) + _expr_cost(e.b)
@@ -133,6 +169,8 @@ def _expr_cost(e) -> Cost:
         return Cost(0, 1, 0) + _expr_cost(e.a) + _expr_cost(e.b)
     if isinstance(e, Fma):
         return Cost(0, 0, 1) + _expr_cost(e.a) + _expr_cost(e.b) + _expr_cost(e.c)
+    if isinstance(e, Pow):  # counted once per distinct product by cost()
+        return _expr_cost(e.base)
     if isinstance(e, Call):
         base = sum((_expr_cost(a) for a in e.args), Cost())
         if e.fn == "fg_ipow":
@@ -144,11 +182,23 @@ def _expr_cost(e) -> Cost:
 
 
 def cost(statements) -> Cost:
-    """Floating-point multiplications, additions and FMAs that one ray executes."""
+    """Floating-point multiplications, additions and FMAs that one ray executes.
+
+    ``Pow`` nodes are pure and always inlined, so the compiler computes each power of a base
+    once: their multiplications count once per distinct (base, power) in the statements.
+    """
+    pows: set = set()
+    for s in statements:
+        if isinstance(s, Let | Acc | Out | SetAt | AddTo):
+            _collect_pows(s.expr, pows)
+    return _cost(statements) + Cost(len(pows), 0, 0)
+
+
+def _cost(statements) -> Cost:
     total = Cost()
     for s in statements:
         if isinstance(s, For):
-            total = total + cost(s.body).scaled(s.trips)
+            total = total + _cost(s.body).scaled(s.trips)
         elif isinstance(s, AddTo) and isinstance(s.expr, Mul):  # contracted to an FMA
             total = total + Cost(0, 0, 1) + _expr_cost(s.expr.a) + _expr_cost(s.expr.b)
         elif isinstance(s, AddTo):

@@ -3,7 +3,8 @@
 Floating literals have 17 significant digits (enough to round-trip a double) and an ``f``
 suffix for float32, so the same system always prints the same bytes. ``a * b + c`` is
 printed as such and contracted to an FMA by the compiler (``-ffp-contract=fast``); no ``pow``
-is ever printed. Unknown nodes raise ``TypeError`` (strict printing).
+is ever printed (``Pow`` prints the runtime's compile-time ``fg_pow<E>(x)``). Unknown nodes
+raise ``TypeError`` (strict printing).
 """
 
 from __future__ import annotations
@@ -65,6 +66,13 @@ class CppPrinter:
     @expr.register
     def _(self, node: ir.Call) -> str:
         return f"{node.fn}({', '.join(self.expr(a) for a in node.args)})"
+
+    @expr.register
+    def _(self, node: ir.Pow) -> str:
+        exponent = int(node.exponent)
+        if exponent < 1:
+            raise ValueError(f"Pow needs an exponent >= 1, got {exponent}")
+        return f"fg_pow<{exponent}>({self.expr(node.base)})"
 
     @expr.register
     def _(self, node: ir.Mul) -> str:

@@ -43,22 +43,48 @@ def _fmt(value, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
-def _print(report, sweep) -> None:
-    m = report.machine
-    print(f"measured FMA peak: {m['fma_peak_gfma_per_s_per_core']:.1f} G FMA/s per core "
-          f"(float32, {m['cores']} cores)")
-    print(f"{'system':>10} {'deg':>3} {'form':>7} {'thr':>3} {'terms':>6} {'ns/ray':>9} "
-          f"{'Mray/s':>8} {'scalar':>8} {'numpy':>8} {'mul':>5} {'fma':>5} {'peak':>6} "
-          f"{'xtable':>7} {'xnumpy':>7} {'max px':>8} {'comp s':>6}")
+def _print_machine(m: dict) -> None:
+    print(f"CPU: {m['cpu_model']}, {m['cores']} cores; measured FMA peak "
+          f"{m['fma_peak_gfma_per_s_per_core']:.1f} G FMA/s per core (float32)")
+    print(f"compiler: {' '.join(m['compiler_argv'])} ({m['compiler_version']})")
+    print(f"flags ({m['compiler_flags_source']}): {' '.join(m['compiler_flags'])}")
+
+
+def _print_baselines(report) -> None:
+    print("baselines, ns/ray (one thread; NumPy = PolySystem.evaluate, chain + GEMM; numba = "
+          "@njit(fastmath) Horner; trace = exact tracer, float64)")
+    print(f"{'system':>10} {'deg':>3} {'NumPy':>9} {'numba':>9} {'trace':>9}")
+    seen = set()
     for r in report.rows:
-        print(f"{r.system:>10} {r.degree:3d} {r.form:>7} {r.threads:3d} {r.terms:6d} "
-              f"{r.ns_per_ray:9.2f} {r.rays_per_s / 1e6:8.1f} {r.scalar_ns_per_ray:8.1f} "
-              f"{r.numpy_ns_per_ray:8.1f} {r.muls + r.adds:5d} {r.fmas:5d} "
+        if r.system not in seen:
+            seen.add(r.system)
+            print(f"{r.system:>10} {r.degree:3d} {r.numpy_ns_per_ray:9.1f} "
+                  f"{_fmt(r.numba_ns_per_ray, '9.2f')} {_fmt(r.trace_ns_per_ray, '9.0f')}")
+
+
+def _print_rows(report) -> None:
+    print(f"{'system':>10} {'deg':>3} {'form':>8} {'thr':>3} {'terms':>5} {'ns/ray':>8} "
+          f"{'scalar':>7} {'aos+':>6} {'mul':>5} {'fma':>5} {'peak':>6} {'xtable':>7} "
+          f"{'xmono':>6} {'xgemm':>7} {'xnumba':>6} {'max px':>7} {'comp s':>6}")
+    for r in report.rows:
+        print(f"{r.system:>10} {r.degree:3d} {r.form:>8} {r.threads:3d} {r.terms:5d} "
+              f"{r.ns_per_ray:8.2f} {r.scalar_ns_per_ray:7.1f} "
+              f"{_fmt(r.aos_overhead_ns_per_ray, '6.1f')} {r.muls + r.adds:5d} {r.fmas:5d} "
               f"{100 * r.fma_peak_fraction:5.1f}% {_fmt(r.speedup_vs_table, '7.1f')} "
-              f"{r.speedup_vs_numpy:7.1f} {_fmt(r.max_error_px, '8.3f')} "
+              f"{_fmt(r.speedup_vs_monomial, '6.2f')} {r.speedup_vs_numpy:7.1f} "
+              f"{_fmt(r.speedup_vs_numba, '6.2f')} {_fmt(r.max_error_px, '7.3f')} "
               f"{_fmt(r.compile_s, '6.2f')}")
+
+
+def _print(report, sweep) -> None:
+    _print_machine(report.machine)
+    _print_baselines(report)
+    print("kernels (aos+ = Module.evaluate on row-major float64 rays minus evaluate_soa, "
+          "ns/ray; x = speed-up over table, monomial, NumPy GEMM, numba)")
+    _print_rows(report)
     if sweep:
-        print("pruning sweep (Horner, one thread): time vs image L-infinity to all terms")
+        print("pruning sweep (Horner, one thread, the rendered kernels with their rim "
+              "outputs): time vs image L-infinity to all terms")
         print(f"{'pass':>16} {'terms':>6} {'ns/ray':>8} {'speedup':>8} {'max px':>8} "
               f"{'Linf':>10} {'Linf rel':>9}")
         for s in sweep:
@@ -144,7 +170,7 @@ def register(sub) -> None:
                                                              <= 11, "degrees 1..11"),
                    default=[3, 5, 7], help="degrees (default 3,5,7)")
     p.add_argument("--forms", type=_forms, default=list(FORMS),
-                   help="forms (default naive,table,shared,horner)")
+                   help=f"forms (default {','.join(FORMS)})")
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     p.add_argument("--prune", action="append", metavar="SPEC",
                    help="passes applied to every benchmarked system, e.g. budget:0.25px")

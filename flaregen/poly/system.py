@@ -8,10 +8,17 @@ The polynomials are in the normalised variables u_i = (X_i - input_offset[i]) /
 input_scale[i] of the raw inputs X (offset 0 and scale 1 unless a pass or the wavelength input
 chose otherwise); :meth:`PolySystem.evaluate` takes raw inputs. Terms of each output are kept in
 graded order, duplicates summed, exact zeros dropped.
+
+:meth:`PolySystem.evaluate` is the NumPy fast path: per chunk of :data:`EVAL_CHUNK` rays, every
+monomial any output uses is computed once as a lower monomial times one input (the parent
+chain), then one matrix product with the (outputs, monomials) coefficient matrix gives every
+output. :meth:`PolySystem.evaluate_direct` is the plain per-output sum of power products it is
+tested against.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -19,7 +26,10 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["PolySystem", "SystemInfo", "monomial_values", "power_table"]
+__all__ = ["EVAL_CHUNK", "MonomialChain", "PolySystem", "SystemInfo", "monomial_chain",
+           "monomial_values", "power_table"]
+
+EVAL_CHUNK = 4096  # rays per chunk of the fast evaluator: its monomial table stays in cache
 
 
 def power_table(u: np.ndarray, degree: int) -> list[np.ndarray]:
@@ -41,6 +51,86 @@ def monomial_values(powers: list[np.ndarray], exps: np.ndarray) -> np.ndarray:
         if exps[:, v].any():
             values *= table[:, exps[:, v]]
     return values
+
+
+@dataclass(frozen=True)
+class MonomialChain:
+    """Monomials closed under taking parents, each a lower monomial times one input.
+
+    ``exponents`` (T, n) starts with the constant monomial; ``steps`` lists per (degree,
+    input) ``(start, stop, parents, v)``: rows ``start:stop`` are rows ``parents`` times input
+    ``v`` (parents come earlier). ``matrix`` (outputs, T) holds the coefficients.
+    """
+
+    exponents: np.ndarray
+    steps: tuple[tuple[int, int, np.ndarray, int], ...]
+    matrix: np.ndarray
+
+
+def _parent_input(m: tuple[int, ...], present: set) -> int:
+    """The input to lower ``m`` by: one whose parent is already present, else the last one."""
+    used = [v for v, e in enumerate(m) if e]
+    for v in used:
+        if _lower(m, v) in present:
+            return v
+    return used[-1]
+
+
+def _lower(m: tuple[int, ...], v: int) -> tuple[int, ...]:
+    return (*m[:v], m[v] - 1, *m[v + 1:])
+
+
+def monomial_chain(exponents: Sequence[np.ndarray], coefficients: Sequence[np.ndarray],
+                   n_inputs: int) -> MonomialChain:
+    """The :class:`MonomialChain` of the union of ``exponents`` (one table per output)."""
+    present = {tuple(int(e) for e in row) for table in exponents for row in table}
+    present.add((0,) * n_inputs)
+    parent_of: dict[tuple[int, ...], tuple[tuple[int, ...], int]] = {}
+    todo = sorted(present, key=sum)
+    while todo:
+        m = todo.pop()
+        if sum(m) == 0 or m in parent_of:
+            continue
+        v = _parent_input(m, present)
+        parent = _lower(m, v)
+        parent_of[m] = (parent, v)
+        if parent not in present:
+            present.add(parent)
+            todo.append(parent)
+    order = sorted(present, key=lambda m: (sum(m), parent_of.get(m, ((), -1))[1], m))
+    index = {m: i for i, m in enumerate(order)}
+    steps = []
+    start = 1
+    while start < len(order):
+        key = (sum(order[start]), parent_of[order[start]][1])
+        stop = start
+        while stop < len(order) and (sum(order[stop]), parent_of[order[stop]][1]) == key:
+            stop += 1
+        parents = np.array([index[parent_of[m][0]] for m in order[start:stop]], dtype=np.intp)
+        steps.append((start, stop, parents, key[1]))
+        start = stop
+    matrix = np.zeros((len(exponents), len(order)))
+    for k, (table, coefs) in enumerate(zip(exponents, coefficients, strict=True)):
+        for row, c in zip(table, coefs, strict=True):
+            matrix[k, index[tuple(int(e) for e in row)]] += c
+    exps = np.array(order, dtype=np.int64).reshape(len(order), n_inputs)
+    return MonomialChain(exps, tuple(steps), matrix)
+
+
+def _chain_evaluate(chain: MonomialChain, ut: np.ndarray, dtype) -> np.ndarray:
+    """Outputs (n_outputs, N) at normalised inputs ``ut`` (n_inputs, N), chunk by chunk."""
+    n = ut.shape[1]
+    out = np.empty((chain.matrix.shape[0], n), dtype=dtype)
+    matrix = chain.matrix.astype(dtype, copy=False)
+    table = np.empty((len(chain.exponents), min(n, EVAL_CHUNK)), dtype=dtype)
+    for lo in range(0, n, EVAL_CHUNK):
+        hi = min(n, lo + EVAL_CHUNK)
+        m = table[:, :hi - lo]
+        m[0] = 1.0
+        for start, stop, parents, v in chain.steps:
+            np.multiply(m[parents], ut[v, lo:hi], out=m[start:stop])
+        np.matmul(matrix, m, out=out[:, lo:hi])
+    return out
 
 
 @dataclass(frozen=True)
@@ -215,16 +305,38 @@ class PolySystem:
     def normalise_inputs(self, x: np.ndarray) -> np.ndarray:
         return (x - np.asarray(self.input_offset)) / np.asarray(self.input_scale)
 
-    def evaluate(self, x) -> np.ndarray:
-        """Evaluate at raw inputs ``x`` (N, n_inputs) (or one point); returns (N, n_outputs)."""
+    @functools.cached_property
+    def chain(self) -> MonomialChain:
+        """The monomials of the fast evaluator (computed once per system)."""
+        return monomial_chain(self.exponents, self.coefficients, self.n_inputs)
+
+    def _rows(self, x, what: str) -> tuple[np.ndarray, bool]:
         arr = np.asarray(x, dtype=np.float64)
         single = arr.ndim == 1
         arr = arr.reshape(-1, self.n_inputs) if single else arr
         if arr.ndim != 2 or arr.shape[1] != self.n_inputs:
-            raise InputError(f"evaluate needs shape (N, {self.n_inputs}) for inputs "
+            raise InputError(f"{what} needs shape (N, {self.n_inputs}) for inputs "
                              f"{self.inputs}, got {np.shape(x)}")
-        u = self.normalise_inputs(arr)
-        powers = power_table(u, self.degree)
+        return arr, single
+
+    def evaluate(self, x, dtype=np.float64) -> np.ndarray:
+        """Evaluate at raw inputs ``x`` (N, n_inputs) (or one point); returns (N, n_outputs).
+
+        The fast path (see the module docstring), computed in ``dtype`` (float64 by default;
+        float32 for a like-for-like baseline of float32 kernels)."""
+        arr, single = self._rows(x, "evaluate")
+        dtype = np.dtype(dtype)
+        if dtype not in (np.float32, np.float64):
+            raise InputError(f"evaluate computes in float32 or float64, not {dtype}")
+        ut = np.ascontiguousarray(self.normalise_inputs(arr).T, dtype=dtype)
+        out = _chain_evaluate(self.chain, ut, dtype).T
+        return out[0] if single else out
+
+    def evaluate_direct(self, x) -> np.ndarray:
+        """Per-output sums of coefficient times power products, in float64: the plain
+        reference the fast :meth:`evaluate` is tested against."""
+        arr, single = self._rows(x, "evaluate_direct")
+        powers = power_table(self.normalise_inputs(arr), self.degree)
         out = np.empty((arr.shape[0], self.n_outputs))
         for k, (e, c) in enumerate(zip(self.exponents, self.coefficients, strict=True)):
             out[:, k] = monomial_values(powers, e) @ c
