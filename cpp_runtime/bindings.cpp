@@ -332,5 +332,5 @@ PYBIND11_MODULE(_flaregen_native, m) {
           py::arg("repeats"), "ns per ray of repeated per-ray calls");
     m.def("fma_peak", &fma_peak, py::arg("repeats") = 5, py::arg("iterations") = 20000000,
           "measured float32 FMA throughput of one core (G FMA/s) per repeat");
-    flaregen_render::bind(m);
+    flaregen_render::bind_module(m);
 }

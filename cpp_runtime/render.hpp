@@ -1,110 +1,250 @@
-// flaregen renderer, Python entry point: converts the driver's arguments
-// (flaregen/render/driver.py) and runs the renderer of fg_renderer.hpp.
+// Python face of the renderer core (fg_render.hpp): reads the driver's typed plan
+// (flaregen/render/plan.py: a dict of scalars and numpy structured arrays whose fields are
+// defined there once), wraps the exact tracer as an Evaluator, polls for Ctrl-C and
+// progress while the core runs with the GIL released, and returns the layer images.
 #pragma once
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <memory>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
-#include "fg_renderer.hpp"
+#include "fg_render.hpp"
 
 namespace flaregen_render {
+namespace py = pybind11;
 
-inline Config parse_config(const py::dict& d) {
-    Config c;
-    c.width = d["width"].cast<int>();
-    c.height = d["height"].cast<int>();
-    c.pixel_mm = d["pixel_mm"].cast<double>();
-    c.half_w = d["half_w"].cast<double>();
-    c.half_h = d["half_h"].cast<double>();
-    c.blades = d["blades"].cast<int>();
-    c.iris_rotation = d["iris_rotation"].cast<double>();
-    c.stop_radius = d["stop_radius"].cast<double>();
-    c.has_stop = d["has_stop"].cast<bool>();
-    c.entrance_radius = d["entrance_radius"].cast<double>();
-    c.coarse = d["coarse"].cast<int>();
-    c.fine = d["fine"].cast<int>();
-    c.coarse_margin_mm = d["coarse_margin_mm"].cast<double>();
-    c.fine_margin_mm = d["fine_margin_mm"].cast<double>();
-    c.restrict_pupil = d["restrict_pupil"].cast<bool>();
-    c.lambert = d["lambert"].cast<bool>();
-    c.seed = d["seed"].cast<uint64_t>();
-    c.threads = d["threads"].cast<int>();
-    c.packet = d["packet"].cast<long>();
-    c.cells_per_unit = d["cells_per_unit"].cast<long>();
-    if (c.width <= 0 || c.height <= 0 || c.pixel_mm <= 0 || c.packet <= 0 ||
-        c.cells_per_unit <= 0 || c.coarse <= 0 || c.fine <= 0 || c.entrance_radius <= 0)
-        throw std::invalid_argument("render: bad image, grid or packet configuration");
-    return c;
+// f(inputs (n_in, n) float64, job index) -> (n_out, n) float64 with NaN rows for rays that
+// fail; takes the GIL for each packet.
+class PythonEvaluator : public Evaluator {
+public:
+    PythonEvaluator(py::object fn, int n_in, int n_out, int job)
+        : fn_(std::move(fn)), n_in_(n_in), n_out_(n_out), job_(job) {}
+    ~PythonEvaluator() override {
+        py::gil_scoped_acquire gil;
+        fn_ = py::object();
+    }
+    void eval(float* const* in, float* const* out, long n) override {
+        py::gil_scoped_acquire gil;
+        py::array_t<double> a({long(n_in_), n});
+        auto av = a.mutable_unchecked<2>();
+        for (int i = 0; i < n_in_; ++i)
+            for (long r = 0; r < n; ++r) av(i, r) = in[i][r];
+        py::array_t<double, py::array::c_style | py::array::forcecast> res = fn_(a, job_);
+        if (res.ndim() != 2 || res.shape(0) != n_out_ || res.shape(1) != n)
+            throw std::runtime_error("the exact evaluator returned the wrong shape");
+        auto rv = res.unchecked<2>();
+        for (int o = 0; o < n_out_; ++o)
+            for (long r = 0; r < n; ++r) out[o][r] = float(rv(o, r));
+    }
+
+private:
+    py::object fn_;
+    int n_in_, n_out_, job_;
+};
+
+namespace bind {
+
+template <typename T>
+T scalar(const py::dict& d, const char* key) {
+    if (!d.contains(key)) throw PlanError(std::string("render plan: missing config key ") + key);
+    try {
+        return d[key].cast<T>();
+    } catch (const py::cast_error&) {
+        throw PlanError(std::string("render plan: config key ") + key + " has the wrong type");
+    }
 }
 
-inline Job parse_job(const py::dict& d) {
-    Job j;
-    j.kernel = d["kernel"].cast<int>();
-    j.n_inputs = d["n_inputs"].cast<int>();
-    j.n_outputs = d["n_outputs"].cast<int>();
-    j.wavelength_nm = d["wavelength_nm"].cast<double>();
-    j.lambda_index = d["lambda_index"].cast<int>();
-    j.transmission = d["transmission"].cast<double>();
-    j.out_x = d["out_x"].cast<int>();
-    j.out_y = d["out_y"].cast<int>();
-    j.out_dx = d["out_dx"].cast<int>();
-    j.out_dy = d["out_dy"].cast<int>();
-    j.stop_cols = d["stop_cols"].cast<std::vector<int>>();
-    j.rim_cols = d["rim_cols"].cast<std::vector<int>>();
-    j.rim_r2 = d["rim_r2"].cast<std::vector<double>>();
-    j.path_id = d["path_id"].cast<int>();
-    return j;
+// Field `name` of a structured array as a C-contiguous (rows, width) array of T.
+template <typename T>
+py::array_t<T, py::array::c_style | py::array::forcecast> field(const py::array& rec,
+                                                                const char* name, long width) {
+    py::object f;
+    try {
+        f = rec[py::str(name)];
+    } catch (const py::error_already_set&) {
+        throw PlanError(std::string("render plan: missing field ") + name);
+    }
+    auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(f);
+    if (!a) throw PlanError(std::string("render plan: field ") + name + " has the wrong type");
+    const long rows = long(rec.size());
+    if (a.size() != rows * width)
+        throw PlanError(std::string("render plan: field ") + name + " has the wrong shape");
+    return a;
 }
 
-// render(config, jobs, probe_jobs, emitters (E, 6), samples (E,), probes (P, 3),
-//        spectra (E, L), rgb (L, 3), exact, progress) -> (image (H, W, 3) float32, stats)
-inline py::tuple render(py::dict config, py::list jobs, std::vector<std::vector<int>> probe_jobs,
-                        py::array_t<double, py::array::c_style | py::array::forcecast> emitters,
-                        py::array_t<long, py::array::c_style | py::array::forcecast> samples,
-                        py::array_t<double, py::array::c_style | py::array::forcecast> probes,
-                        py::array_t<double, py::array::c_style | py::array::forcecast> spectra,
-                        py::array_t<double, py::array::c_style | py::array::forcecast> rgb,
-                        py::object exact, py::object progress) {
-    Config c = parse_config(config);
-    std::vector<Job> js;
-    for (auto item : jobs) js.push_back(parse_job(item.cast<py::dict>()));
-    if (emitters.ndim() != 2 || emitters.shape(1) != 6 || samples.ndim() != 1 ||
-        samples.shape(0) != emitters.shape(0))
-        throw std::invalid_argument("render: emitters must be (E, 6) with E sample counts");
-    auto ev = emitters.unchecked<2>();
-    auto sv = samples.unchecked<1>();
-    std::vector<Emitter> es;
-    for (long e = 0; e < ev.shape(0); ++e)
-        es.push_back({ev(e, 0), ev(e, 1), ev(e, 2), ev(e, 3), ev(e, 4), int(ev(e, 5)), sv(e)});
-    if (probes.ndim() != 2 || probes.shape(1) != 3)
-        throw std::invalid_argument("render: probes must be (P, 3)");
-    auto pv = probes.unchecked<2>();
-    std::vector<Probe> ps;
-    for (long p = 0; p < pv.shape(0); ++p) ps.push_back({pv(p, 0), pv(p, 1), int(pv(p, 2))});
-    if (spectra.ndim() != 2 || spectra.shape(0) != emitters.shape(0))
-        throw std::invalid_argument("render: spectra must be (E, L)");
-    const int n_lambda = int(spectra.shape(1));
-    if (rgb.ndim() != 2 || rgb.shape(0) != n_lambda || rgb.shape(1) != 3)
-        throw std::invalid_argument("render: rgb weights must be (L, 3)");
-    for (const auto& j : js)
-        if (j.lambda_index < 0 || j.lambda_index >= n_lambda)
-            throw std::out_of_range("render: a job's wavelength index is out of range");
-    std::vector<double> sp(spectra.data(), spectra.data() + spectra.size());
-    std::vector<double> rg(rgb.data(), rgb.data() + rgb.size());
-    Renderer r(c, std::move(js), std::move(probe_jobs), std::move(es), std::move(ps),
-               std::move(sp), n_lambda, std::move(rg), exact);
-    return r.run(progress);
+inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array& emitters,
+                      const py::array& probes, const py::array& spectra, const py::array& rgb) {
+    Plan p;
+    p.grid = {scalar<int>(c, "width"), scalar<int>(c, "height"), scalar<double>(c, "pixel_mm")};
+    p.iris = {scalar<int>(c, "blades"), scalar<double>(c, "iris_rotation"),
+              scalar<double>(c, "stop_radius"), scalar<bool>(c, "has_stop")};
+    p.entrance_radius = scalar<double>(c, "entrance_radius");
+    p.prepass = {scalar<int>(c, "coarse"), scalar<int>(c, "fine"),
+                 scalar<double>(c, "coarse_margin_mm"), scalar<double>(c, "fine_margin_mm"),
+                 scalar<bool>(c, "restrict_pupil")};
+    p.raster = {scalar<int>(c, "max_depth"), scalar<double>(c, "max_cell_px"),
+                scalar<double>(c, "max_bend_px"), scalar<double>(c, "max_density"),
+                scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px")};
+    p.method = Method(scalar<int>(c, "method"));
+    p.lambert = scalar<bool>(c, "lambert");
+    p.seed = scalar<uint64_t>(c, "seed");
+    p.threads = scalar<int>(c, "threads");
+    p.packet = scalar<long>(c, "packet");
+    p.cells_per_unit = scalar<long>(c, "cells_per_unit");
+    p.n_layers = scalar<int>(c, "n_layers");
+    p.n_paths = scalar<int>(c, "n_paths");
+    p.n_lambda = scalar<int>(c, "n_lambda");
+    const long nj = long(jobs.size());
+    auto kernel = field<int>(jobs, "kernel", 1), n_in = field<int>(jobs, "n_inputs", 1),
+         n_out = field<int>(jobs, "n_outputs", 1), li = field<int>(jobs, "lambda_index", 1),
+         path = field<int>(jobs, "path_id", 1), layer = field<int>(jobs, "layer", 1),
+         probe = field<int>(jobs, "probe", 1), ox = field<int>(jobs, "out_x", 1),
+         oy = field<int>(jobs, "out_y", 1), odx = field<int>(jobs, "out_dx", 1),
+         ody = field<int>(jobs, "out_dy", 1), jac = field<int>(jobs, "jac", 1),
+         ns = field<int>(jobs, "n_stops", 1), sc = field<int>(jobs, "stop_cols", 2 * kMaxStops),
+         nr = field<int>(jobs, "n_rims", 1), rc = field<int>(jobs, "rim_cols", kMaxRims);
+    auto wl = field<double>(jobs, "wavelength_nm", 1),
+         tr = field<double>(jobs, "transmission", 1), r2 = field<double>(jobs, "rim_r2", kMaxRims);
+    for (long j = 0; j < nj; ++j) {
+        Job b;
+        b.kernel = kernel.at(j);
+        b.n_inputs = n_in.at(j);
+        b.n_outputs = n_out.at(j);
+        b.wavelength_nm = wl.at(j);
+        b.lambda_index = li.at(j);
+        b.transmission = tr.at(j);
+        b.path_id = path.at(j);
+        b.layer = layer.at(j);
+        b.probe = probe.at(j) != 0;
+        b.out_x = ox.at(j);
+        b.out_y = oy.at(j);
+        b.out_dx = odx.at(j);
+        b.out_dy = ody.at(j);
+        b.jac = jac.at(j);
+        b.n_stops = ns.at(j);
+        b.n_rims = nr.at(j);
+        for (int k = 0; k < 2 * kMaxStops; ++k) b.stop_cols[k] = sc.data()[j * 2 * kMaxStops + k];
+        for (int k = 0; k < kMaxRims; ++k) {
+            b.rim_cols[k] = rc.data()[j * kMaxRims + k];
+            b.rim_r2[k] = r2.data()[j * kMaxRims + k];
+        }
+        p.jobs.push_back(b);
+    }
+    const long ne = long(emitters.size());
+    auto edx = field<double>(emitters, "dx", 1), edy = field<double>(emitters, "dy", 1),
+         ejx = field<double>(emitters, "jx", 1), ejy = field<double>(emitters, "jy", 1),
+         ecos = field<double>(emitters, "cos_in", 1);
+    auto egroup = field<int>(emitters, "group", 1);
+    auto esamples = field<long>(emitters, "samples", 1);
+    for (long e = 0; e < ne; ++e)
+        p.emitters.push_back({edx.at(e), edy.at(e), ejx.at(e), ejy.at(e), ecos.at(e),
+                              egroup.at(e), esamples.at(e)});
+    auto pdx = field<double>(probes, "dx", 1), pdy = field<double>(probes, "dy", 1);
+    auto pgroup = field<int>(probes, "group", 1);
+    for (long q = 0; q < long(probes.size()); ++q)
+        p.probes.push_back({pdx.at(q), pdy.at(q), pgroup.at(q)});
+    auto sp = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(spectra);
+    auto rg = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(rgb);
+    if (!sp || !rg) throw PlanError("render plan: spectra and rgb must be float arrays");
+    p.spectra.assign(sp.data(), sp.data() + sp.size());
+    p.rgb.assign(rg.data(), rg.data() + rg.size());
+    return p;
 }
 
-inline void bind(py::module_& m) {
-    m.def("render", &render, py::arg("config"), py::arg("jobs"), py::arg("probe_jobs"),
-          py::arg("emitters"), py::arg("samples"), py::arg("probes"), py::arg("spectra"),
-          py::arg("rgb"), py::arg("exact") = py::none(), py::arg("progress") = py::none(),
-          "render jobs x emitters into an (H, W, 3) float32 image; returns (image, stats)");
+}  // namespace bind
+
+// render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress)
+//   -> (list of layer images (H, W, 3) float32, stats)
+inline py::tuple render_py(py::dict config, py::array jobs, py::array emitters, py::array probes,
+                           py::array spectra, py::array rgb, py::object exact,
+                           py::object progress) {
+    Plan plan = bind::read_plan(config, jobs, emitters, probes, spectra, rgb);
+    int count = 0;
+    const fg_kernel_info* registry = fg_registry(&count);
+    std::vector<KernelShape> shapes;
+    for (int i = 0; i < count; ++i)
+        shapes.push_back({registry[i].unit->n_inputs, registry[i].unit->n_outputs});
+    for (const Job& j : plan.jobs)
+        if (j.kernel < 0 && exact.is_none())
+            throw PlanError("render plan: a job needs the exact evaluator, but none was given");
+    EvaluatorFactory make = [&](const Job& job) -> std::unique_ptr<Evaluator> {
+        if (job.kernel < 0) {
+            py::gil_scoped_acquire gil;
+            const int index = int(&job - plan.jobs.data());
+            return std::make_unique<PythonEvaluator>(exact, job.n_inputs, job.n_outputs, index);
+        }
+        return std::make_unique<KernelEvaluator>(&registry[job.kernel]);
+    };
+    std::unique_ptr<py::error_already_set> failure;
+    PollFn poll = [&](long done, long total) {
+        py::gil_scoped_acquire gil;
+        if (PyErr_CheckSignals() != 0) {
+            failure = std::make_unique<py::error_already_set>();
+            return false;
+        }
+        if (!progress.is_none()) {
+            try {
+                progress(done, total);
+            } catch (py::error_already_set& e) {
+                failure = std::make_unique<py::error_already_set>(std::move(e));
+                return false;
+            }
+        }
+        return true;
+    };
+    RenderOutput out;
+    try {
+        py::gil_scoped_release release;
+        out = render(plan, shapes, make, poll);
+    } catch (const Cancelled&) {
+        if (failure) throw std::move(*failure);
+        throw;
+    }
+    if (!progress.is_none()) progress(1, 1);
+    py::list layers;
+    for (const auto& layer : out.layers) {
+        py::array_t<float> image({long(plan.grid.height), long(plan.grid.width), 3L});
+        std::copy(layer.begin(), layer.end(), image.mutable_data());
+        layers.append(image);
+    }
+    py::dict stats;
+    std::vector<long> evaluated, landed, prepass, outside, triangles, splats, pixels;
+    for (const auto& c : out.counters) {
+        evaluated.push_back(c.evaluated);
+        landed.push_back(c.landed);
+        prepass.push_back(c.prepass);
+        outside.push_back(c.outside);
+        triangles.push_back(c.triangles);
+        splats.push_back(c.splats);
+        pixels.push_back(c.pixels);
+    }
+    stats["evaluated"] = evaluated;
+    stats["landed"] = landed;
+    stats["prepass"] = prepass;
+    stats["outside"] = outside;
+    stats["triangles"] = triangles;
+    stats["splats"] = splats;
+    stats["pixels"] = pixels;
+    stats["kept_cells"] = out.kept_cells;
+    stats["kernel_seconds"] = out.kernel_seconds;
+    stats["raster_seconds"] = out.raster_seconds;
+    stats["accumulate_seconds"] = out.accumulate_seconds;
+    stats["threads"] = out.threads;
+    return py::make_tuple(layers, stats);
+}
+
+inline void bind_module(py::module_& m) {
+    py::register_exception<PlanError>(m, "PlanError", PyExc_ValueError);
+    py::register_exception<Cancelled>(m, "Cancelled", PyExc_RuntimeError);
+    m.def("render", &render_py, py::arg("config"), py::arg("jobs"), py::arg("emitters"),
+          py::arg("probes"), py::arg("spectra"), py::arg("rgb"), py::arg("exact") = py::none(),
+          py::arg("progress") = py::none(),
+          "render a checked plan into layer images; returns (layers, stats)");
 }
 
 }  // namespace flaregen_render

@@ -7,6 +7,7 @@ warnings print as ``flaregen: warning: ...``. Commands live in :mod:`flaregen.co
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 
@@ -32,11 +33,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_VALUE_FLAGS = ("--light", "--iris-rotation", "--exposure")
+
+
+def _joined_negative_values(argv: list[str]) -> list[str]:
+    """``--light -8.5,-4.7`` as ``--light=-8.5,-4.7``: argparse takes a value that starts
+    with '-' for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in _VALUE_FLAGS and i + 1 < len(argv) and argv[i + 1][:1] == "-" \
+                and argv[i + 1][1:2].isdigit() | (argv[i + 1][1:2] == "."):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     warnings.showwarning = _show_warning
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_joined_negative_values(list(sys.argv[1:] if argv is None
+                                                          else argv)))
     try:
         result = args.run(args)
     except FlaregenError as exc:
@@ -45,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("flaregen: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `flaregen ghosts LENS | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     return int(result or 0)
 
 

@@ -20,11 +20,12 @@ from .ghosts import enumerate_ghosts
 from .lens.model import Lens
 from .passes import apply_passes
 from .path import path_name, reflections_of
+from .poly.jacobian import with_jacobian
 from .poly.system import PolySystem
 from .poly.transfer import ghost_system
 from .vignetting import clipping_events
 
-__all__ = ["LAYOUTS", "lens_kernels", "render_wavelengths"]
+__all__ = ["LAYOUTS", "kernel_name", "lens_kernels", "lens_paths", "render_wavelengths"]
 
 LAYOUTS = ("baked", "spectral")
 
@@ -39,11 +40,34 @@ def render_wavelengths(count: int, lo: float = SPECTRAL_RANGE_NM[0],
     return np.linspace(lo, hi, int(count))
 
 
+def lens_paths(lens: Lens, primary: bool = True, bounces: Sequence[int] = (2,),
+               ghosts: Sequence | None = None) -> list:
+    """The paths of a render, in order: the primary path (``None``) if asked for, then the
+    explicit ``ghosts`` (validated) or every ghost of the ``bounces`` families. The one place
+    paths are enumerated."""
+    from .path import validate_reflections
+
+    paths: list = [None] if primary else []
+    if ghosts is not None:
+        paths.extend(validate_reflections(lens, reflections_of(g)) for g in ghosts)
+        return paths
+    for b in bounces:
+        paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
+    return paths
+
+
+def kernel_name(path, wavelength_index: int | None) -> str:
+    """``g2_0_w03``: the kernel of a path at the render's fourth wavelength (``None``: the
+    spectral layout's one kernel per path, ``g2_0``)."""
+    base = path_name(path)
+    return base if wavelength_index is None else f"{base}_w{wavelength_index:02d}"
+
+
 def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
                  wavelengths: int | Sequence[float] = 12, form: str = "horner",
                  prune: Sequence[str] | None = None, layout: str = "baked",
                  primary: bool = True, ghosts: Sequence | None = None,
-                 rims: bool = True) -> dict[str, PolySystem]:
+                 rims: bool = True, jacobian: bool = False) -> dict[str, PolySystem]:
     """The systems the renderer needs for ``lens``.
 
     Args:
@@ -57,33 +81,64 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
         ghosts: explicit reflection tuples instead of ``bounces``.
         rims: add the squared hit radius at the rims that vignette each path
             (:func:`flaregen.vignetting.clipping_events`), so renders clip there too.
+        jacobian: add the Jacobian outputs (:func:`flaregen.poly.jacobian.with_jacobian`),
+            which the raster renderer needs.
+
+    The kernels of one path share one exponent structure across wavelengths (the union of
+    the terms pruning keeps at each), so they share one compiled unit.
     """
     del form  # the form is chosen when generating code; kept in the signature for callers
     if layout not in LAYOUTS:
         raise OptionError(f"unknown layout {layout!r}; accepted: {', '.join(LAYOUTS)}")
     wls = (render_wavelengths(wavelengths) if isinstance(wavelengths, int | np.integer)
            else np.asarray(wavelengths, dtype=float))
-    paths: list = [None] if primary else []
-    if ghosts is not None:
-        paths.extend(reflections_of(g) for g in ghosts)
-    else:
-        for b in bounces:
-            paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
+    specs = [] if not prune else [prune] if isinstance(prune, str) else list(prune)
     systems: dict[str, PolySystem] = {}
-    for path in paths:
+    for path in lens_paths(lens, primary, bounces, ghosts):
         clipped = clipping_events(lens, path) if rims else ()
         if layout == "spectral":
-            systems[path_name(path)] = _processed(lens, path, degree, None, prune, clipped)
-            continue
-        for k, wl in enumerate(wls):
-            systems[f"{path_name(path)}_w{k:02d}"] = _processed(lens, path, degree, float(wl),
-                                                                prune, clipped)
+            per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
+                                                              rims=clipped)}
+        else:
+            per_path = {kernel_name(path, k): ghost_system(lens, path, degree, float(wl),
+                                                           rims=clipped)
+                        for k, wl in enumerate(wls)}
+        for name, system in _shared_structure(per_path, specs, lens).items():
+            systems[name] = with_jacobian(system) if jacobian else system
     return systems
 
 
-def _processed(lens, path, degree, wavelength, prune, rims) -> PolySystem:
-    system = ghost_system(lens, path, degree, wavelength, rims=rims)
-    if not prune:
-        return system
-    specs = [prune] if isinstance(prune, str) else list(prune)
-    return apply_passes(system, specs, lens=lens)
+def _shared_structure(systems: dict[str, PolySystem], specs: list, lens) -> dict:
+    """Apply the passes to every system of one path, giving them one structure: the pruning
+    passes run per system, their kept terms are united, then the passes after the last
+    pruning one (refit) run on the united structure."""
+    if not specs:
+        return systems
+    names = [s.split(":", 1)[0].strip().lower() for s in specs]
+    cut = max((i + 1 for i, n in enumerate(names) if n != "refit"), default=0)
+    pruned = {k: apply_passes(s, specs[:cut], lens=lens) for k, s in systems.items()}
+    united = _united(list(pruned.values()))
+    full = {k: _restricted(systems[k], united) for k in systems}
+    if cut == len(specs):
+        return {k: _restricted(pruned[k], united, fill=full[k]) for k in systems}
+    return {k: apply_passes(full[k], specs[cut:], lens=lens) for k in systems}
+
+
+def _united(systems: list[PolySystem]) -> list[set]:
+    return [set().union(*(map(tuple, s.exponents[k].tolist()) for s in systems))
+            for k in range(systems[0].n_outputs)]
+
+
+def _restricted(system: PolySystem, terms: list[set], fill: PolySystem | None = None):
+    """``system`` keeping exactly the exponent rows in ``terms`` per output; rows it lacks
+    take their coefficient from ``fill`` (0 where ``fill`` has none either)."""
+    exps, coefs = [], []
+    for k, keep in enumerate(terms):
+        have = dict(zip(map(tuple, system.exponents[k].tolist()), system.coefficients[k],
+                        strict=True))
+        extra = {} if fill is None else dict(zip(map(tuple, fill.exponents[k].tolist()),
+                                                 fill.coefficients[k], strict=True))
+        rows = sorted(keep)
+        exps.append(np.array(rows, dtype=np.int64).reshape(len(rows), system.n_inputs))
+        coefs.append(np.array([have.get(r, extra.get(r, 0.0)) for r in rows]))
+    return system.with_terms(exps, coefs, "structure:union")

@@ -8,17 +8,21 @@ flags from it (:func:`add_options`) and reads them back (:func:`values_from_args
 from __future__ import annotations
 
 import argparse
+import math
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .codegen.forms import FORMS
 from .codegen.printer import CTYPES
+from .errors import OptionError
 from .kernels import LAYOUTS
 from .options import parse_int_list
-from .options import positive_int as _positive
+from .poly.transfer import MAX_DEGREE
 
-__all__ = ["KERNEL_OPTIONS", "OPTIONS", "RENDER_OPTIONS", "Option", "add_options",
-           "kernel_passes", "values_from_args"]
+__all__ = ["KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS", "RENDER_OPTIONS", "Option",
+           "add_options", "check_values", "given_options", "kernel_passes",
+           "values_from_args"]
 
 FORM_CHOICES = tuple(FORMS)
 DTYPE_CHOICES = tuple(CTYPES)
@@ -34,10 +38,110 @@ class Option:
     flag: str
     default: object
     help: str
-    parse: Callable[[str], object] | None = str
+    parse: Callable[[str], object] | None = int
     choices: tuple[str, ...] | None = None
     append: bool = False
     metavar: str | None = None
+    check: Callable[[object], object] | None = None
+
+    def cli_type(self):
+        """The argparse type: the parser, then the check."""
+        if self.check is None or self.parse is None:
+            return self.parse
+        return _cli(self.check, self.parse)
+
+
+MAX_SAMPLES = 1_000_000_000
+MAX_WAVELENGTHS = 64
+MAX_LAYERS = 64
+
+
+def _checked_int(name: str, lo: int, hi: int, accept: str | None = None):
+    """A check: an integer in lo..hi (``accept`` describes it in the message)."""
+    def check(value):
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise OptionError(f"{name} must be {accept or f'an integer in {lo}..{hi}'}, "
+                              f"got {value!r}")
+        return value
+    return check
+
+
+def _check_blades(value):
+    if isinstance(value, bool) or not isinstance(value, int) or not (
+            value == 0 or 3 <= value <= 64):
+        raise OptionError(f"blades must be 0 (round) or 3..64, got {value!r}")
+    return value
+
+
+def _check_finite(name: str):
+    def check(value):
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
+                value):
+            raise OptionError(f"{name} must be a finite number, got {value!r}")
+        return value
+    return check
+
+
+def _check_threshold(value):
+    if not isinstance(value, int | float) or not 0.0 <= value < 1.0:
+        raise OptionError(f"threshold must lie in [0, 1), got {value!r}")
+    return value
+
+
+def _check_bounces(value):
+    if not value or not set(value) <= {2, 4}:
+        raise OptionError(f"bounces must be 2 and/or 4, got {value!r}")
+    return tuple(value)
+
+
+def _check_threads(value):
+    if value is None:
+        return value
+    cores = os.cpu_count() or 1
+    return _checked_int("threads", 1, 4 * cores)(value)
+
+
+def _check_optional_size(name: str):
+    inner = _checked_int(name, 1, 16384)
+
+    def check(value):
+        return value if value is None else inner(value)
+    return check
+
+
+def _check_fraction(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
+        raise OptionError(f"starburst must be a number in [0, 1], got {value!r}")
+    return value
+
+
+def _check_fstop(value):
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                              or not math.isfinite(value) or not 0.5 <= value <= 128):
+        raise OptionError(f"fstop must be a number in 0.5..128, got {value!r}")
+    return value
+
+
+def _check_coating(value):
+    if value is not None:
+        from .lens.coating import coating_from_text
+        if not (isinstance(value, str) and value.strip().lower() == "mixed"):
+            coating_from_text(value)
+    return value
+
+
+def _cli(check, convert=int):
+    """An argparse type from a check: converts the text, then checks the value."""
+    def parse(text: str):
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {convert.__name__}") from None
+        try:
+            return check(value)
+        except OptionError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return parse
 
 
 def _bounces(text: str) -> tuple[int, ...]:
@@ -45,25 +149,18 @@ def _bounces(text: str) -> tuple[int, ...]:
                                 accepted="2 and/or 4, e.g. 2 or 2,4"))
 
 
-def _nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
-
-
 _TABLE = [
-    Option("degree", "--degree", 3, "polynomial degree of every kernel (default 3)", _positive),
-    Option("form", "--form", "horner", "code form: naive, table, shared or horner",
+    Option("degree", "--degree", 3, "polynomial degree of every kernel (default 3)",
+           check=_checked_int("degree", 1, MAX_DEGREE)),
+    Option("form", "--form", "horner", "code form: " + ", ".join(FORM_CHOICES),
            str, FORM_CHOICES),
     Option("dtype", "--dtype", "float32", "kernel precision: float32 or float64", str,
            DTYPE_CHOICES),
-    Option("bounces", "--bounces", (2,), "ghost families: 2, 4 or 2,4 (default 2)", _bounces),
+    Option("bounces", "--bounces", (2,), "ghost families: 2, 4 or 2,4 (default 2)", _bounces,
+           check=_check_bounces),
     Option("wavelengths", "--wavelengths", 12,
-           "wavelengths over 440-660 nm (default 12, as the seed)", _positive),
+           f"wavelengths over 440-660 nm (default 12, as the seed; at most {MAX_WAVELENGTHS})",
+           check=_checked_int("wavelengths", 1, MAX_WAVELENGTHS)),
     Option("layout", "--layout", "baked", "kernels per (path, wavelength) ('baked') or per "
            "path with wavelength as a fifth input ('spectral')", str, LAYOUT_CHOICES),
     Option("prune", "--prune", (), "pruning pass, repeatable: budget:0.25px, budget:5um, "
@@ -71,27 +168,59 @@ _TABLE = [
     Option("refit", "--refit", False, "least-squares refit of every kernel against the exact "
            "tracer (after pruning)", None),
     Option("samples", "--samples", 400_000,
-           "aperture samples per path and wavelength (default 400000)", _positive),
+           f"splat method: aperture samples per path and wavelength (default 400000, at most "
+           f"{MAX_SAMPLES})", check=_checked_int("samples", 1, MAX_SAMPLES)),
     Option("width", "--width", None, "image width in pixels (default: the sensor's)",
-           _positive),
+           check=_check_optional_size("width")),
     Option("height", "--height", None, "image height in pixels (default: the sensor's "
-           "aspect)", _positive),
-    Option("blades", "--blades", 0, "iris blades (0: round; 3..64: polygonal iris)", int),
-    Option("iris_rotation_deg", "--iris-rotation", 0.0, "iris rotation in degrees", float),
+           "aspect)", check=_check_optional_size("height")),
+    Option("blades", "--blades", 0, "iris blades (0: round; 3..64: polygonal iris)",
+           check=_check_blades),
+    Option("iris_rotation_deg", "--iris-rotation", 0.0, "iris rotation in degrees", float,
+           check=_check_finite("iris rotation")),
     Option("ghosts_only", "--ghosts-only", False, "leave out the primary image of the light",
            None),
     Option("exact", "--exact", False, "trace every sample exactly instead of calling the "
            "kernels (slow; for validation)", None),
-    Option("seed", "--seed", 0, "sampling seed", int),
-    Option("threads", "--threads", None, "worker threads (default: all cores)", _positive),
+    Option("seed", "--seed", 0, "sampling seed", check=_checked_int("seed", 0, 2**63 - 1)),
+    Option("threads", "--threads", None, "worker threads (default: all cores)",
+           check=_check_threads),
     Option("threshold", "--threshold", 1e-3, "source pixels emit above this fraction of the "
-           "brightest", _nonnegative_float),
+           "brightest", float, check=_check_threshold),
+    Option("method", "--method", "auto", "ghost renderer: raster (noise-free pupil grids), "
+           "splat (Monte Carlo samples) or auto (raster for point lights, splat for source "
+           "images)", str, ("auto", "raster", "splat")),
+    Option("layers", "--layers", 0, "also write the primary image, the N brightest ghosts "
+           f"and the rest as EXR layers (0: none; at most {MAX_LAYERS})",
+           check=_checked_int("layers", 0, MAX_LAYERS)),
+    Option("starburst", "--starburst", 0.0, "fraction of each point light's power in its "
+           "starburst (the iris's diffraction pattern around the light's image; 0: none)",
+           float, check=_check_fraction),
+    Option("fstop", "--fstop", None, "stop the lens down to this f-number (default: the "
+           "lens file's aperture)", float, check=_check_fstop),
+    Option("coating", "--coating", None, "coat every surface: none, MgF2 (quarter-wave at "
+           "550 nm), INDEX:WAVELENGTH (e.g. 1.38:550) or mixed (MgF2 tuned to 460-640 nm "
+           "surface by surface) (default: the lens file's)", str,
+           check=_check_coating),
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
-                  "ghosts_only", "exact", "seed", "threads", "threshold")
+                  "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
+                  "starburst", "fstop", "coating")
+
+
+def check_values(values: dict) -> dict:
+    """Check option values (API or CLI) with the same limits everywhere; returns them."""
+    for name, value in values.items():
+        option = OPTIONS[name]
+        if option.check is not None:
+            option.check(value)
+        elif option.choices is not None and value not in option.choices:
+            raise OptionError(f"{name} must be one of {', '.join(option.choices)}, "
+                              f"got {value!r}")
+    return values
 
 
 def add_options(parser: argparse.ArgumentParser, names: Iterable[str]) -> None:
@@ -101,20 +230,28 @@ def add_options(parser: argparse.ArgumentParser, names: Iterable[str]) -> None:
         if o.parse is None:
             parser.add_argument(o.flag, dest=o.name, action="store_true", help=o.help)
         elif o.append:
-            parser.add_argument(o.flag, dest=o.name, action="append", type=o.parse,
+            parser.add_argument(o.flag, dest=o.name, action="append", type=o.cli_type(),
                                 metavar=o.metavar, help=o.help)
         else:
-            parser.add_argument(o.flag, dest=o.name, type=o.parse, choices=o.choices,
-                                default=o.default, metavar=o.metavar, help=o.help)
+            parser.add_argument(o.flag, dest=o.name, type=o.cli_type(), choices=o.choices,
+                                default=None, metavar=o.metavar, help=o.help)
 
 
-def values_from_args(args: argparse.Namespace, names: Iterable[str]) -> dict:
-    """The named options' values from parsed CLI arguments (defaults where not given)."""
+def given_options(args: argparse.Namespace, names: Iterable[str]) -> set[str]:
+    """The named options the command line set (switches count when on)."""
+    return {n for n in names if getattr(args, n, None) not in (None, False)}
+
+
+def values_from_args(args: argparse.Namespace, names: Iterable[str],
+                     defaults: dict | None = None) -> dict:
+    """The named options' values from parsed CLI arguments; where not given, ``defaults``
+    (e.g. a scene's) or the table's."""
     out = {}
     for name in names:
         value = getattr(args, name, None)
-        if value is None:
-            value = OPTIONS[name].default
+        if value is None or value is False:
+            value = (defaults or {}).get(name, OPTIONS[name].default if value is None
+                                         else value)
         if OPTIONS[name].append:
             value = tuple(value)
         out[name] = value

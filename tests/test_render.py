@@ -23,6 +23,7 @@ from flaregen.render import (
 from flaregen.render.spectrum import channel_weights, rgb_to_spectra
 
 SMALL = {"width": 192, "height": 108, "wavelengths": 3, "samples": 20000}
+SPLAT = {**SMALL, "method": "splat"}
 
 
 def test_rendered_exr_reads_back_with_size_and_metadata(tmp_path):
@@ -35,15 +36,15 @@ def test_rendered_exr_reads_back_with_size_and_metadata(tmp_path):
     assert header["flaregen_lens"] == "doublet"
     assert header["flaregen_paths"] == "primary;1,0;2,0;2,1"
     assert header["flaregen_wavelengths_nm"] == "440,550,660"
-    assert header["flaregen_samples"] == "20000"
+    assert header["flaregen_samples"] == 20000  # numbers stay numbers
     assert header["flaregen_form"] == "horner"
     assert image.max() > 0 and np.isfinite(image).all()
 
 
 def test_same_seed_same_image_other_seed_other_noise():
-    a = render_scene("doublet", PointLight(2, 1), **SMALL).image
-    b = render_scene("doublet", PointLight(2, 1), **SMALL).image
-    c = render_scene("doublet", PointLight(2, 1), seed=5, **SMALL).image
+    a = render_scene("doublet", PointLight(2, 1), **SPLAT).image
+    b = render_scene("doublet", PointLight(2, 1), **SPLAT).image
+    c = render_scene("doublet", PointLight(2, 1), seed=5, **SPLAT).image
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     assert compare_images(c, a).cosine > 0.99
@@ -52,7 +53,7 @@ def test_same_seed_same_image_other_seed_other_noise():
 def test_polynomial_render_agrees_with_exact_render():
     """Same scene and the same samples (full pupil, so both draw identical positions)."""
     options = {"width": 96, "height": 54, "wavelengths": 3, "samples": 60000, "degree": 5,
-               "ghosts_only": True, "restrict_pupil": False}
+               "ghosts_only": True, "restrict_pupil": False, "method": "splat"}
     light = PointLight(2.0, 1.5)
     poly = render_scene("doublet", light, **options)
     exact = render_scene("doublet", light, exact=True, **options)
@@ -71,7 +72,7 @@ def test_vignetting_rims_make_polynomial_renders_match_exact_ones(double_gauss):
     for ghosts_only in (False, True):
         options = {"width": 160, "height": 90, "wavelengths": 1, "samples": 100000,
                    "degree": 5, "restrict_pupil": False, "ghosts": () if not ghosts_only
-                   else ((9, 1),), "ghosts_only": ghosts_only}
+                   else ((9, 1),), "ghosts_only": ghosts_only, "method": "splat"}
         poly = render_scene(double_gauss, light, **options).image
         exact = render_scene(double_gauss, light, exact=True, **options).image
         assert poly.sum() == pytest.approx(exact.sum(), rel=0.02)
@@ -83,7 +84,7 @@ def test_ghost_energy_is_fresnel_product_times_entering_energy(doublet):
     light = PointLight(*angle, intensity)
     options = {"width": 480, "height": 270, "wavelengths": 1, "samples": 400000,
                "ghosts_only": True, "ghosts": (ghost,), "degree": 5, "lambert": False,
-               "gamut_fix": False}
+               "gamut_fix": False, "method": "splat"}
     total = render_scene(doublet, light, **options).image.sum()
     full_pupil = render_scene(doublet, light, restrict_pupil=False, **options).image.sum()
     # independent expectation: exact-tracer fraction of the entrance disc that lands
@@ -143,8 +144,8 @@ def _main_share(stats) -> float:
 
 
 def test_sampling_keeps_most_ghost_samples_on_the_sensor():
-    restricted = render_scene("doublet", PointLight(3, 2), **SMALL).stats
-    full = render_scene("doublet", PointLight(3, 2), restrict_pupil=False, **SMALL).stats
+    restricted = render_scene("doublet", PointLight(3, 2), **SPLAT).stats
+    full = render_scene("doublet", PointLight(3, 2), restrict_pupil=False, **SPLAT).stats
     assert _main_share(restricted) > 0.6
     assert _main_share(full) < 0.1  # 1-9 % land when the whole pupil is sampled
 
@@ -171,7 +172,8 @@ def test_bad_render_input(tmp_path, doublet):
 def test_cli_render_and_compare(tmp_path, capsys):
     out = tmp_path / "a.exr"
     args = ["render", "--out", str(out), "--width", "192", "--height", "108",
-            "--wavelengths", "3", "--samples", "20000", "--quiet"]
+            "--wavelengths", "3", "--samples", "20000", "--quiet", "--lens", "doublet",
+            "--method", "splat"]
     assert main(args) == 0
     assert out.exists() and out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
     assert main([*args[:2], str(tmp_path / "b.exr"), *args[3:], "--seed", "1"]) == 0
@@ -186,7 +188,7 @@ def test_cli_render_and_compare(tmp_path, capsys):
 @pytest.mark.parametrize("argv,fragment", [
     (["render", "--light", "40,0", "--quiet"], "outside the lens's field"),
     (["render", "--source", "nope.exr", "--quiet"], "no such image"),
-    (["render", "--wavelengths", "0"], "must be >= 1"),
+    (["render", "--wavelengths", "0"], "wavelengths must be an integer in 1..64"),
     (["compare", "x.exr", "y.exr"], "no such image"),
 ])
 def test_cli_render_errors_are_one_line(argv, fragment, capsys, tmp_path, monkeypatch):

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+import math
+import os
 from pathlib import Path
 
+from ..errors import OptionError
 from ..options import parse_float_list
 from ..render import (
     PointLight,
@@ -15,59 +19,125 @@ from ..render import (
     write_exr,
     write_png,
 )
-from ..settings import RENDER_OPTIONS, add_options, values_from_args
+from ..render.default_source import DEFAULT_SCENE
+from ..render.exposure import auto_exposure_ev, pixel_scale
+from ..settings import RENDER_OPTIONS, add_options, given_options, values_from_args
 
-__all__ = ["register"]
+__all__ = ["check_output_path", "register"]
 
 
 def _light(text: str) -> PointLight:
     values = parse_float_list(text, "--light")
     if len(values) not in (2, 3):
-        import argparse
         raise argparse.ArgumentTypeError(f"--light: expected THETA_X,THETA_Y[,INTENSITY] in "
                                          f"degrees, got {text!r}")
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"--light: values must be finite, got {text!r}")
     return PointLight(*values)
 
 
+def _exposure(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--exposure: {text!r} is not a number of EV") from None
+    if not math.isfinite(value) or abs(value) > 200:
+        raise argparse.ArgumentTypeError(f"--exposure: {value} must be finite, within +-200 EV")
+    return value
+
+
+def check_output_path(text: str, what: str, suffix: str | None = None) -> Path:
+    """An output file path that can be written: refuses an empty name, a folder, a missing or
+    read-only parent folder, before any work is done."""
+    if not text or not text.strip():
+        raise OptionError(f"{what}: the file name is empty")
+    path = Path(text)
+    if path.is_dir():
+        raise OptionError(f"{what}: {path} is a folder; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise OptionError(f"{what}: the folder {parent} does not exist (or is not a folder)")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise OptionError(f"{what}: cannot write {path}: permission denied or read-only")
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise OptionError(f"{what}: {path} must end in {suffix}")
+    return path
+
+
+def _outputs(args) -> tuple[Path, Path]:
+    out = check_output_path(args.out, "--out", ".exr")
+    png = check_output_path(args.png if args.png is not None else str(out.with_suffix(".png")),
+                            "--png", ".png")
+    if png.resolve() == out.resolve():
+        raise OptionError(f"--png {png} would overwrite the EXR; give another file name")
+    return out, png
+
+
 def _render(args) -> int:
-    values = values_from_args(args, RENDER_OPTIONS)
+    out, png = _outputs(args)
+    scene = DEFAULT_SCENE if args.lens is None else {}
+    values = values_from_args(args, RENDER_OPTIONS, defaults=scene)
+    lens = args.lens or scene["lens"]
     source = args.light if args.light else args.source
-    result = render_scene(args.lens, source, progress=not args.quiet, **values)
-    out = Path(args.out)
-    write_exr(out, result.image, result.metadata)
-    png = Path(args.png) if args.png else out.with_suffix(".png")
-    write_png(png, tone_map(result.image))
+    result = render_scene(lens, source, progress=not args.quiet, lenient=args.lenient,
+                          **values)
+    ev = args.exposure if args.exposure is not None else auto_exposure_ev(result.image,
+                                                                          result.ghost_image)
+    scale = pixel_scale(result.image, result.ghost_image)
+    metadata = {**result.metadata, "pixel_scale": scale, "exposure_ev": ev,
+                "pixel_units": "deposited power per pixel (light intensity 1) x pixel_scale"}
+    layers = {name: layer * scale for name, layer in result.layers.items()}
+    write_exr(out, result.image * scale, metadata, layers=layers, half=args.half)
+    write_png(png, tone_map(result.image, 2.0 ** ev))
     s = result.stats
+    given = sorted(given_options(args, RENDER_OPTIONS))
     print(f"wrote {out} and {png}: {result.image.shape[1]}x{result.image.shape[0]}, "
           f"{result.metadata['lens']}, {len(result.metadata['paths'].split(';'))} paths x "
-          f"{values['wavelengths']} wavelengths, {result.metadata['mode']}")
+          f"{values['wavelengths']} wavelengths, {result.metadata['method']}"
+          f"{', ' + str(len(layers)) + ' layers' if layers else ''}; exposure {ev:+.2f} EV"
+          f"{' (auto)' if args.exposure is None else ''}, pixel scale 2^"
+          f"{round(math.log2(scale))}")
+    if args.lens is None and not given:
+        print("scene: the default (" + ", ".join(f"{k} {v}" for k, v in scene.items()) + ")")
     print(f"time {s['wall_seconds']:.2f} s (setup {s['setup_seconds']:.2f} s, render "
-          f"{s['native_seconds']:.2f} s of which kernels {s['kernel_seconds']:.2f} s "
-          f"summed over {s['threads']} threads); {s['evaluated'] + s['prepass']} evaluations, "
-          f"{100 * s['ghost_landing_share']:.1f}% of ghost evaluations land")
+          f"{s['native_seconds']:.2f} s; kernels {s['kernel_seconds']:.2f} s, raster "
+          f"{s['raster_seconds']:.2f} s summed over {s['threads']} threads); "
+          f"{s['evaluated'] + s['prepass']} evaluations, {s['triangles']} triangles")
     return 0
 
 
 def _compare(args) -> int:
+    diff = check_output_path(args.diff, "--diff", ".exr")
     a, b = read_exr(args.a), read_exr(args.b)
     m = compare_images(a, b)
     print(f"{args.a} vs {args.b} (reference, max {m.reference_max:.4g}):")
     print(f"  L1 {m.l1:.6g}   L2 {m.l2:.6g}   L-infinity {m.linf:.6g}   cosine {m.cosine:.6f}")
-    write_exr(args.diff, difference_image(a, b), {"difference_of": f"{args.a} - {args.b}"})
-    print(f"  difference image: {args.diff}")
+    write_exr(diff, difference_image(a, b), {"difference_of": f"{args.a} - {args.b}"})
+    print(f"  difference image: {diff}")
     return 0
 
 
 def register(sub) -> None:
-    p = sub.add_parser("render", help="render a lens flare into an EXR (and a PNG preview)")
-    p.add_argument("--lens", default="doublet", help="bundled lens name or .toml / .fx file "
-                                                     "(default: doublet)")
-    p.add_argument("--source", default=None, help="HDR source image (.exr); default: the "
-                                                  "bundled yellowish spot")
+    p = sub.add_parser("render", help="render a lens flare into an EXR (and a PNG preview)",
+                       description="Render a lens flare. Without --lens, the default scene: "
+                       + ", ".join(f"{k} {v}" for k, v in DEFAULT_SCENE.items())
+                       + ", a point light at (5, 2.5) deg. With --lens, that lens as its file "
+                       "describes it; its default source is the bundled spot for the seed's "
+                       "doublet, a point light otherwise.")
+    p.add_argument("--lens", default=None, help="bundled lens name or .toml / .fx file "
+                                                "(default: the default scene's double Gauss)")
+    p.add_argument("--source", default=None, help="HDR source image (.exr)")
     p.add_argument("--light", action="append", type=_light, metavar="TX,TY[,I]",
                    help="a point light at field angles (degrees) and intensity; repeatable; "
                         "replaces --source")
     add_options(p, RENDER_OPTIONS)
+    p.add_argument("--exposure", type=_exposure, default=None, metavar="EV",
+                   help="preview exposure in EV (display value = power x 2^EV); default: "
+                        "automatic, the ghosts visible and the light blown out")
+    p.add_argument("--half", action="store_true", help="write half floats (16-bit) to the EXR")
+    p.add_argument("--lenient", action="store_true",
+                   help="clamp small inconsistencies of the lens file (with a warning) "
+                        "instead of refusing it")
     p.add_argument("--out", default="flare.exr", help="output EXR (default: flare.exr)")
     p.add_argument("--png", default=None, help="preview PNG (default: the EXR's name .png)")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -32,6 +32,11 @@ def _check(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if x.shape != y.shape:
         raise ImageError(f"cannot compare images of shapes {x.shape} and {y.shape}")
+    for name, img in (("first", x), ("second", y)):
+        bad = int(np.count_nonzero(~np.isfinite(img)))
+        if bad:
+            raise ImageError(f"the {name} image has {bad} NaN or infinite values; metrics "
+                             "need finite pixels")
     return x, y
 
 

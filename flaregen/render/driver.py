@@ -1,10 +1,12 @@
-"""The render driver: lens + light sources + settings in, an HDR flare image out.
+"""The render driver: lens + light sources + settings in, HDR flare layers out.
 
-Stages (each a call): kernels (:func:`flaregen.lens_kernels`, compiled and cached), emitters
-(:mod:`.scene`), jobs (one per path and wavelength: kernel, Fresnel transmission, output
-columns), the native renderer (``cpp_runtime/render.hpp``: pupil pre-pass, packets, iris,
-splatting, both cores), then the seed's gamut fix. With ``exact=True`` the same renderer calls
-the exact tracer instead of the kernels (slow; for validation).
+Stages (each a call): kernels (:func:`flaregen.lens_kernels`, compiled and cached under
+the lens's optical content), emitters (:mod:`.scene`), the typed render plan
+(:mod:`.plan`: one job per path and wavelength with its kernel's output columns, Fresnel
+transmission and layer), the native renderer (``cpp_runtime/fg_render.hpp``: pupil
+pre-pass, then the raster or splat method, both cores), then the seed's gamut fix per layer.
+With ``exact=True`` the same renderer calls the exact tracer instead of the kernels (slow;
+for validation).
 
 Image frame: columns along sensor +x, rows downwards along sensor -y; the image spans the
 sensor's width (``width`` pixels) and ``height`` pixels of the same pitch. Pixel values are
@@ -15,27 +17,43 @@ to its intensity (RGB) times cos(theta_in).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
-import re
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .. import __version__
 from ..errors import OptionError
-from ..ghosts import enumerate_ghosts, path_transmission
-from ..kernels import LAYOUTS, lens_kernels, render_wavelengths
+from ..ghosts import path_transmission
+from ..kernels import LAYOUTS, kernel_name, lens_kernels, lens_paths, render_wavelengths
 from ..lens import load_lens
+from ..lens.adjust import with_fstop
+from ..lens.coating import coating_from_text, mixed_coatings
+from ..lens.identity import optical_key
 from ..lens.model import Lens
-from ..path import path_events, path_name, validate_reflections
+from ..outputs import OutputSpec, Role, render_outputs
+from ..path import path_events
 from ..progress import Progress
 from ..settings import DTYPE_CHOICES, FORM_CHOICES, OPTIONS, kernel_passes
 from ..trace import trace
+from .exact import exact_evaluator, exact_outputs
+from .plan import (
+    EMITTER_DTYPE,
+    METHODS,
+    PROBE_DTYPE,
+    IrisSpec,
+    PrepassSpec,
+    RasterSpec,
+    RenderPlan,
+    SensorGrid,
+    empty_jobs,
+)
 from .scene import Emitters, PointLight, emitters_from_image, emitters_from_lights, sample_counts
 from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
+from .starburst import place, sensor_to_pixel, starburst
 
 __all__ = ["RenderResult", "RenderSettings", "render", "render_scene"]
 
@@ -67,37 +85,30 @@ class RenderSettings:
     threads: int | None = _default("threads")
     seed: int = _default("seed")
     threshold: float = _default("threshold")
+    method: str = _default("method")
+    layers: int = _default("layers")
+    starburst: float = _default("starburst")
+    fstop: float | None = _default("fstop")
+    coating: str | None = _default("coating")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
+    raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
     lambert: bool = True
     restrict_pupil: bool = True
     gamut_fix: bool = True
     packet: int = 256
 
     def validated(self) -> RenderSettings:
-        for name in ("wavelengths", "degree", "samples", "packet"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise OptionError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("width", "height"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, int) or not 1 <= value <= 16384):
-                raise OptionError(f"{name} must be an integer in 1..16384, got {value!r}")
-        if self.blades != 0 and not 3 <= self.blades <= 64:
-            raise OptionError(f"blades must be 0 (round) or 3..64, got {self.blades}")
-        if not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise OptionError(f"seed must be an integer in 0..2^63-1, got {self.seed!r}")
-        if not math.isfinite(self.iris_rotation_deg):
-            raise OptionError(f"iris rotation must be finite, got {self.iris_rotation_deg!r}")
-        cores = os.cpu_count() or 1
-        if self.threads is not None and not 1 <= self.threads <= 4 * cores:
-            raise OptionError(f"threads must lie in 1..{4 * cores}, got {self.threads}")
+        from ..settings import check_values
+
+        check_values({f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                      if f.name in OPTIONS})
+        if self.packet < 1 or isinstance(self.packet, bool):
+            raise OptionError(f"packet must be a positive integer, got {self.packet!r}")
         if any(p.strip().lower().startswith("bake") for p in self.prune):
             raise OptionError("bake is not a render pass: it removes a kernel input the "
                               "renderer drives (use --wavelengths or --layout instead)")
-        if not self.bounces or not set(self.bounces) <= {2, 4}:
-            raise OptionError(f"bounces must be 2 and/or 4, got {self.bounces}")
         for name, choices in (("form", FORM_CHOICES), ("dtype", DTYPE_CHOICES),
-                              ("layout", LAYOUTS)):
+                              ("layout", LAYOUTS), ("method", ("auto", *METHODS))):
             if getattr(self, name) not in choices:
                 raise OptionError(f"{name} must be one of {', '.join(choices)}, got "
                                   f"{getattr(self, name)!r}")
@@ -110,37 +121,44 @@ class RenderSettings:
 
 @dataclass(frozen=True)
 class RenderResult:
-    """The image and what it took to make it."""
+    """The image (the sum of its layers), the named layers, metadata and statistics."""
 
     image: np.ndarray
-    metadata: dict[str, str]
+    metadata: dict
     stats: dict = field(default_factory=dict)
+    layers: dict[str, np.ndarray] = field(default_factory=dict)
+    ghost_image: np.ndarray | None = None  # every ghost, without the primary image
 
 
-def _paths(lens: Lens, settings: RenderSettings) -> list:
-    paths: list = [] if settings.ghosts_only else [None]
-    if settings.ghosts is not None:
-        paths.extend(validate_reflections(lens, g) for g in settings.ghosts)
-        return paths
-    for b in settings.bounces:
-        paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
-    return paths
+def _with_coating(lens: Lens, coating: str | None) -> Lens:
+    """``lens`` with every surface coated as ``coating`` says (``mixed``: quarter-wave MgF2
+    tuned to a different wavelength surface by surface); None keeps the lens's own."""
+    if coating is None:
+        return lens
+    if coating.strip().lower() == "mixed":
+        films = mixed_coatings(len(lens.surfaces))
+    else:
+        films = (coating_from_text(coating),) * len(lens.surfaces)
+    return replace(lens, surfaces=tuple(replace(s, coating=c)
+                                        for s, c in zip(lens.surfaces, films, strict=True)))
 
 
-def _module(lens: Lens, settings: RenderSettings, paths: list, progress: bool):
-    """The kernel module of this render (from the cache's recipe index when warm)."""
+def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool):
+    """The kernel module of this render, looked up by the lens's optical content (a renamed,
+    re-described or re-coated lens hits the cache) and the kernel choices."""
     from ..build import build_recipe
     from ..codegen import generate
 
     ghosts = [p for p in paths if p is not None]
-    recipe = {"lens": repr(lens), "degree": settings.degree, "wavelengths": settings.wavelengths,
-              "passes": settings.passes, "layout": settings.layout, "paths": repr(paths),
-              "form": settings.form, "dtype": settings.dtype}
+    recipe = {"optics": optical_key(lens), "degree": settings.degree,
+              "wavelengths": settings.wavelengths, "passes": settings.passes,
+              "layout": settings.layout, "paths": repr(paths), "form": settings.form,
+              "dtype": settings.dtype, "jacobian": jacobian}
 
     def sources():
         systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
                                prune=settings.passes, layout=settings.layout,
-                               primary=None in paths, ghosts=ghosts)
+                               primary=None in paths, ghosts=ghosts, jacobian=jacobian)
         return generate(systems, form=settings.form, dtype=settings.dtype)
 
     with Progress(len(paths) * settings.wavelengths + 2, "build", enabled=progress) as bar:
@@ -150,96 +168,98 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, progress: bool):
         return build_recipe(recipe, sources, progress=report)
 
 
-_RIM = re.compile(r"^rim(\d+)_r2$")
+def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[int]]:
+    """Layer names and each path's layer: ``primary``, then the ``count`` brightest ghosts
+    by their Fresnel estimate, then ``rest``; with count 0 just ``primary`` and ``ghosts``."""
+    ghosts = [p for p in paths if p is not None]
+    names = ["primary"]
+    chosen: dict = {}
+    if count > 0:
+        ranked = sorted(ghosts, key=lambda g: -path_transmission(lens, g, 550.0))
+        for g in ranked[:count]:
+            chosen[g] = len(names)
+            names.append("ghost_" + "_".join(map(str, g)))
+    rest = [g for g in ghosts if g not in chosen]
+    if rest:
+        names.append("rest" if count > 0 else "ghosts")
+    layer = [0 if p is None else chosen.get(p, len(names) - 1) for p in paths]
+    return names, layer
 
 
-def _check_kernel(kernel, n_stop: int) -> None:
-    """The renderer drives inputs x, y, dx, dy (and lambda) and reads x, y, dx, dy and the
-    stop crossings: refuse kernels that do not have them."""
-    inputs = tuple(kernel.inputs)
-    if inputs[:4] != ("x", "y", "dx", "dy") or inputs[4:] not in ((), ("lambda",)):
-        raise OptionError(f"kernel {kernel.name!r} has inputs {inputs}; a render needs "
-                          "x, y, dx, dy (and lambda)")
-    needed = {"x", "y", "dx", "dy"} | {f"stop{k}_{a}" for k in range(n_stop) for a in "xy"}
-    if not needed <= set(kernel.outputs):
-        raise OptionError(f"kernel {kernel.name!r} lacks outputs "
-                          f"{sorted(needed - set(kernel.outputs))} a render needs")
+def _kernel_outputs(index: dict, path, n_wavelengths: int, settings: RenderSettings,
+                    n_stop: int, n_events: int, jacobian: bool):
+    """The outputs a path's kernels must have, with the rims their generation chose (read
+    back from the kernel by the names the naming module gives each event's rim)."""
+    first = index[kernel_name(path, None if settings.layout == "spectral" else 0)]
+    present = set(first.outputs)
+    rims = tuple(e for e in range(n_events) if OutputSpec(Role.RIM_R2, e).name in present)
+    return render_outputs(n_stop, rims, jacobian), rims
 
 
-def _kernel_columns(lens: Lens, events, kernel, n_stop: int) -> dict:
-    """Where a job finds its inputs and outputs in the kernel's rows."""
-    _check_kernel(kernel, n_stop)
-    outputs = list(kernel.outputs)
-    stop_cols = [outputs.index(f"stop{k}_{axis}") for k in range(n_stop) for axis in "xy"]
-    rims = [(i, int(m.group(1))) for i, o in enumerate(outputs) if (m := _RIM.match(o))]
-    return {"kernel": kernel.index, "n_inputs": len(kernel.inputs), "n_outputs": len(outputs),
-            "out_x": outputs.index("x"), "out_y": outputs.index("y"),
-            "out_dx": outputs.index("dx"), "out_dy": outputs.index("dy"),
-            "stop_cols": stop_cols, "rim_cols": [i for i, _ in rims],
-            "rim_r2": [lens.surfaces[events[e].surface].semi_aperture ** 2 for _, e in rims]}
-
-
-def _exact_columns(n_stop: int) -> dict:
-    """The exact evaluator's rows: x, y, dx, dy, then the stop crossings; it clips at every
-    rim itself."""
-    return {"kernel": -1, "n_inputs": 4, "n_outputs": 4 + 2 * n_stop, "out_x": 0, "out_y": 1,
-            "out_dx": 2, "out_dy": 3, "stop_cols": list(range(4, 4 + 2 * n_stop)),
-            "rim_cols": [], "rim_r2": []}
-
-
-def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module) -> list:
-    """One job per path and wavelength: its kernel's columns, Fresnel transmission, indices."""
-    jobs = []
-    index = {k.name: k for k in module.kernels}
+def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module,
+          layer_of: list[int], jacobian: bool) -> np.ndarray:
+    """One job per path and wavelength: its kernel's output columns, Fresnel transmission,
+    layer, and whether the pre-pass probes it (first, middle and last wavelength)."""
+    probed = {0, len(wls) // 2, len(wls) - 1}
+    jobs = empty_jobs(len(paths) * len(wls))
+    index = {k.name: k for k in module.kernels} if module is not None else {}
+    stop = lens.stop_index
+    row = 0
     for path_id, path in enumerate(paths):
         events = path_events(lens, path)
-        n_stop = sum(1 for ev in events if ev.surface == lens.stop_index)
+        n_stop = sum(1 for ev in events if ev.surface == stop)
+        if settings.exact:
+            outputs, rim_events = exact_outputs(lens, path)
+        else:
+            outputs, rim_events = _kernel_outputs(index, path, len(wls), settings, n_stop,
+                                                  len(events), jacobian)
         transmission = np.atleast_1d(path_transmission(lens, path, wls))
         for li, wl in enumerate(wls):
-            name = path_name(path) if settings.layout == "spectral" else \
-                f"{path_name(path)}_w{li:02d}"
-            columns = _exact_columns(n_stop) if settings.exact else \
-                _kernel_columns(lens, events, index[name], n_stop)
-            jobs.append({**columns, "wavelength_nm": float(wl), "lambda_index": li,
-                         "transmission": float(transmission[li]), "path_id": path_id})
+            b = jobs[row]
+            if settings.exact:
+                b["kernel"] = -1
+            else:
+                wl_index = None if settings.layout == "spectral" else li
+                kernel = index[kernel_name(path, wl_index)]
+                if tuple(kernel.outputs) != tuple(o.name for o in outputs):
+                    raise OptionError(f"kernel {kernel.name!r} has outputs {kernel.outputs}; "
+                                      "this render needs "
+                                      f"{tuple(o.name for o in outputs)}")
+                b["kernel"] = kernel.index
+            b["n_inputs"] = 5 if settings.layout == "spectral" and not settings.exact else 4
+            b["n_outputs"] = len(outputs)
+            b["wavelength_nm"], b["lambda_index"] = float(wl), li
+            b["transmission"] = float(transmission[li])
+            b["path_id"], b["layer"], b["probe"] = path_id, layer_of[path_id], li in probed
+            col = {(o.role.value, o.index): i for i, o in enumerate(outputs)}
+            b["out_x"], b["out_y"] = col[("x", 0)], col[("y", 0)]
+            b["out_dx"], b["out_dy"] = col[("dx", 0)], col[("dy", 0)]
+            b["jac"] = col.get(("jacobian", 0), -1)
+            b["n_stops"] = n_stop
+            for k in range(n_stop):
+                b["stop_cols"][2 * k] = col[("stop_x", k)]
+                b["stop_cols"][2 * k + 1] = col[("stop_y", k)]
+            b["n_rims"] = len(rim_events)
+            for m, e in enumerate(rim_events):
+                b["rim_cols"][m] = col[("rim_r2", e)]
+                b["rim_r2"][m] = lens.surfaces[events[e].surface].semi_aperture ** 2
+            row += 1
     return jobs
-
-
-def _probe_jobs(jobs: list, n_paths: int, n_wavelengths: int) -> list[list[int]]:
-    """Per path, the jobs whose kernels the pupil pre-pass probes: the first, middle and last
-    wavelength (the kept region is their union, so lateral colour is covered)."""
-    wanted = sorted({0, n_wavelengths // 2, n_wavelengths - 1})
-    out: list[list[int]] = [[] for _ in range(n_paths)]
-    for index, job in enumerate(jobs):
-        if job["lambda_index"] in wanted:
-            out[job["path_id"]].append(index)
-    return out
-
-
-def _exact_evaluator(lens: Lens, paths: list):
-    def evaluate(inputs: np.ndarray, path_id: int, wavelength_nm: float) -> np.ndarray:
-        result = trace(lens, inputs[:4].T, wavelength_nm, ghost=paths[path_id])
-        stops = result.stop_points.reshape(len(result.rays), -1)
-        out = np.hstack([result.rays, stops])
-        out[~result.valid] = np.nan
-        return np.ascontiguousarray(out.T)
-    return evaluate
 
 
 def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, str]:
     from .images import read_exr
 
     if source is None:
-        from .default_source import default_source
-        return emitters_from_image(lens, default_source(lens), settings.threshold,
-                                   "default source"), "default source"
+        from .default_source import default_scene_source
+        source = default_scene_source(lens)
     if isinstance(source, PointLight):
         source = [source]
     if isinstance(source, list | tuple) and all(isinstance(s, PointLight) for s in source):
         text = "; ".join(f"light {s.theta_x_deg:g},{s.theta_y_deg:g},{s.intensity:g}"
                          for s in source)
         return emitters_from_lights(lens, list(source)), text
-    if isinstance(source, str | Path):
+    if isinstance(source, str | os.PathLike):
         return emitters_from_image(lens, read_exr(source), settings.threshold,
                                    str(source)), str(source)
     if isinstance(source, np.ndarray):
@@ -248,110 +268,175 @@ def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, s
                       f"(H, W, 3) array; got {type(source).__name__}")
 
 
-def render_scene(lens, source=None, settings: RenderSettings | None = None,
-                 progress: bool = False, **options) -> RenderResult:
-    """Render a flare; returns the image with its metadata and statistics.
+def _method(settings: RenderSettings, emitters: Emitters) -> str:
+    """``auto``: raster for point lights, splat for extended (image) sources, whose emitters
+    have a footprint that the splat method's direction jitter integrates over."""
+    if settings.method != "auto":
+        return settings.method
+    return "raster" if not np.any(emitters.jitter) else "splat"
 
-    Args:
-        lens: a Lens or a lens name / path.
-        source: None (the bundled source), PointLight(s), an EXR path or an (H, W, 3) array.
-        settings: a :class:`RenderSettings`; keyword ``options`` override its fields.
-        progress: show progress on stderr.
-    """
-    t_start = time.perf_counter()
-    lens = load_lens(lens)
-    settings = (settings or RenderSettings())
+
+def _emitter_records(emitters: Emitters, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rec = np.zeros(emitters.count, dtype=EMITTER_DTYPE)
+    rec["dx"], rec["dy"] = emitters.directions[:, 0], emitters.directions[:, 1]
+    rec["jx"], rec["jy"] = emitters.jitter[:, 0], emitters.jitter[:, 1]
+    rec["cos_in"], rec["group"], rec["samples"] = emitters.cos_in, emitters.group, counts
+    probes = np.zeros(len(emitters.probes), dtype=PROBE_DTYPE)
+    probes["dx"], probes["dy"] = emitters.probes[:, 0], emitters.probes[:, 1]
+    probes["group"] = emitters.probes[:, 2].astype(np.int32)
+    return rec, probes
+
+
+def _stats(raw: dict, jobs: np.ndarray, paths: list, times: dict) -> dict:
+    evaluated, landed = np.array(raw["evaluated"]), np.array(raw["landed"])
+    prepass = np.array(raw["prepass"])
+    ghost = np.array([paths[p] is not None for p in jobs["path_id"]], dtype=bool)
+    ghost_evals = int(evaluated[ghost].sum() + prepass[ghost].sum())
+    return {
+        **times, "kernel_seconds": raw["kernel_seconds"],
+        "raster_seconds": raw["raster_seconds"],
+        "accumulate_seconds": raw["accumulate_seconds"], "threads": raw["threads"],
+        "evaluated": int(evaluated.sum()), "prepass": int(prepass.sum()),
+        "landed": int(landed.sum()), "outside": int(np.sum(raw["outside"])),
+        "triangles": int(np.sum(raw["triangles"])), "splats": int(np.sum(raw["splats"])),
+        "pixels": int(np.sum(raw["pixels"])),
+        "ghost_evaluated": ghost_evals, "ghost_landed": int(landed[ghost].sum()),
+        "ghost_landing_share": float(landed[ghost].sum() / ghost_evals) if ghost_evals else 0.0,
+        "per_job": [{"path": paths[int(j["path_id"])], "wavelength_nm": float(j["wavelength_nm"]),
+                     "evaluated": int(e), "landed": int(la), "prepass": int(p)}
+                    for j, e, la, p in zip(jobs, evaluated, landed, prepass, strict=True)],
+    }
+
+
+STARBURST_SIZE = 511
+
+
+def add_starbursts(image: np.ndarray, lens: Lens, source, emitters: Emitters,
+                   plan: RenderPlan, settings: RenderSettings) -> None:
+    """Add each point light's starburst (the iris's Fraunhofer pattern, a ``starburst``
+    fraction of the light's power) at the light's primary image, found by the exact chief
+    ray (from the centre of the entrance plane, at 550 nm). Image sources get none."""
+    if not np.all(emitters.jitter == 0):
+        return
+    g = plan.grid
+    wls = render_wavelengths(settings.wavelengths)
+    for e in range(emitters.count):
+        d = emitters.directions[e]
+        chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
+        if not np.all(np.isfinite(chief[:2])):
+            continue
+        burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * lens.entrance_radius,
+                          abs(lens.efl), g.pixel_mm, wls, plan.rgb,
+                          plan.spectra[e] * emitters.cos_in[e], settings.starburst,
+                          rotation_deg=settings.iris_rotation_deg)
+        x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
+        place(image, burst.astype(np.float32), x, y)
+
+
+def _settings(settings: RenderSettings | None, options: dict) -> RenderSettings:
+    settings = settings or RenderSettings()
     if options:
         unknown = set(options) - set(RenderSettings.__dataclass_fields__)
         if unknown:
             raise OptionError(f"unknown render option(s) {sorted(unknown)}")
-        from dataclasses import replace
         settings = replace(settings, **options)
-    settings = settings.validated()
+    return settings.validated()
+
+
+def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.ndarray,
+          wls: np.ndarray, n_paths: int, n_layers: int, method: str) -> RenderPlan:
     width = settings.width or lens.sensor.width_px
     height = settings.height or round(width * lens.sensor.height_px / lens.sensor.width_px)
     pixel_mm = lens.sensor.width_mm / width
+    weights = channel_weights(wls)
+    stop = lens.stop_index
+    records, probes = _emitter_records(emitters, sample_counts(emitters, settings.samples))
+    exact = settings.exact
+    return RenderPlan(
+        grid=SensorGrid(width, height, pixel_mm),
+        iris=IrisSpec(settings.blades, math.radians(settings.iris_rotation_deg),
+                      lens.surfaces[stop].semi_aperture if stop is not None else 0.0,
+                      stop is not None),
+        entrance_radius=lens.entrance_radius, jobs=jobs, emitters=records, probes=probes,
+        spectra=np.ascontiguousarray(rgb_to_spectra(emitters.rgb, weights)),
+        rgb=np.ascontiguousarray(weights), n_paths=n_paths, method=method,
+        prepass=PrepassSpec(coarse_margin_mm=0.5 * width * pixel_mm,
+                            fine_margin_mm=4.0 * pixel_mm,
+                            restrict_pupil=settings.restrict_pupil),
+        raster=settings.raster, lambert=settings.lambert, seed=settings.seed,
+        # the exact tracer runs in Python: one thread, large packets
+        threads=1 if exact else settings.threads or os.cpu_count() or 1,
+        packet=max(settings.packet, 8192) if exact else settings.packet, n_layers=n_layers)
+
+
+def render_scene(lens, source=None, settings: RenderSettings | None = None,
+                 progress: bool = False, lenient: bool = False, **options) -> RenderResult:
+    """Render a flare; returns the image with its layers, metadata and statistics.
+
+    Args:
+        lens: a Lens or a lens name / path.
+        source: None (the lens's default scene: the bundled spot for the seed's doublet, a
+            point light otherwise), PointLight(s), an EXR path or an (H, W, 3) array.
+        settings: a :class:`RenderSettings`; keyword ``options`` override its fields.
+        progress: show progress on stderr.
+        lenient: load a lens file leniently (see :func:`flaregen.load_lens`).
+    """
+    t_start = time.perf_counter()
+    settings = _settings(settings, options)
+    lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
+    if settings.fstop is not None:
+        lens = with_fstop(lens, settings.fstop)
     wls = render_wavelengths(settings.wavelengths)
-    paths = _paths(lens, settings)
+    paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts)
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
     emitters, source_text = _emitters(lens, source, settings)
-    module = _module(lens, settings, paths, progress)
+    method = _method(settings, emitters)
+    jacobian = method == "raster"
+    module = _module(lens, settings, paths, jacobian, progress)
+    names, layer_of = _layer_names(paths, lens, settings.layers)
+    jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
+    plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
+    plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
     t_setup = time.perf_counter()
-    weights = channel_weights(wls)
-    spectra = rgb_to_spectra(emitters.rgb, weights)
-    counts = sample_counts(emitters, settings.samples)
-    stop = lens.stop_index
-    config = {
-        "width": width, "height": height, "pixel_mm": pixel_mm,
-        "half_w": 0.5 * width * pixel_mm, "half_h": 0.5 * height * pixel_mm,
-        "blades": settings.blades, "iris_rotation": math.radians(settings.iris_rotation_deg),
-        "stop_radius": lens.surfaces[stop].semi_aperture if stop is not None
-        else lens.entrance_radius, "has_stop": stop is not None,
-        "entrance_radius": lens.entrance_radius, "coarse": 32, "fine": 8,
-        "coarse_margin_mm": 0.5 * width * pixel_mm, "fine_margin_mm": 4.0 * pixel_mm,
-        "restrict_pupil": settings.restrict_pupil, "lambert": settings.lambert,
-        "seed": settings.seed, "threads": settings.threads or os.cpu_count() or 1,
-        "packet": settings.packet, "cells_per_unit": 256,
-    }
-    if settings.exact:  # the tracer runs in Python: one thread, large packets
-        config["threads"] = 1
-        config["packet"] = max(settings.packet, 8192)
-    jobs = _jobs(lens, paths, wls, settings, module)
+    exact = exact_evaluator(lens, paths, jobs) if settings.exact else None
     with Progress(1, "render", enabled=progress) as bar:
         def report(done, total):
             bar.total = max(total, 1)
             bar.advance(done - bar.done)
 
-        t_native = time.perf_counter()
-        image, raw = module.native.render(
-            config, jobs, _probe_jobs(jobs, len(paths), len(wls)), emitters.packed(), counts,
-            np.ascontiguousarray(emitters.probes, dtype=np.float64),
-            np.ascontiguousarray(spectra, dtype=np.float64),
-            np.ascontiguousarray(weights, dtype=np.float64),
-            _exact_evaluator(lens, paths) if settings.exact else None,
-            report if progress else None)
-        raw["native_seconds"] = time.perf_counter() - t_native
+        layers, raw = module.native.render(plan.config(), plan.jobs, plan.emitters,
+                                           plan.probes, plan.spectra, plan.rgb, exact,
+                                           report if progress else None)
+    t_native = time.perf_counter()
+    if settings.starburst > 0 and not settings.ghosts_only:
+        add_starbursts(layers[0], lens, source, emitters, plan, settings)
     if settings.gamut_fix:
-        image = gamut_fix(image)
-    t_end = time.perf_counter()
-    stats = _stats(raw, jobs, paths, t_start, t_setup, t_end)
+        layers = [gamut_fix(layer) for layer in layers]
+    image = np.sum(layers, axis=0, dtype=np.float64).astype(np.float32)
+    ghost_image = np.sum(layers[1:], axis=0, dtype=np.float64).astype(np.float32) \
+        if len(layers) > 1 else np.zeros_like(image)
+    times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup - t_start,
+             "native_seconds": t_native - t_setup}
+    stats = _stats(raw, jobs, paths, times)
     metadata = {
         "lens": lens.name, "source": source_text, "mode": "exact" if settings.exact else "poly",
+        "method": method,
         "paths": ";".join("primary" if p is None else ",".join(map(str, p)) for p in paths),
-        "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": str(settings.samples),
-        "form": settings.form, "dtype": settings.dtype, "degree": str(settings.degree),
-        "layout": settings.layout, "blades": str(settings.blades), "seed": str(settings.seed),
+        "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": settings.samples,
+        "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
+        "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "flaregen_version": __version__,
     }
-    return RenderResult(image=np.ascontiguousarray(image, dtype=np.float32), metadata=metadata,
-                        stats=stats)
-
-
-def _stats(raw: dict, jobs: list, paths: list, t0: float, t_setup: float, t_end: float) -> dict:
-    evaluated = np.array(raw["evaluated"])
-    landed = np.array(raw["landed"])
-    prepass = np.array(raw["prepass"])
-    ghost = np.array([paths[j["path_id"]] is not None for j in jobs])
-    ghost_evals = int(evaluated[ghost].sum() + prepass[ghost].sum())
-    return {
-        "wall_seconds": t_end - t0, "setup_seconds": t_setup - t0,
-        "render_seconds": t_end - t_setup, "native_seconds": raw["native_seconds"],
-        "kernel_seconds": raw["kernel_seconds"],
-        "threads": raw["threads"], "evaluated": int(evaluated.sum()),
-        "prepass": int(prepass.sum()), "landed": int(landed.sum()),
-        "ghost_evaluated": ghost_evals, "ghost_landed": int(landed[ghost].sum()),
-        "ghost_landing_share": float(landed[ghost].sum() / ghost_evals) if ghost_evals else 0.0,
-        "per_job": [{"path": paths[j["path_id"]], "wavelength_nm": j["wavelength_nm"],
-                     "evaluated": int(e), "landed": int(la), "prepass": int(p)}
-                    for j, e, la, p in zip(jobs, evaluated, landed, prepass, strict=True)],
-    }
+    named = dict(zip(names, layers, strict=True)) if settings.layers > 0 else {}
+    return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
+                        ghost_image=ghost_image)
 
 
 def render(lens, source=None, **options) -> np.ndarray:
     """Render a flare and return the (H, W, 3) float32 linear-sRGB image.
 
     ``options`` are :class:`RenderSettings` fields (width, height, wavelengths, bounces,
-    degree, form, samples, blades, ghosts_only, exact, prune, seed, ...).
+    degree, form, samples, blades, ghosts_only, exact, method, prune, seed, ...).
     """
     return render_scene(lens, source, **options).image

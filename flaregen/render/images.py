@@ -7,6 +7,8 @@ PNG writer is a few lines of zlib: 8-bit sRGB, one filter byte per row.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -15,28 +17,77 @@ import numpy as np
 
 from ..errors import ImageError
 
-__all__ = ["read_exr", "read_exr_header", "tone_map", "write_exr", "write_png"]
+__all__ = ["CHROMATICITIES", "filmic", "read_exr", "read_exr_header", "read_exr_layers", "tone_map",
+           "write_exr", "write_png"]
 
 
-def write_exr(path: str | Path, image: np.ndarray, metadata: dict[str, str] | None = None) -> Path:
-    """Write an (H, W, 3) image as a ZIP-compressed float32 RGB EXR with string attributes."""
-    import OpenEXR
+CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)  # Rec.709 / sRGB, D65
+HALF_MAX = 65504.0
 
+
+def _header_value(value):
+    """Numbers stay numbers (float or int attributes); anything else becomes a string."""
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, int | np.integer):
+        return int(value) if -2**31 <= value < 2**31 else float(value)
+    if isinstance(value, float | np.floating):
+        return float(value)
+    return str(value)
+
+
+def _pixels(image, half: bool, name: str) -> tuple[np.ndarray, int]:
     arr = np.ascontiguousarray(image, dtype=np.float32)
     if arr.ndim != 3 or arr.shape[2] != 3:
-        raise ImageError(f"write_exr needs an (H, W, 3) image, got {arr.shape}")
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+        raise ImageError(f"write_exr needs (H, W, 3) images, got {arr.shape} for {name}")
+    if not half:
+        return arr, 0
+    clipped = int(np.count_nonzero(np.abs(arr) > HALF_MAX))
+    return np.ascontiguousarray(np.clip(arr, -HALF_MAX, HALF_MAX).astype(np.float16)), clipped
+
+
+def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
+              layers: dict[str, np.ndarray] | None = None, half: bool = False) -> Path:
+    """Write an (H, W, 3) image (and named layers, as ``name.R/G/B`` channels) as a
+    ZIP-compressed EXR: float32, or half floats with ``half`` (values beyond the half range
+    are clipped, and the count recorded). Linear Rec.709 primaries, D65 (the
+    ``chromaticities`` attribute); metadata as ``flaregen_*`` attributes, numbers as numbers.
+    The file appears atomically (written beside it, then renamed)."""
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "chromaticities": CHROMATICITIES}
+    channels, clipped = {}, 0
+    arr, n = _pixels(image, half, "the image")
+    channels["RGB"], clipped = arr, clipped + n
+    for name, layer in (layers or {}).items():
+        arr, n = _pixels(layer, half, f"layer {name!r}")
+        channels[f"{name}.RGB"], clipped = arr, clipped + n
     for key, value in (metadata or {}).items():
-        header[f"flaregen_{key}"] = str(value)
+        header[f"flaregen_{key}"] = _header_value(value)
+    if half:
+        header["flaregen_half_clipped_values"] = clipped
     out = Path(path)
-    tmp = out.with_name(out.name + ".tmp.exr")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
-        with OpenEXR.File(header, {"RGB": arr}) as f:
+        with OpenEXR.File(header, channels) as f:
             f.write(str(tmp))
         tmp.replace(out)
     except (OSError, RuntimeError) as exc:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
         raise ImageError(f"{out}: cannot write EXR: {exc}") from None
+    return out
+
+
+def read_exr_layers(path: str | Path) -> dict[str, np.ndarray]:
+    """Every RGB layer of an EXR by name (``""`` for the unnamed main image), float32."""
+    with _open(path) as f:
+        out = {}
+        for name, channel in f.channels().items():
+            if name == "RGB" or name.endswith(".RGB"):
+                out[name[:-4].rstrip(".")] = np.array(channel.pixels, dtype=np.float32,
+                                                      copy=True)
     return out
 
 
@@ -80,16 +131,21 @@ def read_exr_header(path: str | Path) -> dict:
         return dict(f.header())
 
 
+def filmic(x: np.ndarray) -> np.ndarray:
+    """The filmic tone curve (Narkowicz's fit of the ACES reference rendering transform):
+    a toe that keeps faint light dark and a shoulder that rolls highlights off to white."""
+    return np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+
+
 def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
-    """8-bit sRGB preview: exposure (default: the 99.9th percentile of non-zero luminance
-    maps to 1), Reinhard x / (1 + x), sRGB encoding."""
+    """8-bit sRGB preview: ``image * exposure`` (default: the 99.9th percentile of non-zero
+    luminance maps to 1), the :func:`filmic` curve, sRGB encoding. Zero stays black."""
     img = np.maximum(np.asarray(image, dtype=np.float32), 0.0)
     if exposure is None:
         lum = img.mean(axis=-1)
         nonzero = lum[lum > 0]
         exposure = 1.0 / float(np.percentile(nonzero, 99.9)) if nonzero.size else 1.0
-    x = img * np.float32(exposure)
-    x /= 1.0 + x
+    x = filmic(img * np.float32(exposure))
     srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, np.float32(1 / 2.4)) - 0.055)
     return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
 
@@ -107,8 +163,12 @@ def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
     png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
            + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
     out = Path(path)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
-        out.write_bytes(png)
+        tmp.write_bytes(png)
+        tmp.replace(out)
     except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
         raise ImageError(f"{out}: cannot write PNG: {exc}") from None
     return out

@@ -32,6 +32,8 @@ __all__ = ["Emitters", "PointLight", "emitters_from_image", "emitters_from_light
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # linear sRGB -> Y
 GROUP_TILE_PX = 32
+MAX_INTENSITY = 1e15    # brighter lights overflow the renderer's float accumulation
+MAX_EMITTERS = 200_000  # emitting source pixels (each is rendered on its own)
 
 
 @dataclass(frozen=True)
@@ -90,9 +92,9 @@ def emitters_from_lights(lens: Lens, lights: list[PointLight]) -> Emitters:
         if not all(math.isfinite(a) and abs(a) < 90.0 for a in angles):
             raise OptionError(f"light field angles must be finite and within (-90, 90) deg, "
                               f"got {angles}")
-        if not (light.intensity > 0 and math.isfinite(light.intensity)):
-            raise OptionError(f"light intensity must be a positive number, got "
-                              f"{light.intensity!r}")
+        if not (0 < light.intensity <= MAX_INTENSITY):
+            raise OptionError(f"light intensity must be a positive number up to "
+                              f"{MAX_INTENSITY:g}, got {light.intensity!r}")
     dirs = np.array([light.direction()[:2] for light in lights])
     _check_in_field(lens, dirs, "the light")
     rgb = np.array([np.asarray(light.colour, float) * light.intensity for light in lights])
@@ -143,7 +145,14 @@ def emitters_from_image(lens: Lens, pixels: np.ndarray, threshold: float = 1e-3,
         raise ImageError(f"{name}: the source is black (no pixel emits)")
     if not 0.0 <= threshold < 1.0:
         raise OptionError(f"threshold must lie in [0, 1), got {threshold!r}")
+    if top > MAX_INTENSITY:
+        raise ImageError(f"{name}: the brightest pixel ({top:.3g}) exceeds {MAX_INTENSITY:g}; "
+                         "scale the source down (the render is linear)")
     rows, cols = np.nonzero(lum > threshold * top)
+    if len(rows) > MAX_EMITTERS:
+        raise ImageError(f"{name}: {len(rows)} pixels emit, more than {MAX_EMITTERS}; raise "
+                         "--threshold or give a smaller source (each emitting pixel is "
+                         "rendered on its own)")
     pitch = lens.sensor.width_mm / w
     points = np.column_stack([(cols + 0.5 - 0.5 * w) * pitch, (0.5 * h - rows - 0.5) * pitch])
     dirs, jac = sensor_directions(lens, points)

@@ -1,0 +1,97 @@
+// What every stage of a render shares: the checked plan, the aperture, how to get an
+// evaluator for a job, per-thread state (accumulation buffers and counters) and the pupil
+// regions the pre-pass keeps. Plain C++.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "fg_accum.hpp"
+#include "fg_eval.hpp"
+#include "fg_mask.hpp"
+#include "fg_plan.hpp"
+
+namespace flaregen_render {
+
+using EvaluatorFactory = std::function<std::unique_ptr<Evaluator>(const Job&)>;
+
+// Kept cells of the pre-pass for one (path, emitter group): fine cells (ix, iy) of a G x G
+// grid over the entrance disc's bounding square, with G = coarse * fine.
+struct Mask {
+    std::vector<int> cells;
+    double cell = 0.0;  // fine cell size (mm)
+    int grid = 0;       // G
+    long count() const { return long(cells.size() / 2); }
+};
+
+struct JobCounters {
+    long evaluated = 0, landed = 0, prepass = 0, outside = 0, triangles = 0, splats = 0;
+    long pixels = 0;
+};
+
+struct ThreadState {
+    MonoBuffer mono;
+    int mono_job = -1;                      // the job whose energy `mono` holds
+    std::vector<std::vector<float>> layers;  // RGB images per layer, allocated on first use
+    std::vector<JobCounters> counters;      // per job
+    double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;
+};
+
+struct Context {
+    const Plan& plan;
+    Aperture aperture;
+    EvaluatorFactory make_evaluator;
+    std::vector<std::vector<int>> probe_jobs;      // per path: jobs the pre-pass evaluates
+    std::vector<std::vector<size_t>> members;      // per emitter group: emitter indices
+    std::vector<Mask> masks;                       // per (path, group)
+    const std::atomic<bool>* cancel = nullptr;
+
+    Context(const Plan& p, EvaluatorFactory make)
+        : plan(p), aperture(p), make_evaluator(std::move(make)) {
+        probe_jobs.resize(p.n_paths);
+        for (size_t j = 0; j < p.jobs.size(); ++j)
+            if (p.jobs[j].probe) probe_jobs[p.jobs[j].path_id].push_back(int(j));
+        members.resize(p.n_groups());
+        for (size_t e = 0; e < p.emitters.size(); ++e) members[p.emitters[e].group].push_back(e);
+        masks.resize(size_t(p.n_paths) * p.n_groups());
+    }
+    Mask& mask(int path, int group) { return masks[size_t(path) * plan.n_groups() + group]; }
+    const Mask& mask(int path, int group) const {
+        return masks[size_t(path) * plan.n_groups() + group];
+    }
+    bool cancelled() const { return cancel && cancel->load(std::memory_order_relaxed); }
+
+    // Evaluate a packet, timing the kernel.
+    void evaluate(ThreadState& st, Evaluator& ev, Packet& pk) const {
+        const double t0 = now_ns();
+        ev.eval(pk.in.data(), pk.out.data(), pk.size);
+        st.kernel_ns += now_ns() - t0;
+    }
+
+    // Move the thread's mono buffer into its layer image if it holds another job's energy.
+    void switch_job(ThreadState& st, int job) const {
+        if (st.mono_job == job) return;
+        flush(st);
+        st.mono_job = job;
+    }
+    void flush(ThreadState& st) const {
+        if (st.mono_job < 0 || st.mono.empty()) return;
+        const double t0 = now_ns();
+        const Job& j = plan.jobs[st.mono_job];
+        auto& layer = st.layers[j.layer];
+        if (layer.empty()) layer.assign(size_t(plan.grid.width) * plan.grid.height * 3, 0.0f);
+        st.mono.fold_into(layer, &plan.rgb[size_t(j.lambda_index) * 3]);
+        st.accum_ns += now_ns() - t0;
+    }
+
+    // Entrance-plane power weight of an emitter at a job's wavelength (per unit of entrance
+    // disc area fraction): cos(theta_in) * transmission * spectrum.
+    double emitter_weight(const Job& job, size_t e) const {
+        const Emitter& m = plan.emitters[e];
+        return m.cos_in * job.transmission * plan.spectra[e * plan.n_lambda + job.lambda_index];
+    }
+};
+
+}  // namespace flaregen_render

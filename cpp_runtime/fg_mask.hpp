@@ -1,0 +1,114 @@
+// Which rays pass: the sensor bounds, the N-blade iris at every stop crossing (or at the
+// entrance disc when the lens has no stop) and the rims that vignette the path. Plain C++.
+//
+// Two views of one geometry: `pass_mask` gives a branch-free 0/1 per ray of a packet (the
+// splat method and the pre-pass); `Aperture::constraints` gives signed constraint values per
+// ray, positive outside, whose zero sets are the iris blades, stop circle, rims and entrance
+// disc (the raster method interpolates them per pixel for anti-aliased edges).
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include "fg_eval.hpp"
+#include "fg_plan.hpp"
+
+namespace flaregen_render {
+
+class Aperture {
+public:
+    explicit Aperture(const Plan& p) : grid_(p.grid), iris_(p.iris), entrance_(p.entrance_radius) {
+        const double pi = 3.14159265358979323846;
+        if (iris_.blades >= 3) {
+            for (int k = 0; k < iris_.blades; ++k) {
+                const double phi = iris_.rotation + (2.0 * k + 1.0) * pi / iris_.blades;
+                normals_.push_back({std::cos(phi), std::sin(phi)});
+            }
+            apothem_ = std::cos(pi / iris_.blades);
+        }
+    }
+
+    // Number of constraint values `constraints` writes for a job.
+    int count(const Job& job) const {
+        const int per_iris = normals_.empty() ? 1 : int(normals_.size());
+        const int irises = iris_.has_stop ? job.n_stops : (normals_.empty() ? 0 : 1);
+        return irises * per_iris + job.n_rims + 1;  // + the entrance disc
+    }
+
+    // Constraint values of ray r (outputs `out` of the job's kernel, inputs `in`), in mm for
+    // the blades (n . s - apothem * radius) and in mm^2 for circles (|s|^2 - radius^2).
+    void constraints(const Job& job, const float* const* in, const float* const* out, long r,
+                     double* c) const {
+        int k = 0;
+        auto iris = [&](double sx, double sy, double radius) {
+            if (normals_.empty()) {
+                c[k++] = sx * sx + sy * sy - radius * radius;
+                return;
+            }
+            for (const auto& n : normals_) c[k++] = n[0] * sx + n[1] * sy - apothem_ * radius;
+        };
+        if (iris_.has_stop) {
+            for (int s = 0; s < job.n_stops; ++s)
+                iris(out[job.stop_cols[2 * s]][r], out[job.stop_cols[2 * s + 1]][r],
+                     iris_.stop_radius);
+        } else if (!normals_.empty()) {
+            iris(in[0][r], in[1][r], entrance_);
+        }
+        for (int m = 0; m < job.n_rims; ++m) c[k++] = out[job.rim_cols[m]][r] - job.rim_r2[m];
+        const double x = in[0][r], y = in[1][r];
+        c[k++] = x * x + y * y - entrance_ * entrance_;
+    }
+
+    // pass[r] = 1 for a ray that lands on the sensor (bounds widened by margin, mm), passes
+    // the iris at every stop crossing (the polygon only when slack is 1, else a circle of the
+    // stop radius times slack) and every vignetting rim (radius times slack), with finite
+    // outputs; else 0 (NaN fails every comparison).
+    void pass_mask(const Job& job, const Packet& pk, double margin, double slack,
+                   float* __restrict pass) const {
+        const long n = pk.size;
+        const float* __restrict ox = pk.out[job.out_x];
+        const float* __restrict oy = pk.out[job.out_y];
+        const float hw = float(grid_.half_w() + margin), hh = float(grid_.half_h() + margin);
+        for (long r = 0; r < n; ++r)
+            pass[r] = float(std::fabs(ox[r]) <= hw) * float(std::fabs(oy[r]) <= hh);
+        const bool polygon = !normals_.empty() && slack == 1.0;
+        auto iris = [&](const float* __restrict sx, const float* __restrict sy, double radius) {
+            const float rs = float(radius * slack), ap = float(rs * apothem_);
+            if (!polygon) {
+                for (long r = 0; r < n; ++r)
+                    pass[r] *= float(sx[r] * sx[r] + sy[r] * sy[r] <= rs * rs);
+                return;
+            }
+            for (const auto& nv : normals_) {
+                const float a = float(nv[0]), b = float(nv[1]);
+                for (long r = 0; r < n; ++r) pass[r] *= float(a * sx[r] + b * sy[r] <= ap);
+            }
+        };
+        if (iris_.has_stop) {
+            for (int s = 0; s < job.n_stops; ++s)
+                iris(pk.out[job.stop_cols[2 * s]], pk.out[job.stop_cols[2 * s + 1]],
+                     iris_.stop_radius);
+        } else if (!normals_.empty()) {
+            iris(pk.in[0], pk.in[1], entrance_);
+        }
+        for (int m = 0; m < job.n_rims; ++m) {
+            const float* __restrict r2 = pk.out[job.rim_cols[m]];
+            const float limit = float(job.rim_r2[m] * slack * slack);
+            for (long r = 0; r < n; ++r) pass[r] *= float(r2[r] <= limit);
+        }
+    }
+
+    bool polygon() const { return !normals_.empty(); }
+    const std::vector<std::array<double, 2>>& normals() const { return normals_; }
+    double apothem() const { return apothem_; }
+
+private:
+    SensorGrid grid_;
+    Iris iris_;
+    double entrance_;
+    std::vector<std::array<double, 2>> normals_;
+    double apothem_ = 1.0;
+};
+
+}  // namespace flaregen_render

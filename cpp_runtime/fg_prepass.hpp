@@ -1,0 +1,141 @@
+// The pupil pre-pass: which part of the entrance disc can reach the sensor, per (path,
+// emitter group). Plain C++.
+//
+// The path's probe kernels (a few of its wavelengths) are evaluated at the corners of a
+// coarse grid over the entrance disc's square, for each probe direction of the group. A
+// coarse cell whose corners all land on the sensor and pass the stop is kept whole; a cell
+// near the sensor is refined on a fine grid and its fine cells with a landing corner are
+// kept; the kept cells are dilated by one fine cell and clipped to the disc. Rays from
+// skipped cells cannot reach the sensor.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <vector>
+
+#include "fg_context.hpp"
+
+namespace flaregen_render {
+
+namespace detail {
+
+// flags[i] = some probe of the group through some probe job of the path lands from pts[i]
+// (per_eval, if given, receives one flag vector per (job, probe)).
+inline void corner_flags(Context& cx, ThreadState& st, int path, int group,
+                         const std::vector<std::array<double, 2>>& pts, double margin,
+                         double slack, std::vector<char>& any_pass,
+                         std::vector<std::vector<char>>* per_eval) {
+    const Plan& p = cx.plan;
+    const long n = long(pts.size());
+    any_pass.assign(pts.size(), 0);
+    for (int j : cx.probe_jobs[path]) {
+        const Job& job = p.jobs[j];
+        auto ev = cx.make_evaluator(job);
+        Packet pk;
+        pk.reset(job.n_inputs, job.n_outputs, p.packet);
+        for (const Probe& pr : p.probes) {
+            if (pr.group != group) continue;
+            std::vector<char> flags(pts.size(), 0);
+            for (long s = 0; s < n; s += p.packet) {
+                pk.size = std::min(p.packet, n - s);
+                for (long r = 0; r < pk.size; ++r) {
+                    pk.in[0][r] = float(pts[s + r][0]);
+                    pk.in[1][r] = float(pts[s + r][1]);
+                    pk.in[2][r] = float(pr.dx);
+                    pk.in[3][r] = float(pr.dy);
+                    if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+                }
+                cx.evaluate(st, *ev, pk);
+                st.counters[j].prepass += pk.size;
+                cx.aperture.pass_mask(job, pk, margin, slack, pk.pass.data());
+                for (long r = 0; r < pk.size; ++r) flags[s + r] = pk.pass[r] > 0.0f;
+            }
+            for (long i = 0; i < n; ++i) any_pass[i] |= flags[i];
+            if (per_eval) per_eval->push_back(std::move(flags));
+        }
+    }
+}
+
+}  // namespace detail
+
+inline void prepass(Context& cx, ThreadState& st, int path, int group) {
+    const Plan& p = cx.plan;
+    Mask& m = cx.mask(path, group);
+    const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
+    const double R = p.entrance_radius;
+    m.cell = 2.0 * R / G;
+    m.grid = G;
+    m.cells.clear();
+    std::vector<char> keep(size_t(G) * G, 0);
+    if (!p.prepass.restrict_pupil || cx.probe_jobs[path].empty()) {
+        std::fill(keep.begin(), keep.end(), 1);
+    } else {
+        const int nc = G0 + 1;
+        const double hc = 2.0 * R / G0;
+        std::vector<std::array<double, 2>> pts;
+        for (int iy = 0; iy < nc; ++iy)
+            for (int ix = 0; ix < nc; ++ix) pts.push_back({-R + ix * hc, -R + iy * hc});
+        std::vector<char> near, pass;
+        std::vector<std::vector<char>> pass_each;
+        detail::corner_flags(cx, st, path, group, pts, p.prepass.coarse_margin_mm, 1.5, near,
+                             nullptr);
+        detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02, pass,
+                             &pass_each);
+        auto corner = [&](const std::vector<char>& f, int ix, int iy) {
+            return f[iy * nc + ix] | f[iy * nc + ix + 1] | f[(iy + 1) * nc + ix] |
+                   f[(iy + 1) * nc + ix + 1];
+        };
+        std::vector<char> full(size_t(G0) * G0, 0), refine(size_t(G0) * G0, 0);
+        for (int iy = 0; iy < G0; ++iy)
+            for (int ix = 0; ix < G0; ++ix) {
+                for (const auto& f : pass_each)
+                    full[iy * G0 + ix] |= f[iy * nc + ix] & f[iy * nc + ix + 1] &
+                                          f[(iy + 1) * nc + ix] & f[(iy + 1) * nc + ix + 1];
+                if (!corner(near, ix, iy)) continue;
+                for (int dy = -1; dy <= 1; ++dy)
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int x = ix + dx, y = iy + dy;
+                        if (x >= 0 && y >= 0 && x < G0 && y < G0) refine[y * G0 + x] = 1;
+                    }
+            }
+        const int nf = G1 + 1;
+        std::vector<char> fine_pass;
+        for (int cy = 0; cy < G0 && !cx.cancelled(); ++cy)
+            for (int cxi = 0; cxi < G0; ++cxi) {
+                if (full[cy * G0 + cxi]) {
+                    for (int iy = 0; iy < G1; ++iy)
+                        for (int ix = 0; ix < G1; ++ix)
+                            keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
+                    continue;
+                }
+                if (!refine[cy * G0 + cxi]) continue;
+                pts.clear();
+                for (int iy = 0; iy < nf; ++iy)
+                    for (int ix = 0; ix < nf; ++ix)
+                        pts.push_back({-R + (cxi * G1 + ix) * m.cell, -R + (cy * G1 + iy) * m.cell});
+                detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
+                                     fine_pass, nullptr);
+                for (int iy = 0; iy < G1; ++iy)
+                    for (int ix = 0; ix < G1; ++ix)
+                        if (fine_pass[iy * nf + ix] | fine_pass[iy * nf + ix + 1] |
+                            fine_pass[(iy + 1) * nf + ix] | fine_pass[(iy + 1) * nf + ix + 1])
+                            keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
+            }
+    }
+    // dilate by one fine cell and keep the cells that meet the entrance disc
+    for (int iy = 0; iy < G; ++iy)
+        for (int ix = 0; ix < G; ++ix) {
+            bool any = false;
+            for (int dy = -1; dy <= 1 && !any; ++dy)
+                for (int dx = -1; dx <= 1 && !any; ++dx) {
+                    const int x = ix + dx, y = iy + dy;
+                    any = x >= 0 && y >= 0 && x < G && y < G && keep[size_t(y) * G + x];
+                }
+            if (!any) continue;
+            const double x0 = -R + ix * m.cell, y0 = -R + iy * m.cell;
+            const double nx = std::clamp(0.0, x0, x0 + m.cell), ny = std::clamp(0.0, y0, y0 + m.cell);
+            if (nx * nx + ny * ny <= R * R) m.cells.insert(m.cells.end(), {ix, iy});
+        }
+}
+
+}  // namespace flaregen_render

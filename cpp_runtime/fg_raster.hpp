@@ -1,0 +1,553 @@
+// The raster method: noise-free ghosts by rasterising a kernel-mapped pupil grid. Plain C++.
+//
+// Per (job, emitter), the pupil region the pre-pass kept is covered by its coarse cells,
+// which a quadtree refines where a cell's sensor image is large, bent (its centre leaves the
+// corners' mean by more than a fraction of a pixel), where the irradiance is not linear
+// across it, or where an edge crosses it (a blade of the iris at some stop crossing, a
+// vignetting rim, the entrance disc, a fold of the map, a ray that fails). Each cell's
+// corners and centre are one kernel evaluation each. The quadtree is balanced 2:1 and each
+// leaf is cut into a fan of triangles from its centre through its corners and the midpoints
+// its finer neighbours created, so the triangulation has no cracks.
+//
+// A triangle carries the power that enters its pupil triangle. Irradiance inside it is the
+// linear interpolation of the vertices' analytic irradiance (Lambert cosine / |det J| of the
+// kernel's Jacobian outputs), scaled so that the triangle deposits exactly its power over
+// its sensor area (without Jacobian outputs: flat, power / area). Folded cells (caustics)
+// add in both orientations, and the scaling keeps a degenerate triangle's energy finite: a
+// triangle smaller than `splat_area_px` is splatted at its centroid instead. Every edge
+// constraint is interpolated per pixel inside a triangle and turned into a signed distance
+// in pixels, so the iris and the rims are anti-aliased at pixel level, not at grid level:
+// coverage = clamp(0.5 - max_i d_i, 0, 1). Pixels are sampled at their centres with a
+// top-left fill rule, so triangles that share an edge never both count a pixel.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "fg_context.hpp"
+
+namespace flaregen_render {
+
+namespace detail {
+
+// Open-addressing map from lattice points to vertex indices, cleared in O(1) per job.
+class LatticeMap {
+public:
+    void clear(size_t expected) {
+        size_t cap = 1024;
+        while (cap < 4 * expected) cap <<= 1;
+        if (keys_.size() < cap) {
+            keys_.assign(cap, 0);
+            values_.assign(cap, 0);
+            stamps_.assign(cap, 0);
+            stamp_ = 0;
+        }
+        if (++stamp_ == 0) {
+            std::fill(stamps_.begin(), stamps_.end(), 0u);
+            stamp_ = 1;
+        }
+        count_ = 0;
+    }
+    // The vertex of (ix, iy), or -1.
+    int find(int ix, int iy) const {
+        const uint64_t key = pack(ix, iy);
+        const size_t mask = keys_.size() - 1;
+        for (size_t i = hash(key) & mask;; i = (i + 1) & mask) {
+            if (stamps_[i] != stamp_) return -1;
+            if (keys_[i] == key) return values_[i];
+        }
+    }
+    // The vertex of (ix, iy), inserting `next` if absent (then *added = true).
+    int insert(int ix, int iy, int next, bool* added) {
+        if (4 * (count_ + 1) > keys_.size()) grow();
+        const uint64_t key = pack(ix, iy);
+        const size_t mask = keys_.size() - 1;
+        for (size_t i = hash(key) & mask;; i = (i + 1) & mask) {
+            if (stamps_[i] != stamp_) {
+                stamps_[i] = stamp_;
+                keys_[i] = key;
+                values_[i] = next;
+                ++count_;
+                *added = true;
+                return next;
+            }
+            if (keys_[i] == key) {
+                *added = false;
+                return values_[i];
+            }
+        }
+    }
+
+private:
+    static uint64_t pack(int ix, int iy) { return (uint64_t(uint32_t(ix)) << 32) | uint32_t(iy); }
+    static size_t hash(uint64_t k) { return size_t(splitmix(k)); }
+    static uint64_t splitmix(uint64_t x) {
+        x += 0x9E3779B97F4A7C15ull;
+        x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+        x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+        return x ^ (x >> 31);
+    }
+    void grow() {
+        std::vector<uint64_t> keys;
+        std::vector<int> values;
+        keys.reserve(count_);
+        values.reserve(count_);
+        for (size_t i = 0; i < keys_.size(); ++i)
+            if (stamps_[i] == stamp_) {
+                keys.push_back(keys_[i]);
+                values.push_back(values_[i]);
+            }
+        const size_t cap = keys_.size() * 2;
+        keys_.assign(cap, 0);
+        values_.assign(cap, 0);
+        stamps_.assign(cap, 0);
+        stamp_ = 1;
+        count_ = 0;
+        bool added = false;
+        for (size_t i = 0; i < keys.size(); ++i)
+            insert(int(keys[i] >> 32), int(uint32_t(keys[i])), values[i], &added);
+    }
+    std::vector<uint64_t> keys_;
+    std::vector<int> values_;
+    std::vector<uint32_t> stamps_;
+    uint32_t stamp_ = 0;
+    size_t count_ = 0;
+};
+
+struct Cell {
+    int level, ix, iy;  // lower-left lattice corner; size 2^(levels - level) lattice steps
+};
+
+inline double len(double x, double y) { return std::sqrt(x * x + y * y); }
+
+}  // namespace detail
+
+using detail::len;
+
+class Rasteriser {
+public:
+    // Rasterise job j for emitter e into the thread's mono buffer.
+    void run(Context& cx, ThreadState& st, int j, size_t e);
+
+private:
+    // vertex store (per job and emitter)
+    std::vector<int> lx_, ly_;           // lattice coordinates
+    std::vector<float> out_;             // n_outputs per vertex
+    std::vector<double> fx_, fy_, rho_, cos_;  // image pixel coordinates, irradiance shape, Lambert cosine
+    std::vector<char> ok_;               // finite outputs
+    std::vector<double> cons_;           // constraint values, n_cons per vertex
+    std::vector<int> pending_;
+    detail::LatticeMap map_;
+    int n_out_ = 0, n_cons_ = 0, levels_ = 0;
+    double step_mm_ = 0.0, origin_mm_ = 0.0;
+    Packet pk_;
+
+    int vertex(int ix, int iy) {
+        bool added = false;
+        const int v = map_.insert(ix, iy, int(lx_.size()), &added);
+        if (added) {
+            lx_.push_back(ix);
+            ly_.push_back(iy);
+            pending_.push_back(v);
+        }
+        return v;
+    }
+    void evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em);
+    bool needs_split(const Context& cx, const detail::Cell& c, int v[5], bool* cull) const;
+    void triangle(Context& cx, ThreadState& st, int j, double weight, int a, int b, int c);
+    int size_of(int level) const { return 1 << (levels_ + 1 - level); }
+};
+
+inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em) {
+    const Plan& p = cx.plan;
+    const Job& job = p.jobs[j];
+    auto ev = cx.make_evaluator(job);
+    const size_t base = out_.size() / std::max(n_out_, 1);
+    const size_t total = lx_.size();
+    out_.resize(total * n_out_);
+    fx_.resize(total);
+    fy_.resize(total);
+    rho_.resize(total);
+    cos_.resize(total);
+    ok_.resize(total);
+    cons_.resize(total * n_cons_);
+    const double inv = 1.0 / p.grid.pixel_mm, px2 = p.grid.pixel_mm * p.grid.pixel_mm;
+    const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
+    std::vector<double> c(n_cons_);
+    for (size_t s = base; s < total; s += size_t(pk_.capacity)) {
+        pk_.size = long(std::min(total - s, size_t(pk_.capacity)));
+        for (long r = 0; r < pk_.size; ++r) {
+            pk_.in[0][r] = float(origin_mm_ + lx_[s + r] * step_mm_);
+            pk_.in[1][r] = float(origin_mm_ + ly_[s + r] * step_mm_);
+            pk_.in[2][r] = float(em.dx);
+            pk_.in[3][r] = float(em.dy);
+            if (job.n_inputs > 4) pk_.in[4][r] = float(job.wavelength_nm);
+        }
+        cx.evaluate(st, *ev, pk_);
+        st.counters[j].evaluated += pk_.size;
+        for (long r = 0; r < pk_.size; ++r) {
+            const size_t v = s + r;
+            bool finite = true;
+            for (int o = 0; o < n_out_; ++o) {
+                out_[v * n_out_ + o] = pk_.out[o][r];
+                finite &= std::isfinite(pk_.out[o][r]);
+            }
+            ok_[v] = finite;
+            fx_[v] = pk_.out[job.out_x][r] * inv + cxp;
+            fy_[v] = -pk_.out[job.out_y][r] * inv + cyp;
+            double cosine = 1.0;
+            if (p.lambert) {
+                const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
+                cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
+            }
+            cos_[v] = cosine;
+            rho_[v] = 1.0;
+            if (job.jac >= 0) {
+                const double det = double(pk_.out[job.jac][r]) * pk_.out[job.jac + 3][r] -
+                                   double(pk_.out[job.jac + 1][r]) * pk_.out[job.jac + 2][r];
+                rho_[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
+                ok_[v] &= std::isfinite(det);
+            }
+            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, c.data());
+            for (int k = 0; k < n_cons_; ++k) cons_[v * n_cons_ + k] = c[k];
+        }
+    }
+    pending_.clear();
+}
+
+// Whether cell c (vertices: 4 corners, then the centre) is refined; *cull when it cannot
+// contribute (outside some constraint everywhere, or off the image).
+inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, int v[5],
+                                    bool* cull) const {
+    const RasterConfig& rc = cx.plan.raster;
+    *cull = false;
+    const bool deepest = c.level >= levels_;
+    for (int i = 0; i < 5; ++i)
+        if (!ok_[v[i]]) {
+            *cull = deepest;
+            return !deepest;
+        }
+    double extent = 0.0;  // the longest side or diagonal of the cell's image
+    for (int a = 0; a < 4; ++a)
+        for (int b = a + 1; b < 4; ++b)
+            extent = std::max(extent, len(fx_[v[a]] - fx_[v[b]], fy_[v[a]] - fy_[v[b]]));
+    const double W = cx.plan.grid.width, H = cx.plan.grid.height;
+    double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
+    for (int i = 0; i < 5; ++i) {
+        lo_x = std::min(lo_x, fx_[v[i]]);
+        hi_x = std::max(hi_x, fx_[v[i]]);
+        lo_y = std::min(lo_y, fy_[v[i]]);
+        hi_y = std::max(hi_y, fy_[v[i]]);
+    }
+    const double pad = 1.0 + extent;  // the cell's image may bulge past its sample points
+    if (hi_x < -pad || lo_x > W + pad || hi_y < -pad || lo_y > H + pad) {
+        *cull = true;
+        return false;
+    }
+    double dist[5][5];
+    for (int i = 0; i < 5; ++i)
+        for (int q = 0; q < i; ++q)
+            dist[i][q] = len(fx_[v[i]] - fx_[v[q]], fy_[v[i]] - fy_[v[q]]);
+    // Edges: a sample is inside when every constraint is <= 0 there. A cell whose samples
+    // disagree is crossed by the boundary; a cell outside everywhere is culled once one
+    // constraint surely excludes all of it (its values over its gradient exceed the cell's
+    // size), or once it is small.
+    bool inside[5] = {true, true, true, true, true};
+    bool excluded = false, bent_edge = false;
+    for (int k = 0; k < n_cons_; ++k) {
+        double val[5], lo = 1e300, hi = -1e300;
+        for (int i = 0; i < 5; ++i) {
+            val[i] = cons_[size_t(v[i]) * n_cons_ + k];
+            lo = std::min(lo, val[i]);
+            hi = std::max(hi, val[i]);
+            inside[i] &= val[i] <= 0.0;
+        }
+        if (lo <= 0.0 && hi <= 0.0) continue;
+        double gradient = 0.0;  // the constraint's change per pixel among the samples
+        for (int i = 0; i < 5; ++i)
+            for (int q = 0; q < i; ++q)
+                if (dist[i][q] > 1e-9)
+                    gradient = std::max(gradient, std::fabs(val[i] - val[q]) / dist[i][q]);
+        if (lo > 0.0 && (gradient == 0.0 || lo / gradient > 0.5 * extent + 1.0)) excluded = true;
+        if (lo <= 0.0 && gradient > 0.0) {  // this edge crosses: is it straight across the cell?
+            const double mean = 0.25 * (val[0] + val[1] + val[2] + val[3]);
+            bent_edge |= std::fabs(val[4] - mean) / gradient > rc.max_bend_px;
+        }
+    }
+    const int n_in = inside[0] + inside[1] + inside[2] + inside[3] + inside[4];
+    if (excluded || (n_in == 0 && (deepest || extent <= rc.edge_cell_px))) {
+        *cull = true;
+        return false;
+    }
+    // a bent edge, or a corner where different constraints cut the cell, is refined
+    const bool crossing = bent_edge || (n_in == 0) || (n_in < 5 && extent > 4 * rc.edge_cell_px);
+    if (deepest) return false;
+    if (extent > rc.max_cell_px) return true;
+    const double mx = 0.25 * (fx_[v[0]] + fx_[v[1]] + fx_[v[2]] + fx_[v[3]]);
+    const double my = 0.25 * (fy_[v[0]] + fy_[v[1]] + fy_[v[2]] + fy_[v[3]]);
+    if (len(fx_[v[4]] - mx, fy_[v[4]] - my) > rc.max_bend_px) return true;
+    const double rho_mean = 0.25 * (rho_[v[0]] + rho_[v[1]] + rho_[v[2]] + rho_[v[3]]);
+    if (std::fabs(rho_[v[4]] - rho_mean) > rc.max_density * rho_[v[4]]) {
+        if (extent > 0.25) return true;  // below a quarter pixel, linear is close enough
+    }
+    if (crossing && extent > rc.edge_cell_px) return true;
+    return false;
+}
+
+inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
+    const Plan& p = cx.plan;
+    const Job& job = p.jobs[j];
+    const Emitter& em = p.emitters[e];
+    const double weight = cx.emitter_weight(job, e);
+    if (!(weight > 0.0)) return;
+    const Mask& m = cx.mask(job.path_id, em.group);
+    if (m.count() == 0) return;
+    cx.switch_job(st, j);
+    const int fine = p.prepass.fine, coarse = m.grid / fine;
+    levels_ = p.raster.max_depth;
+    const int unit = 1 << (levels_ + 1);  // lattice steps per coarse cell
+    step_mm_ = 2.0 * p.entrance_radius / (double(coarse) * unit);
+    origin_mm_ = -p.entrance_radius;
+    n_out_ = job.n_outputs;
+    n_cons_ = cx.aperture.count(job);
+    lx_.clear();
+    ly_.clear();
+    out_.clear();
+    pending_.clear();
+    map_.clear(size_t(m.count()) * 4 + 64);
+    if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
+        int(pk_.out.size()) != job.n_outputs)
+        pk_.reset(job.n_inputs, job.n_outputs, p.packet);
+
+    // coarse cells holding a kept fine cell
+    std::vector<char> seen(size_t(coarse) * coarse, 0);
+    std::vector<detail::Cell> level;
+    for (long c = 0; c < m.count(); ++c) {
+        const int bx = m.cells[2 * c] / fine, by = m.cells[2 * c + 1] / fine;
+        char& s = seen[size_t(by) * coarse + bx];
+        if (!s) {
+            s = 1;
+            level.push_back({0, bx * unit, by * unit});
+        }
+    }
+    std::vector<detail::Cell> leaves;
+    std::vector<std::array<int, 5>> verts;
+    while (!level.empty() && !cx.cancelled()) {
+        verts.resize(level.size());
+        for (size_t i = 0; i < level.size(); ++i) {
+            const auto& c = level[i];
+            const int s = size_of(c.level), h = s / 2;
+            verts[i] = {vertex(c.ix, c.iy), vertex(c.ix + s, c.iy), vertex(c.ix, c.iy + s),
+                        vertex(c.ix + s, c.iy + s), vertex(c.ix + h, c.iy + h)};
+        }
+        evaluate_pending(cx, st, j, em);
+        std::vector<detail::Cell> next;
+        for (size_t i = 0; i < level.size(); ++i) {
+            const auto& c = level[i];
+            bool cull = false;
+            if (needs_split(cx, c, verts[i].data(), &cull)) {
+                const int h = size_of(c.level) / 2;
+                for (int q = 0; q < 4; ++q)
+                    next.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
+            } else if (!cull) {
+                leaves.push_back(c);
+            }
+        }
+        level.swap(next);
+    }
+    // 2:1 balance: split a leaf whose neighbour across an edge is two or more levels finer
+    // (that neighbour's grandchildren put vertices at the edge's quarter points).
+    for (bool changed = true; changed && !cx.cancelled();) {
+        changed = false;
+        std::vector<detail::Cell> kept, split;
+        for (const auto& c : leaves) {
+            const int s = size_of(c.level);
+            bool deep = false;
+            if (s >= 8) {
+                const int q = s / 4;
+                const int pts[8][2] = {{c.ix + q, c.iy},     {c.ix + 3 * q, c.iy},
+                                       {c.ix + q, c.iy + s}, {c.ix + 3 * q, c.iy + s},
+                                       {c.ix, c.iy + q},     {c.ix, c.iy + 3 * q},
+                                       {c.ix + s, c.iy + q}, {c.ix + s, c.iy + 3 * q}};
+                for (const auto& pt : pts) deep |= map_.find(pt[0], pt[1]) >= 0;
+            }
+            if (deep) {
+                split.push_back(c);
+                changed = true;
+            } else {
+                kept.push_back(c);
+            }
+        }
+        for (const auto& c : split) {
+            const int s = size_of(c.level), h = s / 2;
+            for (int q = 0; q < 4; ++q) {
+                const detail::Cell child{c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h};
+                const int ch = size_of(child.level) / 2;
+                vertex(child.ix, child.iy);
+                vertex(child.ix + 2 * ch, child.iy);
+                vertex(child.ix, child.iy + 2 * ch);
+                vertex(child.ix + 2 * ch, child.iy + 2 * ch);
+                vertex(child.ix + ch, child.iy + ch);
+                kept.push_back(child);
+            }
+        }
+        if (!pending_.empty()) evaluate_pending(cx, st, j, em);
+        leaves.swap(kept);
+    }
+    // fans of triangles from each leaf's centre
+    const double t0 = now_ns();
+    for (const auto& c : leaves) {
+        if (cx.cancelled()) break;
+        const int s = size_of(c.level), h = s / 2;
+        const int centre = map_.find(c.ix + h, c.iy + h);
+        const int ring_pts[8][2] = {{c.ix, c.iy},         {c.ix + h, c.iy},
+                                    {c.ix + s, c.iy},     {c.ix + s, c.iy + h},
+                                    {c.ix + s, c.iy + s}, {c.ix + h, c.iy + s},
+                                    {c.ix, c.iy + s},     {c.ix, c.iy + h}};
+        int ring[8], n = 0;
+        for (int k = 0; k < 8; ++k) {
+            const int vtx = map_.find(ring_pts[k][0], ring_pts[k][1]);
+            if (vtx >= 0) ring[n++] = vtx;  // corners always exist; midpoints if a neighbour made them
+        }
+        if (n == 4) {  // no finer neighbour: two triangles (the centre lies on their plane)
+            triangle(cx, st, j, weight, ring[0], ring[1], ring[2]);
+            triangle(cx, st, j, weight, ring[0], ring[2], ring[3]);
+            continue;
+        }
+        for (int k = 0; k < n; ++k) triangle(cx, st, j, weight, centre, ring[k], ring[(k + 1) % n]);
+    }
+    st.raster_ns += now_ns() - t0;
+}
+
+inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double weight, int a,
+                                 int b, int c) {
+    if (!ok_[a] || !ok_[b] || !ok_[c]) return;
+    const Plan& p = cx.plan;
+    JobCounters& count = st.counters[j];
+    const double pi = 3.14159265358979323846, R = p.entrance_radius;
+    // power through the pupil triangle (exact: lattice coordinates)
+    const double ux = (lx_[b] - lx_[a]) * step_mm_, uy = (ly_[b] - ly_[a]) * step_mm_;
+    const double vx = (lx_[c] - lx_[a]) * step_mm_, vy = (ly_[c] - ly_[a]) * step_mm_;
+    const double pupil_area = 0.5 * std::fabs(ux * vy - uy * vx);
+    double ra = rho_[a], rb = rho_[b], rc = rho_[c];
+    const int jac = p.jobs[j].jac;
+    const double energy = weight * pupil_area / (pi * R * R) * (cos_[a] + cos_[b] + cos_[c]) / 3.0;
+    // image triangle, oriented counter-clockwise in image coordinates
+    double ax = fx_[a], ay = fy_[a], bx = fx_[b], by = fy_[b], cxv = fx_[c], cy = fy_[c];
+    double area2 = (bx - ax) * (cy - ay) - (by - ay) * (cxv - ax);
+    int ib = b, ic = c;
+    if (area2 < 0) {
+        std::swap(bx, cxv);
+        std::swap(by, cy);
+        std::swap(ib, ic);
+        std::swap(rb, rc);
+        area2 = -area2;
+    }
+    const double area = 0.5 * area2;
+    ++count.triangles;
+    // constraints: signed distances in pixels, planes d(x, y) = gx x + gy y + g0
+    struct PlaneD {
+        double gx, gy, g0;
+    };
+    PlaneD active[kMaxRims + 8 * 64 + 2];
+    int n_active = 0;
+    const double* ca = &cons_[size_t(a) * n_cons_];
+    const double* cb = &cons_[size_t(ib) * n_cons_];
+    const double* cc = &cons_[size_t(ic) * n_cons_];
+    if (area < p.raster.splat_area_px || area2 <= 0.0) {
+        for (int k = 0; k < n_cons_; ++k)
+            if (ca[k] + cb[k] + cc[k] > 0.0) return;  // centroid outside
+        ++count.splats;
+        st.mono.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy, &count.outside);
+        return;
+    }
+    const double inv2 = 1.0 / area2;
+    auto plane = [&](double va, double vb, double vc) {  // affine interpolation over the triangle
+        const double gx = ((vb - va) * (cy - ay) - (vc - va) * (by - ay)) * inv2;
+        const double gy = ((vc - va) * (bx - ax) - (vb - va) * (cxv - ax)) * inv2;
+        return PlaneD{gx, gy, va - gx * ax - gy * ay};
+    };
+    for (int k = 0; k < n_cons_; ++k) {
+        const double lo = std::min({ca[k], cb[k], cc[k]}), hi = std::max({ca[k], cb[k], cc[k]});
+        PlaneD pl = plane(ca[k], cb[k], cc[k]);
+        const double g = len(pl.gx, pl.gy);
+        if (!(g > 0.0)) {
+            if (lo > 0.0) return;
+            continue;
+        }
+        const double dlo = lo / g, dhi = hi / g;
+        if (dlo >= 0.5) return;     // the whole triangle is outside
+        if (dhi <= -0.5) continue;  // inside everywhere: no edge here
+        active[n_active++] = {pl.gx / g, pl.gy / g, pl.g0 / g};
+    }
+    // irradiance plane, scaled so that the triangle deposits `energy` over its area
+    double sa = ra, sb = rb, sc = rc;
+    const double mean = (sa + sb + sc) / 3.0;
+    if (jac < 0 || !(mean > 0.0) || !std::isfinite(mean)) sa = sb = sc = 1.0;
+    const double scale = energy / (area * (sa + sb + sc) / 3.0);
+    const PlaneD rho = plane(sa * scale, sb * scale, sc * scale);
+    // pixel centres inside, top-left rule; each row's span from the edge functions
+    const int W = p.grid.width, H = p.grid.height;
+    const int y0 = std::max(0, int(std::floor(std::min({ay, by, cy}) - 0.5)));
+    const int y1 = std::min(H - 1, int(std::ceil(std::max({ay, by, cy}) - 0.5)));
+    const double xmin = std::min({ax, bx, cxv}), xmax = std::max({ax, bx, cxv});
+    if (y0 > y1 || xmax < 0.0 || xmin > W) return;
+    struct Edge {
+        double ex, ey, e0;
+        bool top_left;
+        bool inside(double px, double py) const {
+            const double w = ex * px + ey * py + e0;
+            return w > 0 || (w == 0 && top_left);
+        }
+    };
+    auto edge = [](double px, double py, double qx, double qy) {
+        // inside is where (q - p) x (P - p) > 0, the third vertex's side (area2 > 0)
+        const double ex = -(qy - py), ey = (qx - px);
+        const bool top_left = (qy == py && qx < px) || (qy > py);
+        return Edge{ex, ey, -(ex * px + ey * py), top_left};
+    };
+    const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
+    const Job& job = p.jobs[j];
+    auto& layer = st.layers[job.layer];
+    if (layer.empty()) layer.assign(size_t(W) * H * 3, 0.0f);
+    const double* w = &p.rgb[size_t(job.lambda_index) * 3];
+    long pixels = 0;
+    for (int y = y0; y <= y1; ++y) {
+        const double py = y + 0.5;
+        // the span of x where every edge function is >= 0 (then exact tests at its ends)
+        double lo = std::max(0.0, std::floor(xmin - 0.5)), hi = std::min(W - 1.0, std::ceil(xmax - 0.5));
+        for (const Edge& e : edges) {
+            const double c = e.ey * py + e.e0;  // e(x) = ex * x + c
+            if (e.ex > 0) lo = std::max(lo, std::floor(-c / e.ex - 0.5));
+            else if (e.ex < 0) hi = std::min(hi, std::ceil(-c / e.ex - 0.5));
+            else if (c < 0 || (c == 0 && !e.top_left)) hi = -1;
+        }
+        int x0 = int(lo), x1 = int(hi);
+        auto in = [&](int x) {
+            const double px = x + 0.5;
+            return edges[0].inside(px, py) && edges[1].inside(px, py) && edges[2].inside(px, py);
+        };
+        while (x0 <= x1 && !in(x0)) ++x0;
+        while (x1 >= x0 && !in(x1)) --x1;
+        if (x0 > x1) continue;
+        float* row = layer.data() + (size_t(y) * W) * 3;
+        for (int x = x0; x <= x1; ++x) {
+            const double px = x + 0.5;
+            double d = -0.5;
+            for (int k = 0; k < n_active; ++k)
+                d = std::max(d, active[k].gx * px + active[k].gy * py + active[k].g0);
+            const double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
+            if (v <= 0.0) continue;
+            row[3 * x] += float(v * w[0]);
+            row[3 * x + 1] += float(v * w[1]);
+            row[3 * x + 2] += float(v * w[2]);
+        }
+        pixels += x1 - x0 + 1;
+    }
+    count.pixels += pixels;
+}
+
+}  // namespace flaregen_render

@@ -1,0 +1,161 @@
+// The renderer core: a checked Plan in, layer images and statistics out. Plain C++17, so it
+// builds and is tested without Python (tests/cpp/); the bindings add the Python face.
+//
+// Two phases, each split into units that threads take statically (unit u goes to thread
+// u % T; thread images are summed in a fixed order), so a render is deterministic for a seed
+// and a thread count: (1) the pupil pre-pass per (path, emitter group) (fg_prepass.hpp);
+// (2) per job: the splat method's sample units (fg_splat.hpp) or the raster method's
+// (job, emitter) units (fg_raster.hpp). The calling thread waits and calls `poll` every
+// 50 ms with the units done; `poll` returning false cancels the render (workers stop within
+// a unit's work, and `render` throws Cancelled).
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "fg_context.hpp"
+#include "fg_prepass.hpp"
+#include "fg_raster.hpp"
+#include "fg_splat.hpp"
+
+namespace flaregen_render {
+
+class Cancelled : public std::runtime_error {
+public:
+    Cancelled() : std::runtime_error("render cancelled") {}
+};
+
+struct RenderOutput {
+    std::vector<std::vector<float>> layers;  // n_layers images, (height, width, 3)
+    std::vector<JobCounters> counters;       // per job
+    std::vector<long> kept_cells;            // per (path, group)
+    double kernel_seconds = 0.0, raster_seconds = 0.0, accumulate_seconds = 0.0;
+    int threads = 1;
+};
+
+using PollFn = std::function<bool(long done, long total)>;
+
+inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& shapes,
+                           EvaluatorFactory make, const PollFn& poll) {
+    check_plan(plan, shapes);
+    const int threads = plan.threads;
+    Context cx(plan, std::move(make));
+    std::atomic<bool> cancel{false};
+    cx.cancel = &cancel;
+    std::vector<ThreadState> states(threads);
+    for (auto& s : states) {
+        s.mono.reset(plan.grid.width, plan.grid.height);
+        s.layers.resize(plan.n_layers);
+        s.counters.assign(plan.jobs.size(), {});
+    }
+    const int groups = plan.n_groups();
+    const long n_pre = long(plan.n_paths) * groups;
+    std::atomic<long> done{0}, total{n_pre};
+    std::exception_ptr error;
+    std::mutex error_lock;
+    auto run_phase = [&](long count, auto&& work) {
+        std::vector<std::thread> pool;
+        int running = threads;
+        std::mutex lock;
+        std::condition_variable finished;
+        for (int t = 0; t < threads; ++t)
+            pool.emplace_back([&, t]() {
+                try {
+                    for (long u = t; u < count && !cancel; u += threads) {
+                        work(states[t], u);
+                        ++done;
+                    }
+                    cx.flush(states[t]);
+                } catch (...) {
+                    std::lock_guard<std::mutex> hold(error_lock);
+                    if (!error) error = std::current_exception();
+                    cancel = true;
+                }
+                std::lock_guard<std::mutex> hold(lock);
+                if (--running == 0) finished.notify_all();
+            });
+        std::unique_lock<std::mutex> hold(lock);
+        while (!finished.wait_for(hold, std::chrono::milliseconds(50),
+                                  [&] { return running == 0; })) {
+            hold.unlock();
+            if (!cancel && poll && !poll(done.load(), total.load())) cancel = true;
+            hold.lock();
+        }
+        hold.unlock();
+        for (auto& th : pool) th.join();
+    };
+    run_phase(n_pre, [&](ThreadState& st, long u) { prepass(cx, st, int(u / groups), int(u % groups)); });
+    struct Unit {
+        int job, group;
+        long c0, c1;  // splat: cell range (c0 < 0: sparse); raster: c0 = emitter
+    };
+    std::vector<Unit> units;
+    if (!cancel && !error) {
+        for (size_t j = 0; j < plan.jobs.size(); ++j) {
+            const int path = plan.jobs[j].path_id;
+            if (plan.method == Method::Raster) {
+                for (size_t e = 0; e < plan.emitters.size(); ++e)
+                    if (cx.mask(path, plan.emitters[e].group).count() > 0)
+                        units.push_back({int(j), plan.emitters[e].group, long(e), 0});
+                continue;
+            }
+            for (int g = 0; g < groups; ++g) {
+                const long K = cx.mask(path, g).count();
+                for (long c = 0; c < K; c += plan.cells_per_unit)
+                    units.push_back({int(j), g, c, std::min(K, c + plan.cells_per_unit)});
+                if (K > 0) units.push_back({int(j), g, -1, -1});
+            }
+        }
+        total = n_pre + long(units.size());
+        std::vector<Rasteriser> rasterisers(threads);
+        run_phase(long(units.size()), [&](ThreadState& st, long u) {
+            const Unit& w = units[u];
+            if (plan.method == Method::Raster)
+                rasterisers[&st - states.data()].run(cx, st, w.job, size_t(w.c0));
+            else if (w.c0 < 0)
+                splat_sparse(cx, st, w.job, w.group);
+            else
+                splat_cells(cx, st, w.job, w.group, w.c0, w.c1);
+        });
+    }
+    if (error) std::rethrow_exception(error);
+    if (cancel) throw Cancelled();
+    RenderOutput out;
+    out.threads = threads;
+    const size_t pixels = size_t(plan.grid.width) * plan.grid.height * 3;
+    for (int l = 0; l < plan.n_layers; ++l) {
+        std::vector<double> sum(pixels, 0.0);
+        for (const auto& s : states)
+            if (!s.layers[l].empty())
+                for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l][i];
+        out.layers.emplace_back(sum.begin(), sum.end());
+    }
+    out.counters.assign(plan.jobs.size(), {});
+    for (const auto& s : states) {
+        for (size_t j = 0; j < plan.jobs.size(); ++j) {
+            JobCounters& c = out.counters[j];
+            const JobCounters& t = s.counters[j];
+            c.evaluated += t.evaluated;
+            c.landed += t.landed;
+            c.prepass += t.prepass;
+            c.outside += t.outside;
+            c.triangles += t.triangles;
+            c.splats += t.splats;
+            c.pixels += t.pixels;
+        }
+        out.kernel_seconds += s.kernel_ns * 1e-9;
+        out.raster_seconds += s.raster_ns * 1e-9;
+        out.accumulate_seconds += s.accum_ns * 1e-9;
+    }
+    for (int p = 0; p < plan.n_paths; ++p)
+        for (int g = 0; g < groups; ++g) out.kept_cells.push_back(cx.mask(p, g).count());
+    return out;
+}
+
+}  // namespace flaregen_render

@@ -1,0 +1,77 @@
+"""The one naming module of kernel outputs: typed descriptors and the names built from them.
+
+A render kernel's outputs are, in order: the ray on the sensor (``x, y, dx, dy``), the ray's
+position at each crossing of the aperture stop (``stop{k}_x, stop{k}_y``), the squared hit
+radius at the rims that vignette the path (``rim{e}_r2``, e the event index on the path, in
+mm^2), and optionally the Jacobian of the sensor position with respect to the entrance
+position (``jac_xx = dx_out/dx_in, jac_xy, jac_yx, jac_yy``). :func:`render_outputs` builds
+the descriptors; every consumer (transfer, refit, the renderer's column layout) reads the
+descriptors, and names are only ever made from them, never parsed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+__all__ = ["JACOBIAN", "OutputSpec", "Role", "render_outputs"]
+
+
+class Role(Enum):
+    X = "x"
+    Y = "y"
+    DX = "dx"
+    DY = "dy"
+    STOP_X = "stop_x"
+    STOP_Y = "stop_y"
+    RIM_R2 = "rim_r2"
+    JACOBIAN = "jacobian"
+
+
+JACOBIAN = ("xx", "xy", "yx", "yy")  # d(x or y out) / d(x or y in), row-major
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """One output: its role, the stop crossing / path event / Jacobian entry it belongs to,
+    and its unit."""
+
+    role: Role
+    index: int = 0
+
+    @property
+    def name(self) -> str:
+        if self.role in (Role.X, Role.Y, Role.DX, Role.DY):
+            return self.role.value
+        if self.role is Role.STOP_X:
+            return f"stop{self.index}_x"
+        if self.role is Role.STOP_Y:
+            return f"stop{self.index}_y"
+        if self.role is Role.RIM_R2:
+            return f"rim{self.index}_r2"
+        return f"jac_{JACOBIAN[self.index]}"
+
+    @property
+    def unit(self) -> str:
+        return {Role.DX: "1", Role.DY: "1", Role.RIM_R2: "mm2", Role.JACOBIAN: "1"}.get(
+            self.role, "mm")
+
+    @property
+    def is_x_like(self) -> bool:
+        """Odd in (x, dx) and even in (y, dy) for a rotationally symmetric lens."""
+        return self.role in (Role.X, Role.DX, Role.STOP_X)
+
+    @property
+    def is_y_like(self) -> bool:
+        return self.role in (Role.Y, Role.DY, Role.STOP_Y)
+
+
+def render_outputs(n_stops: int, rims=(), jacobian: bool = False) -> tuple[OutputSpec, ...]:
+    """The outputs of a path's kernel, in order (see the module docstring)."""
+    specs = [OutputSpec(Role.X), OutputSpec(Role.Y), OutputSpec(Role.DX), OutputSpec(Role.DY)]
+    for k in range(n_stops):
+        specs += [OutputSpec(Role.STOP_X, k), OutputSpec(Role.STOP_Y, k)]
+    specs += [OutputSpec(Role.RIM_R2, int(e)) for e in rims]
+    if jacobian:
+        specs += [OutputSpec(Role.JACOBIAN, i) for i in range(4)]
+    return tuple(specs)

@@ -1,0 +1,49 @@
+"""Exposure of a flare render: what a photograph would show, and a range half floats keep.
+
+- :func:`auto_exposure_ev` picks the exposure (EV, display value = power x 2^EV before the
+  tone curve) at which the brightest ghosts reach the shoulder of the tone curve: the light's
+  own image is blown out, as it is in a photograph, the ghosts are visible and the
+  background, where no light lands, stays black. The ghosts' brightness is the 99.9th
+  percentile of the ghost layer's luminance over the pixels it lights (robust to single hot
+  pixels); a render without ghosts exposes its primary image instead.
+- :func:`pixel_scale` is the power of two that brings the ghosts' peak near 1, so that EXR
+  pixel values (power x scale) sit in the range half floats resolve (6e-8 .. 65504) while
+  the ghosts keep 1e-3 of their peak above the smallest half; the scale is exact (a power
+  of two) and recorded in the file's metadata.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["AUTO_KEY", "auto_exposure_ev", "pixel_scale"]
+
+AUTO_KEY = 1.2  # display value (before the tone curve) of the ghosts' bright pixels
+PERCENTILE = 99.9
+
+
+def _reference(ghost_image, image) -> float:
+    for candidate in (ghost_image, image):
+        if candidate is None:
+            continue
+        lum = np.asarray(candidate, dtype=np.float64).mean(axis=-1)
+        lit = lum[lum > 0]
+        if lit.size:
+            return float(np.percentile(lit, PERCENTILE))
+    return 1.0
+
+
+def auto_exposure_ev(image: np.ndarray, ghost_image: np.ndarray | None) -> float:
+    """The automatic exposure in EV (see the module docstring)."""
+    return math.log2(AUTO_KEY / _reference(ghost_image, image))
+
+
+def pixel_scale(image: np.ndarray, ghost_image: np.ndarray | None) -> float:
+    """2^k with the ghosts' peak (else the image's) times 2^k near 1."""
+    source = ghost_image if ghost_image is not None and np.any(ghost_image > 0) else image
+    peak = float(np.max(source)) if np.size(source) else 0.0
+    if not peak > 0.0 or not math.isfinite(peak):
+        return 1.0
+    return 2.0 ** round(-math.log2(peak))
