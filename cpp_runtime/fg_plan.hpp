@@ -139,14 +139,14 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     require(!p.iris.has_stop || (p.iris.stop_radius > 0 && finite(p.iris.stop_radius)),
             "iris.stop_radius must be > 0");
     require(p.entrance_radius > 0 && finite(p.entrance_radius), "entrance_radius must be > 0");
-    require(p.prepass.coarse >= 1 && p.prepass.coarse <= 256 && p.prepass.fine >= 1 &&
-                p.prepass.fine <= 64,
-            "prepass grid sizes must be coarse 1..256, fine 1..64");
+    require(p.prepass.coarse >= 1 && p.prepass.coarse <= 128 && p.prepass.fine >= 1 &&
+                p.prepass.fine <= 32 && p.prepass.coarse * p.prepass.fine <= 2048,
+            "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048");
     require(p.prepass.coarse_margin_mm >= 0 && p.prepass.fine_margin_mm >= 0 &&
                 finite(p.prepass.coarse_margin_mm) && finite(p.prepass.fine_margin_mm),
             "prepass margins must be >= 0");
     const RasterConfig& r = p.raster;
-    require(r.max_depth >= 0 && r.max_depth <= 10, "raster.max_depth must be 0..10");
+    require(r.max_depth >= 0 && r.max_depth <= 8, "raster.max_depth must be 0..8");
     require(r.max_cell_px > 0 && r.max_bend_px > 0 && r.max_density > 0 && r.edge_cell_px > 0 &&
                 r.splat_area_px >= 0 && finite(r.max_cell_px) && finite(r.splat_area_px),
             "raster thresholds must be positive");
@@ -155,7 +155,8 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     require(p.packet >= 1 && p.packet <= (1 << 20), "packet must be 1..2^20");
     require(p.cells_per_unit >= 1, "cells_per_unit must be >= 1");
     require(p.n_layers >= 1 && p.n_layers <= 256, "n_layers must be 1..256");
-    require(p.n_paths >= 0, "n_paths must be >= 0");
+    require(p.n_paths >= 0 && size_t(p.n_paths) <= p.jobs.size(),
+            "n_paths must be 0..the number of jobs (every path has a job)");
     require(p.n_lambda >= 1, "n_lambda must be >= 1");
     require(p.spectra.size() == p.emitters.size() * size_t(p.n_lambda),
             "spectra must hold emitters x n_lambda values");
@@ -166,7 +167,8 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     for (size_t e = 0; e < p.emitters.size(); ++e) {
         const Emitter& m = p.emitters[e];
         const std::string at = "emitters[" + std::to_string(e) + "]";
-        require(m.group >= 0, at + ".group must be >= 0");
+        require(m.group >= 0 && size_t(m.group) < p.emitters.size(),
+                at + ".group must be 0..emitters - 1");
         require(finite(m.dx) && finite(m.dy) && m.dx * m.dx + m.dy * m.dy < 1.0,
                 at + ": direction must be finite with dx^2 + dy^2 < 1");
         require(finite(m.jx) && finite(m.jy) && m.jx >= 0 && m.jy >= 0,

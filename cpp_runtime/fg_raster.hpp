@@ -123,6 +123,21 @@ struct Cell {
 
 inline double len(double x, double y) { return std::sqrt(x * x + y * y); }
 
+// The fraction of a triangle where an affine function with vertex values a, b, c is <= 0.
+inline double inside_fraction(double a, double b, double c) {
+    const int outside = (a > 0) + (b > 0) + (c > 0);
+    if (outside == 0) return 1.0;
+    if (outside == 3) return 0.0;
+    if (outside == 1) {  // cut off the corner whose value is positive
+        const double p = a > 0 ? a : b > 0 ? b : c;
+        const double q = a > 0 ? b : a, r = c > 0 ? b : c;
+        return 1.0 - (p / (p - q)) * (p / (p - r));
+    }
+    const double n = a <= 0 ? a : b <= 0 ? b : c;  // the one corner inside
+    const double q = a <= 0 ? b : a, r = c <= 0 ? b : c;
+    return (n / (n - q)) * (n / (n - r));
+}
+
 }  // namespace detail
 
 using detail::len;
@@ -458,10 +473,14 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     const double* cb = &cons_[size_t(ib) * n_cons_];
     const double* cc = &cons_[size_t(ic) * n_cons_];
     if (area < p.raster.splat_area_px || area2 <= 0.0) {
-        for (int k = 0; k < n_cons_; ++k)
-            if (ca[k] + cb[k] + cc[k] > 0.0) return;  // centroid outside
+        // the part of the pupil triangle inside every constraint (each affine over it)
+        double inside = 1.0;
+        for (int k = 0; k < n_cons_ && inside > 0.0; ++k)
+            inside = std::min(inside, detail::inside_fraction(ca[k], cb[k], cc[k]));
+        if (inside <= 0.0) return;
         ++count.splats;
-        st.mono.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy, &count.outside);
+        st.mono.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside,
+                      &count.outside);
         return;
     }
     const double inv2 = 1.0 / area2;

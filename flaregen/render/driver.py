@@ -55,7 +55,8 @@ from .scene import Emitters, PointLight, emitters_from_image, emitters_from_ligh
 from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
 
-__all__ = ["RenderResult", "RenderSettings", "render", "render_scene"]
+__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "render",
+           "render_scene", "run_native"]
 
 
 def _default(name: str):
@@ -311,8 +312,8 @@ def _stats(raw: dict, jobs: np.ndarray, paths: list, times: dict) -> dict:
 STARBURST_SIZE = 511
 
 
-def add_starbursts(image: np.ndarray, lens: Lens, source, emitters: Emitters,
-                   plan: RenderPlan, settings: RenderSettings) -> None:
+def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: RenderPlan,
+                   settings: RenderSettings) -> None:
     """Add each point light's starburst (the iris's Fraunhofer pattern, a ``starburst``
     fraction of the light's power) at the light's primary image, found by the exact chief
     ray (from the centre of the entrance plane, at 550 nm). Image sources get none."""
@@ -369,19 +370,26 @@ def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.nda
         packet=max(settings.packet, 8192) if exact else settings.packet, n_layers=n_layers)
 
 
-def render_scene(lens, source=None, settings: RenderSettings | None = None,
-                 progress: bool = False, lenient: bool = False, **options) -> RenderResult:
-    """Render a flare; returns the image with its layers, metadata and statistics.
+@dataclass(frozen=True, eq=False)
+class PreparedRender:
+    """Everything a render computes before the native call: the lens (coated, stopped),
+    the kernel module, the checked plan, the paths and layer names, the emitters."""
 
-    Args:
-        lens: a Lens or a lens name / path.
-        source: None (the lens's default scene: the bundled spot for the seed's doublet, a
-            point light otherwise), PointLight(s), an EXR path or an (H, W, 3) array.
-        settings: a :class:`RenderSettings`; keyword ``options`` override its fields.
-        progress: show progress on stderr.
-        lenient: load a lens file leniently (see :func:`flaregen.load_lens`).
-    """
-    t_start = time.perf_counter()
+    lens: Lens
+    settings: RenderSettings
+    module: object
+    plan: RenderPlan
+    paths: list
+    layer_names: list[str]
+    emitters: Emitters
+    source: object
+    source_text: str
+
+
+def prepare_render(lens, source=None, settings: RenderSettings | None = None,
+                   progress: bool = False, lenient: bool = False,
+                   **options) -> PreparedRender:
+    """The stages up to the native call (see the module docstring); the plan is checked."""
     settings = _settings(settings, options)
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
     if settings.fstop is not None:
@@ -398,37 +406,67 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
     plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
     plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
-    t_setup = time.perf_counter()
-    exact = exact_evaluator(lens, paths, jobs) if settings.exact else None
+    return PreparedRender(lens, settings, module, plan, paths, names, emitters, source,
+                          source_text)
+
+
+def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
+               progress: bool = False) -> tuple[list[np.ndarray], dict]:
+    """The native render of ``plan`` (default: the prepared one): its layers and raw stats."""
+    p = prepared
+    plan = plan or p.plan
+    exact = exact_evaluator(p.lens, p.paths, plan.jobs) if p.settings.exact else None
     with Progress(1, "render", enabled=progress) as bar:
         def report(done, total):
             bar.total = max(total, 1)
             bar.advance(done - bar.done)
 
-        layers, raw = module.native.render(plan.config(), plan.jobs, plan.emitters,
-                                           plan.probes, plan.spectra, plan.rgb, exact,
-                                           report if progress else None)
+        return p.module.native.render(plan.config(), plan.jobs, plan.emitters, plan.probes,
+                                      plan.spectra, plan.rgb, exact,
+                                      report if progress else None)
+
+
+def render_scene(lens, source=None, settings: RenderSettings | None = None,
+                 progress: bool = False, lenient: bool = False, **options) -> RenderResult:
+    """Render a flare; returns the image with its layers, metadata and statistics.
+
+    Args:
+        lens: a Lens or a lens name / path.
+        source: None (the lens's default scene: the bundled spot for the seed's doublet, a
+            point light otherwise), PointLight(s), an EXR path or an (H, W, 3) array.
+        settings: a :class:`RenderSettings`; keyword ``options`` override its fields.
+        progress: show progress on stderr.
+        lenient: load a lens file leniently (see :func:`flaregen.load_lens`).
+    """
+    t_start = time.perf_counter()
+    p = prepare_render(lens, source, settings, progress, lenient, **options)
+    settings, plan = p.settings, p.plan
+    t_setup = time.perf_counter()
+    layers, raw = run_native(p, progress=progress)
     t_native = time.perf_counter()
     if settings.starburst > 0 and not settings.ghosts_only:
-        add_starbursts(layers[0], lens, source, emitters, plan, settings)
+        add_starbursts(layers[0], p.lens, p.emitters, plan, settings)
     if settings.gamut_fix:
-        layers = [gamut_fix(layer) for layer in layers]
-    image = np.sum(layers, axis=0, dtype=np.float64).astype(np.float32)
-    ghost_image = np.sum(layers[1:], axis=0, dtype=np.float64).astype(np.float32) \
-        if len(layers) > 1 else np.zeros_like(image)
+        for layer in layers:
+            gamut_fix(layer, out=layer)
+    image = layers[0].copy()
+    for layer in layers[1:]:
+        image += layer
+    ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
     times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup - t_start,
              "native_seconds": t_native - t_setup}
-    stats = _stats(raw, jobs, paths, times)
+    stats = _stats(raw, plan.jobs, p.paths, times)
+    wls = render_wavelengths(settings.wavelengths)
     metadata = {
-        "lens": lens.name, "source": source_text, "mode": "exact" if settings.exact else "poly",
-        "method": method,
-        "paths": ";".join("primary" if p is None else ",".join(map(str, p)) for p in paths),
+        "lens": p.lens.name, "source": p.source_text,
+        "mode": "exact" if settings.exact else "poly", "method": plan.method,
+        "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in p.paths),
         "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": settings.samples,
         "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "flaregen_version": __version__,
     }
-    named = dict(zip(names, layers, strict=True)) if settings.layers > 0 else {}
+    named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
                         ghost_image=ghost_image)
 

@@ -69,6 +69,7 @@ def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
         header["flaregen_half_clipped_values"] = clipped
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    OpenEXR.set_global_thread_count(os.cpu_count() or 1)  # compresses line blocks in parallel
     try:
         with OpenEXR.File(header, channels) as f:
             f.write(str(tmp))

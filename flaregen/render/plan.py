@@ -159,14 +159,15 @@ class RenderPlan:
         _require(math.isfinite(self.entrance_radius) and self.entrance_radius > 0,
                  "entrance_radius must be > 0")
         p = self.prepass
-        _require(_is_int(p.coarse) and 1 <= p.coarse <= 256 and _is_int(p.fine)
-                 and 1 <= p.fine <= 64, "prepass grid sizes must be coarse 1..256, fine 1..64")
+        _require(_is_int(p.coarse) and 1 <= p.coarse <= 128 and _is_int(p.fine)
+                 and 1 <= p.fine <= 32 and p.coarse * p.fine <= 2048,
+                 "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048")
         _require(all(math.isfinite(v) and v >= 0 for v in (p.coarse_margin_mm,
                                                            p.fine_margin_mm)),
                  "prepass margins must be >= 0")
         r = self.raster
-        _require(_is_int(r.max_depth) and 0 <= r.max_depth <= 10,
-                 "raster.max_depth must be 0..10")
+        _require(_is_int(r.max_depth) and 0 <= r.max_depth <= 8,
+                 "raster.max_depth must be 0..8")
         _require(all(math.isfinite(v) and v > 0 for v in (r.max_cell_px, r.max_bend_px,
                                                           r.max_density, r.edge_cell_px))
                  and math.isfinite(r.splat_area_px) and r.splat_area_px >= 0,
@@ -178,7 +179,8 @@ class RenderPlan:
                  "cells_per_unit must be >= 1")
         _require(_is_int(self.n_layers) and 1 <= self.n_layers <= 256, "n_layers must be 1..256")
         _require(_is_int(self.seed) and 0 <= self.seed < 2**63, "seed must be 0..2^63-1")
-        _require(_is_int(self.n_paths) and self.n_paths >= 0, "n_paths must be >= 0")
+        _require(_is_int(self.n_paths) and 0 <= self.n_paths <= len(self.jobs),
+                 "n_paths must be 0..the number of jobs (every path has a job)")
         self._check_arrays()
         self._check_jobs(kernel_shapes)
         return self
@@ -196,7 +198,8 @@ class RenderPlan:
                  "spectra must be a finite (emitters, wavelengths) array")
         e = self.emitters
         if n_e:
-            _require(bool((e["group"] >= 0).all()), "emitters.group must be >= 0")
+            _require(bool(((e["group"] >= 0) & (e["group"] < n_e)).all()),
+                     "emitters.group must be 0..emitters - 1")
             d2 = e["dx"] ** 2 + e["dy"] ** 2
             _require(bool(np.isfinite(d2).all() and (d2 < 1.0).all()),
                      "emitters: directions must be finite with dx^2 + dy^2 < 1")

@@ -66,8 +66,10 @@ def rgb_to_spectra(rgb, weights: np.ndarray) -> np.ndarray:
     return colours @ np.linalg.pinv(weights)
 
 
-def gamut_fix(image: np.ndarray, floor: float = 0.02) -> np.ndarray:
+def gamut_fix(image: np.ndarray, floor: float = 0.02, out: np.ndarray | None = None) -> np.ndarray:
     """The seed's fix for negative RGB from pure wavelengths: each channel >= floor * max
-    (and >= 0)."""
-    top = np.maximum(image.max(axis=-1, keepdims=True), 0.0)
-    return np.maximum(image, floor * top).astype(image.dtype, copy=False)
+    (and >= 0); ``out=image`` works in place."""
+    top = image.max(axis=-1, keepdims=True)
+    np.maximum(top, 0.0, out=top)
+    top *= floor
+    return np.maximum(image, top, out=out)

@@ -1,0 +1,213 @@
+// Unit tests of the renderer core (cpp_runtime/fg_*.hpp), with no Python: a synthetic
+// evaluator (an ideal thin lens with a stop at the entrance plane), the sampler, the iris
+// geometry, accumulation at the image borders and the energy of both render methods.
+// Built and run by tests/test_cpp_core.py, also under -fsanitize=address,undefined.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <vector>
+
+#include "fg_render.hpp"
+
+using namespace flaregen_render;
+
+static int failures = 0;
+#define CHECK(cond, ...)                                            \
+    do {                                                            \
+        if (!(cond)) {                                              \
+            std::printf("FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond); \
+            std::printf(__VA_ARGS__);                               \
+            std::printf("\n");                                      \
+            ++failures;                                             \
+        }                                                           \
+    } while (0)
+
+// An ideal lens of focal length f whose sensor sits defocus mm behind the focus: a ray
+// (x, y, dx, dy) lands at f * d + (defocus / f) * (-x) (a defocused disc), with the stop at
+// the entrance plane (stop crossing = entrance point) and the Jacobian d(out)/d(in).
+class ThinLens : public Evaluator {
+public:
+    ThinLens(double f, double defocus) : f_(f), k_(-defocus / f) {}
+    void eval(float* const* in, float* const* out, long n) override {
+        for (long r = 0; r < n; ++r) {
+            out[0][r] = float(f_ * in[2][r] + k_ * in[0][r]);
+            out[1][r] = float(f_ * in[3][r] + k_ * in[1][r]);
+            out[2][r] = in[2][r];
+            out[3][r] = in[3][r];
+            out[4][r] = in[0][r];
+            out[5][r] = in[1][r];
+            out[6][r] = float(k_);
+            out[7][r] = 0.0f;
+            out[8][r] = 0.0f;
+            out[9][r] = float(k_);
+        }
+    }
+
+private:
+    double f_, k_;
+};
+
+static Plan scene(Method method, int blades) {
+    Plan p;
+    p.grid = {160, 90, 0.1};
+    p.iris = {blades, 0.3, 5.0, true};
+    p.entrance_radius = 6.0;
+    p.method = method;
+    p.lambert = false;
+    p.threads = 2;
+    p.n_paths = 1;
+    p.n_lambda = 1;
+    Job j;
+    j.kernel = 0;
+    j.n_inputs = 4;
+    j.n_outputs = 10;
+    j.probe = true;
+    j.jac = 6;
+    j.n_stops = 1;
+    j.stop_cols[0] = 4;
+    j.stop_cols[1] = 5;
+    p.jobs.push_back(j);
+    Emitter e;
+    e.dx = 0.01;
+    e.dy = -0.005;
+    e.samples = 400000;
+    p.emitters.push_back(e);
+    p.probes.push_back({e.dx, e.dy, 0});
+    p.spectra = {1.0};
+    p.rgb = {1.0, 1.0, 1.0};
+    p.prepass.coarse_margin_mm = 4.0;
+    p.prepass.fine_margin_mm = 0.4;
+    return p;
+}
+
+static double total(const RenderOutput& out) {
+    double s = 0.0;
+    for (float v : out.layers[0]) s += v;
+    return s / 3.0;
+}
+
+static RenderOutput run(const Plan& p) {
+    EvaluatorFactory make = [](const Job&) { return std::make_unique<ThinLens>(50.0, 2.0); };
+    return render(p, {{4, 10}}, make, nullptr);
+}
+
+static void test_energy_both_methods() {
+    // the stop (radius 5) inside the entrance disc (radius 6): (5/6)^2 of the power passes,
+    // and the defocused disc (radius 5 * 0.04 mm = 0.2 mm = 2 px) lies inside the image
+    const double expected = 25.0 / 36.0;
+    for (Method m : {Method::Raster, Method::Splat}) {
+        const double got = total(run(scene(m, 0)));
+        CHECK(std::fabs(got / expected - 1.0) < (m == Method::Raster ? 2e-3 : 1e-2),
+              "method %d energy %.6f expected %.6f", int(m), got, expected);
+    }
+    // a hexagonal stop passes its area: 6 r^2 tan(pi/6) (apothem r = 5 cos(pi/6))
+    const double a = 5.0 * std::cos(3.14159265358979 / 6.0);
+    const double hexagon = 6.0 * a * a * std::tan(3.14159265358979 / 6.0) / (3.14159265358979 * 36.0);
+    const double got = total(run(scene(Method::Raster, 6)));
+    CHECK(std::fabs(got / hexagon - 1.0) < 3e-3, "hexagon energy %.6f expected %.6f", got, hexagon);
+}
+
+static void test_threads_give_the_same_image() {
+    Plan one = scene(Method::Raster, 6), two = one;
+    one.threads = 1;
+    two.threads = 2;
+    const auto a = run(one), b = run(two);
+    double worst = 0.0, peak = 0.0;
+    for (size_t i = 0; i < a.layers[0].size(); ++i) {
+        worst = std::max(worst, double(std::fabs(a.layers[0][i] - b.layers[0][i])));
+        peak = std::max(peak, double(a.layers[0][i]));
+    }
+    CHECK(worst <= 1e-6 * peak, "1 vs 2 threads differ by %.3g of the peak", worst / peak);
+}
+
+static void test_iris_mask_geometry() {
+    Plan p = scene(Method::Splat, 5);
+    Aperture ap(p);
+    Packet pk;
+    pk.reset(4, 10, 4);
+    pk.size = 4;
+    // points at the apothem (inside by 1e-3 and outside by 1e-3) along a blade normal
+    const double a = 5.0 * std::cos(3.14159265358979 / 5.0);
+    const double phi = 0.3 + 3.14159265358979 / 5.0;
+    const double pts[4][2] = {{(a - 1e-3) * std::cos(phi), (a - 1e-3) * std::sin(phi)},
+                              {(a + 1e-3) * std::cos(phi), (a + 1e-3) * std::sin(phi)},
+                              {0.0, 0.0},
+                              {5.01, 0.0}};
+    for (int r = 0; r < 4; ++r) {
+        pk.out[0][r] = pk.out[1][r] = 0.0f;
+        pk.out[4][r] = float(pts[r][0]);
+        pk.out[5][r] = float(pts[r][1]);
+    }
+    std::vector<float> pass(4);
+    ap.pass_mask(p.jobs[0], pk, 0.0, 1.0, pass.data());
+    CHECK(pass[0] == 1.0f && pass[1] == 0.0f && pass[2] == 1.0f && pass[3] == 0.0f,
+          "pass %g %g %g %g", pass[0], pass[1], pass[2], pass[3]);
+}
+
+static void test_accumulation_at_borders() {
+    MonoBuffer m;
+    m.reset(4, 3);
+    long outside = 0;
+    m.splat(0.0, 0.0, 1.0, &outside);  // a corner: three quarters fall outside
+    m.splat(2.0, 1.5, 1.0, &outside);  // inside
+    m.splat(-50.0, 1.0, 1.0, &outside);
+    m.splat(NAN, 1.0, 1.0, &outside);
+    CHECK(std::fabs(m.total() - 1.25) < 1e-12, "total %.6f", m.total());
+    CHECK(outside == 3, "outside %ld", outside);
+    std::vector<float> rgb(4 * 3 * 3, 0.0f);
+    const double w[3] = {1.0, 2.0, 0.5};
+    m.fold_into(rgb, w);
+    double g = 0.0;
+    for (size_t i = 1; i < rgb.size(); i += 3) g += rgb[i];
+    CHECK(std::fabs(g - 2.5) < 1e-6 && m.total() == 0.0, "folded %.6f", g);
+}
+
+static void test_sampler_stratification() {
+    // 4-D Kronecker points: each quarter of [0,1)^2 of the first two dimensions gets N/4
+    const Kronecker4 k = kronecker4(7, 11);
+    int counts[4] = {0, 0, 0, 0};
+    double mean[4] = {0, 0, 0, 0};
+    const int n = 4096;
+    for (int i = 0; i < n; ++i) {
+        double q[4];
+        k.at(i, q);
+        counts[int(q[0] * 2) + 2 * int(q[1] * 2)]++;
+        for (int d = 0; d < 4; ++d) mean[d] += q[d] / n;
+    }
+    for (int c = 0; c < 4; ++c) CHECK(std::abs(counts[c] - n / 4) <= 8, "quarter %d: %d", c, counts[c]);
+    for (int d = 0; d < 4; ++d) CHECK(std::fabs(mean[d] - 0.5) < 2e-3, "mean %d: %.5f", d, mean[d]);
+}
+
+static void test_bad_plans_are_refused() {
+    Plan p = scene(Method::Raster, 0);
+    p.jobs[0].stop_cols[1] = 99;
+    bool refused = false;
+    try {
+        run(p);
+    } catch (const PlanError&) {
+        refused = true;
+    }
+    CHECK(refused, "a stop column outside the outputs was accepted");
+    Plan q = scene(Method::Raster, 0);
+    q.emitters[0].group = 3;  // probes name group 0 only; groups are derived: fine
+    q.probes[0].group = 7;
+    refused = false;
+    try {
+        run(q);
+    } catch (const PlanError&) {
+        refused = true;
+    }
+    CHECK(refused, "a probe of an unknown group was accepted");
+}
+
+int main() {
+    test_energy_both_methods();
+    test_threads_give_the_same_image();
+    test_iris_mask_geometry();
+    test_accumulation_at_borders();
+    test_sampler_stratification();
+    test_bad_plans_are_refused();
+    std::printf("%s: %d failure(s)\n", failures ? "FAILED" : "ok", failures);
+    return failures ? 1 : 0;
+}
