@@ -6,14 +6,53 @@ import math
 
 from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens import bundled_lenses, load_lens
+from ..errors import OptionError
+from ..lens.adjust import f_number
 from ..lens.paraxial import efl_and_bfl
 
 __all__ = ["register"]
 
 
 def _lenses(args) -> int:
-    for name, description in bundled_lenses().items():
-        print(f"{name:16s} {description}")
+    if args.db is None:
+        for name, description in bundled_lenses().items():
+            print(f"{name:16s} {description}")
+        return 0
+    from ..lens.lensdb import read_lensdb
+
+    entries = read_lensdb(load_text(args.db))
+    for e in entries:
+        state = "ok" if e.error is None else f"refused: {e.error}"
+        print(f"{e.name:48s} {state}")
+    good = sum(e.error is None for e in entries)
+    print(f"{good} of {len(entries)} lenses load; render one with --lens '{args.db}#NAME'")
+    return 0
+
+
+def load_text(path: str) -> str:
+    """The text of a lens database file (regular files only, size-capped)."""
+    from pathlib import Path
+
+    from ..lens.spec import _read_file
+    return _read_file(Path(path))
+
+
+def _convert(args) -> int:
+    from pathlib import Path
+
+    from ..lens.spec import _read_bytes
+    from ..lens.writer import zmx_to_toml
+    from .render_commands import check_output_path
+
+    source = Path(args.file)
+    if source.suffix.lower() != ".zmx":
+        raise OptionError(f"{source}: convert reads Zemax .zmx files")
+    out = check_output_path(args.out, "-o/--out", ".toml")
+    text = zmx_to_toml(_read_bytes(source), str(source))
+    out.write_text(text, "utf-8")
+    lens = load_lens(str(out))
+    print(f"wrote {out}: {len(lens.surfaces)} surfaces, EFL {lens.efl:.4f} mm, "
+          f"f/{f_number(lens):.3g}")
     return 0
 
 
@@ -36,6 +75,7 @@ def _info(args) -> int:
           f"{lens.sensor.width_px}x{lens.sensor.height_px} px")
     print(f"input domain: entrance radius {lens.entrance_radius:.3f} mm, "
           f"field {lens.field_angle_deg:.3f} deg (half-diagonal)")
+    print(f"f-number f/{f_number(lens):.3g} (EFL / paraxial entrance pupil diameter)")
     return 0
 
 
@@ -62,8 +102,15 @@ def _bounce_list(text: str) -> list[int]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("lenses", help="list the bundled lenses")
+    p = sub.add_parser("lenses", help="list the bundled lenses (or the lenses of a database)")
+    p.add_argument("--db", default=None, metavar="FILE.json",
+                   help="list the lenses of a patent lens database (JSON) instead")
     p.set_defaults(run=_lenses)
+
+    p = sub.add_parser("convert", help="convert a Zemax .zmx lens file to flaregen's TOML")
+    p.add_argument("file", help="the .zmx file (UTF-16 or latin-1)")
+    p.add_argument("-o", "--out", required=True, help="the .toml file to write")
+    p.set_defaults(run=_convert)
 
     p = sub.add_parser("info", help="print a lens's prescription and first-order data")
     p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")

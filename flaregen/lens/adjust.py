@@ -3,7 +3,8 @@
 Takes a Lens; returns a new Lens (frozen dataclasses: nothing is changed in place).
 :func:`with_fstop` scales the aperture stop so that the paraxial f-number EFL / (2 r_EP) is
 the one asked for, and sets the entrance radius (the input domain) to the new paraxial
-entrance pupil radius, so the polynomials are fitted over the light that really enters.
+entrance pupil radius, so the polynomials are fitted over the light that really enters. A
+lens without a stop (the seed's doublet) has its entrance disc scaled instead.
 """
 
 from __future__ import annotations
@@ -40,13 +41,12 @@ def with_fstop(lens: Lens, fstop: float) -> Lens:
     if not (isinstance(fstop, int | float) and math.isfinite(fstop) and fstop > 0):
         raise OptionError(f"f-number must be a positive number, got {fstop!r}")
     stop = lens.stop_index
-    if stop is None:
-        raise OptionError(f"lens {lens.name!r} has no aperture stop to stop down; give it a "
-                          "surface with stop = true")
     own = f_number(lens)
     if fstop < own * (1 - 1e-9):
         raise OptionError(f"f/{fstop:g} is faster than the lens's own f/{own:.3g}; accepted: "
                           f"f-numbers >= {own:.3g}")
+    if stop is None:  # the entrance disc is the aperture
+        return replace(lens, entrance_radius=lens.entrance_radius * own / fstop)
     radius = lens.surfaces[stop].semi_aperture * own / fstop
     surfaces = list(lens.surfaces)
     surfaces[stop] = replace(surfaces[stop], semi_aperture=radius)

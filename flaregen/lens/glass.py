@@ -147,11 +147,16 @@ def _lookup(name: str) -> Medium:
     glasses = catalogue()
     if key in glasses:
         return glasses[key]
+    from .vendor import vendor_glass  # optional vendor catalogues (flaregen[glass])
+
+    found = vendor_glass(name)
+    if found is not None:
+        return found
     close = difflib.get_close_matches(key, list(glasses), n=4, cutoff=0.5)
     hint = f"closest known: {', '.join(glasses[c].name for c in close)}" if close else \
         f"known glasses: {', '.join(sorted(g.name for g in glasses.values()))}"
     raise GlassError(f"unknown glass {show_value(name)}; {hint}; or give the glass as "
-                     "{nd = ..., vd = ...}")
+                     "{nd = ..., vd = ...} (vendor catalogues: pip install 'flaregen[glass]')")
 
 
 def resolve_medium(spec: Any) -> Medium:

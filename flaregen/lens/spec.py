@@ -359,7 +359,8 @@ def _bundled(name: str):
 
 
 def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens:
-    """Load a lens: a bundled name (``flaregen lenses``), a ``.toml`` file or a ``.fx`` file.
+    """Load a lens: a bundled name (``flaregen lenses``), a ``.toml``, ``.fx`` or Zemax ``.zmx``
+    file, or ``DATABASE.json#NAME`` (a lens of a patent lens database).
 
     Only a regular file of at most :data:`MAX_FILE_BYTES` (10 MiB) of UTF-8 text is read.
     ``lenient`` is passed to :func:`lens_from_dict`: strict (the default) refuses any
@@ -372,9 +373,38 @@ def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens
     bundled = _bundled(text_name)
     if bundled is not None:
         return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
-    path = Path(text_name)
+    path_text, _, entry = text_name.partition("#")
+    path = Path(path_text)
+    suffix = path.suffix.lower()
+    if suffix == ".zmx":
+        from .zmx import parse_zmx
+        return lens_from_dict(parse_zmx(_read_bytes(path), str(path)), str(path),
+                              lenient=lenient)
+    if suffix == ".json":
+        return _from_database(path, entry, lenient)
     text = _read_file(path)
-    if path.suffix.lower() == ".fx":
+    if suffix == ".fx":
         from .fx import parse_fx
         return lens_from_dict(parse_fx(text, str(path)), str(path), lenient=lenient)
     return _read_toml(text, str(path), lenient)
+
+
+def _from_database(path: Path, entry: str, lenient: bool) -> Lens:
+    """The lens ``entry`` (``FILE.json#NAME``; may be left out when the file holds one lens)
+    of a lens database (see :mod:`flaregen.lens.lensdb`)."""
+    from .lensdb import read_lensdb
+
+    entries = read_lensdb(_read_file(path))
+    names = [e.name for e in entries]
+    if not entry:
+        if len(entries) != 1:
+            raise LensSpecError(f"{path}: a database of {len(entries)} lenses; name one as "
+                                f"{path}#NAME, one of: {', '.join(names[:20])}")
+        entry = names[0]
+    chosen = next((e for e in entries if e.name == entry), None)
+    if chosen is None:
+        raise LensSpecError(f"{path}: no lens {entry!r}; the database holds: "
+                            f"{', '.join(names[:20])}")
+    if chosen.error is not None:
+        raise LensSpecError(f"{path}#{entry}: {chosen.error}")
+    return lens_from_dict(chosen.spec, f"{path}#{entry}", lenient=lenient)

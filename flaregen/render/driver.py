@@ -392,6 +392,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     """The stages up to the native call (see the module docstring); the plan is checked."""
     settings = _settings(settings, options)
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
+    full_aperture = lens.entrance_radius
     if settings.fstop is not None:
         lens = with_fstop(lens, settings.fstop)
     wls = render_wavelengths(settings.wavelengths)
@@ -405,6 +406,8 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     names, layer_of = _layer_names(paths, lens, settings.layers)
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
     plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
+    # a light's power enters the lens's full aperture; stopping down lets in less of it
+    plan = replace(plan, spectra=plan.spectra * (lens.entrance_radius / full_aperture) ** 2)
     plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
     return PreparedRender(lens, settings, module, plan, paths, names, emitters, source,
                           source_text)
