@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
+from ..errors import OptionError
 from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens import bundled_lenses, load_lens
-from ..errors import OptionError
 from ..lens.adjust import f_number
 from ..lens.paraxial import efl_and_bfl
 
