@@ -126,6 +126,11 @@ def _plot(report, sweep, path: str) -> None:
 
 
 def _bench(args) -> int:
+    from .render_commands import check_output_path
+
+    for flag, value, suffix in (("--json", args.json, ".json"), ("--plot", args.plot, ".png")):
+        if value is not None:  # checked before the benchmark runs, not after
+            check_output_path(value, flag, suffix)
     lens = load_lens(args.lens)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)

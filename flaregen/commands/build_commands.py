@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from ..build import build
@@ -24,7 +25,25 @@ def sources_for_lens(lens_name: str, values: dict, out=None) -> GeneratedSources
     return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
 
 
+def check_output_folder(text: str, what: str) -> Path:
+    """A folder to write into: created if missing; refuses a file, an empty name or a place
+    that cannot be written, before any work is done."""
+    if not text or not text.strip():
+        raise OptionError(f"{what}: the folder name is empty")
+    folder = Path(text)
+    if folder.exists() and not folder.is_dir():
+        raise OptionError(f"{what}: {folder} is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OptionError(f"{what}: cannot create {folder}: {exc.strerror}") from None
+    if not os.access(folder, os.W_OK):
+        raise OptionError(f"{what}: cannot write into {folder}: permission denied")
+    return folder
+
+
 def _generate(args) -> int:
+    check_output_folder(args.out, "--out")
     values = values_from_args(args, KERNEL_OPTIONS)
     sources = sources_for_lens(args.lens, values, out=args.out)
     terms = sum(sum(k.terms_per_output) for k in sources.kernels)
