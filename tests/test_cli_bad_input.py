@@ -77,8 +77,8 @@ def test_bad_cli_input_is_one_line(make, fragment, places, capsys):
 
 def test_negative_light_angles_are_accepted(tmp_path, capsys):
     out = tmp_path / "neg.exr"
-    code, text, err = _run(["render", *FAST, "--light", "-2.5,-1.5", "--out", str(out)],
-                           capsys)
+    code, _, err = _run(["render", *FAST, "--light", "-2.5,-1.5", "--out", str(out)],
+                        capsys)
     assert code == 0, err
     assert out.exists() and "light -2.5,-1.5" not in err
 
