@@ -10,6 +10,7 @@ kernel per path and wavelength) or nothing when the wavelength is the kernels' f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -25,7 +26,8 @@ from .poly.system import PolySystem
 from .poly.transfer import ghost_system
 from .vignetting import clipping_events
 
-__all__ = ["LAYOUTS", "kernel_name", "lens_kernels", "lens_paths", "render_wavelengths"]
+__all__ = ["LAYOUTS", "kernel_name", "lens_kernels", "lens_paths", "render_wavelengths",
+           "select_ghosts"]
 
 LAYOUTS = ("baked", "spectral")
 
@@ -41,19 +43,49 @@ def render_wavelengths(count: int, lo: float = SPECTRAL_RANGE_NM[0],
 
 
 def lens_paths(lens: Lens, primary: bool = True, bounces: Sequence[int] = (2,),
-               ghosts: Sequence | None = None) -> list:
+               ghosts: Sequence | None = None, select: str = "all") -> list:
     """The paths of a render, in order: the primary path (``None``) if asked for, then the
-    explicit ``ghosts`` (validated) or every ghost of the ``bounces`` families. The one place
-    paths are enumerated."""
+    explicit ``ghosts`` (validated) or the ghosts of the ``bounces`` families that ``select``
+    keeps (see :func:`select_ghosts`). The one place paths are enumerated."""
     from .path import validate_reflections
 
     paths: list = [None] if primary else []
     if ghosts is not None:
         paths.extend(validate_reflections(lens, reflections_of(g)) for g in ghosts)
         return paths
-    for b in bounces:
-        paths.extend(g.reflections for g in enumerate_ghosts(lens, b))
-    return paths
+    found = [g.reflections for b in bounces for g in enumerate_ghosts(lens, b)]
+    return paths + select_ghosts(lens, found, select)
+
+
+def select_ghosts(lens: Lens, ghosts: list, select: str) -> list:
+    """``all``; ``top:N``, the N brightest; or ``min:X``, those at least X times as bright as
+    the brightest. Brightness is the Fresnel estimate of
+    :func:`flaregen.ghosts.path_transmission`: the product of the reflectances at the
+    ghost's bounces and the transmittances of every other interface it crosses, at normal
+    incidence, at 550 nm, with the lens's coatings (it does not count vignetting or how much
+    of the ghost reaches the sensor). The kept ghosts stay in enumeration order."""
+    from .errors import OptionError
+    from .ghosts import path_transmission
+
+    word, _, value = select.strip().lower().partition(":")
+    if word == "all" and not value:
+        return list(ghosts)
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if word not in ("top", "min") or not math.isfinite(number) or number < 0 or (
+            word == "top" and number != int(number)):
+        raise OptionError(f"ghost selection {select!r}: accepted are all, top:N (the N "
+                          "brightest ghosts) and min:X (ghosts at least X times as bright "
+                          "as the brightest)")
+    brightness = {g: float(path_transmission(lens, g, 550.0)) for g in ghosts}
+    if word == "top":
+        kept = set(sorted(ghosts, key=lambda g: -brightness[g])[:int(number)])
+    else:
+        top = max(brightness.values(), default=0.0)
+        kept = {g for g in ghosts if brightness[g] >= number * top}
+    return [g for g in ghosts if g in kept]
 
 
 def kernel_name(path, wavelength_index: int | None) -> str:

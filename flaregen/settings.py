@@ -109,6 +109,15 @@ def _check_optional_size(name: str):
     return check
 
 
+def _check_select(value):
+    from .kernels import select_ghosts
+
+    if not isinstance(value, str):
+        raise OptionError(f"ghost selection must be text such as top:50, got {value!r}")
+    select_ghosts(None, [], value)  # the grammar only
+    return value
+
+
 def _check_fraction(value):
     if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
         raise OptionError(f"starburst must be a number in [0, 1], got {value!r}")
@@ -193,6 +202,9 @@ _TABLE = [
     Option("layers", "--layers", 0, "also write the primary image, the N brightest ghosts "
            f"and the rest as EXR layers (0: none; at most {MAX_LAYERS})",
            check=_checked_int("layers", 0, MAX_LAYERS)),
+    Option("select", "--ghosts", "all", "which ghosts: all, top:N (the N brightest by their "
+           "Fresnel estimate) or min:X (at least X times the brightest), e.g. top:50 with "
+           "--bounces 2,4", str, check=_check_select),
     Option("starburst", "--starburst", 0.0, "fraction of each point light's power in its "
            "starburst (the iris's diffraction pattern around the light's image; 0: none)",
            float, check=_check_fraction),
@@ -208,7 +220,7 @@ KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout",
                   "refit")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
                   "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
-                  "starburst", "fstop", "coating")
+                  "select", "starburst", "fstop", "coating")
 
 
 def check_values(values: dict) -> dict:

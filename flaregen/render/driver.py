@@ -88,6 +88,7 @@ class RenderSettings:
     threshold: float = _default("threshold")
     method: str = _default("method")
     layers: int = _default("layers")
+    select: str = _default("select")
     starburst: float = _default("starburst")
     fstop: float | None = _default("fstop")
     coating: str | None = _default("coating")
@@ -396,7 +397,8 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     if settings.fstop is not None:
         lens = with_fstop(lens, settings.fstop)
     wls = render_wavelengths(settings.wavelengths)
-    paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts)
+    paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
+                       settings.select)
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
     emitters, source_text = _emitters(lens, source, settings)
