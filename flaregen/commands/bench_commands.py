@@ -125,12 +125,41 @@ def _plot(report, sweep, path: str) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _render_bench(args) -> int:
+    from ..bench_render import run_render_bench
+    from ..render.default_source import DEFAULT_LIGHT, DEFAULT_SCENE
+
+    scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
+    options = {**scene, "width": args.width, "height": round(args.width * 9 / 16)}
+    say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
+    r = run_render_bench(DEFAULT_SCENE["lens"], DEFAULT_LIGHT, options, repeats=args.repeats,
+                         progress=say)
+    print(f"default scene at {r.width}x{r.height}, {r.paths} paths x {r.wavelengths} "
+          "wavelengths, warm kernels")
+    print(f"raster: {r.raster_seconds:.2f} s (median of {args.repeats}); native "
+          f"{r.raster_native_seconds:.2f} s: grid evaluation {r.raster_kernel_seconds:.2f} s, "
+          f"rasterisation {r.raster_raster_seconds:.2f} s, accumulation "
+          f"{r.raster_accumulate_seconds:.2f} s (thread-seconds); {r.raster_pixels} covered "
+          f"pixels, {r.raster_ns_per_pixel:.1f} ns per covered pixel; noise <= "
+          f"{r.raster_noise:.4f}")
+    print(f"splat: {r.splat_samples} samples: {r.splat_seconds:.2f} s, noise "
+          f"{r.splat_noise:.4f}; to reach noise {r.target_noise:.4f} it needs about "
+          f"{r.splat_samples_at_target:.3g} samples and {r.splat_seconds_at_target:.1f} s "
+          f"(extrapolated): raster is {r.speedup_at_equal_noise:.0f}x faster at equal noise")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
+        print(f"wrote {args.json}")
+    return 0
+
+
 def _bench(args) -> int:
     from .render_commands import check_output_path
 
     for flag, value, suffix in (("--json", args.json, ".json"), ("--plot", args.plot, ".png")):
         if value is not None:  # checked before the benchmark runs, not after
             check_output_path(value, flag, suffix)
+    if args.render:
+        return _render_bench(args)
     lens = load_lens(args.lens)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)
@@ -193,4 +222,9 @@ def register(sub) -> None:
     p.add_argument("--json", default=None, help="write the report as JSON")
     p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.add_argument("--render", action="store_true",
+                   help="instead: the default scene rendered by the raster and the splat "
+                        "method, times at equal noise")
+    p.add_argument("--width", type=positive_int, default=1920,
+                   help="--render: image width (default 1920)")
     p.set_defaults(run=_bench)
