@@ -23,7 +23,7 @@ from .passes import apply_passes
 from .path import path_name, reflections_of
 from .poly.jacobian import with_jacobian
 from .poly.system import PolySystem
-from .poly.transfer import ghost_system
+from .poly.transfer import ghost_system, ghost_systems
 from .vignetting import clipping_events
 
 __all__ = ["LAYOUTS", "kernel_name", "lens_kernels", "lens_paths", "render_wavelengths",
@@ -132,9 +132,8 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
             per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
                                                               rims=clipped)}
         else:
-            per_path = {kernel_name(path, k): ghost_system(lens, path, degree, float(wl),
-                                                           rims=clipped)
-                        for k, wl in enumerate(wls)}
+            per_path = {kernel_name(path, k): system for k, system in enumerate(
+                ghost_systems(lens, path, degree, wls, rims=clipped))}
         for name, system in _shared_structure(per_path, specs, lens).items():
             systems[name] = with_jacobian(system) if jacobian else system
     return systems

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-__all__ = ["JACOBIAN", "OutputSpec", "Role", "render_outputs"]
+__all__ = ["JACOBIAN", "OutputSpec", "Role", "default_roles", "render_outputs"]
 
 
 class Role(Enum):
@@ -75,3 +75,10 @@ def render_outputs(n_stops: int, rims=(), jacobian: bool = False) -> tuple[Outpu
     if jacobian:
         specs += [OutputSpec(Role.JACOBIAN, i) for i in range(4)]
     return tuple(specs)
+
+
+def default_roles(names) -> tuple[OutputSpec | None, ...]:
+    """Roles of outputs named only ``x, y, dx, dy`` (a system no lens made); None for any
+    other output, whose meaning only its maker knows."""
+    plain = {r.value: OutputSpec(r) for r in (Role.X, Role.Y, Role.DX, Role.DY)}
+    return tuple(plain.get(n) for n in names)

@@ -88,7 +88,7 @@ def test_parity_removes_only_terms_that_are_zero_to_rounding(double_gauss):
         rows += [(scale * 1e-17 * rng.normal(), tuple(int(v) for v in e)) for e in allexp
                  if tuple(int(v) for v in e) not in present]
         terms[name] = rows
-    noisy = PolySystem.from_terms(system.inputs, terms, info=system.info)
+    noisy = PolySystem.from_terms(system.inputs, terms, info=system.info, roles=system.roles)
     cleaned = prune(noisy, "parity")
     assert noisy.terms > system.terms
     assert cleaned.terms <= system.terms

@@ -189,3 +189,14 @@ def test_raster_edge_is_sharp_at_pixel_level(double_gauss):
     partial = np.count_nonzero((ramp > 0.1) & (ramp < 0.9))
     assert partial <= 2, ramp
     assert not math.isnan(float(row.sum()))
+
+
+def test_per_channel_energy_of_the_double_gauss_matches_the_exact_render(double_gauss):
+    """The colour balance: kernels (degree 5, clipping at their chosen rims) against the exact
+    tracer (clipping at every rim), per RGB channel, within 0.1 %."""
+    options = {"width": 120, "height": 68, "wavelengths": 3, "degree": 5, "method": "raster",
+               "ghosts": ((9, 1), (4, 2), (6, 4), (8, 1))}
+    light = PointLight(6.0, 3.0)
+    poly = render_scene(double_gauss, light, **options).image.sum(axis=(0, 1))
+    exact = render_scene(double_gauss, light, exact=True, **options).image.sum(axis=(0, 1))
+    np.testing.assert_allclose(poly / exact, 1.0, atol=1e-3)

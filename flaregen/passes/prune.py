@@ -12,8 +12,9 @@ recorded in ``system.info``):
   sensor position error is at most the budget; stop-plane outputs get the same millimetres;
   direction outputs get budget / sqrt(2) / EFL (the angle whose lever arm over the focal length
   is that distance).
-- ``parity``: drop the terms that rotational (mirror) symmetry forces to zero: outputs named
-  ``x, dx, stop*_x`` are odd in (x, dx) and even in (y, dy), and the ``y`` outputs vice versa.
+- ``parity``: drop the terms that rotational (mirror) symmetry forces to zero: outputs whose
+  role is x, dx or a stop crossing's x are odd in (x, dx) and even in (y, dy), and the y
+  outputs vice versa (roles: :mod:`flaregen.outputs`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import warnings
 import numpy as np
 
 from ..errors import OptionError
+from ..outputs import Role
+from ..path import path_events
 from ..poly.system import PolySystem
 from .bounds import input_domain, term_bounds
 from .registry import register_pass
@@ -53,15 +56,29 @@ def _bound(system: PolySystem, threshold: float, lens=None, input_bounds=None) -
 
 
 def _output_budgets(system: PolySystem, budget_mm: float, lens) -> list[float]:
+    """Per output, the share of the budget in its own unit: mm for positions, the angle whose
+    lever arm over the EFL is that distance for directions, 2 R x mm for a rim's squared
+    radius (R its semi-aperture, mm^2), mm over the entrance radius for the Jacobian."""
     efl = abs(getattr(lens, "efl", math.nan)) if lens is not None else math.nan
+    share = budget_mm / math.sqrt(2.0)
     budgets = []
-    for name in system.outputs:
-        if name in ("dx", "dy"):
+    for spec in system.roles:
+        role = None if spec is None else spec.role
+        if role in (Role.DX, Role.DY):
             if not math.isfinite(efl) or efl == 0.0:
                 raise OptionError("budget pruning of direction outputs needs the lens's EFL")
-            budgets.append(budget_mm / math.sqrt(2.0) / efl)
+            budgets.append(share / efl)
+        elif role is Role.RIM_R2:
+            if lens is None:
+                raise OptionError("budget pruning of rim outputs needs the lens")
+            surface = path_events(lens, system.info.ghost)[spec.index].surface
+            budgets.append(2.0 * lens.surfaces[surface].semi_aperture * share)
+        elif role is Role.JACOBIAN:
+            if lens is None:
+                raise OptionError("budget pruning of Jacobian outputs needs the lens")
+            budgets.append(share / lens.entrance_radius)
         else:
-            budgets.append(budget_mm / math.sqrt(2.0))
+            budgets.append(share)
     return budgets
 
 
@@ -88,14 +105,14 @@ def _parity_masks(system: PolySystem) -> list[np.ndarray]:
         raise OptionError(f"parity needs inputs x, y, dx, dy; the system has {names}")
     ix, iy, idx, idy = (names.index(n) for n in ("x", "y", "dx", "dy"))
     masks = []
-    for name, e in zip(system.outputs, system.exponents, strict=True):
+    for spec, e in zip(system.roles, system.exponents, strict=True):
         odd_x = (e[:, ix] + e[:, idx]) % 2 == 1
         odd_y = (e[:, iy] + e[:, idy]) % 2 == 1
-        if name.endswith("x"):
+        if spec is not None and spec.is_x_like:
             masks.append(odd_x & ~odd_y)
-        elif name.endswith("y"):
+        elif spec is not None and spec.is_y_like:
             masks.append(odd_y & ~odd_x)
-        else:
+        else:  # even in both (radii, Jacobian diagonals) or unknown: keep every term
             masks.append(np.ones(len(e), dtype=bool))
     return masks
 

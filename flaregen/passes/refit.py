@@ -17,41 +17,36 @@ polynomial fitted itself; here the ground truth is the exact tracer.
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
 from ..domain import landing_samples
 from ..errors import FitError, OptionError
+from ..outputs import Role
 from ..poly.system import PolySystem, monomial_values, power_table
 from .registry import register_pass
 
 __all__ = ["MIN_SAMPLES_PER_TERM", "refit"]
 
 MIN_SAMPLES_PER_TERM = 10
-_STOP = re.compile(r"^stop(\d+)_([xy])$")
-_RIM = re.compile(r"^rim(\d+)_r2$")
 
 
 def _targets(system: PolySystem, data) -> list[np.ndarray]:
-    columns = {"x": 0, "y": 1, "dx": 2, "dy": 3}
+    """The exact values of each output (by its role) on the landing rays."""
+    columns = {Role.X: 0, Role.Y: 1, Role.DX: 2, Role.DY: 3}
     out = []
-    for name in system.outputs:
-        if name in columns:
-            out.append(data.exact[:, columns[name]])
-            continue
-        m = _STOP.match(name)
-        if m and int(m.group(1)) < data.stop_points.shape[1]:
-            out.append(data.stop_points[:, int(m.group(1)), 0 if m.group(2) == "x" else 1])
-            continue
-        m = _RIM.match(name)
-        if m and int(m.group(1)) < data.hits.shape[1]:
-            hit = data.hits[:, int(m.group(1))]
+    for name, spec in zip(system.outputs, system.roles, strict=True):
+        role = None if spec is None else spec.role
+        if role in columns:
+            out.append(data.exact[:, columns[role]])
+        elif role in (Role.STOP_X, Role.STOP_Y) and spec.index < data.stop_points.shape[1]:
+            out.append(data.stop_points[:, spec.index, 0 if role is Role.STOP_X else 1])
+        elif role is Role.RIM_R2 and spec.index < data.hits.shape[1]:
+            hit = data.hits[:, spec.index]
             out.append(hit[:, 0] ** 2 + hit[:, 1] ** 2)
-            continue
-        raise FitError(f"cannot refit output {name!r}: the exact tracer gives x, y, dx, dy, "
-                       f"{data.stop_points.shape[1]} stop crossing(s) and "
-                       f"{data.hits.shape[1]} event hit points (rim0..) for this path")
+        else:
+            raise FitError(f"cannot refit output {name!r}: the exact tracer gives x, y, dx, "
+                           f"dy, {data.stop_points.shape[1]} stop crossing(s) and "
+                           f"{data.hits.shape[1]} event hit points (rim0..) for this path")
     return out
 
 

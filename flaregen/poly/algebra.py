@@ -25,10 +25,16 @@ __all__ = ["TPS", "compose", "evaluate_monomials", "variables"]
 
 
 class TPS:
-    """A truncated power series; immutable by convention (operations return new objects)."""
+    """A truncated power series; immutable by convention (operations return new objects).
+
+    ``coeffs`` has shape (M,) or (B, M): a batch of B series over one basis (e.g. one per
+    wavelength), which every operation treats elementwise; numbers and arrays of shape (B,)
+    combine with a batch as per-member constants.
+    """
 
     __slots__ = ("basis", "coeffs")
     __array_priority__ = 1000  # numpy scalars on the left defer to TPS
+    __array_ufunc__ = None     # numpy arrays on the left too
 
     def __init__(self, b: Basis, coeffs: np.ndarray):
         self.basis = b
@@ -52,9 +58,10 @@ class TPS:
         return cls(b, c)
 
     @property
-    def const(self) -> float:
-        """The constant part (the value at the expansion point)."""
-        return float(self.coeffs[0])
+    def const(self):
+        """The constant part (the value at the expansion point): a float, or (B,) values."""
+        c = self.coeffs[..., 0]
+        return float(c) if c.ndim == 0 else c
 
     def _coerce(self, other) -> np.ndarray | None:
         if isinstance(other, TPS):
@@ -68,8 +75,10 @@ class TPS:
         c = self._coerce(other)
         if c is not None:
             return TPS(self.basis, self.coeffs + c)
-        out = self.coeffs.copy()
-        out[0] += other
+        other = np.asarray(other, dtype=float)
+        out = np.array(np.broadcast_to(self.coeffs, (*np.broadcast_shapes(
+            self.coeffs.shape[:-1], other.shape), self.basis.size)))
+        out[..., 0] += other
         return TPS(self.basis, out)
 
     __radd__ = __add__
@@ -86,18 +95,22 @@ class TPS:
     def __mul__(self, other):
         c = self._coerce(other)
         if c is None:
-            return TPS(self.basis, self.coeffs * other)
+            return TPS(self.basis, self.coeffs * _per_member(other))
         b = self.basis
-        prod = np.bincount(b.mul_k, weights=self.coeffs[b.mul_i] * c[b.mul_j],
-                           minlength=b.size)
-        return TPS(b, prod)
+        terms = self.coeffs[..., b.mul_i] * c[..., b.mul_j]
+        if terms.ndim == 1:
+            return TPS(b, np.bincount(b.mul_k, weights=terms, minlength=b.size))
+        batch = terms.shape[0]
+        index = (b.mul_k[None, :] + b.size * np.arange(batch)[:, None]).ravel()
+        prod = np.bincount(index, weights=terms.ravel(), minlength=batch * b.size)
+        return TPS(b, prod.reshape(batch, b.size))
 
     __rmul__ = __mul__
 
     def __truediv__(self, other):
         if isinstance(other, TPS):
             return self * other.reciprocal()
-        return TPS(self.basis, self.coeffs / other)
+        return TPS(self.basis, self.coeffs / _per_member(other))
 
     def __rtruediv__(self, other):
         return self.reciprocal() * other
@@ -116,19 +129,20 @@ class TPS:
         return result
 
     # functions ---------------------------------------------------------------------------
-    def apply_series(self, derivatives_over_factorial: Sequence[float]) -> TPS:
-        """f(self) given f's Taylor coefficients a_k = f^(k)(c) / k! at c = self.const."""
+    def apply_series(self, derivatives_over_factorial: Sequence) -> TPS:
+        """f(self) given f's Taylor coefficients a_k = f^(k)(c) / k! at c = self.const
+        (numbers, or (B,) arrays for a batch)."""
         h = TPS(self.basis, self.coeffs.copy())
-        h.coeffs[0] = 0.0
+        h.coeffs[..., 0] = 0.0
         a = list(derivatives_over_factorial)[: self.basis.degree + 1]
-        result = TPS.constant(self.basis, a[-1])
+        result = TPS(self.basis, np.zeros_like(self.coeffs)) + a[-1]
         for ak in reversed(a[:-1]):
             result = result * h + ak
         return result
 
     def sqrt(self) -> TPS:
         c = self.const
-        if not c > 0.0:
+        if not np.all(np.asarray(c) > 0.0):
             raise ValueError(f"sqrt of a series with constant part {c} (must be > 0)")
         # sqrt(c + h) = sqrt(c) sum_k binom(1/2, k) (h / c)^k
         coeffs, term = [], np.sqrt(c)
@@ -139,7 +153,7 @@ class TPS:
 
     def reciprocal(self) -> TPS:
         c = self.const
-        if c == 0.0:
+        if np.any(np.asarray(c) == 0.0):
             raise ZeroDivisionError("reciprocal of a series with zero constant part")
         return self.apply_series([(-1.0) ** k / c ** (k + 1)
                                   for k in range(self.basis.degree + 1)])
@@ -167,6 +181,12 @@ class TPS:
     def __repr__(self) -> str:
         nz = np.count_nonzero(self.coeffs)
         return f"TPS(nvars={self.basis.nvars}, degree={self.basis.degree}, nonzero={nz})"
+
+
+def _per_member(value):
+    """A number, or (B,) values as a column that scales each member's coefficients."""
+    arr = np.asarray(value, dtype=float)
+    return arr if arr.ndim == 0 else arr[..., None]
 
 
 def variables(nvars: int, degree: int, at: Sequence[float] | None = None) -> list[TPS]:

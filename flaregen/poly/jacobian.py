@@ -33,7 +33,7 @@ def with_jacobian(system: PolySystem) -> PolySystem:
             raise OptionError(f"the Jacobian needs inputs and outputs x, y; the system has "
                               f"{system.inputs} -> {system.outputs}")
     exps, coefs = list(system.exponents), list(system.coefficients)
-    names = list(system.outputs)
+    names, roles = list(system.outputs), list(system.roles)
     for i, out in enumerate(("x", "y")):
         k = system.output_index(out)
         for j, var in enumerate(("x", "y")):
@@ -42,6 +42,7 @@ def with_jacobian(system: PolySystem) -> PolySystem:
                                system.input_scale[v])
             exps.append(e)
             coefs.append(c)
-            names.append(OutputSpec(Role.JACOBIAN, 2 * i + j).name)
+            roles.append(OutputSpec(Role.JACOBIAN, 2 * i + j))
+            names.append(roles[-1].name)
     return PolySystem(system.inputs, tuple(names), tuple(exps), tuple(coefs),
-                      system.input_offset, system.input_scale, system.info)
+                      system.input_offset, system.input_scale, system.info, tuple(roles))

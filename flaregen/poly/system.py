@@ -195,6 +195,7 @@ class PolySystem:
     input_offset: tuple[float, ...] = ()
     input_scale: tuple[float, ...] = ()
     info: SystemInfo = field(default_factory=SystemInfo)
+    roles: tuple = ()  # per output an OutputSpec (flaregen.outputs) or None; () derives them
 
     def __post_init__(self):
         n_in = len(self.inputs)
@@ -225,6 +226,13 @@ class PolySystem:
             raise InputError("input_offset and input_scale need one value per input, scale != 0")
         object.__setattr__(self, "input_offset", offset)
         object.__setattr__(self, "input_scale", scale)
+        from ..outputs import default_roles
+
+        roles = tuple(self.roles) if self.roles else default_roles(self.outputs)
+        if len(roles) != len(self.outputs):
+            raise InputError(f"need one role per output: {len(roles)} roles for outputs "
+                             f"{self.outputs}")
+        object.__setattr__(self, "roles", roles)
 
     # construction ------------------------------------------------------------------------
     @classmethod
@@ -232,8 +240,10 @@ class PolySystem:
                    terms: Mapping[str, Sequence[tuple[float, Sequence[int]]]],
                    input_offset: Sequence[float] | None = None,
                    input_scale: Sequence[float] | None = None,
-                   info: SystemInfo | None = None) -> PolySystem:
-        """Wrap polynomials given as ``{output: [(coefficient, exponents), ...]}``."""
+                   info: SystemInfo | None = None, roles: Sequence = ()) -> PolySystem:
+        """Wrap polynomials given as ``{output: [(coefficient, exponents), ...]}`` (``roles``:
+        an :class:`~flaregen.outputs.OutputSpec` or None per output; by default only outputs
+        named x, y, dx, dy have one)."""
         inputs = tuple(inputs)
         exps, coefs = [], []
         for name, rows in terms.items():
@@ -246,7 +256,8 @@ class PolySystem:
             coefs.append(np.array([c for c, _ in rows], dtype=np.float64))
         return cls(inputs, tuple(terms), tuple(exps), tuple(coefs),
                    () if input_offset is None else tuple(input_offset),
-                   () if input_scale is None else tuple(input_scale), info or SystemInfo())
+                   () if input_scale is None else tuple(input_scale), info or SystemInfo(),
+                   tuple(roles))
 
     def with_terms(self, exponents: Sequence[np.ndarray], coefficients: Sequence[np.ndarray],
                    description: str, **changes) -> PolySystem:

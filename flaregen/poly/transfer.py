@@ -28,26 +28,17 @@ from .. import raymath
 from ..errors import OptionError
 from ..lens.glass import checked_wavelengths
 from ..lens.model import Lens
+from ..outputs import render_outputs
 from ..path import path_events, reflections_of
 from .algebra import TPS, variables
 from .system import PolySystem, SystemInfo
 
 __all__ = ["MAX_DEGREE", "WAVELENGTH_CENTRE_NM", "WAVELENGTH_SCALE_NM", "ghost_system",
-           "rim_output_names", "stop_output_names"]
+           "ghost_systems"]
 
 WAVELENGTH_CENTRE_NM = 550.0
 WAVELENGTH_SCALE_NM = 110.0
 MAX_DEGREE = 15
-
-
-def stop_output_names(count: int) -> tuple[str, ...]:
-    """Names of the stop-crossing outputs for a path that meets the stop ``count`` times."""
-    return tuple(f"stop{k}_{axis}" for k in range(count) for axis in ("x", "y"))
-
-
-def rim_output_names(events) -> tuple[str, ...]:
-    """Names of the rim outputs (squared hit radius) for the given event indices."""
-    return tuple(f"rim{e}_r2" for e in events)
 
 
 def ghost_system(lens: Lens, ghost=None, degree: int = 3,
@@ -61,21 +52,38 @@ def ghost_system(lens: Lens, ghost=None, degree: int = 3,
         wavelength_nm: the wavelength, or None to make it the fifth input ``lambda``.
         rims: indices of path events whose squared hit radius to output as ``rim{e}_r2``.
     """
+    if wavelength_nm is None:
+        return _systems(lens, ghost, degree, None, rims)[0]
+    return ghost_systems(lens, ghost, degree, [wavelength_nm], rims)[0]
+
+
+def ghost_systems(lens: Lens, ghost, degree: int, wavelengths_nm,
+                  rims=()) -> tuple[PolySystem, ...]:
+    """:func:`ghost_system` at each of ``wavelengths_nm``, derived in one pass: the series
+    carry one coefficient row per wavelength (a batched truncated power series), so a path
+    costs about as much at twelve wavelengths as at one. The results equal separate
+    derivations to rounding."""
+    wls = tuple(float(w) for w in np.atleast_1d(checked_wavelengths(wavelengths_nm)))
+    if not wls:
+        raise OptionError("ghost_systems needs at least one wavelength")
+    return _systems(lens, ghost, degree, wls, rims)
+
+
+def _systems(lens, ghost, degree, wls, rims) -> tuple[PolySystem, ...]:
     if not isinstance(degree, int | np.integer) or not 1 <= degree <= MAX_DEGREE:
         raise OptionError(f"degree must be an integer in 1..{MAX_DEGREE}, got {degree!r}")
-    wl = None if wavelength_nm is None else float(checked_wavelengths(wavelength_nm))
     events = path_events(lens, ghost)
     rim_events = tuple(sorted({int(e) for e in rims}))
     if any(not 0 <= e < len(events) for e in rim_events):
         raise OptionError(f"rim events {rim_events} outside the path's 0..{len(events) - 1}")
-    return _ghost_system(lens, reflections_of(ghost), int(degree), wl, rim_events)
+    return _ghost_systems(lens, reflections_of(ghost), int(degree), wls, rim_events)
 
 
 @functools.lru_cache(maxsize=512)
-def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None,
-                  rims: tuple[int, ...]) -> PolySystem:
+def _ghost_systems(lens: Lens, refl, degree: int, wavelengths: tuple[float, ...] | None,
+                   rims: tuple[int, ...]) -> tuple[PolySystem, ...]:
     events = path_events(lens, refl)
-    spectral = wavelength_nm is None
+    spectral = wavelengths is None
     x, y, dx, dy, *extra = variables(5 if spectral else 4, degree)
     if spectral:
         lam_um = (extra[0] * WAVELENGTH_SCALE_NM + WAVELENGTH_CENTRE_NM) * 1e-3
@@ -86,8 +94,11 @@ def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None,
                 indices[medium] = medium.index_um(lam_um)
             return indices[medium]
     else:
+        wl = np.array(wavelengths)
+
         def index(medium):
-            return float(medium.index(wavelength_nm))
+            values = np.asarray(medium.index(wl), dtype=float)
+            return values if len(wl) > 1 else float(values.reshape(-1)[0])
 
     dz = raymath.sqrt(1.0 - dx * dx - dy * dy)
     px, py, pz = x, y, 0.0
@@ -114,12 +125,17 @@ def _ghost_system(lens: Lens, refl, degree: int, wavelength_nm: float | None,
                                               eta)
     t = (lens.sensor_z - pz) / dz
     outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits, *rim_hits]
-    names = ("x", "y", "dx", "dy", *stop_output_names(len(stop_hits) // 2),
-             *rim_output_names(rims))
+    specs = render_outputs(len(stop_hits) // 2, rims)
+    names = tuple(o.name for o in specs)
     b = outputs[0].basis
     inputs = ("x", "y", "dx", "dy", "lambda") if spectral else ("x", "y", "dx", "dy")
     offset = (0.0, 0.0, 0.0, 0.0, WAVELENGTH_CENTRE_NM) if spectral else ()
     scale = (1.0, 1.0, 1.0, 1.0, WAVELENGTH_SCALE_NM) if spectral else ()
-    info = SystemInfo(lens=lens, ghost=refl, wavelength_nm=wavelength_nm, taylor_degree=degree)
-    return PolySystem(inputs, names, tuple(b.exponents for _ in outputs),
-                      tuple(o.coeffs for o in outputs), offset, scale, info)
+    members = [None] if spectral else list(wavelengths)
+    rows = [np.broadcast_to(o.coeffs, (len(members), b.size)) for o in outputs]
+    systems = []
+    for m, wavelength in enumerate(members):
+        info = SystemInfo(lens=lens, ghost=refl, wavelength_nm=wavelength, taylor_degree=degree)
+        systems.append(PolySystem(inputs, names, tuple(b.exponents for _ in outputs),
+                                  tuple(r[m] for r in rows), offset, scale, info, specs))
+    return tuple(systems)
