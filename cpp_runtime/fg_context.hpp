@@ -32,10 +32,8 @@ struct JobCounters {
 };
 
 struct ThreadState {
-    MonoBuffer mono;
-    int mono_job = -1;                      // the job whose energy `mono` holds
-    std::vector<std::vector<float>> layers;  // RGB images per layer, allocated on first use
-    std::vector<JobCounters> counters;      // per job
+    std::vector<RgbImage> layers;       // RGB images per layer, allocated on first use
+    std::vector<JobCounters> counters;  // per job
     double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;
 };
 
@@ -70,21 +68,13 @@ struct Context {
         st.kernel_ns += now_ns() - t0;
     }
 
-    // Move the thread's mono buffer into its layer image if it holds another job's energy.
-    void switch_job(ThreadState& st, int job) const {
-        if (st.mono_job == job) return;
-        flush(st);
-        st.mono_job = job;
+    // The thread's image of a job's layer (allocated on first use) and its colour weights.
+    RgbImage& image(ThreadState& st, const Job& job) const {
+        RgbImage& img = st.layers[job.layer];
+        if (img.empty()) img.reset(plan.grid.width, plan.grid.height);
+        return img;
     }
-    void flush(ThreadState& st) const {
-        if (st.mono_job < 0 || st.mono.empty()) return;
-        const double t0 = now_ns();
-        const Job& j = plan.jobs[st.mono_job];
-        auto& layer = st.layers[j.layer];
-        if (layer.empty()) layer.assign(size_t(plan.grid.width) * plan.grid.height * 3, 0.0f);
-        st.mono.fold_into(layer, &plan.rgb[size_t(j.lambda_index) * 3]);
-        st.accum_ns += now_ns() - t0;
-    }
+    const double* colour(const Job& job) const { return &plan.rgb[size_t(job.lambda_index) * 3]; }
 
     // Entrance-plane power weight of an emitter at a job's wavelength (per unit of entrance
     // disc area fraction): cos(theta_in) * transmission * spectrum.

@@ -144,7 +144,7 @@ using detail::len;
 
 class Rasteriser {
 public:
-    // Rasterise job j for emitter e into the thread's mono buffer.
+    // Rasterise job j for emitter e into the thread's layer image.
     void run(Context& cx, ThreadState& st, int j, size_t e);
 
 private:
@@ -320,7 +320,6 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     if (!(weight > 0.0)) return;
     const Mask& m = cx.mask(job.path_id, em.group);
     if (m.count() == 0) return;
-    cx.switch_job(st, j);
     const int fine = p.prepass.fine, coarse = m.grid / fine;
     levels_ = p.raster.max_depth;
     const int unit = 1 << (levels_ + 1);  // lattice steps per coarse cell
@@ -479,8 +478,8 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
             inside = std::min(inside, detail::inside_fraction(ca[k], cb[k], cc[k]));
         if (inside <= 0.0) return;
         ++count.splats;
-        st.mono.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside,
-                      &count.outside);
+        cx.image(st, p.jobs[j]).splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0,
+                                      energy * inside, cx.colour(p.jobs[j]), &count.outside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -530,9 +529,8 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     };
     const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
     const Job& job = p.jobs[j];
-    auto& layer = st.layers[job.layer];
-    if (layer.empty()) layer.assign(size_t(W) * H * 3, 0.0f);
-    const double* w = &p.rgb[size_t(job.lambda_index) * 3];
+    RgbImage& layer = cx.image(st, job);
+    const double* w = cx.colour(job);
     long pixels = 0;
     for (int y = y0; y <= y1; ++y) {
         const double py = y + 0.5;
@@ -552,7 +550,7 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         while (x0 <= x1 && !in(x0)) ++x0;
         while (x1 >= x0 && !in(x1)) --x1;
         if (x0 > x1) continue;
-        float* row = layer.data() + (size_t(y) * W) * 3;
+        double* row = layer.row(y);
         for (int x = x0; x <= x1; ++x) {
             const double px = x + 0.5;
             double d = -0.5;
@@ -560,9 +558,9 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
                 d = std::max(d, active[k].gx * px + active[k].gy * py + active[k].g0);
             const double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
             if (v <= 0.0) continue;
-            row[3 * x] += float(v * w[0]);
-            row[3 * x + 1] += float(v * w[1]);
-            row[3 * x + 2] += float(v * w[2]);
+            row[3 * x] += v * w[0];
+            row[3 * x + 1] += v * w[1];
+            row[3 * x + 2] += v * w[2];
         }
         pixels += x1 - x0 + 1;
     }

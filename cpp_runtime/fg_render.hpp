@@ -50,7 +50,6 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     cx.cancel = &cancel;
     std::vector<ThreadState> states(threads);
     for (auto& s : states) {
-        s.mono.reset(plan.grid.width, plan.grid.height);
         s.layers.resize(plan.n_layers);
         s.counters.assign(plan.jobs.size(), {});
     }
@@ -71,7 +70,6 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
                         work(states[t], u);
                         ++done;
                     }
-                    cx.flush(states[t]);
                 } catch (...) {
                     std::lock_guard<std::mutex> hold(error_lock);
                     if (!error) error = std::current_exception();
@@ -133,7 +131,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         std::vector<double> sum(pixels, 0.0);
         for (const auto& s : states)
             if (!s.layers[l].empty())
-                for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l][i];
+                for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l].data()[i];
         out.layers.emplace_back(sum.begin(), sum.end());
     }
     out.counters.assign(plan.jobs.size(), {});

@@ -60,10 +60,12 @@ inline void flush(Context& cx, ThreadState& st, int j, Evaluator& ev, Packet& pk
     const double inv = 1.0 / p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
     const double t0 = now_ns();
+    RgbImage& img = cx.image(st, job);
+    const double* colour = cx.colour(job);
     for (long r = 0; r < n; ++r) {
         if (pass[r] == 0.0f) continue;
         ++count.landed;
-        st.mono.splat(ox[r] * inv + cxp, -oy[r] * inv + cyp, w[r], &count.outside);
+        img.splat(ox[r] * inv + cxp, -oy[r] * inv + cyp, w[r], colour, &count.outside);
     }
     st.accum_ns += now_ns() - t0;
     pk.size = 0;
@@ -78,7 +80,6 @@ inline void splat_cells(Context& cx, ThreadState& st, int j, int group, long c0,
     const Mask& m = cx.mask(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
-    cx.switch_job(st, j);
     const double R = p.entrance_radius, pi = 3.14159265358979323846;
     const double cell_fraction = m.cell * m.cell / (pi * R * R);
     auto ev = cx.make_evaluator(job);
@@ -124,7 +125,6 @@ inline void splat_sparse(Context& cx, ThreadState& st, int j, int group) {
     const Mask& m = cx.mask(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
-    cx.switch_job(st, j);
     const double R = p.entrance_radius, pi = 3.14159265358979323846;
     const double cell_fraction = m.cell * m.cell / (pi * R * R);
     struct Pick {

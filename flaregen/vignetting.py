@@ -24,7 +24,7 @@ from .trace import trace
 __all__ = ["clipping_events"]
 
 
-def clipping_events(lens: Lens, ghost, wavelength_nm: float = 550.0, samples: int = 100_000,
+def clipping_events(lens: Lens, ghost, wavelength_nm: float = 550.0, samples: int = 30_000,
                     min_fraction: float = 1e-3) -> tuple[int, ...]:
     """The rims (event indices, in path order) that together clip all but ``min_fraction`` of
     the rays that land on the sensor and should be clipped (``samples`` domain rays, fixed

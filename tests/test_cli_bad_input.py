@@ -107,12 +107,19 @@ def test_a_damaged_cache_heals_on_the_next_render(cache_root, tmp_path):
     module = newest.read_text()
     key = module.split('"module": "')[1].split('"')[0]
     so = next((cache_root / "modules" / key).glob("*.so"))
+    def damage(victim, data: bytes) -> None:
+        # a new file renamed over the old one: this test process may have the module
+        # mapped, and rewriting that very inode would pull the rug from under it
+        scratch = victim.with_name(victim.name + ".damaged")
+        scratch.write_bytes(data)
+        os.replace(scratch, victim)
+
     for victim in (so, newest):
         data = bytearray(victim.read_bytes())
         data[len(data) // 2: len(data) // 2 + 64] = bytes(64)
-        victim.write_bytes(bytes(data))
+        damage(victim, bytes(data))
     obj = max((cache_root / "objects").glob("*.o"), key=lambda p: p.stat().st_mtime)
-    obj.write_bytes(obj.read_bytes()[: len(obj.read_bytes()) // 2])
+    damage(obj, obj.read_bytes()[: len(obj.read_bytes()) // 2])
     second = subprocess.run([*args, "--out", str(tmp_path / "b.exr")], env=env,
                             capture_output=True, text=True, timeout=600, check=False)
     assert second.returncode == 0, second.stderr

@@ -373,7 +373,9 @@ def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens
     bundled = _bundled(text_name)
     if bundled is not None:
         return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
-    path_text, _, entry = text_name.partition("#")
+    path_text, sep, entry = text_name.rpartition("#")
+    if not (sep and path_text.lower().endswith(".json")):  # '#' selects a database entry only
+        path_text, entry = text_name, ""
     path = Path(path_text)
     suffix = path.suffix.lower()
     if suffix == ".zmx":

@@ -69,7 +69,9 @@ def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
         header["flaregen_half_clipped_values"] = clipped
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    OpenEXR.set_global_thread_count(os.cpu_count() or 1)  # compresses line blocks in parallel
+    # compress line blocks in parallel while writing; reading stays single-threaded (OpenEXR
+    # 3.x was seen to crash reading a malformed file after the pool was enabled)
+    OpenEXR.set_global_thread_count(os.cpu_count() or 1)
     try:
         with OpenEXR.File(header, channels) as f:
             f.write(str(tmp))
@@ -78,6 +80,8 @@ def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
         raise ImageError(f"{out}: cannot write EXR: {exc}") from None
+    finally:
+        OpenEXR.set_global_thread_count(0)
     return out
 
 
@@ -98,6 +102,9 @@ def _open(path: str | Path):
     p = Path(path)
     if not p.is_file():
         raise ImageError(f"{p}: no such image file")
+    with open(p, "rb") as handle:
+        if handle.read(4) != b"\x76\x2f\x31\x01":  # the OpenEXR magic number
+            raise ImageError(f"{p}: not a readable OpenEXR image (no OpenEXR header)")
     try:
         return OpenEXR.File(str(p))
     except (RuntimeError, OSError) as exc:

@@ -146,21 +146,18 @@ static void test_iris_mask_geometry() {
 }
 
 static void test_accumulation_at_borders() {
-    MonoBuffer m;
+    RgbImage m;
     m.reset(4, 3);
     long outside = 0;
-    m.splat(0.0, 0.0, 1.0, &outside);  // a corner: three quarters fall outside
-    m.splat(2.0, 1.5, 1.0, &outside);  // inside
-    m.splat(-50.0, 1.0, 1.0, &outside);
-    m.splat(NAN, 1.0, 1.0, &outside);
-    CHECK(std::fabs(m.total() - 1.25) < 1e-12, "total %.6f", m.total());
-    CHECK(outside == 3, "outside %ld", outside);
-    std::vector<float> rgb(4 * 3 * 3, 0.0f);
-    const double w[3] = {1.0, 2.0, 0.5};
-    m.fold_into(rgb, w);
+    const double c[3] = {1.0, 2.0, 0.5};
+    m.splat(0.0, 0.0, 1.0, c, &outside);  // a corner: three quarters fall outside
+    m.splat(2.0, 1.5, 1.0, c, &outside);  // inside
+    m.splat(-50.0, 1.0, 1.0, c, &outside);
+    m.splat(NAN, 1.0, 1.0, c, &outside);
     double g = 0.0;
-    for (size_t i = 1; i < rgb.size(); i += 3) g += rgb[i];
-    CHECK(std::fabs(g - 2.5) < 1e-6 && m.total() == 0.0, "folded %.6f", g);
+    for (size_t i = 1; i < m.data().size(); i += 3) g += m.data()[i];
+    CHECK(std::fabs(g - 2.5) < 1e-12, "green total %.6f (expected 1.25 x 2)", g);
+    CHECK(outside == 3, "outside %ld", outside);
 }
 
 static void test_sampler_stratification() {
