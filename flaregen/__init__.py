@@ -7,9 +7,8 @@ are the public API.
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from . import errors
+from ._version import __version__
 from .accuracy import AccuracyReport, measure_accuracy
 from .build import Module, build
 from .codegen import GeneratedSources, generate

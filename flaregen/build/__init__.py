@@ -22,7 +22,7 @@ from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from .. import __version__
+from .._version import __version__
 from ..errors import CompilationError, InputError, OptionError
 from ..resources import runtime_dir as default_runtime_dir
 from .cache import Cache

@@ -24,7 +24,7 @@ import sysconfig
 from dataclasses import dataclass
 from pathlib import Path, PurePath
 
-from .. import __version__
+from .._version import __version__
 from ..errors import InputError
 from .compiler import Compiler, include_dirs, link_flags
 

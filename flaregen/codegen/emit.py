@@ -24,7 +24,7 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import OptionError
 from ..poly.system import PolySystem, SystemInfo
 from ..resources import templates_dir

@@ -13,7 +13,7 @@ from ..lens import load_lens
 from ..options import parse_int_list, positive_int
 from ..passes import apply_passes
 from ..path import validate_reflections
-from ..poly.transfer import ghost_system
+from ..poly.transfer import MAX_DEGREE, ghost_system
 
 __all__ = ["register"]
 
@@ -200,8 +200,8 @@ def _bench(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("bench", help="compare the generated kernels' speed and fidelity")
     p.add_argument("lens", nargs="?", default="doublet", help="lens (default: doublet)")
-    p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree", lambda v: 1 <= v
-                                                             <= 11, "degrees 1..11"),
+    p.add_argument("--degree", type=lambda t: parse_int_list(
+                       t, "--degree", lambda v: 1 <= v <= MAX_DEGREE, f"degrees 1..{MAX_DEGREE}"),
                    default=[3, 5, 7], help="degrees (default 3,5,7)")
     p.add_argument("--forms", type=_forms, default=list(FORMS),
                    help=f"forms (default {','.join(FORMS)})")

@@ -6,6 +6,7 @@ import sys
 
 from ..lens import load_lens
 from ..options import parse_ghost_selection, parse_int_list, positive_int, unit_fraction
+from ..poly.transfer import MAX_DEGREE
 from ..reports import pruning_rows, refit_rows
 
 __all__ = ["register"]
@@ -48,8 +49,8 @@ def register(sub) -> None:
     p.add_argument("table", choices=("pruning", "refit"))
     p.add_argument("lens", help="bundled lens name or path")
     p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree",
-                                                             lambda v: 1 <= v <= 11,
-                                                             "degrees 1..11"),
+                                                             lambda v: 1 <= v <= MAX_DEGREE,
+                                                             f"degrees 1..{MAX_DEGREE}"),
                    default=[3, 5], help="degrees (default 3,5)")
     p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
                    help="paths as in flaregen accuracy (default: primary and 2-bounce ghosts)")

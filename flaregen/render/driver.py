@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import OptionError
 from ..ghosts import path_transmission
 from ..kernels import LAYOUTS, kernel_name, lens_kernels, lens_paths, render_wavelengths
