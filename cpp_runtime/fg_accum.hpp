@@ -1,9 +1,11 @@
-// Accumulation into a thread's double-precision RGB layer image: a sample's (or a
-// triangle's) energy at one wavelength, through that wavelength's colour weights. Double
-// precision where millions of samples meet one pixel, so energy does not drift with the
-// sample count; every write bounds-checked: what falls outside the image is counted, never
-// written. (A per-job mono buffer folded into RGB was measured slower: a wide ghost's fold
-// touches the whole frame once per job, more than its samples do.) Plain C++.
+// Accumulation into a thread's RGB layer images: a sample's (or a triangle's) energy at one
+// wavelength, through that wavelength's colour weights. The splat method accumulates in
+// double precision, where millions of samples meet one pixel, so energy does not drift with
+// the sample count; the raster method, which adds a few triangles per pixel and job, in
+// single precision, which halves its memory traffic. Every write is bounds-checked: what
+// falls outside the image is counted, never written. (A per-job mono buffer folded into RGB
+// was measured slower: a wide ghost's fold touches the whole frame once per job, more than
+// its samples do.) Plain C++.
 #pragma once
 
 #include <cmath>
@@ -11,26 +13,27 @@
 
 namespace flaregen_render {
 
+template <typename T>
 class RgbImage {
 public:
     void reset(int width, int height) {
         w_ = width;
         h_ = height;
-        data_.assign(size_t(w_) * h_ * 3, 0.0);
+        data_.assign(size_t(w_) * h_ * 3, T(0));
     }
     bool empty() const { return data_.empty(); }
     int width() const { return w_; }
     int height() const { return h_; }
-    double* row(int y) { return data_.data() + size_t(y) * w_ * 3; }
-    const std::vector<double>& data() const { return data_; }
+    T* row(int y) { return data_.data() + size_t(y) * w_ * 3; }
+    const std::vector<T>& data() const { return data_; }
 
     // Add energy `v` through colour weights `c` at pixel (x, y); outside, nothing is written.
     bool add(int x, int y, double v, const double* c) {
         if (x < 0 || y < 0 || x >= w_ || y >= h_) return false;
-        double* p = data_.data() + (size_t(y) * w_ + x) * 3;
-        p[0] += v * c[0];
-        p[1] += v * c[1];
-        p[2] += v * c[2];
+        T* p = data_.data() + (size_t(y) * w_ + x) * 3;
+        p[0] += T(v * c[0]);
+        p[1] += T(v * c[1]);
+        p[2] += T(v * c[2]);
         return true;
     }
 
@@ -54,7 +57,7 @@ public:
 
 private:
     int w_ = 0, h_ = 0;
-    std::vector<double> data_;
+    std::vector<T> data_;
 };
 
 }  // namespace flaregen_render

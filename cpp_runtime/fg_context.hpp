@@ -32,7 +32,8 @@ struct JobCounters {
 };
 
 struct ThreadState {
-    std::vector<RgbImage> layers;       // RGB images per layer, allocated on first use
+    std::vector<RgbImage<double>> layers;        // per layer: the splat method's sums
+    std::vector<RgbImage<float>> raster_layers;  // per layer: the raster method's sums
     std::vector<JobCounters> counters;  // per job
     double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;
 };
@@ -68,9 +69,15 @@ struct Context {
         st.kernel_ns += now_ns() - t0;
     }
 
-    // The thread's image of a job's layer (allocated on first use) and its colour weights.
-    RgbImage& image(ThreadState& st, const Job& job) const {
-        RgbImage& img = st.layers[job.layer];
+    // The thread's images of a job's layer (allocated on first use) and its colour weights.
+    RgbImage<double>& image(ThreadState& st, const Job& job) const {
+        return allocated(st.layers[job.layer]);
+    }
+    RgbImage<float>& raster_image(ThreadState& st, const Job& job) const {
+        return allocated(st.raster_layers[job.layer]);
+    }
+    template <typename Image>
+    Image& allocated(Image& img) const {
         if (img.empty()) img.reset(plan.grid.width, plan.grid.height);
         return img;
     }

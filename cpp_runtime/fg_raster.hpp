@@ -478,8 +478,9 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
             inside = std::min(inside, detail::inside_fraction(ca[k], cb[k], cc[k]));
         if (inside <= 0.0) return;
         ++count.splats;
-        cx.image(st, p.jobs[j]).splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0,
-                                      energy * inside, cx.colour(p.jobs[j]), &count.outside);
+        cx.raster_image(st, p.jobs[j]).splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0,
+                                             energy * inside, cx.colour(p.jobs[j]),
+                                             &count.outside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -529,7 +530,7 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     };
     const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
     const Job& job = p.jobs[j];
-    RgbImage& layer = cx.image(st, job);
+    RgbImage<float>& layer = cx.raster_image(st, job);
     const double* w = cx.colour(job);
     long pixels = 0;
     for (int y = y0; y <= y1; ++y) {
@@ -550,7 +551,7 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         while (x0 <= x1 && !in(x0)) ++x0;
         while (x1 >= x0 && !in(x1)) --x1;
         if (x0 > x1) continue;
-        double* row = layer.row(y);
+        float* row = layer.row(y);
         for (int x = x0; x <= x1; ++x) {
             const double px = x + 0.5;
             double d = -0.5;
@@ -558,9 +559,9 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
                 d = std::max(d, active[k].gx * px + active[k].gy * py + active[k].g0);
             const double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
             if (v <= 0.0) continue;
-            row[3 * x] += v * w[0];
-            row[3 * x + 1] += v * w[1];
-            row[3 * x + 2] += v * w[2];
+            row[3 * x] += float(v * w[0]);
+            row[3 * x + 1] += float(v * w[1]);
+            row[3 * x + 2] += float(v * w[2]);
         }
         pixels += x1 - x0 + 1;
     }

@@ -51,6 +51,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     std::vector<ThreadState> states(threads);
     for (auto& s : states) {
         s.layers.resize(plan.n_layers);
+        s.raster_layers.resize(plan.n_layers);
         s.counters.assign(plan.jobs.size(), {});
     }
     const int groups = plan.n_groups();
@@ -129,9 +130,12 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     const size_t pixels = size_t(plan.grid.width) * plan.grid.height * 3;
     for (int l = 0; l < plan.n_layers; ++l) {
         std::vector<double> sum(pixels, 0.0);
-        for (const auto& s : states)
+        for (const auto& s : states) {
             if (!s.layers[l].empty())
                 for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l].data()[i];
+            if (!s.raster_layers[l].empty())
+                for (size_t i = 0; i < pixels; ++i) sum[i] += s.raster_layers[l].data()[i];
+        }
         out.layers.emplace_back(sum.begin(), sum.end());
     }
     out.counters.assign(plan.jobs.size(), {});

@@ -60,7 +60,7 @@ inline void flush(Context& cx, ThreadState& st, int j, Evaluator& ev, Packet& pk
     const double inv = 1.0 / p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
     const double t0 = now_ns();
-    RgbImage& img = cx.image(st, job);
+    RgbImage<double>& img = cx.image(st, job);
     const double* colour = cx.colour(job);
     for (long r = 0; r < n; ++r) {
         if (pass[r] == 0.0f) continue;

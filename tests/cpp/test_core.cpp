@@ -146,7 +146,7 @@ static void test_iris_mask_geometry() {
 }
 
 static void test_accumulation_at_borders() {
-    RgbImage m;
+    RgbImage<double> m;
     m.reset(4, 3);
     long outside = 0;
     const double c[3] = {1.0, 2.0, 0.5};
