@@ -50,7 +50,7 @@ struct RasterConfig {
 
 enum class Method : int { Splat = 0, Raster = 1 };
 
-// One (path, wavelength): its kernel, Fresnel transmission and output columns.
+// One (path, wavelength): its kernel, Fresnel transmission, output columns and method.
 struct Job {
     int kernel = -1;              // registry index; -1: the external (exact) evaluator
     int n_inputs = 4, n_outputs = 4;
@@ -59,6 +59,7 @@ struct Job {
     double transmission = 1.0;
     int path_id = 0;
     int layer = 0;
+    Method method = Method::Raster;
     bool probe = false;           // the pre-pass probes this job's kernel
     int out_x = 0, out_y = 1, out_dx = 2, out_dy = 3;
     int jac = -1;                 // first of 4 columns d(x, y)/d(x_in, y_in), row-major; -1: none
@@ -88,7 +89,6 @@ struct Plan {
     double entrance_radius = 0.0;
     PrepassConfig prepass;
     RasterConfig raster;
-    Method method = Method::Raster;
     bool lambert = true;
     uint64_t seed = 0;
     int threads = 1;
@@ -150,7 +150,6 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     require(r.max_cell_px > 0 && r.max_bend_px > 0 && r.max_density > 0 && r.edge_cell_px > 0 &&
                 r.splat_area_px >= 0 && finite(r.max_cell_px) && finite(r.splat_area_px),
             "raster thresholds must be positive");
-    require(p.method == Method::Splat || p.method == Method::Raster, "method must be 0 or 1");
     require(p.threads >= 1 && p.threads <= 1024, "threads must be 1..1024");
     require(p.packet >= 1 && p.packet <= (1 << 20), "packet must be 1..2^20");
     require(p.cells_per_unit >= 1, "cells_per_unit must be >= 1");
@@ -199,6 +198,8 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
         require(finite(b.transmission) && b.transmission >= 0, at + ".transmission must be >= 0");
         require(b.path_id >= 0 && b.path_id < p.n_paths, at + ".path_id out of range");
         require(b.layer >= 0 && b.layer < p.n_layers, at + ".layer out of range");
+        require(b.method == Method::Splat || b.method == Method::Raster,
+                at + ".method must be 0 (splat) or 1 (raster)");
         auto column = [&](int c, const char* what) {
             require(c >= 0 && c < b.n_outputs, at + "." + what + " outside the kernel's outputs");
         };

@@ -5,7 +5,7 @@
 // u % T; thread images are summed in a fixed order), so a render is deterministic for a seed
 // and a thread count: (1) the pupil pre-pass per (path, emitter group) (fg_prepass.hpp);
 // (2) per job: the splat method's sample units (fg_splat.hpp) or the raster method's
-// (job, emitter) units (fg_raster.hpp). The calling thread waits and calls `poll` every
+// (job, emitter) units (fg_raster.hpp), as each job says. The calling thread waits and calls `poll` every
 // 50 ms with the units done; `poll` returning false cancels the render (workers stop within
 // a unit's work, and `render` throws Cancelled).
 #pragma once
@@ -98,7 +98,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     if (!cancel && !error) {
         for (size_t j = 0; j < plan.jobs.size(); ++j) {
             const int path = plan.jobs[j].path_id;
-            if (plan.method == Method::Raster) {
+            if (plan.jobs[j].method == Method::Raster) {
                 for (size_t e = 0; e < plan.emitters.size(); ++e)
                     if (cx.mask(path, plan.emitters[e].group).count() > 0)
                         units.push_back({int(j), plan.emitters[e].group, long(e), 0});
@@ -115,7 +115,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         std::vector<Rasteriser> rasterisers(threads);
         run_phase(long(units.size()), [&](ThreadState& st, long u) {
             const Unit& w = units[u];
-            if (plan.method == Method::Raster)
+            if (plan.jobs[w.job].method == Method::Raster)
                 rasterisers[&st - states.data()].run(cx, st, w.job, size_t(w.c0));
             else if (w.c0 < 0)
                 splat_sparse(cx, st, w.job, w.group);

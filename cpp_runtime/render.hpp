@@ -90,7 +90,6 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     p.raster = {scalar<int>(c, "max_depth"), scalar<double>(c, "max_cell_px"),
                 scalar<double>(c, "max_bend_px"), scalar<double>(c, "max_density"),
                 scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px")};
-    p.method = Method(scalar<int>(c, "method"));
     p.lambert = scalar<bool>(c, "lambert");
     p.seed = scalar<uint64_t>(c, "seed");
     p.threads = scalar<int>(c, "threads");
@@ -103,7 +102,7 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     auto kernel = field<int>(jobs, "kernel", 1), n_in = field<int>(jobs, "n_inputs", 1),
          n_out = field<int>(jobs, "n_outputs", 1), li = field<int>(jobs, "lambda_index", 1),
          path = field<int>(jobs, "path_id", 1), layer = field<int>(jobs, "layer", 1),
-         probe = field<int>(jobs, "probe", 1), ox = field<int>(jobs, "out_x", 1),
+         probe = field<int>(jobs, "probe", 1), method = field<int>(jobs, "method", 1), ox = field<int>(jobs, "out_x", 1),
          oy = field<int>(jobs, "out_y", 1), odx = field<int>(jobs, "out_dx", 1),
          ody = field<int>(jobs, "out_dy", 1), jac = field<int>(jobs, "jac", 1),
          ns = field<int>(jobs, "n_stops", 1), sc = field<int>(jobs, "stop_cols", 2 * kMaxStops),
@@ -121,6 +120,7 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
         b.path_id = path.at(j);
         b.layer = layer.at(j);
         b.probe = probe.at(j) != 0;
+        b.method = Method(method.at(j));
         b.out_x = ox.at(j);
         b.out_y = oy.at(j);
         b.out_dx = odx.at(j);

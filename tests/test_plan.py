@@ -71,6 +71,7 @@ BAD = [
     ("jobs[0].transmission", lambda p: _with_job(p, "transmission", np.inf)),
     ("jobs[0].path_id", lambda p: _with_job(p, "path_id", 99)),
     ("jobs[0].layer", lambda p: _with_job(p, "layer", 5)),
+    ("jobs[0].method", lambda p: _with_job(p, "method", 3)),
     ("jobs[0].out_x", lambda p: _with_job(p, "out_x", 40)),
     ("jobs[0].jac", lambda p: _with_job(p, "jac", 60)),
     ("jobs[0].n_stops", lambda p: _with_job(p, "n_stops", 9)),
@@ -107,7 +108,7 @@ def test_native_entry_survives_random_inconsistent_plans(prepared):
     rng = np.random.default_rng(12)
     native = prepared.module.native
     base = prepared.plan
-    int_fields = ["kernel", "n_inputs", "n_outputs", "lambda_index", "path_id", "layer",
+    int_fields = ["kernel", "n_inputs", "n_outputs", "lambda_index", "path_id", "layer", "method",
                   "out_x", "out_y", "out_dx", "out_dy", "jac", "n_stops", "n_rims"]
     refused = rendered = 0
     for trial in range(1000):

@@ -270,12 +270,16 @@ def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, s
                       f"(H, W, 3) array; got {type(source).__name__}")
 
 
-def _method(settings: RenderSettings, emitters: Emitters) -> str:
-    """``auto``: raster for point lights, splat for extended (image) sources, whose emitters
-    have a footprint that the splat method's direction jitter integrates over."""
+def _methods(settings: RenderSettings, emitters: Emitters, paths: list) -> list[str]:
+    """Each path's method. ``auto``: raster for point lights; for an image source, whose
+    emitters have a footprint, splat for the primary image (its direction jitter integrates
+    over each source pixel, so the light's image is the source resampled) and raster for the
+    ghosts (each emitter rasterised at its centre direction: ghosts are far wider than the
+    source pixels' footprints, and the raster is free of noise)."""
     if settings.method != "auto":
-        return settings.method
-    return "raster" if not np.any(emitters.jitter) else "splat"
+        return [settings.method] * len(paths)
+    point = not np.any(emitters.jitter)
+    return ["raster" if point or p is not None else "splat" for p in paths]
 
 
 def _emitter_records(emitters: Emitters, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -402,11 +406,13 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
     emitters, source_text = _emitters(lens, source, settings)
-    method = _method(settings, emitters)
-    jacobian = method == "raster"
+    methods = _methods(settings, emitters, paths)
+    jacobian = "raster" in methods
     module = _module(lens, settings, paths, jacobian, progress)
     names, layer_of = _layer_names(paths, lens, settings.layers)
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
+    jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
+    method = methods[0] if len(set(methods)) == 1 else "mixed"
     plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
     # a light's power enters the lens's full aperture; stopping down lets in less of it
     plan = replace(plan, spectra=plan.spectra * (lens.entrance_radius / full_aperture) ** 2)

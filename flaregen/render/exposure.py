@@ -5,7 +5,10 @@
   own image is blown out, as it is in a photograph, the ghosts are visible and the
   background, where no light lands, stays black. The ghosts' brightness is the 99.9th
   percentile of the ghost layer's luminance over the pixels it lights (robust to single hot
-  pixels); a render without ghosts exposes its primary image instead.
+  pixels); a render without ghosts exposes its primary image instead. Ghosts that fill the
+  frame evenly (a veil, as the seed's doublet makes) are a haze, not patches: the key is
+  divided by 1 + (m / 0.3)^4, m the frame's median over that percentile (1.01 for the
+  default scene's m = 0.1; 82 for a veil's m = 0.9).
 - :func:`pixel_scale` is the power of two that brings the ghosts' peak near 1, so that EXR
   pixel values (power x scale) sit in the range half floats resolve (6e-8 .. 65504) while
   the ghosts keep 1e-3 of their peak above the smallest half; the scale is exact (a power
@@ -22,22 +25,26 @@ __all__ = ["AUTO_KEY", "auto_exposure_ev", "pixel_scale"]
 
 AUTO_KEY = 1.2  # display value (before the tone curve) of the ghosts' bright pixels
 PERCENTILE = 99.9
+EVEN = 0.3  # a frame whose median is this fraction of its bright level counts as half veil
 
 
-def _reference(ghost_image, image) -> float:
+def _reference(ghost_image, image) -> tuple[float, float]:
+    """The bright level (99.9th percentile of lit pixels) and the frame's median."""
     for candidate in (ghost_image, image):
         if candidate is None:
             continue
         lum = np.asarray(candidate, dtype=np.float64).mean(axis=-1)
         lit = lum[lum > 0]
         if lit.size:
-            return float(np.percentile(lit, PERCENTILE))
-    return 1.0
+            return float(np.percentile(lit, PERCENTILE)), float(np.median(lum))
+    return 1.0, 0.0
 
 
 def auto_exposure_ev(image: np.ndarray, ghost_image: np.ndarray | None) -> float:
     """The automatic exposure in EV (see the module docstring)."""
-    return math.log2(AUTO_KEY / _reference(ghost_image, image))
+    bright, median = _reference(ghost_image, image)
+    evenness = min(max(median / bright, 0.0), 1.0)
+    return math.log2(AUTO_KEY / (1.0 + (evenness / EVEN) ** 4) / bright)
 
 
 def pixel_scale(image: np.ndarray, ghost_image: np.ndarray | None) -> float:

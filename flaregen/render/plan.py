@@ -28,7 +28,7 @@ METHODS = ("splat", "raster")
 JOB_DTYPE = np.dtype([
     ("kernel", np.int32), ("n_inputs", np.int32), ("n_outputs", np.int32),
     ("wavelength_nm", np.float64), ("lambda_index", np.int32), ("transmission", np.float64),
-    ("path_id", np.int32), ("layer", np.int32), ("probe", np.int32),
+    ("path_id", np.int32), ("layer", np.int32), ("method", np.int32), ("probe", np.int32),
     ("out_x", np.int32), ("out_y", np.int32), ("out_dx", np.int32), ("out_dy", np.int32),
     ("jac", np.int32), ("n_stops", np.int32), ("stop_cols", np.int32, (2 * MAX_STOPS,)),
     ("n_rims", np.int32), ("rim_cols", np.int32, (MAX_RIMS,)),
@@ -44,6 +44,7 @@ def empty_jobs(n: int) -> np.ndarray:
     """``n`` zeroed jobs (fill the fields, then :meth:`RenderPlan.check`)."""
     jobs = np.zeros(n, dtype=JOB_DTYPE)
     jobs["jac"] = -1
+    jobs["method"] = METHODS.index("raster")
     return jobs
 
 
@@ -117,7 +118,7 @@ class RenderPlan:
     spectra: np.ndarray  # (emitters, wavelengths)
     rgb: np.ndarray      # (wavelengths, 3)
     n_paths: int
-    method: str = "raster"
+    method: str = "raster"  # the render's: raster, splat or mixed (each job has its own)
     prepass: PrepassSpec = field(default_factory=PrepassSpec)
     raster: RasterSpec = field(default_factory=RasterSpec)
     lambert: bool = True
@@ -138,7 +139,7 @@ class RenderPlan:
                 "blades": i.blades, "iris_rotation": i.rotation_rad,
                 "stop_radius": i.stop_radius, "has_stop": i.has_stop,
                 "entrance_radius": self.entrance_radius, **asdict(p), **asdict(r),
-                "method": METHODS.index(self.method), "lambert": self.lambert,
+                "lambert": self.lambert,
                 "seed": self.seed, "threads": self.threads, "packet": self.packet,
                 "cells_per_unit": self.cells_per_unit, "n_layers": self.n_layers,
                 "n_paths": self.n_paths, "n_lambda": self.n_lambda}
@@ -172,7 +173,8 @@ class RenderPlan:
                                                           r.max_density, r.edge_cell_px))
                  and math.isfinite(r.splat_area_px) and r.splat_area_px >= 0,
                  "raster thresholds must be positive and finite")
-        _require(self.method in METHODS, f"method must be one of {', '.join(METHODS)}")
+        _require(self.method in (*METHODS, "mixed"),
+                 f"method must be one of {', '.join(METHODS)} or mixed")
         _require(_is_int(self.threads) and 1 <= self.threads <= 1024, "threads must be 1..1024")
         _require(_is_int(self.packet) and 1 <= self.packet <= 1 << 20, "packet must be 1..2^20")
         _require(_is_int(self.cells_per_unit) and self.cells_per_unit >= 1,
@@ -236,6 +238,8 @@ class RenderPlan:
                      f"{at}.transmission must be >= 0")
             _require(0 <= b["path_id"] < self.n_paths, f"{at}.path_id out of range")
             _require(0 <= b["layer"] < self.n_layers, f"{at}.layer out of range")
+            _require(0 <= b["method"] < len(METHODS), f"{at}.method must be 0 (splat) or 1 "
+                     "(raster)")
             for name in ("out_x", "out_y", "out_dx", "out_dy"):
                 _require(0 <= b[name] < n_out, f"{at}.{name} outside the kernel's outputs")
             _require(b["jac"] == -1 or 0 <= b["jac"] <= n_out - 4,

@@ -53,7 +53,6 @@ static Plan scene(Method method, int blades) {
     p.grid = {160, 90, 0.1};
     p.iris = {blades, 0.3, 5.0, true};
     p.entrance_radius = 6.0;
-    p.method = method;
     p.lambert = false;
     p.threads = 2;
     p.n_paths = 1;
@@ -63,6 +62,7 @@ static Plan scene(Method method, int blades) {
     j.n_inputs = 4;
     j.n_outputs = 10;
     j.probe = true;
+    j.method = method;
     j.jac = 6;
     j.n_stops = 1;
     j.stop_cols[0] = 4;
