@@ -131,6 +131,13 @@ def _check_fstop(value):
     return value
 
 
+def _check_focus(value):
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                              or not value > 0):
+        raise OptionError(f"focus must be a distance in mm > 0 (or inf), got {value!r}")
+    return value
+
+
 def _check_coating(value):
     if value is not None:
         from .lens.coating import coating_from_text
@@ -210,6 +217,9 @@ _TABLE = [
            float, check=_check_fraction),
     Option("fstop", "--fstop", None, "stop the lens down to this f-number (default: the "
            "lens file's aperture)", float, check=_check_fstop),
+    Option("focus", "--focus", None, "focus on an object this many mm in front of the lens "
+           "(inf: infinity; moves the sensor to its paraxial image; default: the lens file's)",
+           float, check=_check_focus),
     Option("coating", "--coating", None, "coat every surface: none, MgF2 (quarter-wave at "
            "550 nm), INDEX:WAVELENGTH (e.g. 1.38:550) or mixed (MgF2 tuned to 460-640 nm "
            "surface by surface) (default: the lens file's)", str,
@@ -217,10 +227,10 @@ _TABLE = [
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
-                  "refit")
+                  "refit", "fstop", "focus")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
                   "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
-                  "select", "starburst", "fstop", "coating")
+                  "select", "starburst", "coating")
 
 
 def check_values(values: dict) -> dict:

@@ -60,3 +60,19 @@ def test_fstop_doubles_the_f_number_and_quarters_the_ghost_energy(doublet):
 def test_info_prints_the_f_number(capsys):
     assert main(["info", "double-gauss"]) == 0
     assert "f-number f/2.01" in capsys.readouterr().out
+
+
+def test_focus_puts_the_sensor_where_rays_from_the_object_point_meet(doublet):
+    from flaregen.lens.adjust import with_focus
+
+    near = with_focus(doublet, 1000.0)
+    assert near.sensor_z > doublet.sensor_z  # a near object images farther back
+    # paraxial rays from the axial object point 1000 mm in front meet on the new sensor
+    h = [0.2, 0.5, 1.0]
+    rays = [[y, 0.0, y / (1000.0**2 + y * y) ** 0.5, 0.0] for y in h]
+    hits = fg.trace(near, rays, 550.0).rays[:, 0]
+    assert abs(hits).max() < 2e-3  # mm, against 0.1-0.5 mm on the infinity-focus plane
+    far = fg.trace(doublet, rays, 550.0).rays[:, 0]
+    assert abs(far).max() > 0.05
+    with pytest.raises(fg.errors.OptionError, match="no real image"):
+        with_focus(doublet, 50.0)

@@ -10,10 +10,12 @@ from pathlib import Path
 from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
+from ..lens.adjust import adjusted
 from ..options import parse_int_list, positive_int
 from ..passes import apply_passes
 from ..path import validate_reflections
 from ..poly.transfer import MAX_DEGREE, ghost_system
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -160,7 +162,7 @@ def _bench(args) -> int:
             check_output_path(value, flag, suffix)
     if args.render:
         return _render_bench(args)
-    lens = load_lens(args.lens)
+    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
@@ -222,6 +224,7 @@ def register(sub) -> None:
     p.add_argument("--json", default=None, help="write the report as JSON")
     p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    add_options(p, ("fstop", "focus"))
     p.add_argument("--render", action="store_true",
                    help="instead: the default scene rendered by the raster and the splat "
                         "method, times at equal noise")

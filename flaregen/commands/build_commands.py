@@ -10,6 +10,7 @@ from ..codegen import GeneratedSources, generate
 from ..errors import OptionError
 from ..kernels import lens_kernels
 from ..lens import load_lens
+from ..lens.adjust import adjusted
 from ..progress import Progress
 from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_args
 
@@ -18,7 +19,7 @@ __all__ = ["register", "sources_for_lens"]
 
 def sources_for_lens(lens_name: str, values: dict, out=None) -> GeneratedSources:
     """Systems of a lens by the kernel options, generated (and written to ``out`` if given)."""
-    lens = load_lens(lens_name)
+    lens = adjusted(load_lens(lens_name), values["fstop"], values["focus"])
     systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
                            wavelengths=values["wavelengths"], layout=values["layout"],
                            prune=kernel_passes(values["prune"], values["refit"]))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..accuracy import measure_accuracy
 from ..lens import load_lens
+from ..lens.adjust import adjusted
 from ..options import parse_ghost_selection, parse_int_list, positive_int
 from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
@@ -27,7 +28,7 @@ def pass_specs(args) -> list:
 
 
 def _accuracy(args) -> int:
-    lens = load_lens(args.lens)
+    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     paths = parse_ghost_selection(args.ghosts, lens)
     specs = pass_specs(args)
     label = "+".join(str(s) for s in specs)
@@ -69,7 +70,7 @@ def register(sub) -> None:
     p.add_argument("--samples", type=positive_int, default=20000,
                    help="landing rays per row (default 20000)")
     p.add_argument("--seed", type=int, default=1_000_003, help="sampling seed")
-    add_options(p, ("prune", "refit"))
+    add_options(p, ("prune", "refit", "fstop", "focus"))
     p.add_argument("--refit-samples", type=positive_int, default=20000, metavar="N",
                    help="landing rays per refit (default 20000)")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -1,10 +1,12 @@
-"""Lens adjustments a photographer makes: the f-number (stop size).
+"""Lens adjustments a photographer makes: the f-number (stop size) and the focus.
 
 Takes a Lens; returns a new Lens (frozen dataclasses: nothing is changed in place).
 :func:`with_fstop` scales the aperture stop so that the paraxial f-number EFL / (2 r_EP) is
 the one asked for, and sets the entrance radius (the input domain) to the new paraxial
 entrance pupil radius, so the polynomials are fitted over the light that really enters. A
 lens without a stop (the seed's doublet) has its entrance disc scaled instead.
+:func:`with_focus` focuses on an object at a distance: the object plane moves there and the
+sensor to the paraxial image of its axial point at 550 nm.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from ..errors import OptionError
 from . import paraxial
 from .model import Lens
 
-__all__ = ["f_number", "with_fstop"]
+__all__ = ["adjusted", "f_number", "with_focus", "with_fstop"]
 
 DESIGN_WAVELENGTH_NM = 550.0
 
@@ -53,3 +55,29 @@ def with_fstop(lens: Lens, fstop: float) -> Lens:
     stopped = replace(lens, surfaces=tuple(surfaces))
     entrance = _pupil(stopped, radius)
     return replace(stopped, entrance_radius=min(entrance, lens.surfaces[0].semi_aperture))
+
+
+def with_focus(lens: Lens, distance_mm: float) -> Lens:
+    """``lens`` focused on an object ``distance_mm`` in front of its first vertex (inf:
+    infinity): the sensor moves to the object's paraxial image at 550 nm."""
+    if not (isinstance(distance_mm, int | float) and distance_mm > 0):
+        raise OptionError(f"focus distance must be a positive number of mm or inf, got "
+                          f"{distance_mm!r}")
+    curv = [s.curvature for s in lens.surfaces]
+    thick = [s.thickness for s in lens.surfaces]
+    image = paraxial.image_distance(curv, thick, list(lens.indices(DESIGN_WAVELENGTH_NM)),
+                                    float(distance_mm))
+    if not (math.isfinite(image) and image > 0):
+        raise OptionError(f"an object at {distance_mm:g} mm has no real image behind the lens "
+                          f"(paraxial image at {image:.4g} mm); focus farther away")
+    return replace(lens, object_distance=float(distance_mm),
+                   sensor_z=float(sum(thick[:-1]) + image))
+
+
+def adjusted(lens: Lens, fstop: float | None = None, focus: float | None = None) -> Lens:
+    """``lens`` stopped to ``fstop`` and focused at ``focus`` mm (None: as it is)."""
+    if focus is not None:
+        lens = with_focus(lens, focus)
+    if fstop is not None:
+        lens = with_fstop(lens, fstop)
+    return lens

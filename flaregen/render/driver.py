@@ -30,7 +30,7 @@ from ..errors import OptionError
 from ..ghosts import path_transmission
 from ..kernels import LAYOUTS, kernel_name, lens_kernels, lens_paths, render_wavelengths
 from ..lens import load_lens
-from ..lens.adjust import with_fstop
+from ..lens.adjust import adjusted
 from ..lens.coating import coating_from_text, mixed_coatings
 from ..lens.identity import optical_key
 from ..lens.model import Lens
@@ -91,6 +91,7 @@ class RenderSettings:
     select: str = _default("select")
     starburst: float = _default("starburst")
     fstop: float | None = _default("fstop")
+    focus: float | None = _default("focus")
     coating: str | None = _default("coating")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
@@ -398,8 +399,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     settings = _settings(settings, options)
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
     full_aperture = lens.entrance_radius
-    if settings.fstop is not None:
-        lens = with_fstop(lens, settings.fstop)
+    lens = adjusted(lens, settings.fstop, settings.focus)
     wls = render_wavelengths(settings.wavelengths)
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
                        settings.select)
