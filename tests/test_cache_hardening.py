@@ -86,6 +86,12 @@ def env_with_repo(**extra: str) -> dict:
     return dict(os.environ, PYTHONPATH=path, **extra)
 
 
+def default_sigint() -> None:
+    """In a child: Ctrl-C's default action, whatever the parent ignores (a shell's
+    background job ignores SIGINT, and Python then installs no KeyboardInterrupt handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_worker(coef: float, cache_root: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", WORKER, str(coef), str(cache_root)],
                             env=env_with_repo(), stdout=subprocess.PIPE,
@@ -323,7 +329,8 @@ def test_compilers_die_with_a_killed_or_interrupted_build(fake_cxx, tmp_path, si
             "flaregen.compile({'k': s}, cache_dir=sys.argv[1], jobs=2)\n")
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "cache")],
                             env=env_with_repo(**env), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     try:
         assert wait_for(lambda: len(list(started.iterdir())) >= 2, 30), proc.stderr
         assert len(processes_with(marker)) >= 2

@@ -162,7 +162,10 @@ def test_sigint_stops_a_quiet_render_quickly(tmp_path):
                            str(tmp_path / "warm.exr")], env=env, capture_output=True,
                           timeout=600, check=False)
     assert warm.returncode == 0, warm.stderr
-    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    # Ctrl-C's default action in the child, even where this process ignores SIGINT (a shell's
+    # background job does, and Python then installs no KeyboardInterrupt handler)
+    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(4.0)  # the kernels are cached: by now the native render runs
     assert proc.poll() is None
     sent = time.perf_counter()
