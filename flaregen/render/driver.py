@@ -189,8 +189,8 @@ def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[i
     return names, layer
 
 
-def _kernel_outputs(index: dict, path, n_wavelengths: int, settings: RenderSettings,
-                    n_stop: int, n_events: int, jacobian: bool):
+def _kernel_outputs(index: dict, path, settings: RenderSettings, n_stop: int, n_events: int,
+                    jacobian: bool):
     """The outputs a path's kernels must have, with the rims their generation chose (read
     back from the kernel by the names the naming module gives each event's rim)."""
     first = index[kernel_name(path, None if settings.layout == "spectral" else 0)]
@@ -214,8 +214,8 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
         if settings.exact:
             outputs, rim_events = exact_outputs(lens, path)
         else:
-            outputs, rim_events = _kernel_outputs(index, path, len(wls), settings, n_stop,
-                                                  len(events), jacobian)
+            outputs, rim_events = _kernel_outputs(index, path, settings, n_stop, len(events),
+                                                  jacobian)
         transmission = np.atleast_1d(path_transmission(lens, path, wls))
         for li, wl in enumerate(wls):
             b = jobs[row]
