@@ -61,13 +61,14 @@ def parse_float_list(text: str, option: str, count: int | None = None) -> list[f
 
 def parse_ghost_selection(tokens: list[str], lens, default_bounces: int = 2) -> list:
     """Ghost selection words: ``primary``, ``all`` (primary + every 2-bounce ghost),
-    ``bounces:N`` (every N-bounce ghost) or a reflection list such as ``2,0``.
+    ``bounces:N`` (every N-bounce ghost), ``top:N`` / ``min:X`` (the brightest 2-bounce
+    ghosts, see :func:`flaregen.kernels.select_ghosts`) or a reflection list such as ``2,0``.
 
-    Returns a list of reflection tuples, ``None`` standing for the primary path.
+    Returns a list of reflection tuples, ``None`` standing for the primary path; the paths
+    come from :func:`flaregen.kernels.lens_paths`, the one place they are enumerated.
     """
     from .errors import OptionError
-    from .ghosts import enumerate_ghosts
-    from .path import validate_reflections
+    from .kernels import lens_paths
 
     out: list = []
     for token in tokens or ["all"]:
@@ -75,21 +76,23 @@ def parse_ghost_selection(tokens: list[str], lens, default_bounces: int = 2) -> 
         if word == "primary":
             out.append(None)
         elif word == "all":
-            out.append(None)
-            out.extend(g.reflections for g in enumerate_ghosts(lens, default_bounces))
+            out.extend(lens_paths(lens, True, (default_bounces,)))
         elif word.startswith("bounces:"):
             try:
                 bounces = int(word.split(":", 1)[1])
             except ValueError:
                 raise OptionError(f"ghost selection {token!r}: expected bounces:N") from None
-            out.extend(g.reflections for g in enumerate_ghosts(lens, bounces))
+            out.extend(lens_paths(lens, False, (bounces,)))
+        elif word.startswith(("top:", "min:")):
+            out.extend(lens_paths(lens, False, (default_bounces,), select=word))
         else:
             try:
                 refl = tuple(int(v) for v in word.strip("()").split(","))
             except ValueError:
                 raise OptionError(f"ghost selection {token!r}: accepted are 'primary', 'all', "
-                                  "'bounces:N' or surface indices such as 2,0") from None
-            out.append(validate_reflections(lens, refl))
+                                  "'bounces:N', 'top:N', 'min:X' or surface indices such as "
+                                  "2,0") from None
+            out.extend(lens_paths(lens, False, ghosts=[refl]))
     unique = []
     for item in out:
         if item not in unique:
