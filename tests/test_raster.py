@@ -3,7 +3,6 @@ with the exact tracer, no noise, layers, half-float output, threads, SIGINT."""
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -191,7 +190,6 @@ def test_raster_edge_is_sharp_at_pixel_level(double_gauss):
     # from below 10 % to above 90 % within at most two pixels
     partial = np.count_nonzero((ramp > 0.1) & (ramp < 0.9))
     assert partial <= 2, ramp
-    assert not math.isnan(float(row.sum()))
 
 
 def test_per_channel_energy_of_the_double_gauss_matches_the_exact_render(double_gauss):

@@ -11,8 +11,9 @@ for validation).
 Image frame: columns along sensor +x, rows downwards along sensor -y; the image spans the
 sensor's width (``width`` pixels) and ``height`` pixels of the same pitch. Pixel values are
 the light's power deposited per pixel (times the Lambert cosine of the arriving ray, the
-seed's term, unless ``lambert=False``), with a light's power entering the entrance disc equal
-to its intensity (RGB) times cos(theta_in).
+seed's term, unless ``lambert=False``), with a light's power entering the lens's full
+aperture (its entrance disc as the lens file gives it) equal to its intensity (RGB) times
+cos(theta_in); stopping down (``fstop``) lets in (r / r_full)^2 of it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from .._version import __version__
 from ..errors import OptionError
 from ..ghosts import path_transmission
-from ..kernels import LAYOUTS, kernel_name, lens_kernels, lens_paths, render_wavelengths
+from ..kernels import kernel_name, lens_kernels, lens_paths, render_wavelengths
 from ..lens import load_lens
 from ..lens.adjust import adjusted
 from ..lens.coating import coating_from_text, mixed_coatings
@@ -37,7 +38,7 @@ from ..lens.model import Lens
 from ..outputs import OutputSpec, Role, render_outputs
 from ..path import path_events
 from ..progress import Progress
-from ..settings import DTYPE_CHOICES, FORM_CHOICES, OPTIONS, kernel_passes
+from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
 from .exact import exact_evaluator, exact_outputs
 from .plan import (
@@ -105,16 +106,11 @@ class RenderSettings:
 
         check_values({f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                       if f.name in OPTIONS})
-        if self.packet < 1 or isinstance(self.packet, bool):
+        if isinstance(self.packet, bool) or not isinstance(self.packet, int) or self.packet < 1:
             raise OptionError(f"packet must be a positive integer, got {self.packet!r}")
         if any(p.strip().lower().startswith("bake") for p in self.prune):
             raise OptionError("bake is not a render pass: it removes a kernel input the "
                               "renderer drives (use --wavelengths or --layout instead)")
-        for name, choices in (("form", FORM_CHOICES), ("dtype", DTYPE_CHOICES),
-                              ("layout", LAYOUTS), ("method", ("auto", *METHODS))):
-            if getattr(self, name) not in choices:
-                raise OptionError(f"{name} must be one of {', '.join(choices)}, got "
-                                  f"{getattr(self, name)!r}")
         return self
 
     @property
@@ -271,16 +267,23 @@ def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, s
                       f"(H, W, 3) array; got {type(source).__name__}")
 
 
+RASTER_EMITTERS = 256
+
+
 def _methods(settings: RenderSettings, emitters: Emitters, paths: list) -> list[str]:
     """Each path's method. ``auto``: raster for point lights; for an image source, whose
     emitters have a footprint, splat for the primary image (its direction jitter integrates
     over each source pixel, so the light's image is the source resampled) and raster for the
     ghosts (each emitter rasterised at its centre direction: ghosts are far wider than the
-    source pixels' footprints, and the raster is free of noise)."""
+    source pixels' footprints, and the raster is free of noise) while the source has at most
+    :data:`RASTER_EMITTERS` emitting pixels; a larger source is splatted throughout, since
+    the raster's cost grows with emitters times covered pixels."""
     if settings.method != "auto":
         return [settings.method] * len(paths)
-    point = not np.any(emitters.jitter)
-    return ["raster" if point or p is not None else "splat" for p in paths]
+    if not np.any(emitters.jitter):
+        return ["raster"] * len(paths)
+    ghosts = "raster" if emitters.count <= RASTER_EMITTERS else "splat"
+    return ["splat" if p is None else ghosts for p in paths]
 
 
 def _emitter_records(emitters: Emitters, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
