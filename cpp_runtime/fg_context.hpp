@@ -10,6 +10,7 @@
 
 #include "fg_accum.hpp"
 #include "fg_eval.hpp"
+#include "fg_fresnel.hpp"
 #include "fg_mask.hpp"
 #include "fg_plan.hpp"
 
@@ -41,6 +42,7 @@ struct ThreadState {
 struct Context {
     const Plan& plan;
     Aperture aperture;
+    Reflectance reflectance;
     EvaluatorFactory make_evaluator;
     std::vector<std::vector<int>> probe_jobs;      // per path: jobs the pre-pass evaluates
     std::vector<std::vector<size_t>> members;      // per emitter group: emitter indices
@@ -48,7 +50,7 @@ struct Context {
     const std::atomic<bool>* cancel = nullptr;
 
     Context(const Plan& p, EvaluatorFactory make)
-        : plan(p), aperture(p), make_evaluator(std::move(make)) {
+        : plan(p), aperture(p), reflectance(p), make_evaluator(std::move(make)) {
         probe_jobs.resize(p.n_paths);
         for (size_t j = 0; j < p.jobs.size(); ++j)
             if (p.jobs[j].probe) probe_jobs[p.jobs[j].path_id].push_back(int(j));

@@ -5,8 +5,14 @@
 // splat method and the pre-pass); `Aperture::constraints` gives signed constraint values per
 // ray, positive outside, whose zero sets are the iris blades, stop circle, rims and entrance
 // disc (the raster method interpolates them per pixel for anti-aliased edges).
+//
+// An iris texture (dust, scratches: a transmission in [0, 1]) covers the square around the
+// iris circle, at every stop crossing (or at the entrance disc when the lens has no stop),
+// row 0 along +y; `transmission` samples it bilinearly (clamped at its border), as
+// flaregen/render/starburst.py's aperture_mask does for the diffraction pattern.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>
@@ -18,7 +24,10 @@ namespace flaregen_render {
 
 class Aperture {
 public:
-    explicit Aperture(const Plan& p) : grid_(p.grid), iris_(p.iris), entrance_(p.entrance_radius) {
+    explicit Aperture(const Plan& p)
+        : grid_(p.grid), iris_(p.iris), entrance_(p.entrance_radius),
+          texture_(p.texture.empty() ? nullptr : p.texture.data()), tw_(p.texture_w),
+          th_(p.texture_h) {
         const double pi = 3.14159265358979323846;
         if (iris_.blades >= 3) {
             for (int k = 0; k < iris_.blades; ++k) {
@@ -99,6 +108,50 @@ public:
         }
     }
 
+    bool textured() const { return texture_ != nullptr; }
+
+    // Iris points of ray r: (x, y) at each stop crossing, or the entrance point when the lens
+    // has no stop; returns their count (at most kMaxStops).
+    int iris_points(const Job& job, const float* const* in, const float* const* out, long r,
+                    double* xy) const {
+        if (!iris_.has_stop) {
+            xy[0] = in[0][r];
+            xy[1] = in[1][r];
+            return 1;
+        }
+        for (int s = 0; s < job.n_stops; ++s) {
+            xy[2 * s] = out[job.stop_cols[2 * s]][r];
+            xy[2 * s + 1] = out[job.stop_cols[2 * s + 1]][r];
+        }
+        return job.n_stops;
+    }
+
+    // The texture's transmission at iris point (x, y) in mm (1 without a texture).
+    double transmission(double x, double y) const {
+        if (!texture_) return 1.0;
+        const double radius = iris_.has_stop ? iris_.stop_radius : entrance_;
+        const double col = std::clamp((x / radius + 1.0) * 0.5 * tw_ - 0.5, 0.0, tw_ - 1.0);
+        const double row = std::clamp((1.0 - y / radius) * 0.5 * th_ - 0.5, 0.0, th_ - 1.0);
+        const int c0 = std::min(int(col), tw_ - 2), r0 = std::min(int(row), th_ - 2);
+        const double fc = col - c0, fr = row - r0;
+        const float* t = texture_ + size_t(r0) * tw_ + c0;
+        const double top = t[0] + fc * (t[1] - t[0]);
+        const double bottom = t[tw_] + fc * (t[tw_ + 1] - t[tw_]);
+        return top + fr * (bottom - top);
+    }
+
+    // w[r] *= the texture's transmission at every iris point of every ray of the packet.
+    void apply_texture(const Job& job, const Packet& pk, float* __restrict w) const {
+        if (!texture_) return;
+        double xy[2 * kMaxStops];
+        for (long r = 0; r < pk.size; ++r) {
+            const int n = iris_points(job, pk.in.data(), pk.out.data(), r, xy);
+            double t = 1.0;
+            for (int k = 0; k < n; ++k) t *= transmission(xy[2 * k], xy[2 * k + 1]);
+            w[r] = float(w[r] * t);
+        }
+    }
+
     bool polygon() const { return !normals_.empty(); }
     const std::vector<std::array<double, 2>>& normals() const { return normals_; }
     double apothem() const { return apothem_; }
@@ -109,6 +162,8 @@ private:
     double entrance_;
     std::vector<std::array<double, 2>> normals_;
     double apothem_ = 1.0;
+    const float* texture_;
+    int tw_, th_;
 };
 
 }  // namespace flaregen_render

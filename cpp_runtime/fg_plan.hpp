@@ -15,6 +15,7 @@ namespace flaregen_render {
 
 constexpr int kMaxStops = 8;   // stop crossings of one path (a 4-bounce ghost has at most 5)
 constexpr int kMaxRims = 32;   // vignetting rims clipped per path (exact mode: every event)
+constexpr int kMaxReflections = 6;  // reflections of one ghost (the deepest family enumerated)
 
 // The image: `width` x `height` pixels of `pixel_mm`, centred on the optical axis.
 struct SensorGrid {
@@ -68,6 +69,9 @@ struct Job {
     int n_rims = 0;
     int rim_cols[kMaxRims] = {};
     double rim_r2[kMaxRims] = {};
+    int n_reflect = 0;            // reflections weighted at their angle (fg_fresnel.hpp)
+    int cos_cols[kMaxReflections] = {};
+    int reflect_rows[kMaxReflections] = {};
 };
 
 // A light direction: (dx, dy) on the entrance plane, its footprint half-widths (jx, jy),
@@ -102,6 +106,13 @@ struct Plan {
     std::vector<Probe> probes;
     std::vector<double> spectra;  // emitters x n_lambda
     std::vector<double> rgb;      // n_lambda x 3
+    int reflect_samples = 0;          // cosines per reflectance table row
+    std::vector<double> reflectance;  // rows x 2 (Rs, Rp) x reflect_samples
+    int texture_w = 0, texture_h = 0; // iris transmission texture (0: none)
+    std::vector<float> texture;       // texture_h x texture_w, row 0 at +y, values in [0, 1]
+    long reflect_rows() const {
+        return reflect_samples > 0 ? long(reflectance.size()) / (2L * reflect_samples) : 0;
+    }
     int n_groups() const {
         int g = 0;
         for (const auto& e : emitters) g = std::max(g, e.group + 1);
@@ -161,6 +172,18 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
             "spectra must hold emitters x n_lambda values");
     require(p.rgb.size() == size_t(p.n_lambda) * 3, "rgb must hold n_lambda x 3 values");
     for (double v : p.spectra) require(finite(v), "spectra must be finite");
+    require(p.reflect_samples == 0 ||
+                (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
+                 p.reflectance.size() % (2 * size_t(p.reflect_samples)) == 0),
+            "reflectance must hold rows x 2 x reflect_samples values, reflect_samples 2..65536");
+    for (double v : p.reflectance)
+        require(finite(v) && v >= 0.0 && v <= 1.0, "reflectance values must lie in [0, 1]");
+    require((p.texture_w == 0 && p.texture_h == 0 && p.texture.empty()) ||
+                (p.texture_w >= 2 && p.texture_h >= 2 && p.texture_w <= 8192 &&
+                 p.texture_h <= 8192 && p.texture.size() == size_t(p.texture_w) * p.texture_h),
+            "texture must be empty or texture_h x texture_w values, 2..8192 each way");
+    for (float v : p.texture)
+        require(std::isfinite(v) && v >= 0.0f && v <= 1.0f, "texture values must lie in [0, 1]");
     for (double v : p.rgb) require(finite(v), "rgb weights must be finite");
     const int groups = p.n_groups();
     for (size_t e = 0; e < p.emitters.size(); ++e) {
@@ -214,6 +237,12 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
         for (int c = 0; c < b.n_rims; ++c) {
             column(b.rim_cols[c], "rim_cols");
             require(finite(b.rim_r2[c]) && b.rim_r2[c] > 0, at + ".rim_r2 must be > 0");
+        }
+        require(b.n_reflect >= 0 && b.n_reflect <= kMaxReflections, at + ".n_reflect must be 0..6");
+        for (int k = 0; k < b.n_reflect; ++k) {
+            column(b.cos_cols[k], "cos_cols");
+            require(b.reflect_rows[k] >= 0 && b.reflect_rows[k] < p.reflect_rows(),
+                    at + ".reflect_rows names no reflectance table row");
         }
     }
 }

@@ -151,12 +151,15 @@ private:
     // vertex store (per job and emitter)
     std::vector<int> lx_, ly_;           // lattice coordinates
     std::vector<float> out_;             // n_outputs per vertex
-    std::vector<double> fx_, fy_, rho_, cos_;  // image pixel coordinates, irradiance shape, Lambert cosine
+    // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
+    // angle-dependent reflectance)
+    std::vector<double> fx_, fy_, rho_, cos_;
+    std::vector<double> iris_;           // with an iris texture: n_iris (x, y) per vertex
     std::vector<char> ok_;               // finite outputs
     std::vector<double> cons_;           // constraint values, n_cons per vertex
     std::vector<int> pending_;
     detail::LatticeMap map_;
-    int n_out_ = 0, n_cons_ = 0, levels_ = 0;
+    int n_out_ = 0, n_cons_ = 0, levels_ = 0, n_iris_ = 0;
     double step_mm_ = 0.0, origin_mm_ = 0.0;
     Packet pk_;
 
@@ -189,6 +192,7 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
     cos_.resize(total);
     ok_.resize(total);
     cons_.resize(total * n_cons_);
+    iris_.resize(total * 2 * n_iris_);
     const double inv = 1.0 / p.grid.pixel_mm, px2 = p.grid.pixel_mm * p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
     std::vector<double> c(n_cons_);
@@ -218,6 +222,7 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
                 const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
                 cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
             }
+            cosine *= cx.reflectance.at(job, pk_.out.data(), r);
             cos_[v] = cosine;
             rho_[v] = 1.0;
             if (job.jac >= 0) {
@@ -228,6 +233,9 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
             }
             cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, c.data());
             for (int k = 0; k < n_cons_; ++k) cons_[v * n_cons_ + k] = c[k];
+            if (n_iris_ > 0)
+                cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
+                                        &iris_[v * 2 * n_iris_]);
         }
     }
     pending_.clear();
@@ -327,6 +335,7 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     origin_mm_ = -p.entrance_radius;
     n_out_ = job.n_outputs;
     n_cons_ = cx.aperture.count(job);
+    n_iris_ = cx.aperture.textured() ? (p.iris.has_stop ? job.n_stops : 1) : 0;
     lx_.clear();
     ly_.clear();
     out_.clear();
@@ -477,6 +486,13 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         for (int k = 0; k < n_cons_ && inside > 0.0; ++k)
             inside = std::min(inside, detail::inside_fraction(ca[k], cb[k], cc[k]));
         if (inside <= 0.0) return;
+        for (int k = 0; k < n_iris_; ++k) {
+            const double* pa = &iris_[(size_t(a) * n_iris_ + k) * 2];
+            const double* pb = &iris_[(size_t(b) * n_iris_ + k) * 2];
+            const double* pc = &iris_[(size_t(c) * n_iris_ + k) * 2];
+            inside *= cx.aperture.transmission((pa[0] + pb[0] + pc[0]) / 3.0,
+                                               (pa[1] + pb[1] + pc[1]) / 3.0);
+        }
         ++count.splats;
         cx.raster_image(st, p.jobs[j]).splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0,
                                              energy * inside, cx.colour(p.jobs[j]),
@@ -508,6 +524,10 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     if (jac < 0 || !(mean > 0.0) || !std::isfinite(mean)) sa = sb = sc = 1.0;
     const double scale = energy / (area * (sa + sb + sc) / 3.0);
     const PlaneD rho = plane(sa * scale, sb * scale, sc * scale);
+    PlaneD iris[2 * kMaxStops];  // the iris points' coordinates over the triangle
+    for (int k = 0; k < 2 * n_iris_; ++k)
+        iris[k] = plane(iris_[size_t(a) * 2 * n_iris_ + k], iris_[size_t(ib) * 2 * n_iris_ + k],
+                        iris_[size_t(ic) * 2 * n_iris_ + k]);
     // pixel centres inside, top-left rule; each row's span from the edge functions
     const int W = p.grid.width, H = p.grid.height;
     const int y0 = std::max(0, int(std::floor(std::min({ay, by, cy}) - 0.5)));
@@ -557,8 +577,12 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
             double d = -0.5;
             for (int k = 0; k < n_active; ++k)
                 d = std::max(d, active[k].gx * px + active[k].gy * py + active[k].g0);
-            const double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
+            double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
             if (v <= 0.0) continue;
+            for (int k = 0; k < n_iris_; ++k)
+                v *= cx.aperture.transmission(
+                    iris[2 * k].gx * px + iris[2 * k].gy * py + iris[2 * k].g0,
+                    iris[2 * k + 1].gx * px + iris[2 * k + 1].gy * py + iris[2 * k + 1].g0);
             row[3 * x] += float(v * w[0]);
             row[3 * x + 1] += float(v * w[1]);
             row[3 * x + 2] += float(v * w[2]);

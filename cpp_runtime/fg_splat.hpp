@@ -8,7 +8,8 @@
 // overlap, so an image source is reconstructed bilinearly, not in blocks). Emitters with
 // fewer samples than cells pick cells by systematic sampling instead. A sample carries
 // (cell area / disc area) / (N_e / K) * cos(theta_in) * transmission * spectrum, which keeps
-// the estimate unbiased; the Lambert cosine of the arriving ray weights it too.
+// the estimate unbiased; the Lambert cosine of the arriving ray, the angle-dependent
+// reflectance of a ghost's reflections and the iris texture weight it too.
 #pragma once
 
 #include <algorithm>
@@ -54,6 +55,8 @@ inline void flush(Context& cx, ThreadState& st, int j, Evaluator& ev, Packet& pk
     const float* __restrict odx = pk.out[job.out_dx];
     const float* __restrict ody = pk.out[job.out_dy];
     cx.aperture.pass_mask(job, pk, 0.0, 1.0, pass);
+    cx.reflectance.apply(job, pk, w);
+    cx.aperture.apply_texture(job, pk, w);
     if (p.lambert)
         for (long r = 0; r < n; ++r)
             w[r] *= std::sqrt(std::max(0.0f, 1.0f - odx[r] * odx[r] - ody[r] * ody[r]));

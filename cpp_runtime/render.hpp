@@ -77,6 +77,25 @@ py::array_t<T, py::array::c_style | py::array::forcecast> field(const py::array&
     return a;
 }
 
+// Optional tables: reflectance (rows, 2, samples) float64 and texture (h, w) float32.
+inline void read_tables(Plan& p, const py::object& reflectance, const py::object& texture) {
+    if (!reflectance.is_none()) {
+        auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(reflectance);
+        if (!a || a.ndim() != 3 || a.shape(1) != 2)
+            throw PlanError("render plan: reflectance must be a (rows, 2, samples) float array");
+        p.reflect_samples = int(a.shape(2));
+        p.reflectance.assign(a.data(), a.data() + a.size());
+    }
+    if (!texture.is_none()) {
+        auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(texture);
+        if (!a || a.ndim() != 2)
+            throw PlanError("render plan: texture must be a 2-D float array");
+        p.texture_h = int(a.shape(0));
+        p.texture_w = int(a.shape(1));
+        p.texture.assign(a.data(), a.data() + a.size());
+    }
+}
+
 inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array& emitters,
                       const py::array& probes, const py::array& spectra, const py::array& rgb) {
     Plan p;
@@ -106,7 +125,9 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
          oy = field<int>(jobs, "out_y", 1), odx = field<int>(jobs, "out_dx", 1),
          ody = field<int>(jobs, "out_dy", 1), jac = field<int>(jobs, "jac", 1),
          ns = field<int>(jobs, "n_stops", 1), sc = field<int>(jobs, "stop_cols", 2 * kMaxStops),
-         nr = field<int>(jobs, "n_rims", 1), rc = field<int>(jobs, "rim_cols", kMaxRims);
+         nr = field<int>(jobs, "n_rims", 1), rc = field<int>(jobs, "rim_cols", kMaxRims),
+         nf = field<int>(jobs, "n_reflect", 1), cc = field<int>(jobs, "cos_cols", kMaxReflections),
+         rr = field<int>(jobs, "reflect_rows", kMaxReflections);
     auto wl = field<double>(jobs, "wavelength_nm", 1),
          tr = field<double>(jobs, "transmission", 1), r2 = field<double>(jobs, "rim_r2", kMaxRims);
     for (long j = 0; j < nj; ++j) {
@@ -133,6 +154,11 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
             b.rim_cols[k] = rc.data()[j * kMaxRims + k];
             b.rim_r2[k] = r2.data()[j * kMaxRims + k];
         }
+        b.n_reflect = nf.at(j);
+        for (int k = 0; k < kMaxReflections; ++k) {
+            b.cos_cols[k] = cc.data()[j * kMaxReflections + k];
+            b.reflect_rows[k] = rr.data()[j * kMaxReflections + k];
+        }
         p.jobs.push_back(b);
     }
     const long ne = long(emitters.size());
@@ -158,12 +184,14 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
 
 }  // namespace bind
 
-// render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress)
+// render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress,
+//        reflectance (rows, 2, samples), texture (h, w))
 //   -> (list of layer images (H, W, 3) float32, stats)
 inline py::tuple render_py(py::dict config, py::array jobs, py::array emitters, py::array probes,
                            py::array spectra, py::array rgb, py::object exact,
-                           py::object progress) {
+                           py::object progress, py::object reflectance, py::object texture) {
     Plan plan = bind::read_plan(config, jobs, emitters, probes, spectra, rgb);
+    bind::read_tables(plan, reflectance, texture);
     int count = 0;
     const fg_kernel_info* registry = fg_registry(&count);
     std::vector<KernelShape> shapes;
@@ -243,7 +271,8 @@ inline void bind_module(py::module_& m) {
     py::register_exception<Cancelled>(m, "Cancelled", PyExc_RuntimeError);
     m.def("render", &render_py, py::arg("config"), py::arg("jobs"), py::arg("emitters"),
           py::arg("probes"), py::arg("spectra"), py::arg("rgb"), py::arg("exact") = py::none(),
-          py::arg("progress") = py::none(),
+          py::arg("progress") = py::none(), py::arg("reflectance") = py::none(),
+          py::arg("texture") = py::none(),
           "render a checked plan into layer images; returns (layers, stats)");
 }
 

@@ -448,8 +448,9 @@ def run_sweep(lens: Lens, ghost, degree: int, dtype: str = "float32", rays: int 
     theta = 0.4 * lens.field_angle_deg / math.sqrt(2.0)
     light = PointLight(theta, theta)
     # the whole pupil is sampled so that every level draws the same rays (the pre-pass would
-    # keep slightly different cells for each kernel): the difference is the polynomials' alone
-    options = {"width": 192, "height": 108, "wavelengths": 1, "samples": samples,
+    # keep slightly different cells for each kernel): the difference is the polynomials' alone;
+    # normal-incidence coatings, so that the render uses exactly the timed kernel
+    options = {"fresnel": "normal", "width": 192, "height": 108, "wavelengths": 1, "samples": samples,
                "ghosts_only": True, "ghosts": (tuple(ghost),), "degree": degree,
                "dtype": dtype, "form": "horner", "layout": "baked", "restrict_pupil": False,
                "method": "splat"}

@@ -56,6 +56,7 @@ class LandingSamples:
         exact: (N, 4) exact sensor-plane rays.
         stop_points: (N, k, 2) exact stop crossings.
         hits: (N, events, 2) exact (x, y) at every event of the path.
+        cosines: (N, events) exact incidence cosines at every event of the path.
         drawn: how many domain rays were drawn to find them.
         landed: how many of the drawn rays landed (>= len(inputs): the last batch may overshoot).
     """
@@ -64,6 +65,7 @@ class LandingSamples:
     exact: np.ndarray
     stop_points: np.ndarray
     hits: np.ndarray
+    cosines: np.ndarray
     drawn: int
     landed: int
 
@@ -93,7 +95,7 @@ def landing_samples(lens: Lens, ghost, wavelength_nm: float | None, count: int, 
 def _landing_samples(lens, ghost, wavelength_nm, count, seed, max_draws, batch):
     rng = np.random.default_rng(seed)
     spectral = wavelength_nm is None
-    kept_in, kept_out, kept_stop, kept_hits, drawn = [], [], [], [], 0
+    kept_in, kept_out, kept_stop, kept_hits, kept_cos, drawn = [], [], [], [], [], 0
     have = 0
     while have < count and drawn < max_draws:
         n = int(min(batch, max_draws - drawn))
@@ -105,10 +107,11 @@ def _landing_samples(lens, ghost, wavelength_nm, count, seed, max_draws, batch):
         kept_out.append(result.rays[ok])
         kept_stop.append(result.stop_points[ok])
         kept_hits.append(np.stack([h[ok, :2] for h in result.hits], axis=1))
+        kept_cos.append(np.stack([c[ok] for c in result.cosines], axis=1))
         have += int(ok.sum())
         drawn += n
     arrays = [np.concatenate(kept)[:count]
-              for kept in (kept_in, kept_out, kept_stop, kept_hits)]
+              for kept in (kept_in, kept_out, kept_stop, kept_hits, kept_cos)]
     for arr in arrays:
         arr.setflags(write=False)
     return LandingSamples(*arrays, drawn=drawn, landed=have)

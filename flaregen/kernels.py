@@ -20,7 +20,7 @@ from .errors import OptionError
 from .ghosts import enumerate_ghosts
 from .lens.model import Lens
 from .passes import apply_passes
-from .path import path_name, reflections_of
+from .path import path_name, reflection_events, reflections_of
 from .poly.jacobian import with_jacobian
 from .poly.system import PolySystem
 from .poly.transfer import ghost_system, ghost_systems
@@ -99,7 +99,8 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
                  wavelengths: int | Sequence[float] = 12, form: str = "horner",
                  prune: Sequence[str] | None = None, layout: str = "baked",
                  primary: bool = True, ghosts: Sequence | None = None,
-                 rims: bool = True, jacobian: bool = False) -> dict[str, PolySystem]:
+                 rims: bool = True, jacobian: bool = False,
+                 incidence: bool = False) -> dict[str, PolySystem]:
     """The systems the renderer needs for ``lens``.
 
     Args:
@@ -115,6 +116,8 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
             (:func:`flaregen.vignetting.clipping_events`), so renders clip there too.
         jacobian: add the Jacobian outputs (:func:`flaregen.poly.jacobian.with_jacobian`),
             which the raster renderer needs.
+        incidence: add the incidence cosine at each reflection of a ghost (``cos{e}``),
+            which angle-dependent coatings need.
 
     The kernels of one path share one exponent structure across wavelengths (the union of
     the terms pruning keeps at each), so they share one compiled unit.
@@ -128,12 +131,13 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
     systems: dict[str, PolySystem] = {}
     for path in lens_paths(lens, primary, bounces, ghosts):
         clipped = clipping_events(lens, path) if rims else ()
+        cosines = reflection_events(lens, path) if incidence else ()
         if layout == "spectral":
             per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
-                                                              rims=clipped)}
+                                                              clipped, cosines)}
         else:
             per_path = {kernel_name(path, k): system for k, system in enumerate(
-                ghost_systems(lens, path, degree, wls, rims=clipped))}
+                ghost_systems(lens, path, degree, wls, clipped, cosines))}
         for name, system in _shared_structure(per_path, specs, lens).items():
             systems[name] = with_jacobian(system) if jacobian else system
     return systems

@@ -3,8 +3,10 @@
 A render kernel's outputs are, in order: the ray on the sensor (``x, y, dx, dy``), the ray's
 position at each crossing of the aperture stop (``stop{k}_x, stop{k}_y``), the squared hit
 radius at the rims that vignette the path (``rim{e}_r2``, e the event index on the path, in
-mm^2), and optionally the Jacobian of the sensor position with respect to the entrance
-position (``jac_xx = dx_out/dx_in, jac_xy, jac_yx, jac_yy``). :func:`render_outputs` builds
+mm^2), optionally the cosine of the angle of incidence at each reflection of a ghost
+(``cos{e}``, e the event index, in [0, 1]; the renderer's angle-dependent coatings read it),
+and optionally the Jacobian of the sensor position with respect to the entrance position
+(``jac_xx = dx_out/dx_in, jac_xy, jac_yx, jac_yy``). :func:`render_outputs` builds
 the descriptors; every consumer (transfer, refit, the renderer's column layout) reads the
 descriptors, and names are only ever made from them, never parsed.
 """
@@ -25,6 +27,7 @@ class Role(Enum):
     STOP_X = "stop_x"
     STOP_Y = "stop_y"
     RIM_R2 = "rim_r2"
+    COS_I = "cos_i"
     JACOBIAN = "jacobian"
 
 
@@ -49,12 +52,15 @@ class OutputSpec:
             return f"stop{self.index}_y"
         if self.role is Role.RIM_R2:
             return f"rim{self.index}_r2"
+        if self.role is Role.COS_I:
+            return f"cos{self.index}"
         return f"jac_{JACOBIAN[self.index]}"
 
     @property
     def unit(self) -> str:
-        return {Role.DX: "1", Role.DY: "1", Role.RIM_R2: "mm2", Role.JACOBIAN: "1"}.get(
-            self.role, "mm")
+        units = {Role.DX: "1", Role.DY: "1", Role.RIM_R2: "mm2", Role.COS_I: "1",
+                 Role.JACOBIAN: "1"}
+        return units.get(self.role, "mm")
 
     @property
     def is_x_like(self) -> bool:
@@ -66,12 +72,15 @@ class OutputSpec:
         return self.role in (Role.Y, Role.DY, Role.STOP_Y)
 
 
-def render_outputs(n_stops: int, rims=(), jacobian: bool = False) -> tuple[OutputSpec, ...]:
-    """The outputs of a path's kernel, in order (see the module docstring)."""
+def render_outputs(n_stops: int, rims=(), jacobian: bool = False,
+                   incidence=()) -> tuple[OutputSpec, ...]:
+    """The outputs of a path's kernel, in order (see the module docstring); ``incidence``
+    lists the events (reflections) whose incidence cosine to output."""
     specs = [OutputSpec(Role.X), OutputSpec(Role.Y), OutputSpec(Role.DX), OutputSpec(Role.DY)]
     for k in range(n_stops):
         specs += [OutputSpec(Role.STOP_X, k), OutputSpec(Role.STOP_Y, k)]
     specs += [OutputSpec(Role.RIM_R2, int(e)) for e in rims]
+    specs += [OutputSpec(Role.COS_I, int(e)) for e in incidence]
     if jacobian:
         specs += [OutputSpec(Role.JACOBIAN, i) for i in range(4)]
     return tuple(specs)

@@ -16,8 +16,8 @@ from .errors import GhostError
 from .lens.glass import Medium
 from .lens.model import Lens
 
-__all__ = ["Event", "path_events", "path_label", "path_name", "reflections_of",
-           "validate_reflections"]
+__all__ = ["Event", "path_events", "path_label", "path_name", "reflection_events",
+           "reflections_of", "validate_reflections"]
 
 
 @dataclass(frozen=True)
@@ -104,3 +104,9 @@ def path_events(lens: Lens, reflections: Sequence[int] | None = None) -> tuple[E
             if target is None and position == n:
                 return tuple(events)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def reflection_events(lens: Lens, reflections: Sequence[int] | None) -> tuple[int, ...]:
+    """Indices (in path order) of the events where the path reflects (none for the primary
+    path)."""
+    return tuple(k for k, ev in enumerate(path_events(lens, reflections)) if ev.reflect)

@@ -146,6 +146,12 @@ def _check_coating(value):
     return value
 
 
+def _check_texture(value):
+    if value is not None and not isinstance(value, str | os.PathLike):
+        raise OptionError(f"iris texture must be a file path, got {value!r}")
+    return value
+
+
 def _cli(check, convert=int):
     """An argparse type from a check: converts the text, then checks the value."""
     def parse(text: str):
@@ -224,13 +230,23 @@ _TABLE = [
            "550 nm), INDEX:WAVELENGTH (e.g. 1.38:550) or mixed (MgF2 tuned to 460-640 nm "
            "surface by surface) (default: the lens file's)", str,
            check=_check_coating),
+    Option("fresnel", "--fresnel", "angle", "coating reflectance of the ghosts' reflections at "
+           "each ray's angle of incidence (angle, s and p thin-film optics) or at normal "
+           "incidence for every ray (normal, the seed's model)", str, ("angle", "normal")),
+    Option("iris_texture", "--iris-texture", None, "PNG or EXR image of the iris's "
+           "transmission (dust, scratches; luminance in [0, 1] over the square around the "
+           "iris), applied to the ghosts and the starburst", str, check=_check_texture,
+           metavar="FILE"),
+    Option("dust", "--dust", 0, "procedural dust on the iris: this many specks (and a "
+           "quarter as many scratches), seeded by --seed (0: clean)",
+           check=_checked_int("dust", 0, 10000)),
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit", "fstop", "focus")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
                   "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
-                  "select", "starburst", "coating")
+                  "select", "starburst", "coating", "fresnel", "iris_texture", "dust")
 
 
 def check_values(values: dict) -> dict:

@@ -54,6 +54,8 @@ class TraceResult:
         stop_points: ``(N, k, 2)`` ``(x, y)`` at each of the k meetings with the stop surface
             (k = 0 when the lens has no stop).
         hits: if requested, ``(N, 3)`` hit points per event (in path order), else None.
+        cosines: with ``hits``, ``(N,)`` per event: the cosine of the angle of incidence
+            there, |d . n| (in [0, 1]), else None.
         events: the path's events.
     """
 
@@ -64,6 +66,7 @@ class TraceResult:
     stop_points: np.ndarray
     hits: tuple[np.ndarray, ...] | None
     events: tuple[Event, ...]
+    cosines: tuple[np.ndarray, ...] | None = None
 
     @property
     def directions(self) -> np.ndarray:
@@ -91,7 +94,7 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
         wavelength_nm: a wavelength, or an ``(N,)`` array of one per ray.
         ghost: None (primary path), a reflection tuple such as ``(2, 0)``, or a ``Ghost``.
         clip: mark rays outside a semi-aperture or the stop invalid (default True).
-        return_hits: also return every hit point.
+        return_hits: also return every hit point and incidence cosine.
     """
     arr = _as_rays(rays)
     events = path_events(lens, ghost)
@@ -120,7 +123,7 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
             return index_cache[medium]
 
         stop = lens.stop_index
-        stop_points, hits = [], []
+        stop_points, hits, cosines = [], [], []
         for k, ev in enumerate(events):
             surf = lens.surfaces[ev.surface]
             c = surf.curvature
@@ -138,6 +141,8 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
                 hits.append(np.column_stack([px, py, pz]))
             nx, ny, nz = raymath.normal(qx, qy, qz, c)
             cos_i = -(nx * dx + ny * dy + nz * dz)
+            if return_hits:
+                cosines.append(np.abs(cos_i))
             if ev.reflect:
                 dx, dy, dz = raymath.reflect(dx, dy, dz, nx, ny, nz, cos_i)
                 continue
@@ -155,4 +160,4 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
     stops = np.stack(stop_points, axis=1) if stop_points else np.zeros((n_rays, 0, 2))
     return TraceResult(rays=out, valid=valid, status=status, failed_at=failed_at,
                        stop_points=stops, hits=tuple(hits) if return_hits else None,
-                       events=events)
+                       events=events, cosines=tuple(cosines) if return_hits else None)

@@ -22,6 +22,8 @@ from flaregen.lens.thinfilm import (
     unpolarised,
 )
 
+from .reference import macleod
+
 ANGLES = np.radians(np.arange(0.0, 80.01, 0.5))
 MGF2 = FilmStack.quarter_wave(1.38, 550.0)
 # an asymmetric four-layer stack (outer side first): MgF2 / ZrO2-like / Al2O3-like / TiO2-like
@@ -31,36 +33,6 @@ CASES = {
     "quarter-wave MgF2": (MGF2, [440.0, 480.0, 520.0, 550.0, 590.0, 620.0, 660.0]),
     "four layers": (FOUR, [440.0, 550.0, 660.0]),
 }
-
-
-def macleod(n0, layers, n_sub, wavelength, theta0):
-    """(rs, rp, Ts, Tp) by the characteristic-matrix method, for real angles in every medium."""
-    sin0 = n0 * np.sin(theta0)
-    out = []
-    for pol in "sp":
-        def eta(n, pol=pol):
-            cos = np.sqrt(1.0 - (sin0 / n) ** 2 + 0j)
-            return n * cos if pol == "s" else n / cos
-        m11 = np.ones_like(theta0, dtype=complex)
-        m12 = np.zeros_like(m11)
-        m21 = np.zeros_like(m11)
-        m22 = np.ones_like(m11)
-        for n, d in layers:
-            cos = np.sqrt(1.0 - (sin0 / n) ** 2 + 0j)
-            delta = 2.0 * np.pi * n * d * cos / wavelength
-            e = eta(n)
-            a11, a12 = np.cos(delta), 1j * np.sin(delta) / e
-            a21, a22 = 1j * e * np.sin(delta), np.cos(delta)
-            m11, m12, m21, m22 = (m11 * a11 + m12 * a21, m11 * a12 + m12 * a22,
-                                  m21 * a11 + m22 * a21, m21 * a12 + m22 * a22)
-        es, e0 = eta(n_sub), eta(n0)
-        b = m11 + m12 * es
-        c = m21 + m22 * es
-        r = (e0 * b - c) / (e0 * b + c)
-        t = 4.0 * e0.real * es.real / np.abs(e0 * b + c) ** 2
-        out += [r, t]
-    rs, ts, rp, tp = out
-    return rs, rp, ts, tp
 
 
 def _layers(stack):

@@ -1,4 +1,4 @@
-"""``flaregen report pruning|refit LENS``: the README's accuracy tables, as markdown."""
+"""``flaregen report pruning|refit|coating LENS``: the README's tables, as markdown."""
 
 from __future__ import annotations
 
@@ -16,8 +16,42 @@ def _say(args):
     return None if args.quiet else (lambda text: print(f"report: {text}", file=sys.stderr))
 
 
+def _coating_report(args, lens) -> int:
+    import numpy as np
+
+    from ..render.coating_report import coating_rows
+    from ..render.exposure import auto_exposure_ev
+    from ..render.images import tone_map, write_png
+
+    rows, images = coating_rows(lens, progress=_say(args))
+    print(f"{lens.name}: ghost hues with coatings at normal incidence against at each ray's "
+          "angle (circular std of the ghosts' mean hues; median over ghosts of the "
+          "luminance-weighted std of their pixels' hues)")
+    print("| scene | reflectance | ghosts | hue std across ghosts | hue std within a ghost "
+          "(median) | median saturation | ghost power vs normal |")
+    print("|---|---|---|---|---|---|---|")
+    base = {}
+    for r in rows:
+        base.setdefault(r["scene"], r["power"])
+        print(f"| {r['scene']} | {r['model']} | {r['ghosts']} | {r['across_std_deg']:.1f} deg | "
+              f"{r['within_median_deg']:.1f} deg | {r['median_saturation']:.2f} | "
+              f"{r['power'] / base[r['scene']]:.3f} |")
+    if args.png:
+        strips = []
+        for normal, angle in images:
+            exposure = 2.0 ** auto_exposure_ev(angle, angle)
+            strips.append(np.concatenate([tone_map(normal, exposure), tone_map(angle, exposure)],
+                                         axis=1))
+        write_png(args.png, np.concatenate(strips, axis=0))
+        print(f"wrote {args.png}: per row a scene, normal incidence left, angle right",
+              file=sys.stderr)
+    return 0
+
+
 def _report(args) -> int:
     lens = load_lens(args.lens)
+    if args.table == "coating":
+        return _coating_report(args, lens)
     paths = parse_ghost_selection(args.ghosts, lens)
     if args.table == "pruning":
         rows = pruning_rows(lens, paths, args.degree, keep=args.keep, samples=args.samples,
@@ -44,9 +78,10 @@ def _report(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("report", help="markdown accuracy tables: pruning methods at equal "
-                                      "term counts, or Taylor against refit")
-    p.add_argument("table", choices=("pruning", "refit"))
+    p = sub.add_parser("report", help="markdown tables: pruning methods at equal term "
+                                      "counts, Taylor against refit, coatings at normal "
+                                      "incidence against at the ray's angle")
+    p.add_argument("table", choices=("pruning", "refit", "coating"))
     p.add_argument("lens", help="bundled lens name or path")
     p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree",
                                                              lambda v: 1 <= v <= MAX_DEGREE,
@@ -58,5 +93,6 @@ def register(sub) -> None:
                    help="pruning target: this fraction of the terms (default 0.6)")
     p.add_argument("--samples", type=positive_int, default=5000,
                    help="landing rays per measurement")
+    p.add_argument("--png", default=None, help="coating: write the side-by-side images here")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(run=_report)

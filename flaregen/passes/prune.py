@@ -57,14 +57,15 @@ def _bound(system: PolySystem, threshold: float, lens=None, input_bounds=None) -
 
 def _output_budgets(system: PolySystem, budget_mm: float, lens) -> list[float]:
     """Per output, the share of the budget in its own unit: mm for positions, the angle whose
-    lever arm over the EFL is that distance for directions, 2 R x mm for a rim's squared
-    radius (R its semi-aperture, mm^2), mm over the entrance radius for the Jacobian."""
+    lever arm over the EFL is that distance for directions (and incidence cosines), 2 R x mm
+    for a rim's squared radius (R its semi-aperture, mm^2), mm over the entrance radius for
+    the Jacobian."""
     efl = abs(getattr(lens, "efl", math.nan)) if lens is not None else math.nan
     share = budget_mm / math.sqrt(2.0)
     budgets = []
     for spec in system.roles:
         role = None if spec is None else spec.role
-        if role in (Role.DX, Role.DY):
+        if role in (Role.DX, Role.DY, Role.COS_I):
             if not math.isfinite(efl) or efl == 0.0:
                 raise OptionError("budget pruning of direction outputs needs the lens's EFL")
             budgets.append(share / efl)

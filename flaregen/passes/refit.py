@@ -43,10 +43,13 @@ def _targets(system: PolySystem, data) -> list[np.ndarray]:
         elif role is Role.RIM_R2 and spec.index < data.hits.shape[1]:
             hit = data.hits[:, spec.index]
             out.append(hit[:, 0] ** 2 + hit[:, 1] ** 2)
+        elif role is Role.COS_I and spec.index < data.cosines.shape[1]:
+            out.append(data.cosines[:, spec.index])
         else:
             raise FitError(f"cannot refit output {name!r}: the exact tracer gives x, y, dx, "
                            f"dy, {data.stop_points.shape[1]} stop crossing(s) and "
-                           f"{data.hits.shape[1]} event hit points (rim0..) for this path")
+                           f"{data.hits.shape[1]} event hit points and cosines (rim0.., "
+                           "cos0..) for this path")
     return out
 
 

@@ -11,7 +11,9 @@ Outputs: ``x, y, dx, dy`` on the sensor plane, then ``stop{k}_x, stop{k}_y`` for
 the path meets the aperture stop (k = 0, 1, ... in path order; none when the lens has no stop),
 then ``rim{e}_r2``, the squared radius of the hit point at event e of the path, for the events
 asked for in ``rims`` (the renderer asks for the rims that vignette the path, see
-:mod:`flaregen.vignetting`).
+:mod:`flaregen.vignetting`), then ``cos{e}``, the cosine of the angle of incidence at event e
+(its absolute value: the ray's direction against the surface normal), for the events asked
+for in ``incidence`` (the renderer asks for a ghost's reflections).
 
 With ``wavelength_nm=None`` the wavelength is a fifth input ``lambda`` in nanometres; the
 polynomial variable is u = (lambda - 550) / 110, so 440-660 nm maps onto [-1, 1] (the system's
@@ -42,7 +44,7 @@ MAX_DEGREE = 15
 
 
 def ghost_system(lens: Lens, ghost=None, degree: int = 3,
-                 wavelength_nm: float | None = 550.0, rims=()) -> PolySystem:
+                 wavelength_nm: float | None = 550.0, rims=(), incidence=()) -> PolySystem:
     """Taylor polynomial system of the primary path (``ghost=None``) or a ghost.
 
     Args:
@@ -51,14 +53,15 @@ def ghost_system(lens: Lens, ghost=None, degree: int = 3,
         degree: total degree of the truncation (1 to 15).
         wavelength_nm: the wavelength, or None to make it the fifth input ``lambda``.
         rims: indices of path events whose squared hit radius to output as ``rim{e}_r2``.
+        incidence: indices of path events whose incidence cosine to output as ``cos{e}``.
     """
     if wavelength_nm is None:
-        return _systems(lens, ghost, degree, None, rims)[0]
-    return ghost_systems(lens, ghost, degree, [wavelength_nm], rims)[0]
+        return _systems(lens, ghost, degree, None, rims, incidence)[0]
+    return ghost_systems(lens, ghost, degree, [wavelength_nm], rims, incidence)[0]
 
 
 def ghost_systems(lens: Lens, ghost, degree: int, wavelengths_nm,
-                  rims=()) -> tuple[PolySystem, ...]:
+                  rims=(), incidence=()) -> tuple[PolySystem, ...]:
     """:func:`ghost_system` at each of ``wavelengths_nm``, derived in one pass: the series
     carry one coefficient row per wavelength (a batched truncated power series), so a path
     costs about as much at twelve wavelengths as at one. The results equal separate
@@ -66,22 +69,28 @@ def ghost_systems(lens: Lens, ghost, degree: int, wavelengths_nm,
     wls = tuple(float(w) for w in np.atleast_1d(checked_wavelengths(wavelengths_nm)))
     if not wls:
         raise OptionError("ghost_systems needs at least one wavelength")
-    return _systems(lens, ghost, degree, wls, rims)
+    return _systems(lens, ghost, degree, wls, rims, incidence)
 
 
-def _systems(lens, ghost, degree, wls, rims) -> tuple[PolySystem, ...]:
+def _event_indices(name: str, values, n_events: int) -> tuple[int, ...]:
+    indices = tuple(sorted({int(e) for e in values}))
+    if any(not 0 <= e < n_events for e in indices):
+        raise OptionError(f"{name} events {indices} outside the path's 0..{n_events - 1}")
+    return indices
+
+
+def _systems(lens, ghost, degree, wls, rims, incidence) -> tuple[PolySystem, ...]:
     if not isinstance(degree, int | np.integer) or not 1 <= degree <= MAX_DEGREE:
         raise OptionError(f"degree must be an integer in 1..{MAX_DEGREE}, got {degree!r}")
-    events = path_events(lens, ghost)
-    rim_events = tuple(sorted({int(e) for e in rims}))
-    if any(not 0 <= e < len(events) for e in rim_events):
-        raise OptionError(f"rim events {rim_events} outside the path's 0..{len(events) - 1}")
-    return _ghost_systems(lens, reflections_of(ghost), int(degree), wls, rim_events)
+    n_events = len(path_events(lens, ghost))
+    return _ghost_systems(lens, reflections_of(ghost), int(degree), wls,
+                          _event_indices("rim", rims, n_events),
+                          _event_indices("incidence", incidence, n_events))
 
 
 @functools.lru_cache(maxsize=512)
 def _ghost_systems(lens: Lens, refl, degree: int, wavelengths: tuple[float, ...] | None,
-                   rims: tuple[int, ...]) -> tuple[PolySystem, ...]:
+                   rims: tuple[int, ...], incidence: tuple[int, ...]) -> tuple[PolySystem, ...]:
     events = path_events(lens, refl)
     spectral = wavelengths is None
     x, y, dx, dy, *extra = variables(5 if spectral else 4, degree)
@@ -104,6 +113,7 @@ def _ghost_systems(lens: Lens, refl, degree: int, wavelengths: tuple[float, ...]
     px, py, pz = x, y, 0.0
     stop_hits: list[TPS] = []
     rim_hits: list[TPS] = []
+    cosines: list[TPS] = []
     for k, ev in enumerate(events):
         c = lens.surfaces[ev.surface].curvature
         s = float(ev.direction)
@@ -117,6 +127,8 @@ def _ghost_systems(lens: Lens, refl, degree: int, wavelengths: tuple[float, ...]
             rim_hits.append(qx * qx + qy * qy)
         nx, ny, nz = raymath.normal(qx, qy, qz, c)
         cos_i = -(nx * dx + ny * dy + nz * dz)
+        if k in incidence:  # the normal faces the incoming ray when s cos_i > 0
+            cosines.append(s * cos_i)
         if ev.reflect:
             dx, dy, dz = raymath.reflect(dx, dy, dz, nx, ny, nz, cos_i)
         else:
@@ -124,8 +136,8 @@ def _ghost_systems(lens: Lens, refl, degree: int, wavelengths: tuple[float, ...]
             (dx, dy, dz), _ = raymath.refract(dx, dy, dz, s * nx, s * ny, s * nz, s * cos_i,
                                               eta)
     t = (lens.sensor_z - pz) / dz
-    outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits, *rim_hits]
-    specs = render_outputs(len(stop_hits) // 2, rims)
+    outputs = [px + t * dx, py + t * dy, dx, dy, *stop_hits, *rim_hits, *cosines]
+    specs = render_outputs(len(stop_hits) // 2, rims, incidence=incidence)
     names = tuple(o.name for o in specs)
     b = outputs[0].basis
     inputs = ("x", "y", "dx", "dy", "lambda") if spectral else ("x", "y", "dx", "dy")

@@ -52,9 +52,11 @@ from .plan import (
     SensorGrid,
     empty_jobs,
 )
+from .reflectance import ReflectanceTables, reflectance_tables
 from .scene import Emitters, PointLight, emitters_from_image, emitters_from_lights, sample_counts
 from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
+from .texture import iris_texture
 
 __all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "render",
            "render_scene", "run_native"]
@@ -94,6 +96,9 @@ class RenderSettings:
     fstop: float | None = _default("fstop")
     focus: float | None = _default("focus")
     coating: str | None = _default("coating")
+    fresnel: str = _default("fresnel")
+    iris_texture: str | None = _default("iris_texture")
+    dust: int = _default("dust")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
     lambert: bool = True
@@ -144,7 +149,8 @@ def _with_coating(lens: Lens, coating: str | None) -> Lens:
 
 def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool):
     """The kernel module of this render, looked up by the lens's optical content (a renamed,
-    re-described or re-coated lens hits the cache) and the kernel choices."""
+    re-described or re-coated lens hits the cache) and the kernel choices (angle-dependent
+    coatings add the incidence cosines of the ghosts' reflections)."""
     from ..build import build_recipe
     from ..codegen import generate
 
@@ -153,11 +159,15 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
               "wavelengths": settings.wavelengths, "passes": settings.passes,
               "layout": settings.layout, "paths": repr(paths), "form": settings.form,
               "dtype": settings.dtype, "jacobian": jacobian}
+    incidence = settings.fresnel == "angle"
+    if incidence:  # (absent when off, so that recipes made before the option still match)
+        recipe["incidence"] = True
 
     def sources():
         systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
                                prune=settings.passes, layout=settings.layout,
-                               primary=None in paths, ghosts=ghosts, jacobian=jacobian)
+                               primary=None in paths, ghosts=ghosts, jacobian=jacobian,
+                               incidence=incidence)
         return generate(systems, form=settings.form, dtype=settings.dtype)
 
     with Progress(len(paths) * settings.wavelengths + 2, "build", enabled=progress) as bar:
@@ -186,18 +196,20 @@ def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[i
 
 
 def _kernel_outputs(index: dict, path, settings: RenderSettings, n_stop: int, n_events: int,
-                    jacobian: bool):
+                    jacobian: bool, cosines: tuple[int, ...]):
     """The outputs a path's kernels must have, with the rims their generation chose (read
     back from the kernel by the names the naming module gives each event's rim)."""
     first = index[kernel_name(path, None if settings.layout == "spectral" else 0)]
     present = set(first.outputs)
     rims = tuple(e for e in range(n_events) if OutputSpec(Role.RIM_R2, e).name in present)
-    return render_outputs(n_stop, rims, jacobian), rims
+    return render_outputs(n_stop, rims, jacobian, incidence=cosines), rims
 
 
 def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, module,
-          layer_of: list[int], jacobian: bool) -> np.ndarray:
-    """One job per path and wavelength: its kernel's output columns, Fresnel transmission,
+          layer_of: list[int], jacobian: bool,
+          tables: ReflectanceTables | None) -> np.ndarray:
+    """One job per path and wavelength: its kernel's output columns, Fresnel transmission
+    (with ``tables``: of the refractions only, the reflections' rows and cosine columns),
     layer, and whether the pre-pass probes it (first, middle and last wavelength)."""
     probed = {0, len(wls) // 2, len(wls) - 1}
     jobs = empty_jobs(len(paths) * len(wls))
@@ -207,12 +219,14 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
     for path_id, path in enumerate(paths):
         events = path_events(lens, path)
         n_stop = sum(1 for ev in events if ev.surface == stop)
+        cosines = () if tables is None else tables.events[path_id]
         if settings.exact:
-            outputs, rim_events = exact_outputs(lens, path)
+            outputs, rim_events = exact_outputs(lens, path, incidence=tables is not None)
         else:
             outputs, rim_events = _kernel_outputs(index, path, settings, n_stop, len(events),
-                                                  jacobian)
-        transmission = np.atleast_1d(path_transmission(lens, path, wls))
+                                                  jacobian, cosines)
+        transmission = np.atleast_1d(path_transmission(lens, path, wls) if tables is None
+                                     else tables.transmission[path_id])
         for li, wl in enumerate(wls):
             b = jobs[row]
             if settings.exact:
@@ -242,6 +256,10 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
             for m, e in enumerate(rim_events):
                 b["rim_cols"][m] = col[("rim_r2", e)]
                 b["rim_r2"][m] = lens.surfaces[events[e].surface].semi_aperture ** 2
+            b["n_reflect"] = len(cosines)
+            for m, e in enumerate(cosines):
+                b["cos_cols"][m] = col[("cos_i", e)]
+                b["reflect_rows"][m] = tables.rows[path_id][li][m]
             row += 1
     return jobs
 
@@ -338,7 +356,7 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * lens.entrance_radius,
                           abs(lens.efl), g.pixel_mm, wls, plan.rgb,
                           plan.spectra[e] * emitters.cos_in[e], settings.starburst,
-                          rotation_deg=settings.iris_rotation_deg)
+                          rotation_deg=settings.iris_rotation_deg, texture=plan.texture)
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
         place(image, burst.astype(np.float32), x, y)
 
@@ -413,10 +431,13 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     jacobian = "raster" in methods
     module = _module(lens, settings, paths, jacobian, progress)
     names, layer_of = _layer_names(paths, lens, settings.layers)
-    jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
+    tables = reflectance_tables(lens, paths, wls) if settings.fresnel == "angle" else None
+    jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
     method = methods[0] if len(set(methods)) == 1 else "mixed"
     plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
+    plan = replace(plan, reflectance=None if tables is None else tables.table,
+                   texture=iris_texture(settings.iris_texture, settings.dust, settings.seed))
     # a light's power enters the lens's full aperture; stopping down lets in less of it
     plan = replace(plan, spectra=plan.spectra * (lens.entrance_radius / full_aperture) ** 2)
     plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
@@ -429,7 +450,8 @@ def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
     """The native render of ``plan`` (default: the prepared one): its layers and raw stats."""
     p = prepared
     plan = plan or p.plan
-    exact = exact_evaluator(p.lens, p.paths, plan.jobs) if p.settings.exact else None
+    exact = (exact_evaluator(p.lens, p.paths, plan.jobs, p.settings.fresnel == "angle")
+             if p.settings.exact else None)
     with Progress(1, "render", enabled=progress) as bar:
         def report(done, total):
             bar.total = max(total, 1)
@@ -437,7 +459,8 @@ def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
 
         return p.module.native.render(plan.config(), plan.jobs, plan.emitters, plan.probes,
                                       plan.spectra, plan.rgb, exact,
-                                      report if progress else None)
+                                      report if progress else None, plan.reflectance,
+                                      plan.texture)
 
 
 def render_scene(lens, source=None, settings: RenderSettings | None = None,
@@ -478,7 +501,8 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": settings.samples,
         "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
-        "passes": "+".join(settings.passes) or "none", "flaregen_version": __version__,
+        "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
+        "dust": settings.dust, "flaregen_version": __version__,
     }
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,

@@ -18,11 +18,13 @@ import numpy as np
 
 from ..errors import OptionError
 
-__all__ = ["EMITTER_DTYPE", "JOB_DTYPE", "MAX_RIMS", "MAX_STOPS", "METHODS", "PROBE_DTYPE",
+__all__ = ["EMITTER_DTYPE", "JOB_DTYPE", "MAX_REFLECTIONS", "MAX_RIMS", "MAX_STOPS", "METHODS",
+           "PROBE_DTYPE",
            "IrisSpec", "PrepassSpec", "RasterSpec", "RenderPlan", "SensorGrid", "empty_jobs"]
 
 MAX_STOPS = 8
 MAX_RIMS = 32
+MAX_REFLECTIONS = 6
 METHODS = ("splat", "raster")
 
 JOB_DTYPE = np.dtype([
@@ -32,7 +34,8 @@ JOB_DTYPE = np.dtype([
     ("out_x", np.int32), ("out_y", np.int32), ("out_dx", np.int32), ("out_dy", np.int32),
     ("jac", np.int32), ("n_stops", np.int32), ("stop_cols", np.int32, (2 * MAX_STOPS,)),
     ("n_rims", np.int32), ("rim_cols", np.int32, (MAX_RIMS,)),
-    ("rim_r2", np.float64, (MAX_RIMS,)),
+    ("rim_r2", np.float64, (MAX_RIMS,)), ("n_reflect", np.int32),
+    ("cos_cols", np.int32, (MAX_REFLECTIONS,)), ("reflect_rows", np.int32, (MAX_REFLECTIONS,)),
 ])
 EMITTER_DTYPE = np.dtype([("dx", np.float64), ("dy", np.float64), ("jx", np.float64),
                           ("jy", np.float64), ("cos_in", np.float64), ("group", np.int32),
@@ -127,6 +130,11 @@ class RenderPlan:
     packet: int = 256
     cells_per_unit: int = 256
     n_layers: int = 1
+    # angle-dependent reflectance tables: (rows, 2, samples) Rs and Rp at cosines
+    # linspace(0, 1, samples) (jobs' reflect_rows index the rows); None: no table
+    reflectance: np.ndarray | None = None
+    # iris transmission texture (h, w) in [0, 1], row 0 at +y, over the iris circle's square
+    texture: np.ndarray | None = None
 
     @property
     def n_lambda(self) -> int:
@@ -184,8 +192,28 @@ class RenderPlan:
         _require(_is_int(self.n_paths) and 0 <= self.n_paths <= len(self.jobs),
                  "n_paths must be 0..the number of jobs (every path has a job)")
         self._check_arrays()
+        self._check_tables()
         self._check_jobs(kernel_shapes)
         return self
+
+    @property
+    def reflect_rows(self) -> int:
+        return 0 if self.reflectance is None else int(self.reflectance.shape[0])
+
+    def _check_tables(self) -> None:
+        t = self.reflectance
+        if t is not None:
+            _require(isinstance(t, np.ndarray) and t.ndim == 3 and t.shape[1] == 2
+                     and 2 <= t.shape[2] <= 65536,
+                     "reflectance must be a (rows, 2, samples) array with 2..65536 samples")
+            _require(bool(np.isfinite(t).all() and (t >= 0).all() and (t <= 1).all()),
+                     "reflectance values must be finite and in [0, 1]")
+        x = self.texture
+        if x is not None:
+            _require(isinstance(x, np.ndarray) and x.ndim == 2 and min(x.shape) >= 2
+                     and max(x.shape) <= 8192, "texture must be a 2-D array, 2..8192 each way")
+            _require(bool(np.isfinite(x).all() and (x >= 0).all() and (x <= 1).all()),
+                     "texture values must be finite and in [0, 1]")
 
     def _check_arrays(self) -> None:
         for name, arr, dtype in (("jobs", self.jobs, JOB_DTYPE),
@@ -252,3 +280,9 @@ class RenderPlan:
                      f"{at}: a stop or rim column lies outside the kernel's outputs")
             r2 = b["rim_r2"][:n_r]
             _require(bool(np.isfinite(r2).all() and (r2 > 0).all()), f"{at}.rim_r2 must be > 0")
+            n_f = int(b["n_reflect"])
+            _require(0 <= n_f <= MAX_REFLECTIONS, f"{at}.n_reflect must be 0..{MAX_REFLECTIONS}")
+            _require(all(0 <= c < n_out for c in b["cos_cols"][:n_f]),
+                     f"{at}: a cosine column lies outside the kernel's outputs")
+            _require(all(0 <= r < self.reflect_rows for r in b["reflect_rows"][:n_f]),
+                     f"{at}.reflect_rows names no reflectance table row")
