@@ -29,7 +29,8 @@ public:
         double s = 1.0, pp = 1.0;
         for (int k = 0; k < job.n_reflect; ++k) {
             const double* row = table_ + size_t(job.reflect_rows[k]) * 2 * samples_;
-            const double c = std::clamp(double(out[job.cos_cols[k]][r]), 0.0, 1.0);
+            const double v = out[job.cos_cols[k]][r];
+            const double c = v > 0.0 ? std::min(v, 1.0) : 0.0;  // NaN (a failed ray): 0
             const double t = c * (samples_ - 1);
             const int i = std::min(int(t), samples_ - 2);
             const double f = t - i;

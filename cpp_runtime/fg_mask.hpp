@@ -130,6 +130,7 @@ public:
     double transmission(double x, double y) const {
         if (!texture_) return 1.0;
         const double radius = iris_.has_stop ? iris_.stop_radius : entrance_;
+        if (!(std::isfinite(x) && std::isfinite(y))) return 0.0;  // a failed ray
         const double col = std::clamp((x / radius + 1.0) * 0.5 * tw_ - 0.5, 0.0, tw_ - 1.0);
         const double row = std::clamp((1.0 - y / radius) * 0.5 * th_ - 0.5, 0.0, th_ - 1.0);
         const int c0 = std::min(int(col), tw_ - 2), r0 = std::min(int(row), th_ - 2);

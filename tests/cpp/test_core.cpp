@@ -176,6 +176,39 @@ static void test_sampler_stratification() {
     for (int d = 0; d < 4; ++d) CHECK(std::fabs(mean[d] - 0.5) < 2e-3, "mean %d: %.5f", d, mean[d]);
 }
 
+static void test_reflectance_and_texture_weight_the_power() {
+    const double base = 25.0 / 36.0;
+    for (Method m : {Method::Raster, Method::Splat}) {
+        // one reflection whose cosine is output 2 (dx = 0.01): Rs, Rp linear in the cosine
+        Plan p = scene(m, 0);
+        p.reflect_samples = 2;
+        p.reflectance = {0.2, 0.6, 0.4, 0.4};
+        p.jobs[0].n_reflect = 1;
+        p.jobs[0].cos_cols[0] = 2;
+        const double factor = 0.5 * ((0.2 + 0.01 * 0.4) + 0.4);
+        const double got = total(run(p));
+        CHECK(std::fabs(got / (base * factor) - 1.0) < (m == Method::Raster ? 2e-3 : 1e-2),
+              "method %d reflectance-weighted energy %.6f expected %.6f", int(m), got,
+              base * factor);
+        // a 2x2 texture dark on the left, clear on the right: a ramp in x, half on average
+        Plan q = scene(m, 0);
+        q.texture_w = q.texture_h = 2;
+        q.texture = {0.0f, 1.0f, 0.0f, 1.0f};
+        const double half = total(run(q));
+        CHECK(std::fabs(half / (0.5 * base) - 1.0) < (m == Method::Raster ? 2e-3 : 1e-2),
+              "method %d textured energy %.6f expected %.6f", int(m), half, 0.5 * base);
+    }
+    Plan bad = scene(Method::Raster, 0);
+    bad.jobs[0].n_reflect = 1;  // names table row 0 of an empty table
+    bool refused = false;
+    try {
+        run(bad);
+    } catch (const PlanError&) {
+        refused = true;
+    }
+    CHECK(refused, "a reflection naming no table row was accepted");
+}
+
 static void test_bad_plans_are_refused() {
     Plan p = scene(Method::Raster, 0);
     p.jobs[0].stop_cols[1] = 99;
@@ -205,6 +238,7 @@ int main() {
     test_accumulation_at_borders();
     test_sampler_stratification();
     test_bad_plans_are_refused();
+    test_reflectance_and_texture_weight_the_power();
     std::printf("%s: %d failure(s)\n", failures ? "FAILED" : "ok", failures);
     return failures ? 1 : 0;
 }
