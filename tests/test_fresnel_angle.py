@@ -140,3 +140,42 @@ def test_rendered_ghost_energy_weights_each_ray_by_its_angle(coated, method):
     assert image == pytest.approx(expected, rel=0.01)
     # and it differs measurably from normal incidence at this angle
     assert abs(image / normal - 1.0) > 0.05
+
+
+def test_lens_files_give_film_stacks_per_surface(tmp_path, double_gauss):
+    from flaregen.lens.writer import lens_to_spec, spec_to_toml
+
+    spec = lens_to_spec(double_gauss)
+    stack = [[1.38, 99.6], [2.05, 134.1], [1.63, 84.4]]
+    spec["surfaces"][0]["coating"] = {"layers": stack}
+    spec["surfaces"][1]["coating"] = {"n": 1.38, "thickness": 99.6}
+    path = tmp_path / "stacked.toml"
+    path.write_text(spec_to_toml(spec))
+    lens = fg.load_lens(path)
+    # written back and read again: the same stacks
+    again = tmp_path / "again.toml"
+    again.write_text(spec_to_toml(lens_to_spec(lens)))
+    assert fg.load_lens(again).surfaces[0].coating == lens.surfaces[0].coating
+    # the front surface's reflectance at normal incidence, by the characteristic matrix
+    ev = path_events(lens, (1, 0))[0]
+    n_glass = float(ev.medium_out.index(550.0))
+    rs, _, _, _ = macleod(1.0, [tuple(x) for x in stack], n_glass, 550.0, np.array([0.0]))
+    r = normal_reflectance(1.0, n_glass, lens.surfaces[0].coating, 550.0)
+    assert float(r) == pytest.approx(float(np.abs(rs[0]) ** 2), rel=1e-9)
+    tables = reflectance_tables(lens, [(1, 0)], [550.0])
+    assert tables.table[tables.rows[0][0][1], 0, -1] == pytest.approx(float(r), rel=1e-12)
+
+
+@pytest.mark.parametrize("coating", [{"layers": []}, {"layers": [[1.38]]},
+                                     {"n": 1.38, "thickness": -5}, {"layers": [["x", 9]]}])
+def test_bad_film_stacks_are_refused_with_the_field(tmp_path, double_gauss, coating):
+    from flaregen.errors import LensSpecError
+    from flaregen.lens.writer import lens_to_spec, spec_to_toml
+
+    spec = lens_to_spec(double_gauss)
+    spec["surfaces"][2]["coating"] = coating
+    path = tmp_path / "bad.toml"
+    path.write_text(spec_to_toml(spec))
+    with pytest.raises(LensSpecError, match="coating") as info:
+        fg.load_lens(path)
+    assert "bad.toml" in str(info.value) and "surface" in str(info.value)

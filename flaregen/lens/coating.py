@@ -1,8 +1,9 @@
-"""Reflectance of an interface at normal incidence, bare or with a single-layer AR coating.
+"""Reflectance of an interface at normal incidence, bare or with an anti-reflection coating.
 
-Takes the indices on both sides, an optional :class:`Coating` and a wavelength; returns the
-power reflectance R (the transmittance is 1 - R; the film is lossless so R is the same from
-either side). Bare interface: R = ((n1 - n2) / (n1 + n2))^2. Coated: a quarter-wave film of
+Takes the indices on both sides, an optional coating (a quarter-wave :class:`Coating`, or a
+:class:`~flaregen.lens.thinfilm.FilmStack` of layers given by index and thickness) and a
+wavelength; returns the power reflectance R (the transmittance is 1 - R; the films are
+lossless so R is the same from either side). Bare interface: R = ((n1 - n2) / (n1 + n2))^2. Coated: a quarter-wave film of
 index n_c and thickness lambda0 / (4 n_c) between the outer medium (air) and the glass, by the
 thin-film (Airy) formula r = (r01 + r12 e^{-2 i delta}) / (1 + r01 r12 e^{-2 i delta}) with
 delta = 2 pi n_c d / lambda.
@@ -40,7 +41,10 @@ class Coating:
                                 "the accepted range 200-2500 nm")
 
 
-_ACCEPTED = "'none', 'MgF2' or {n = 1.38, wavelength = 550}"
+_ACCEPTED = ("'none', 'MgF2', {n = 1.38, wavelength = 550} (quarter-wave), {n = 1.38, "
+             "thickness = 99.6} (nm) or {layers = [[1.38, 99.6], [2.05, 134.1]]} (outer side "
+             "first)")
+MAX_LAYERS = 64
 
 
 def _coating_number(spec: dict, key: str, default: float) -> float:
@@ -58,8 +62,33 @@ def _coating_number(spec: dict, key: str, default: float) -> float:
     return number
 
 
-def parse_coating(spec) -> Coating | None:
-    """``None``/``"none"``: bare; ``"MgF2"``: MgF2 at 550 nm; ``{n, wavelength}``: custom.
+def _layer(entry, k: int) -> tuple[float, float]:
+    if not isinstance(entry, list | tuple) or len(entry) != 2:
+        raise LensSpecError(f"coating layer {k}: expected [index, thickness_nm], got "
+                            f"{show_value(entry)}")
+    if any(isinstance(v, bool) or not isinstance(v, int | float) for v in entry):
+        raise LensSpecError(f"coating layer {k}: {show_value(entry)} is not two numbers "
+                            "[index, thickness_nm]")
+    n, d = float(entry[0]), float(entry[1])
+    if not (1.0 <= n < 5.0 and 0.0 <= d <= 100_000.0):  # (NaN fails)
+        raise LensSpecError(f"coating layer {k}: index {n} must lie in 1..5 and thickness "
+                            f"{d} nm in 0..100000")
+    return n, d
+
+
+def _stack(layers):
+    from .thinfilm import FilmStack
+
+    if not isinstance(layers, list | tuple) or not 1 <= len(layers) <= MAX_LAYERS:
+        raise LensSpecError(f"coating layers must be a list of 1..{MAX_LAYERS} [index, "
+                            f"thickness_nm] pairs, got {show_value(layers)}")
+    return FilmStack(tuple(_layer(entry, k) for k, entry in enumerate(layers)))
+
+
+def parse_coating(spec):
+    """``None``/``"none"``: bare; ``"MgF2"``: MgF2 at 550 nm; ``{n, wavelength}``: a
+    quarter-wave layer; ``{n, thickness}`` or ``{layers}``: a film stack
+    (:class:`~flaregen.lens.thinfilm.FilmStack`, thicknesses in nm, outer side first).
 
     Raises :class:`~flaregen.errors.LensSpecError` naming the field and value otherwise.
     """
@@ -70,10 +99,14 @@ def parse_coating(spec) -> Coating | None:
     if isinstance(spec, dict) and set(spec) <= {"n", "wavelength"}:
         return Coating(_coating_number(spec, "n", MGF2_INDEX),
                        _coating_number(spec, "wavelength", 550.0))
+    if isinstance(spec, dict) and set(spec) == {"n", "thickness"}:
+        return _stack([[spec["n"], spec["thickness"]]])
+    if isinstance(spec, dict) and set(spec) == {"layers"}:
+        return _stack(spec["layers"])
     raise LensSpecError(f"coating must be {_ACCEPTED}; got {show_value(spec)}")
 
 
-def reflectance(n1, n2, coating: Coating | None, wavelength_nm):
+def reflectance(n1, n2, coating, wavelength_nm):
     """Power reflectance at normal incidence between indices ``n1`` and ``n2``.
 
     A coating applies only between air (n = 1) and glass; cemented (glass-glass) interfaces are
@@ -86,6 +119,11 @@ def reflectance(n1, n2, coating: Coating | None, wavelength_nm):
         return bare
     outer = np.minimum(n1, n2)
     glass = np.maximum(n1, n2)
+    if not isinstance(coating, Coating):  # a film stack: thin-film optics at cos = 1
+        from .thinfilm import reflectance as stack_reflectance
+
+        rs, _ = stack_reflectance(outer, glass, coating, wavelength_nm, 1.0)
+        return np.where(np.isclose(outer, 1.0), rs, bare)
     nc = coating.index
     r01 = (outer - nc) / (outer + nc)
     r12 = (nc - glass) / (nc + glass)

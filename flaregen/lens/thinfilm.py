@@ -93,14 +93,15 @@ class FilmStack:
         return cls(tuple(tuple(layer) for layer in layers))
 
     @staticmethod
-    def from_coating(coating: Coating | None) -> FilmStack | None:
-        """The stack of a lens-file :class:`~flaregen.lens.coating.Coating` (None: bare).
+    def from_coating(coating: Coating | FilmStack | None) -> FilmStack | None:
+        """The stack of a lens-file coating: a quarter-wave
+        :class:`~flaregen.lens.coating.Coating`, a stack as it is, None (bare).
 
         Like :func:`flaregen.lens.coating.reflectance`, a caller should apply it only between
         air and glass.
         """
-        if coating is None:
-            return None
+        if coating is None or isinstance(coating, FilmStack):
+            return coating
         return FilmStack.quarter_wave(coating.index, coating.design_wavelength_nm)
 
     def reversed(self) -> FilmStack:

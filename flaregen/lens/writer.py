@@ -77,11 +77,13 @@ def _medium_spec(medium: Medium, where: str) -> str | dict:
     return medium.name
 
 
-def _coating_spec(coating: Coating | None) -> str | dict:
+def _coating_spec(coating) -> str | dict:
     if coating is None:
         return "none"
     if coating == Coating():
         return "MgF2"
+    if not isinstance(coating, Coating):  # a film stack
+        return {"layers": [list(layer) for layer in coating.layers]}
     return {"n": coating.index, "wavelength": coating.design_wavelength_nm}
 
 
