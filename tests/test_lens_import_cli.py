@@ -46,8 +46,9 @@ def test_fstop_doubles_the_f_number_and_quarters_the_ghost_energy(doublet):
     # a sensor wide enough to hold the whole (very defocused) ghost
     wide = dataclasses.replace(doublet, sensor=Sensor(width_mm=600.0, width_px=600,
                                                       height_px=400))
+    # (normal-incidence coatings: at their angles the outer rays reflect differently)
     options = {"wavelengths": 1, "ghosts_only": True, "ghosts": ((2, 0),), "lambert": False,
-               "gamut_fix": False}
+               "gamut_fix": False, "fresnel": "normal"}
     light = PointLight(1.0, 0.5)
     full = render_scene(wide, light, **options).image
     half = render_scene(wide, light, fstop=2 * own, **options).image

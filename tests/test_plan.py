@@ -109,7 +109,7 @@ def test_native_entry_survives_random_inconsistent_plans(prepared):
     native = prepared.module.native
     base = prepared.plan
     int_fields = ["kernel", "n_inputs", "n_outputs", "lambda_index", "path_id", "layer", "method",
-                  "out_x", "out_y", "out_dx", "out_dy", "jac", "n_stops", "n_rims"]
+                  "out_x", "out_y", "out_dx", "out_dy", "jac", "n_stops", "n_rims", "n_reflect"]
     refused = rendered = 0
     for trial in range(1000):
         config = base.config()
@@ -127,6 +127,8 @@ def test_native_entry_survives_random_inconsistent_plans(prepared):
                 j = rng.integers(len(jobs))
                 jobs[j]["stop_cols"][rng.integers(16)] = rng.integers(-3, 60)
                 jobs[j]["rim_cols"][rng.integers(32)] = rng.integers(-3, 60)
+                jobs[j]["cos_cols"][rng.integers(6)] = rng.integers(-3, 60)
+                jobs[j]["reflect_rows"][rng.integers(6)] = rng.integers(-3, 10**4)
             elif what == 3:
                 emitters[0][rng.choice(["dx", "dy", "jx", "cos_in"])] = rng.choice(
                     [np.nan, -2.0, 0.5, 1e300])
@@ -137,7 +139,8 @@ def test_native_entry_survives_random_inconsistent_plans(prepared):
             min(abs(config["height"]), 36) or 1
         config["threads"] = min(max(config["threads"], -1), 2)
         try:
-            layers, _ = native.render(config, jobs, emitters, probes, base.spectra, base.rgb)
+            layers, _ = native.render(config, jobs, emitters, probes, base.spectra, base.rgb,
+                                      None, None, base.reflectance, base.texture)
         except (ValueError, RuntimeError, OverflowError, TypeError):
             refused += 1
             continue

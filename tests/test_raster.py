@@ -39,7 +39,8 @@ def _landing_fraction(lens, ghost, wl, light, width, height, n=1_000_000):
 def test_raster_energy_is_fresnel_product_times_entering_power_and_the_splat_estimate(doublet):
     ghost, wl = (2, 0), 550.0
     options = {"width": 480, "height": 270, "wavelengths": 1, "ghosts_only": True,
-               "ghosts": (ghost,), "degree": 5, "lambert": False, "gamut_fix": False}
+               "ghosts": (ghost,), "degree": 5, "lambert": False, "gamut_fix": False,
+               "fresnel": "normal"}  # the expected figure is the normal-incidence product
     raster = render_scene(doublet, LIGHT, method="raster", **options).image.sum()
     splat = render_scene(doublet, LIGHT, method="splat", samples=400_000, **options).image.sum()
     fraction, cos_in = _landing_fraction(doublet, ghost, wl, LIGHT, 480, 270)

@@ -84,7 +84,7 @@ def test_ghost_energy_is_fresnel_product_times_entering_energy(doublet):
     light = PointLight(*angle, intensity)
     options = {"width": 480, "height": 270, "wavelengths": 1, "samples": 400000,
                "ghosts_only": True, "ghosts": (ghost,), "degree": 5, "lambert": False,
-               "gamut_fix": False, "method": "splat"}
+               "gamut_fix": False, "method": "splat", "fresnel": "normal"}
     total = render_scene(doublet, light, **options).image.sum()
     full_pupil = render_scene(doublet, light, restrict_pupil=False, **options).image.sum()
     # independent expectation: exact-tracer fraction of the entrance disc that lands
