@@ -29,7 +29,7 @@ class CoatingScene:
 
 
 SCENES = (CoatingScene("default: f/11, light 5,2.5 deg", PointLight(5.0, 2.5), 11.0),
-          CoatingScene("open: f/2, light 9,5 deg", PointLight(9.0, 5.0), None))
+          CoatingScene("open: f/4, light 9,5 deg", PointLight(9.0, 5.0), 4.0))
 
 
 def coating_rows(lens, scenes=SCENES, width: int = 480, degree: int = 5, progress=None):
