@@ -19,6 +19,7 @@ from .lens import Lens, glass_index, load_lens
 from .passes import apply_passes, bake, prune, refit
 from .poly import PolySystem, ghost_system
 from .render import PointLight, RenderSettings, render, render_scene
+from .sequence import Shot, render_sequence
 from .trace import TraceResult, trace
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "PointLight",
     "PolySystem",
     "RenderSettings",
+    "Shot",
     "TraceResult",
     "__version__",
     "apply_passes",
@@ -49,5 +51,6 @@ __all__ = [
     "refit",
     "render",
     "render_scene",
+    "render_sequence",
     "trace",
 ]

@@ -10,7 +10,8 @@ single-line message and exit status 2. Errors about user input also derive from
     │   ├── GlassError                  an unknown glass name or a bad glass spec
     │   ├── GhostError                  a reflection sequence that is not a valid ghost
     │   ├── ImageError                  an unreadable or unsuitable image
-    │   └── OptionError                 a bad option value (CLI or API)
+    │   ├── OptionError                 a bad option value (CLI or API)
+    │   └── ShotError                   a malformed shot file (frame sequence)
     ├── FitError(ValueError)            a refit that cannot be done (too few valid samples)
     ├── CompilerNotFoundError           no C++ compiler
     ├── CompilationError                the compiler failed; carries the command and log path
@@ -35,6 +36,7 @@ __all__ = [
     "InputError",
     "LensSpecError",
     "OptionError",
+    "ShotError",
 ]
 
 
@@ -64,6 +66,11 @@ class ImageError(InputError):
 
 class OptionError(InputError):
     """An option value outside what is accepted."""
+
+
+class ShotError(InputError):
+    """A shot file (a frame sequence's description) that is malformed: the message names
+    the file, the key and what is accepted."""
 
 
 class FitError(FlaregenError, ValueError):

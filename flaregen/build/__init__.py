@@ -32,10 +32,24 @@ from .module import KernelInfo, Module
 from .objects import ProgressFn, compile_units
 from .signature import BuildPlan, plan_build
 
-__all__ = ["KernelInfo", "Module", "build", "build_recipe", "compile_seconds"]
+__all__ = ["KernelInfo", "Module", "build", "build_counts", "build_recipe", "compile_seconds",
+           "load_published"]
 
 _loaded: dict[str, Module] = {}
 _loaded_lock = threading.Lock()
+_counts = {"derived": 0, "compiled": 0}
+
+
+def build_counts() -> dict[str, int]:
+    """What this process has built so far: ``derived`` kernel sets (a recipe's sources
+    generated) and ``compiled`` modules (compiler runs that published a module)."""
+    with _loaded_lock:
+        return dict(_counts)
+
+
+def _count(kind: str) -> None:
+    with _loaded_lock:
+        _counts[kind] += 1
 
 
 def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressFn | None = None,
@@ -77,6 +91,7 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
             if found is None:
                 from_cache = False
                 found = _build_module(plan, compiler, cache, jobs, progress)
+                _count("compiled")
     return _import(plan.key, found, from_cache, start, cache)
 
 
@@ -98,9 +113,24 @@ def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None) -
         found = _lookup(key, cache)
         if found is not None:
             return _import(key, found, True, time.perf_counter(), cache)
-    module = build(make_sources(), cache_dir=cache_dir, progress=progress)
+    sources = make_sources()
+    _count("derived")
+    module = build(sources, cache_dir=cache_dir, progress=progress)
     cache.record_recipe(digest, module.key)
     return module
+
+
+def load_published(key: str, *, cache_dir=None) -> Module:
+    """The published module ``key`` of the cache (its extension checked against the
+    manifest's sha256), imported; CacheError if the cache holds no valid one. Builds
+    nothing and needs no compiler."""
+    from ..errors import CacheError
+
+    cache = Cache(cache_dir)
+    found = _lookup(key, cache)
+    if found is None:
+        raise CacheError(f"the build cache {cache.root} holds no valid module {key[:16]}")
+    return _import(key, found, True, time.perf_counter(), cache)
 
 
 def _recipe_hash(recipe: dict, compiler: Compiler, flags, runtime: Path) -> str:

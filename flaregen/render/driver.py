@@ -396,9 +396,11 @@ class PreparedRender:
 
 
 def prepare_render(lens, source=None, settings: RenderSettings | None = None,
-                   progress: bool = False, lenient: bool = False,
+                   progress: bool = False, lenient: bool = False, module=None,
                    **options) -> PreparedRender:
-    """The stages up to the native call (see the module docstring); the plan is checked."""
+    """The stages up to the native call (see the module docstring); the plan is checked.
+    ``module``: an already built kernel module of this lens and these settings (e.g. one
+    shipped to a worker) instead of looking it up or building it."""
     settings = _settings(settings, options)
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
     full_aperture = lens.entrance_radius
@@ -411,7 +413,8 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     emitters, source_text = _emitters(lens, source, settings)
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
-    module = _module(lens, settings, paths, jacobian, progress)
+    module = module if module is not None else _module(lens, settings, paths, jacobian,
+                                                       progress)
     names, layer_of = _layer_names(paths, lens, settings.layers)
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
@@ -441,7 +444,8 @@ def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
 
 
 def render_scene(lens, source=None, settings: RenderSettings | None = None,
-                 progress: bool = False, lenient: bool = False, **options) -> RenderResult:
+                 progress: bool = False, lenient: bool = False, module=None,
+                 **options) -> RenderResult:
     """Render a flare; returns the image with its layers, metadata and statistics.
 
     Args:
@@ -451,9 +455,10 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         settings: a :class:`RenderSettings`; keyword ``options`` override its fields.
         progress: show progress on stderr.
         lenient: load a lens file leniently (see :func:`flaregen.load_lens`).
+        module: the built kernel module to use (see :func:`prepare_render`).
     """
     t_start = time.perf_counter()
-    p = prepare_render(lens, source, settings, progress, lenient, **options)
+    p = prepare_render(lens, source, settings, progress, lenient, module, **options)
     settings, plan = p.settings, p.plan
     t_setup = time.perf_counter()
     layers, raw = run_native(p, progress=progress)
