@@ -81,12 +81,14 @@ def _report(frame: Frame, status: str, seconds: float, builds: dict,
                              for li in frame.lights), s.fstop, s.focus)
 
 
-def render_frame(frame: Frame, module=None, local_directory: str | None = None) -> FrameReport:
+def render_frame(frame: Frame, module=None, local_directory: str | None = None,
+                 force: bool = False) -> FrameReport:
     """Render and write ``frame`` (see the module docstring). ``module``: a
     :class:`~flaregen.sequence.ship.ModuleRef` of a module shipped into this worker's
-    ``local_directory`` (None: the build cache's, building it if missing)."""
+    ``local_directory`` (None: the build cache's, building it if missing); ``force``:
+    render even if the file is done."""
     start = time.perf_counter()
-    header = read_done(frame.path, frame.settings_hash)
+    header = None if force else read_done(frame.path, frame.settings_hash)
     if header is not None:
         return _report(frame, "skipped", time.perf_counter() - start, {},
                        header.get("flaregen_exposure_ev"))

@@ -30,7 +30,7 @@ from .contact import contact_sheet
 from .frames import FrameReport, read_done, render_frame
 from .shot import Frame, Shot, load_shot
 
-__all__ = ["MODULE_MODES", "SequenceResult", "render_sequence"]
+__all__ = ["MODULE_MODES", "SequenceResult", "local_client", "render_sequence"]
 
 MODULE_MODES = ("ship", "cache")
 
@@ -117,9 +117,9 @@ def _dask(client, scheduler: str | None, workers: int):
     if client is not None:
         yield client
         return
-    from distributed import Client, LocalCluster
-
     if scheduler is not None:
+        from distributed import Client
+
         try:
             c = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
@@ -130,9 +130,18 @@ def _dask(client, scheduler: str | None, workers: int):
         finally:
             c.close()
         return
+    with local_client(workers) as c:
+        yield c
+
+
+@contextlib.contextmanager
+def local_client(workers: int = 2):
+    """A client of a local cluster of ``workers`` processes, one thread each, closed
+    afterwards: no dashboard, the scheduler on this machine only."""
+    from distributed import Client, LocalCluster
+
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
         raise OptionError(f"workers must be an integer in 1..256, got {workers!r}")
-    # no dashboard; the scheduler's HTTP endpoint on a free port of this machine only
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
                       scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"}
@@ -140,11 +149,12 @@ def _dask(client, scheduler: str | None, workers: int):
         yield c
 
 
-def _submit(c, frames: list[Frame], refs: dict, stream, progress: bool, total: int):
+def _submit(c, frames: list[Frame], refs: dict, stream, progress: bool, total: int,
+            force: bool):
     """Run one task per frame; returns (reports, failures)."""
     from distributed import as_completed
 
-    futures = {c.submit(render_frame, f, refs.get(f.kernel_key),
+    futures = {c.submit(render_frame, f, refs.get(f.kernel_key), force=force,
                         key=f"flaregen-frame-{f.number}-{f.settings_hash[:12]}",
                         pure=False): f for f in frames}
     bar = _Progress(total, len(frames), progress, stream)
@@ -211,7 +221,7 @@ def render_sequence(shot, *, scheduler: str | None = None, client=None, workers:
             t_frames = time.perf_counter()
             refs, plugin = _ship(c, built) if modules == "ship" else ({}, None)
             try:
-                done, failures = _submit(c, todo, refs, stream, progress, len(frames))
+                done, failures = _submit(c, todo, refs, stream, progress, len(frames), force)
             finally:
                 if plugin is not None:
                     with contextlib.suppress(Exception):

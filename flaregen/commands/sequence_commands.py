@@ -1,0 +1,64 @@
+"""``flaregen sequence SHOT.toml``: a shot's frames rendered on Dask (see
+:mod:`flaregen.sequence`), with progress, a per-frame summary and a contact sheet."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import FlaregenError
+from ..sequence import Shot, render_sequence
+
+__all__ = ["register"]
+
+
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 256:
+        raise argparse.ArgumentTypeError(f"--workers: expected an integer in 1..256, "
+                                         f"got {text!r}")
+    return value
+
+
+def _sequence(args) -> int:
+    shot = Shot.load(args.shot)
+    result = render_sequence(shot, scheduler=args.scheduler, workers=args.workers,
+                             modules=args.modules, force=args.force,
+                             progress=not args.quiet, raise_on_failure=False)
+    print(result.table())
+    built = result.client_builds
+    print(f"{len(result.rendered)} frames rendered, {len(result.skipped)} skipped (done with "
+          f"the same settings), {len(result.failures)} failed, in {result.wall_seconds:.1f} s; "
+          f"{result.kernel_sets} kernel set(s): {built['derived']} derived and "
+          f"{built['compiled']} compiled in the client, "
+          f"{sum(result.worker_builds.values())} builds on the workers")
+    if result.contact_sheet is not None:
+        print(f"contact sheet: {result.contact_sheet}")
+    if result.failures:
+        first = min(result.failures)
+        raise FlaregenError(f"{len(result.failures)} frame(s) failed; frame {first}: "
+                            f"{result.failures[first]}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sequence", help="render a shot (a frame sequence described by a TOML "
+                                        "file) on a Dask cluster",
+                       description="Render every frame of a shot file on Dask: a local "
+                       "cluster by default, or the scheduler given by --scheduler. Frames "
+                       "already written with the same settings are skipped.")
+    p.add_argument("shot", help="the shot file (.toml); see the README's 'Shots' section")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                        "(default: start a local cluster)")
+    p.add_argument("--workers", type=_workers, default=2,
+                   help="worker processes of the local cluster (default 2)")
+    p.add_argument("--modules", choices=("ship", "cache"), default="ship",
+                   help="ship: send the kernel modules built here to the workers (default); "
+                        "cache: workers use their build cache (FLAREGEN_CACHE shared with "
+                        "this machine)")
+    p.add_argument("--force", action="store_true", help="render frames already done too")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(run=_sequence)
