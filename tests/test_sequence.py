@@ -3,6 +3,7 @@ sequential `flaregen render` runs, a worker killed mid-frame, re-runs, shipped k
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -231,6 +232,6 @@ def test_tracks_linear_step_and_monotone_spline():
     # monotone keys: no overshoot, the interpolant stays monotone
     rise = Track((0, 1, 2, 6), ((0.0,), (0.1,), (0.9,), (1.0,)), "spline")
     values = [rise.at(t / 10)[0] for t in range(61)]
-    assert all(b >= a for a, b in zip(values, values[1:], strict=False))
+    assert all(b >= a for a, b in itertools.pairwise(values))
     assert min(values) == 0.0 and max(values) == 1.0
     assert math.isclose(rise.at(2)[0], 0.9)

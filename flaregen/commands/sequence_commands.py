@@ -43,6 +43,24 @@ def _sequence(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from ..sequence.bench import bench_sequence
+
+    r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths)
+    print(f"{r['frames']} frames, {r['width']} px wide, {r['wavelengths']} wavelengths, "
+          f"medians of {r['repeats']} runs in alternation:")
+    print(f"  sequential loop (all cores per frame)   {r['sequential_seconds']:7.2f} s")
+    print(f"  sequential loop (one thread per frame)  {r['sequential_one_thread_seconds']:7.2f} s")
+    print(f"  local Dask cluster, {r['workers']} workers x 1 thread "
+          f"{r['dask_seconds']:7.2f} s  ({r['speedup']:.2f}x the sequential loop; cluster "
+          f"start-up {r['cluster_startup_seconds']:.1f} s apart)")
+    print(f"  kernel sets {r['kernel_sets']}; client builds on the first run "
+          f"{r['client_builds_first_run']} ({r['build_seconds_first_run']:.1f} s), in the "
+          f"whole benchmark {r['client_builds_total']}; worker builds "
+          f"{r['worker_builds_first_run']}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("sequence", help="render a shot (a frame sequence described by a TOML "
                                         "file) on a Dask cluster",
@@ -62,3 +80,13 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="render frames already done too")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(run=_sequence)
+
+    p = sub.add_parser("bench-sequence", help="a shot on the local Dask cluster against a "
+                                              "sequential loop, side by side")
+    p.add_argument("--frames", type=_workers, default=24, help="frames (default 24)")
+    p.add_argument("--repeats", type=_workers, default=3, help="runs of each (default 3)")
+    p.add_argument("--workers", type=_workers, default=2, help="worker processes (default 2)")
+    p.add_argument("--width", type=_workers, default=640, help="image width (default 640)")
+    p.add_argument("--wavelengths", type=_workers, default=12,
+                   help="wavelengths (default 12)")
+    p.set_defaults(run=_bench)
