@@ -197,6 +197,7 @@ keys = [{ frame = 1, x = 1.0, y = 0.5 }, { frame = 4, x = 2.0, y = 1.0 }]
     (lambda t: t + "[render]\nwavelengths = 0\n", "[render]: wavelengths must be"),
     (lambda t: t + "[fstop]\nkeys = [{ frame = 1, value = 0.9 }]\n", "frame 1: f/0.9 is faster"),
     (lambda t: t.replace("frames = [1, 4]\n", ""), "missing key 'frames'"),
+    (lambda t: "half = true\n" + t, "half: half floats lose values below 6e-8"),
 ])
 def test_bad_shot_files_give_one_line_errors(tmp_path, capsys, edit, fragment):
     shot = _write(tmp_path / "shot.toml", edit(GOOD))
@@ -235,3 +236,18 @@ def test_tracks_linear_step_and_monotone_spline():
     assert all(b >= a for a, b in itertools.pairwise(values))
     assert min(values) == 0.0 and max(values) == 1.0
     assert math.isclose(rise.at(2)[0], 0.9)
+
+
+def test_cli_sequence_on_a_running_scheduler(dask_client, tmp_path, capsys):
+    text = GOOD.replace("frames = [1, 4]", "frames = [1, 2]") + (
+        "[render]\nwidth = 160\nheight = 90\nwavelengths = 3\n[contact]\nevery = 1\n")
+    shot = _write(tmp_path / "shot.toml", text)
+    argv = ["sequence", str(shot), "--scheduler", dask_client.scheduler.address]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "sequence: 2/2 frames done" in captured.err and "ETA" in captured.err
+    assert captured.out.startswith("frame  status") and "2 frames rendered, 0 skipped" in (
+        captured.out)
+    assert (tmp_path / "f.0001.exr").is_file() and (tmp_path / "contact.png").is_file()
+    assert main([*argv, "--quiet"]) == 0
+    assert "0 frames rendered, 2 skipped" in capsys.readouterr().out

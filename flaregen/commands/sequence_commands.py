@@ -53,11 +53,14 @@ def _bench(args) -> int:
     print(f"  sequential loop (one thread per frame)  {r['sequential_one_thread_seconds']:7.2f} s")
     print(f"  local Dask cluster, {r['workers']} workers x 1 thread "
           f"{r['dask_seconds']:7.2f} s  ({r['speedup']:.2f}x the sequential loop; cluster "
-          f"start-up {r['cluster_startup_seconds']:.1f} s apart)")
+          f"start-up {r['cluster_startup_seconds']:.1f} s apart); the frames' own times "
+          f"sum to {r['dask_frame_seconds']:.2f} s")
     print(f"  kernel sets {r['kernel_sets']}; client builds on the first run "
           f"{r['client_builds_first_run']} ({r['build_seconds_first_run']:.1f} s), in the "
           f"whole benchmark {r['client_builds_total']}; worker builds "
           f"{r['worker_builds_first_run']}")
+    print("  load average (1 min) before and after: "
+          + ", ".join(f"{v:.2f}" for v in r["load_average"]))
     return 0
 
 

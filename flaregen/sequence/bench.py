@@ -12,6 +12,7 @@ on the workers (0 when the modules are shipped).
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -49,7 +50,8 @@ def _loop(shot: Shot, threads: int | None) -> float:
 def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: int = 640,
                    wavelengths: int = 12) -> dict:
     """Run the comparison (see the module docstring); returns the measured numbers."""
-    seq_all, seq_one, dask = [], [], []
+    seq_all, seq_one, dask, in_frames = [], [], [], []
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="flaregen-bench-") as tmp:
         shot = bench_shot(Path(tmp), frames, width, wavelengths)
         before = build_counts()
@@ -62,6 +64,7 @@ def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: 
                 t = time.perf_counter()
                 result = render_sequence(shot, client=client, force=True, progress=False)
                 dask.append(time.perf_counter() - t)
+                in_frames.append(sum(r.seconds for r in result.reports))
                 first = first or result
                 seq_all.append(_loop(shot, None))
                 seq_one.append(_loop(shot, 1))
@@ -72,6 +75,8 @@ def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: 
             "sequential_one_thread_seconds": statistics.median(seq_one),
             "dask_seconds": statistics.median(dask),
             "speedup": statistics.median(seq_all) / statistics.median(dask),
+            "dask_frame_seconds": statistics.median(in_frames),
+            "load_average": (load_before, os.getloadavg()[0]),
             "kernel_sets": first.kernel_sets,
             "client_builds_first_run": first.client_builds,
             "build_seconds_first_run": first.timings["build_seconds"],

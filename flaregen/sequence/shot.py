@@ -269,6 +269,10 @@ def _parse(data: dict, base: Path, source: str) -> Shot:
     for flag in ("half", "lenient"):
         if not isinstance(data.get(flag, False), bool):
             raise w.error(flag, f"must be true or false, got {data[flag]!r}")
+    if data.get("half") and "pixel_scale" not in data:
+        raise w.error("half", "half floats lose values below 6e-8, which unscaled power "
+                      "per pixel often is: give pixel_scale too (a power of two such as "
+                      "268435456 = 2^28; `flaregen render` prints the one it picks)")
     output = _output(w, data["output"], base)
     contact = _contact(w, data["contact"], base, output) if "contact" in data else None
     return Shot(lens, first, last, output, lights, settings, focus, fstop, contact, scale,
