@@ -55,7 +55,7 @@ from ..lens.adjust import adjusted
 from ..lens.identity import optical_key
 from ..lens.model import Lens
 from ..render.driver import RenderSettings
-from ..render.scene import PointLight
+from ..render.scene import PointLight, emitters_from_lights
 from ..settings import RENDER_OPTIONS
 from .tracks import INTERPOLATIONS, Track
 
@@ -157,7 +157,7 @@ class Shot:
 
     def frame(self, number: int) -> Frame:
         """Frame ``number`` (see :meth:`frames`)."""
-        lights = tuple(PointLight(x, y, max(i, 0.0), colour)
+        lights = tuple(PointLight(x, y, i, colour)
                        for track, colour in self.lights for x, y, i in [track.at(number)])
         settings = self.settings
         if self.fstop is not None:
@@ -167,7 +167,9 @@ class Shot:
             settings = replace(settings, focus=math.inf if dioptres <= 0 else 1.0 / dioptres)
         try:
             settings = settings.validated()
-            kernel_key = optical_key(adjusted(self.lens, settings.fstop, settings.focus))
+            lens = adjusted(self.lens, settings.fstop, settings.focus)
+            emitters_from_lights(lens, list(lights))  # each light inside the field
+            kernel_key = optical_key(lens)
         except FlaregenError as exc:
             raise ShotError(f"{self.source}: frame {number}: {exc}") from None
         return Frame(number, self.frame_path(number), self.lens, lights, settings,
@@ -348,7 +350,15 @@ def _keys(w: _Where, table: dict, where: str, fields: tuple[str, ...], required:
 def _light_values(w: _Where, key: dict, here: str) -> tuple[float, float, float]:
     return (w.number(key["x"], f"{here} x", -89.0, 89.0),
             w.number(key["y"], f"{here} y", -89.0, 89.0),
-            w.number(key.get("intensity", 1.0), f"{here} intensity", 0.0, 1e15))
+            _positive(w, key.get("intensity", 1.0), f"{here} intensity"))
+
+
+def _positive(w: _Where, value, where: str) -> float:
+    value = w.number(value, where, 0.0, 1e15)
+    if value <= 0:
+        raise w.error(where, f"must be a number > 0 (up to 1e15), got {value!r}; a light "
+                      "that fades out ends at a small intensity")
+    return value
 
 
 def _lights(w: _Where, value) -> tuple:
