@@ -55,6 +55,8 @@ def _bench(args) -> int:
           f"{r['dask_seconds']:7.2f} s  ({r['speedup']:.2f}x the sequential loop; cluster "
           f"start-up {r['cluster_startup_seconds']:.1f} s apart); the frames' own times "
           f"sum to {r['dask_frame_seconds']:.2f} s")
+    print(f"  CPU seconds of the frames: {r['cpu_seconds_one_thread_loop']:.2f} s in the "
+          f"one-thread loop, {r['cpu_seconds_dask_frames']:.2f} s on the workers")
     print(f"  kernel sets {r['kernel_sets']}; client builds on the first run "
           f"{r['client_builds_first_run']} ({r['build_seconds_first_run']:.1f} s), in the "
           f"whole benchmark {r['client_builds_total']}; worker builds "

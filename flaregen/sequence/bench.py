@@ -40,17 +40,18 @@ def bench_shot(folder: Path, frames: int, width: int, wavelengths: int) -> Shot:
                           source="bench shot")
 
 
-def _loop(shot: Shot, threads: int | None) -> float:
-    start = time.perf_counter()
+def _loop(shot: Shot, threads: int | None) -> tuple[float, float]:
+    """Wall and CPU seconds of rendering the shot's frames one after another here."""
+    start, cpu = time.perf_counter(), time.process_time()
     for f in shot.frames():
         render_frame(replace(f, settings=replace(f.settings, threads=threads)), force=True)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: int = 640,
                    wavelengths: int = 12) -> dict:
     """Run the comparison (see the module docstring); returns the measured numbers."""
-    seq_all, seq_one, dask, in_frames = [], [], [], []
+    seq_all, seq_one, dask, in_frames, cpu = [], [], [], [], {"one": [], "dask": []}
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="flaregen-bench-") as tmp:
         shot = bench_shot(Path(tmp), frames, width, wavelengths)
@@ -65,9 +66,12 @@ def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: 
                 result = render_sequence(shot, client=client, force=True, progress=False)
                 dask.append(time.perf_counter() - t)
                 in_frames.append(sum(r.seconds for r in result.reports))
+                cpu["dask"].append(sum(r.cpu_seconds for r in result.reports))
                 first = first or result
-                seq_all.append(_loop(shot, None))
-                seq_one.append(_loop(shot, 1))
+                seq_all.append(_loop(shot, None)[0])
+                wall, used = _loop(shot, 1)
+                seq_one.append(wall)
+                cpu["one"].append(used)
         after = build_counts()
     return {"frames": frames, "repeats": repeats, "workers": workers, "width": width,
             "wavelengths": wavelengths, "cluster_startup_seconds": startup,
@@ -76,6 +80,8 @@ def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: 
             "dask_seconds": statistics.median(dask),
             "speedup": statistics.median(seq_all) / statistics.median(dask),
             "dask_frame_seconds": statistics.median(in_frames),
+            "cpu_seconds_one_thread_loop": statistics.median(cpu["one"]),
+            "cpu_seconds_dask_frames": statistics.median(cpu["dask"]),
             "load_average": (load_before, os.getloadavg()[0]),
             "kernel_sets": first.kernel_sets,
             "client_builds_first_run": first.client_builds,

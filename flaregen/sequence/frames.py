@@ -34,7 +34,8 @@ HASH_KEY = "flaregen_settings_hash"
 @dataclass(frozen=True)
 class FrameReport:
     """What happened to one frame: ``status`` rendered or skipped, the seconds it took,
-    where (worker address, process id), the builds it needed, its automatic exposure."""
+    where (worker address, process id), the builds it needed, its automatic exposure and the
+    CPU seconds of its process while it ran."""
 
     number: int
     status: str
@@ -44,6 +45,7 @@ class FrameReport:
     pid: int = 0
     builds: dict = field(default_factory=dict)
     exposure_ev: float | None = None
+    cpu_seconds: float = 0.0
     lights: tuple = ()
     fstop: float | None = None
     focus: float | None = None
@@ -73,10 +75,10 @@ def _where() -> str:
 
 
 def _report(frame: Frame, status: str, seconds: float, builds: dict,
-            exposure: float | None) -> FrameReport:
+            exposure: float | None, cpu: float = 0.0) -> FrameReport:
     s = frame.settings
     return FrameReport(frame.number, status, str(frame.path), seconds, _where(), os.getpid(),
-                       builds, exposure,
+                       builds, exposure, cpu,
                        tuple((li.theta_x_deg, li.theta_y_deg, li.intensity)
                              for li in frame.lights), s.fstop, s.focus)
 
@@ -87,7 +89,7 @@ def render_frame(frame: Frame, module=None, local_directory: str | None = None,
     :class:`~flaregen.sequence.ship.ModuleRef` of a module shipped into this worker's
     ``local_directory`` (None: the build cache's, building it if missing); ``force``:
     render even if the file is done."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     header = None if force else read_done(frame.path, frame.settings_hash)
     if header is not None:
         return _report(frame, "skipped", time.perf_counter() - start, {},
@@ -118,4 +120,5 @@ def render_frame(frame: Frame, module=None, local_directory: str | None = None,
     write_exr(frame.path, result.image * scale, metadata, layers=layers, half=frame.half)
     after = build_counts()
     builds = {k: after[k] - before[k] for k in after}
-    return _report(frame, "rendered", time.perf_counter() - start, builds, ev)
+    return _report(frame, "rendered", time.perf_counter() - start, builds, ev,
+                   time.process_time() - cpu)
