@@ -46,7 +46,8 @@ def _sequence(args) -> int:
 def _bench(args) -> int:
     from ..sequence.bench import bench_sequence
 
-    r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths)
+    r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths,
+                       args.cold)
     print(f"{r['frames']} frames, {r['width']} px wide, {r['wavelengths']} wavelengths, "
           f"medians of {r['repeats']} runs in alternation:")
     print(f"  sequential loop (all cores per frame)   {r['sequential_seconds']:7.2f} s")
@@ -94,4 +95,6 @@ def register(sub) -> None:
     p.add_argument("--width", type=_workers, default=640, help="image width (default 640)")
     p.add_argument("--wavelengths", type=_workers, default=12,
                    help="wavelengths (default 12)")
+    p.add_argument("--cold", action="store_true",
+                   help="start from an empty build cache (the first run builds everything)")
     p.set_defaults(run=_bench)

@@ -6,8 +6,9 @@ with a light sweeping across the frame, ``frames`` frames. Side by side, repeate
 (each frame checked, rendered with all cores and written, as a `flaregen render` per frame
 does without the process start), the same loop with one thread per frame, and the shot on a
 local cluster of ``workers`` processes with one thread each (the cluster's start-up timed
-apart). Kernel builds are counted in the client (once per kernel set, on the first run) and
-on the workers (0 when the modules are shipped).
+apart). Kernel builds are counted in the client (once per kernel set, on the first run, if
+the cache does not hold it yet; ``cold`` starts from an empty cache) and on the workers (0
+when the modules are shipped).
 """
 
 from __future__ import annotations
@@ -49,8 +50,20 @@ def _loop(shot: Shot, threads: int | None) -> tuple[float, float]:
 
 
 def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: int = 640,
-                   wavelengths: int = 12) -> dict:
-    """Run the comparison (see the module docstring); returns the measured numbers."""
+                   wavelengths: int = 12, cold: bool = False) -> dict:
+    """Run the comparison (see the module docstring); returns the measured numbers.
+    ``cold``: in a new, empty build cache (the first run then builds the bindings too)."""
+    if cold:
+        with tempfile.TemporaryDirectory(prefix="flaregen-bench-cache-") as cache:
+            previous = os.environ.get("FLAREGEN_CACHE")
+            os.environ["FLAREGEN_CACHE"] = cache
+            try:
+                return bench_sequence(frames, repeats, workers, width, wavelengths)
+            finally:
+                if previous is None:
+                    os.environ.pop("FLAREGEN_CACHE", None)
+                else:
+                    os.environ["FLAREGEN_CACHE"] = previous
     seq_all, seq_one, dask, in_frames, cpu = [], [], [], [], {"one": [], "dask": []}
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="flaregen-bench-") as tmp:

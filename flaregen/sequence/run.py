@@ -137,15 +137,18 @@ def _dask(client, scheduler: str | None, workers: int):
 @contextlib.contextmanager
 def local_client(workers: int = 2):
     """A client of a local cluster of ``workers`` processes, one thread each, closed
-    afterwards: no dashboard, the scheduler on this machine only."""
+    afterwards: no dashboard, no statistical profiler in the workers (it samples every
+    task's stack every 10 ms), the scheduler on this machine only."""
+    import dask
     from distributed import Client, LocalCluster
 
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
         raise OptionError(f"workers must be an integer in 1..256, got {workers!r}")
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
-                      scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"}
-                      ) as cluster, Client(cluster) as c:
+    options = {"n_workers": workers, "threads_per_worker": 1, "processes": True,
+               "host": "127.0.0.1", "dashboard_address": None, "silence_logs": logging.ERROR,
+               "scheduler_kwargs": {"dashboard": False, "dashboard_address": ":0"}}
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(**options) as cluster, Client(cluster) as c:
         yield c
 
 
