@@ -450,8 +450,8 @@ def run_sweep(lens: Lens, ghost, degree: int, dtype: str = "float32", rays: int 
     # the whole pupil is sampled so that every level draws the same rays (the pre-pass would
     # keep slightly different cells for each kernel): the difference is the polynomials' alone;
     # normal-incidence coatings, so that the render uses exactly the timed kernel
-    options = {"fresnel": "normal", "width": 192, "height": 108, "wavelengths": 1, "samples": samples,
-               "ghosts_only": True, "ghosts": (tuple(ghost),), "degree": degree,
+    options = {"fresnel": "normal", "width": 192, "height": 108, "wavelengths": 1,
+               "samples": samples, "ghosts_only": True, "ghosts": (tuple(ghost),), "degree": degree,
                "dtype": dtype, "form": "horner", "layout": "baked", "restrict_pupil": False,
                "method": "splat"}
     x = None

@@ -3,10 +3,11 @@
 Takes the indices on both sides, an optional coating (a quarter-wave :class:`Coating`, or a
 :class:`~flaregen.lens.thinfilm.FilmStack` of layers given by index and thickness) and a
 wavelength; returns the power reflectance R (the transmittance is 1 - R; the films are
-lossless so R is the same from either side). Bare interface: R = ((n1 - n2) / (n1 + n2))^2. Coated: a quarter-wave film of
-index n_c and thickness lambda0 / (4 n_c) between the outer medium (air) and the glass, by the
-thin-film (Airy) formula r = (r01 + r12 e^{-2 i delta}) / (1 + r01 r12 e^{-2 i delta}) with
-delta = 2 pi n_c d / lambda.
+lossless so R is the same from either side). Bare interface: R = ((n1 - n2) / (n1 + n2))^2.
+Quarter-wave coating: a film of index n_c and thickness lambda0 / (4 n_c) between the outer
+medium (air) and the glass, by the thin-film (Airy) formula
+r = (r01 + r12 e^{-2 i delta}) / (1 + r01 r12 e^{-2 i delta}) with delta = 2 pi n_c d / lambda.
+A film stack: :func:`flaregen.lens.thinfilm.reflectance` at normal incidence.
 """
 
 from __future__ import annotations
