@@ -76,28 +76,36 @@ class LandingSamples:
         return self.landed / max(self.drawn, 1)
 
 
-def landing_samples(lens: Lens, ghost, wavelength_nm: float | None, count: int, seed: int = 0,
+def landing_samples(lens: Lens, ghost, wavelength_nm, count: int, seed: int = 0,
                     max_draws: int = 4_000_000, batch: int = 50_000) -> LandingSamples:
     """Draw domain rays until ``count`` land on the sensor (or ``max_draws`` are used).
 
-    ``wavelength_nm=None`` draws a wavelength per ray (for spectral systems). Results are
-    cached per arguments (read-only arrays), so measuring several degrees of one path traces
-    once.
+    ``wavelength_nm``: one wavelength; None to draw a wavelength per ray over 440-660 nm (for
+    spectral systems); or a sequence of wavelengths, one drawn per ray among them (a shared
+    sample of a path at several wavelengths, traced in one batched call). With a wavelength
+    per ray, ``inputs`` has it as a fifth column. Results are cached per arguments
+    (read-only arrays), so measuring several degrees of one path traces once.
     """
     refl = reflections_of(ghost)
-    wl = None if wavelength_nm is None else float(wavelength_nm)
+    if wavelength_nm is None or np.ndim(wavelength_nm) == 0:
+        wl = None if wavelength_nm is None else float(wavelength_nm)
+    else:
+        wl = tuple(float(w) for w in wavelength_nm)
     return _landing_samples(lens, refl, wl, int(count), int(seed), int(max_draws), int(batch))
 
 
 @functools.lru_cache(maxsize=64)
 def _landing_samples(lens, ghost, wavelength_nm, count, seed, max_draws, batch):
     rng = np.random.default_rng(seed)
-    spectral = wavelength_nm is None
+    choices = np.array(wavelength_nm) if isinstance(wavelength_nm, tuple) else None
+    spectral = wavelength_nm is None or choices is not None
     kept_in, kept_out, kept_stop, kept_hits, drawn = [], [], [], [], 0
     have = 0
     while have < count and drawn < max_draws:
         n = int(min(batch, max_draws - drawn))
         x = sample_domain(lens, n, rng, spectral)
+        if choices is not None:
+            x[:, 4] = choices[rng.integers(0, len(choices), n)]
         wl = x[:, 4] if spectral else wavelength_nm
         result = trace(lens, x[:, :4], wl, ghost=ghost, return_hits=True)
         ok = result.valid & on_sensor(lens, result.rays[:, :2])

@@ -10,8 +10,9 @@ kernel per path and wavelength) or nothing when the wavelength is the kernels' f
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -99,7 +100,10 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
                  wavelengths: int | Sequence[float] = 12, form: str = "horner",
                  prune: Sequence[str] | None = None, layout: str = "baked",
                  primary: bool = True, ghosts: Sequence | None = None,
-                 rims: bool = True, jacobian: bool = False) -> dict[str, PolySystem]:
+                 rims: bool = True, jacobian: bool = False, *,
+                 on_path: Callable[[dict[str, PolySystem]], None] | None = None,
+                 refit_workers: int | None = None, refit_cache=None,
+                 stage: Callable[[str, str], None] | None = None) -> dict[str, PolySystem]:
     """The systems the renderer needs for ``lens``.
 
     Args:
@@ -115,44 +119,80 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
             (:func:`flaregen.vignetting.clipping_events`), so renders clip there too.
         jacobian: add the Jacobian outputs (:func:`flaregen.poly.jacobian.with_jacobian`),
             which the raster renderer needs.
+        on_path: called with each path's finished kernels as soon as they are ready (in
+            path order), e.g. to start compiling their unit while later paths derive.
+        refit_workers: worker processes for refits (default 2; 1 refits in this process).
+        refit_cache: the cache folder of refit results (default: the build cache's);
+            False to refit without caching.
+        stage: ``stage(name, detail)`` is called as each step starts (``derive``,
+            ``refit``), for a progress display.
 
     The kernels of one path share one exponent structure across wavelengths (the union of
-    the terms pruning keeps at each), so they share one compiled unit.
+    the terms pruning keeps at each), so they share one compiled unit. Refits run after
+    pruning, one job per path (:mod:`flaregen.passes.refit_jobs`: cached, in parallel over
+    paths, a joint refit over a path's wavelengths), while the later paths derive.
     """
+    from .passes.refit_jobs import RefitJob, RefitRunner
+
     del form  # the form is chosen when generating code; kept in the signature for callers
     if layout not in LAYOUTS:
         raise OptionError(f"unknown layout {layout!r}; accepted: {', '.join(LAYOUTS)}")
     wls = (render_wavelengths(wavelengths) if isinstance(wavelengths, int | np.integer)
            else np.asarray(wavelengths, dtype=float))
     specs = [] if not prune else [prune] if isinstance(prune, str) else list(prune)
+    shaping, refits = _split_refits(specs)
+    note = stage or (lambda name, detail: None)
+
+    def finish(per_path: dict[str, PolySystem]) -> dict[str, PolySystem]:
+        done = {k: with_jacobian(s) if jacobian else s for k, s in per_path.items()}
+        if on_path is not None:
+            on_path(done)
+        return done
+
     systems: dict[str, PolySystem] = {}
-    for path in lens_paths(lens, primary, bounces, ghosts):
-        clipped = clipping_events(lens, path) if rims else ()
-        if layout == "spectral":
-            per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
-                                                              rims=clipped)}
-        else:
-            per_path = {kernel_name(path, k): system for k, system in enumerate(
-                ghost_systems(lens, path, degree, wls, rims=clipped))}
-        for name, system in _shared_structure(per_path, specs, lens).items():
-            systems[name] = with_jacobian(system) if jacobian else system
+    pending = []
+    runner = RefitRunner(refit_cache, refit_workers) if refits else contextlib.nullcontext()
+    with runner:
+        for path in lens_paths(lens, primary, bounces, ghosts):
+            note("derive", path_name(path))
+            clipped = clipping_events(lens, path) if rims else ()
+            if layout == "spectral":
+                per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
+                                                                  rims=clipped)}
+            else:
+                per_path = {kernel_name(path, k): system for k, system in enumerate(
+                    ghost_systems(lens, path, degree, wls, rims=clipped))}
+            shaped = _shared_structure(per_path, shaping, lens, unite=bool(refits))
+            if refits:
+                pending.append(runner.submit(RefitJob(tuple(shaped), tuple(shaped.values()),
+                                                      tuple(refits))))
+            else:
+                systems.update(finish(shaped))
+        for job in pending:
+            note("refit", path_name(job.job.systems[0].info.ghost))
+            systems.update(finish(dict(zip(job.job.names, job.result(), strict=True))))
     return systems
 
 
-def _shared_structure(systems: dict[str, PolySystem], specs: list, lens) -> dict:
-    """Apply the passes to every system of one path, giving them one structure: the pruning
-    passes run per system, their kept terms are united, then the passes after the last
-    pruning one (refit) run on the united structure."""
-    if not specs:
-        return systems
-    names = [s.split(":", 1)[0].strip().lower() for s in specs]
+def _split_refits(specs: list) -> tuple[list, list]:
+    """The pass specs up to the last non-refit pass, and the refits after it."""
+    names = [str(s).split(":", 1)[0].strip().lower() for s in specs]
     cut = max((i + 1 for i, n in enumerate(names) if n != "refit"), default=0)
-    pruned = {k: apply_passes(s, specs[:cut], lens=lens) for k, s in systems.items()}
+    return specs[:cut], specs[cut:]
+
+
+def _shared_structure(systems: dict[str, PolySystem], specs: list, lens,
+                      unite: bool = False) -> dict:
+    """Apply the (pruning) passes to every system of one path, giving them one structure:
+    the passes run per system and their kept terms are united (a term one system drops
+    takes its pruned-away coefficient back from that system's unpruned form). Without
+    passes the systems are returned as they are, unless ``unite`` asks for one structure."""
+    if not specs and not unite:
+        return systems
+    pruned = {k: apply_passes(s, specs, lens=lens) for k, s in systems.items()}
     united = _united(list(pruned.values()))
-    full = {k: _restricted(systems[k], united) for k in systems}
-    if cut == len(specs):
-        return {k: _restricted(pruned[k], united, fill=full[k]) for k in systems}
-    return {k: apply_passes(full[k], specs[cut:], lens=lens) for k in systems}
+    return {k: _restricted(pruned[k], united, fill=_restricted(systems[k], united))
+            for k in systems}
 
 
 def _united(systems: list[PolySystem]) -> list[set]:

@@ -27,7 +27,11 @@ from .lens.glass import checked_wavelengths
 from .lens.model import Lens
 from .path import Event, path_events
 
-__all__ = ["Status", "TraceResult", "trace"]
+__all__ = ["TRACE_COUNTS", "Status", "TraceResult", "trace"]
+
+# Calls of :func:`trace` and rays traced in this process (instrumentation: tests and
+# benchmarks count the tracing that a cached or shared step avoids).
+TRACE_COUNTS = {"calls": 0, "rays": 0}
 
 
 class Status(IntEnum):
@@ -94,6 +98,8 @@ def trace(lens: Lens, rays, wavelength_nm=550.0, ghost=None, *, clip: bool = Tru
         return_hits: also return every hit point.
     """
     arr = _as_rays(rays)
+    TRACE_COUNTS["calls"] += 1
+    TRACE_COUNTS["rays"] += arr.shape[0]
     events = path_events(lens, ghost)
     wl = checked_wavelengths(wavelength_nm)
     n_rays = arr.shape[0]

@@ -12,6 +12,8 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
                              the pid of its last holder
     logs/                    full compiler output of failed runs
     recipes/<hash>.json      recipe -> module key (a lens's kernel set, to skip regenerating)
+    refits/<key>.json        refitted coefficients (content-addressed data, see
+                             :meth:`Cache.load_blob`), with ``<key>.sha256`` beside each
     quarantine/              damaged entries, moved aside for inspection
     tmp/                     staging; entries older than a day are swept
 
@@ -49,7 +51,8 @@ _FORMAT = 2  # 2: manifests and object records carry a sha256
 _STALE_SECONDS = 24 * 3600
 _QUARANTINE_SECONDS = 7 * 24 * 3600
 _LOCK_TIMEOUT = 1800.0
-_SUBDIRS = ("objects", "sources", "modules", "locks", "logs", "recipes", "tmp")
+_SUBDIRS = ("objects", "sources", "modules", "locks", "logs", "recipes", "refits", "tmp")
+_BLOB_KINDS = ("refits",)
 _HINT = "set FLAREGEN_CACHE to choose another cache folder"
 
 _digest_lock = threading.Lock()
@@ -306,6 +309,47 @@ class Cache:
         except (OSError, ValueError, KeyError, TypeError):
             return None
 
+    # --- data blobs (refits) ------------------------------------------------------------
+
+    def blob_path(self, kind: str, key: str) -> Path:
+        if kind not in _BLOB_KINDS or not key.isalnum():
+            raise CacheError(f"no cache entry kind {kind!r} with key {key!r}")
+        return self.root / kind / f"{key}.json"
+
+    def store_blob(self, kind: str, key: str, data: bytes) -> None:
+        """Store ``data`` under ``kind/key`` atomically, its sha256 written first beside it
+        (only a warning if the cache is read-only: the caller has the data)."""
+        target = self.blob_path(kind, key)
+        try:
+            for path, payload in ((target.with_suffix(".sha256"),
+                                   hashlib.sha256(data).hexdigest().encode()), (target, data)):
+                fd, tmp = tempfile.mkstemp(prefix=f"{key[:16]}-", dir=self.root / "tmp")
+                with os.fdopen(fd, "wb") as handle:
+                    handle.write(payload)
+                os.replace(tmp, path)
+        except OSError as exc:
+            warnings.warn(f"cannot store a {kind} entry in the build cache {self.root}: "
+                          f"{exc.strerror or exc}", CacheWarning, stacklevel=2)
+
+    def load_blob(self, kind: str, key: str) -> bytes | None:
+        """The data stored under ``kind/key``, or None when absent; an entry that does not
+        match its recorded sha256 is quarantined with a warning (and None returned, so the
+        caller recomputes and stores it again)."""
+        target = self.blob_path(kind, key)
+        try:
+            data = target.read_bytes()
+            recorded = target.with_suffix(".sha256").read_text().strip()
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            self._quarantine([target, target.with_suffix(".sha256")], f"unreadable ({exc})")
+            return None
+        if hashlib.sha256(data).hexdigest() != recorded:
+            self._quarantine([target, target.with_suffix(".sha256")],
+                             "content differs from its sha256")
+            return None
+        return data
+
     # --- recipes -----------------------------------------------------------------------
 
     def recipe_module(self, recipe_hash: str) -> str | None:
@@ -450,6 +494,7 @@ class Cache:
         counts = {"modules": _count(self.root / "modules", "*"),
                   "objects": _count(self.root / "objects", "*.o"),
                   "recipes": _count(self.root / "recipes", "*.json"),
+                  "refits": _count(self.root / "refits", "*.json"),
                   "logs": _count(self.root / "logs", "*.log"),
                   "sources": _count(self.root / "sources", "*"),
                   "quarantine": _count(self.root / "quarantine", "*"),
@@ -466,8 +511,8 @@ class Cache:
         as ``busy``. Returns the counts removed per kind, ``busy`` and ``bytes`` freed."""
         limit = time.time() - older_than if older_than is not None else float("inf")
         before = _tree_bytes(self.root)
-        done = {"modules": 0, "objects": 0, "sources": 0, "recipes": 0, "logs": 0,
-                "quarantine": 0, "busy": 0}
+        done = {"modules": 0, "objects": 0, "sources": 0, "recipes": 0, "refits": 0,
+                "logs": 0, "quarantine": 0, "busy": 0}
         with self.writing("clean"):
             for folder in _old(self.root / "modules", "*", limit):
                 self._clean_key(folder.name, done, "modules",
@@ -479,9 +524,11 @@ class Cache:
                 if not self.object_path(folder.name).exists():  # a unit that failed
                     self._clean_key(folder.name, done, "sources",
                                     lambda f=folder: shutil.rmtree(f, ignore_errors=True))
-            for kind, pattern in (("recipes", "*.json"), ("logs", "*.log")):
+            for kind, pattern in (("recipes", "*.json"), ("refits", "*.json"),
+                                  ("logs", "*.log")):
                 for path in _old(self.root / kind, pattern, limit):
                     path.unlink(missing_ok=True)
+                    path.with_suffix(".sha256").unlink(missing_ok=True)
                     done[kind] += 1
             done["quarantine"] = _remove_older(self.root / "quarantine", limit)
             _remove_older(self.root / "tmp", min(limit, time.time() - 3600))

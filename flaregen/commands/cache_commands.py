@@ -9,7 +9,7 @@ from ..errors import OptionError
 
 __all__ = ["register"]
 
-_KINDS = ("modules", "objects", "recipes", "logs", "sources", "quarantine", "tmp")
+_KINDS = ("modules", "objects", "recipes", "logs", "sources", "quarantine", "refits", "tmp")
 
 
 def _size(n: int) -> str:
@@ -55,7 +55,7 @@ def _clean(args) -> int:
     older = None if args.older_than is None else args.older_than * 86400
     done = cache.clean(older)
     removed = ", ".join(f"{done[kind]} {kind}" for kind in ("modules", "objects", "recipes",
-                                                            "logs", "quarantine"))
+                                                            "refits", "logs", "quarantine"))
     busy = f"; kept {done['busy']} in use by a running build" if done["busy"] else ""
     print(f"removed {removed} from {cache.root}; freed {_size(done['bytes'])}{busy}")
     return 0

@@ -25,9 +25,10 @@ from ..outputs import Role
 from ..poly.system import PolySystem, monomial_values, power_table
 from .registry import register_pass
 
-__all__ = ["MIN_SAMPLES_PER_TERM", "refit"]
+__all__ = ["MIN_SAMPLES_PER_TERM", "SPECTRAL_DEGREE", "refit", "refit_wavelengths"]
 
 MIN_SAMPLES_PER_TERM = 10
+SPECTRAL_DEGREE = 4  # Chebyshev degree in wavelength of a joint refit's coefficients
 
 
 def _targets(system: PolySystem, data) -> list[np.ndarray]:
@@ -102,20 +103,117 @@ def refit(system: PolySystem, lens=None, ghost="auto", wavelength_nm="auto",
     offsets, scales = _normalisation(system, lens)
     u = (data.inputs[:, :system.n_inputs] - np.array(offsets)) / np.array(scales)
     powers = power_table(u, system.degree)
-    coefs, residuals = [], []
-    for exps, target in zip(system.exponents, _targets(system, data), strict=True):
-        a = monomial_values(powers, exps)
-        norms = np.linalg.norm(a, axis=0)
-        norms[norms == 0.0] = 1.0
-        solution = np.linalg.lstsq(a / norms, target, rcond=None)[0] / norms
-        coefs.append(solution)
-        residuals.append(float(np.sqrt(np.mean((a @ solution - target) ** 2))))
+    coefs, residuals = _solve(system, powers, _targets(system, data), lambda a: a)
     return system.with_terms(
         system.exponents, coefs, f"refit:{data.count}", input_offset=offsets,
         input_scale=scales,
         notes={"refit_samples": data.count, "refit_drawn": data.drawn,
                "refit_landing_fraction": data.landing_fraction,
                "refit_rms": tuple(residuals)})
+
+
+def _solve(system: PolySystem, powers, targets, expand):
+    """Least squares per output; outputs with the same exponents share one factorisation
+    (a matrix right-hand side). ``expand(monomials)`` gives the design matrix's columns.
+    Returns the solutions (in ``expand``'s column order) and each output's RMS residual."""
+    groups: dict[bytes, list[int]] = {}
+    for k, exps in enumerate(system.exponents):
+        groups.setdefault(np.ascontiguousarray(exps).tobytes() + bytes([len(exps)]),
+                          []).append(k)
+    coefs: list = [None] * system.n_outputs
+    residuals: list = [0.0] * system.n_outputs
+    for ks in groups.values():
+        a = expand(monomial_values(powers, system.exponents[ks[0]]))
+        b = np.column_stack([targets[k] for k in ks])
+        norms = np.linalg.norm(a, axis=0)
+        norms[norms == 0.0] = 1.0
+        solution = np.linalg.lstsq(a / norms, b, rcond=None)[0] / norms[:, None]
+        rms = np.sqrt(np.mean((a @ solution - b) ** 2, axis=0))
+        for j, k in enumerate(ks):
+            coefs[k], residuals[k] = solution[:, j], float(rms[j])
+    return coefs, residuals
+
+
+def _chebyshev(t: np.ndarray, degree: int) -> np.ndarray:
+    """Chebyshev polynomials T_0..T_degree at ``t`` (in [-1, 1]), as columns."""
+    out = np.empty((len(t), degree + 1))
+    out[:, 0] = 1.0
+    if degree >= 1:
+        out[:, 1] = t
+    for j in range(2, degree + 1):
+        out[:, j] = 2.0 * t * out[:, j - 1] - out[:, j - 2]
+    return out
+
+
+def refit_wavelengths(systems: list[PolySystem], lens=None, samples: int = 40000,
+                      seed: int = 0, max_draws: int = 8_000_000,
+                      spectral_degree: int = SPECTRAL_DEGREE) -> list[PolySystem]:
+    """One joint refit of a path's baked kernels at several wavelengths (one structure).
+
+    The coefficients become polynomials in wavelength (Chebyshev, degree
+    ``min(spectral_degree, wavelengths - 1)``, over the kernels' wavelength span), fitted in
+    one least-squares solve to ``samples`` landing rays that share one draw of pupil
+    positions and directions, each at one of the kernels' wavelengths (traced in one batched
+    call); then each kernel takes its wavelength's coefficients. Pooling the wavelengths
+    needs a fraction of the rays of one refit per wavelength for the same accuracy.
+
+    Args:
+        systems: kernels of one path, each with a baked wavelength, all with one structure.
+        samples: landing rays in all (at least 10 per unknown of the largest output).
+        seed, max_draws: as :func:`refit`.
+    """
+    first = systems[0]
+    lens = lens if lens is not None else first.info.lens
+    if lens is None:
+        raise OptionError("refit needs the lens (the system does not name one)")
+    if "lambda" in first.inputs or any(s.info.wavelength_nm is None for s in systems):
+        raise OptionError("refit_wavelengths takes kernels with a baked wavelength each")
+    if any(len(s.exponents) != len(first.exponents) or not all(
+            np.array_equal(a, b) for a, b in zip(s.exponents, first.exponents, strict=True))
+           for s in systems[1:]):
+        raise OptionError("refit_wavelengths takes kernels of one exponent structure")
+    wls = np.array([s.info.wavelength_nm for s in systems], dtype=float)
+    distinct = np.unique(wls)
+    order = min(int(spectral_degree), len(distinct) - 1)
+    needed = MIN_SAMPLES_PER_TERM * (order + 1) * max(first.terms_per_output, default=1)
+    if samples < needed:
+        raise FitError(f"joint refit of {first.terms} terms at {len(distinct)} wavelengths "
+                       f"needs samples >= {needed}, got {samples}")
+    ghost = first.info.ghost
+    data = landing_samples(lens, ghost, tuple(distinct), samples, seed, max_draws=max_draws)
+    path = "primary path" if ghost is None else f"ghost {tuple(ghost)}"
+    if data.count < needed:
+        raise FitError(f"refit of {path}: only {data.count} of {data.drawn} drawn rays pass the "
+                       f"apertures and land on the sensor; {needed} are needed for "
+                       f"{max(first.terms_per_output)} terms per output at {order + 1} "
+                       "wavelength terms (prune first, or raise max_draws)")
+    lo, hi = float(distinct[0]), float(distinct[-1])
+    half = 0.5 * (hi - lo) if hi > lo else 1.0
+
+    def t_of(w):
+        return (np.asarray(w, dtype=float) - 0.5 * (lo + hi)) / half
+
+    offsets, scales = _normalisation(first, lens)
+    u = (data.inputs[:, :first.n_inputs] - np.array(offsets)) / np.array(scales)
+    cheb = _chebyshev(t_of(data.inputs[:, first.n_inputs]), order)
+
+    def expand(m):
+        return (m[:, :, None] * cheb[:, None, :]).reshape(len(m), -1)
+
+    solutions, residuals = _solve(first, power_table(u, first.degree),
+                                  _targets(first, data), expand)
+    out = []
+    for system, w in zip(systems, wls, strict=True):
+        at = _chebyshev(t_of([w]), order)[0]
+        coefs = [sol.reshape(-1, order + 1) @ at for sol in solutions]
+        out.append(system.with_terms(
+            system.exponents, coefs, f"refit:{data.count}/{len(distinct)}wl",
+            input_offset=offsets, input_scale=scales,
+            notes={"refit_samples": data.count, "refit_drawn": data.drawn,
+                   "refit_landing_fraction": data.landing_fraction,
+                   "refit_rms": tuple(residuals), "refit_wavelengths": len(distinct),
+                   "refit_spectral_degree": order}))
+    return out
 
 
 def _samples_option(value: str) -> dict:
