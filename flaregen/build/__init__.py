@@ -80,13 +80,19 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
     return _import(plan.key, found, from_cache, start, cache)
 
 
-def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None) -> Module:
+def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None,
+                 stage=None, pipelined: bool = False) -> Module:
     """The module of a *recipe*: a JSON-able description of what ``make_sources()`` generates.
 
     A warm cache maps the recipe (with the compiler, flags, runtime headers and the text of
     flaregen's own code and templates) straight to its published module, so a repeated render
     skips deriving, pruning and printing hundreds of kernels; otherwise ``make_sources()`` is
     called, built as usual and the mapping recorded.
+
+    With ``pipelined``, ``make_sources(pipeline)`` is given a :class:`.pipeline.Pipeline`
+    that is already compiling the bindings, and to which it hands each path's kernels as
+    they are derived (``pipeline.kernels_ready``), so their units compile meanwhile;
+    ``stage(name, detail)`` hears of every step (derive, refit, generate, compile, link).
     """
     compiler = find_compiler()
     choice = requested_flags(None)
@@ -98,9 +104,30 @@ def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None) -
         found = _lookup(key, cache)
         if found is not None:
             return _import(key, found, True, time.perf_counter(), cache)
-    module = build(make_sources(), cache_dir=cache_dir, progress=progress)
+    if not pipelined:
+        module = build(make_sources(), cache_dir=cache_dir, progress=progress)
+    else:
+        from .pipeline import Pipeline
+
+        with Pipeline(cache_dir, _jobs(None), stage) as pipe:
+            sources = make_sources(pipe)
+            module = build(sources, cache_dir=cache_dir, progress=_staged(progress, stage))
     cache.record_recipe(digest, module.key)
     return module
+
+
+def _staged(progress, stage):
+    """The final build's progress callback, also telling ``stage`` of the link."""
+    if stage is None:
+        return progress
+
+    def report(done: int, total: int, label: str) -> None:
+        stage("linked" if label == "link" else "final", label)
+        if done == total - 1:  # every unit is there: the link runs next
+            stage("link", "")
+        if progress is not None:
+            progress(done, total, label)
+    return report
 
 
 def _recipe_hash(recipe: dict, compiler: Compiler, flags, runtime: Path) -> str:

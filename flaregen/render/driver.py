@@ -37,7 +37,7 @@ from ..lens.identity import optical_key
 from ..lens.model import Lens
 from ..outputs import OutputSpec, Role, render_outputs
 from ..path import path_events
-from ..progress import Progress
+from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
 from .exact import exact_evaluator, exact_outputs
@@ -154,17 +154,18 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
               "layout": settings.layout, "paths": repr(paths), "form": settings.form,
               "dtype": settings.dtype, "jacobian": jacobian}
 
-    def sources():
+    def sources(pipe):  # units compile as their paths are derived (build.pipeline)
         systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
                                prune=settings.passes, layout=settings.layout,
-                               primary=None in paths, ghosts=ghosts, jacobian=jacobian)
+                               primary=None in paths, ghosts=ghosts, jacobian=jacobian,
+                               on_path=lambda s: pipe.kernels_ready(s, settings.form,
+                                                                    settings.dtype),
+                               stage=pipe.stage)
+        pipe.stage("generate", f"{len(systems)} kernels")
         return generate(systems, form=settings.form, dtype=settings.dtype)
 
-    with Progress(len(paths) * settings.wavelengths + 2, "build", enabled=progress) as bar:
-        def report(done, total, label):
-            bar.total = max(total, 1)
-            bar.advance(done - bar.done, label)
-        return build_recipe(recipe, sources, progress=report)
+    with StageProgress("build", len(paths), enabled=progress) as bar:
+        return build_recipe(recipe, sources, stage=bar.stage, pipelined=True)
 
 
 def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[int]]:
