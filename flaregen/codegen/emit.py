@@ -113,7 +113,9 @@ def pack_coefficients(system: PolySystem, order: np.ndarray, normalised: bool) -
     return np.concatenate([offsets, inv_scales, flat])
 
 
-def _unit_text(env, unit: _Unit) -> str:
+def _unit_text(env, unit: _Unit, inline: np.ndarray | None = None) -> str:
+    """The unit's C++; with ``inline`` (a coefficient block) the unit carries that block
+    itself and ignores the pointer it is passed (the per-kernel layout)."""
     s = unit.spec
     n = s.n_inputs
     header = 2 * n if s.normalised else 0
@@ -133,7 +135,11 @@ def _unit_text(env, unit: _Unit) -> str:
         ctype=CTYPES[s.dtype], int_tables=list(unit.int_tables), n_inputs=n,
         n_outputs=s.n_outputs, body=list(unit.body), symbol=s.name, header=header,
         n_terms=sum(s.terms_per_output), ray_loads=", ".join(loads),
-        scalar_loads=", ".join(scalar))
+        scalar_loads=", ".join(scalar),
+        inline_lines=[] if inline is None else _wrap(
+            [format_literal(float(v), s.dtype) for v in inline] or ["0"], 4),
+        inline_size=0 if inline is None else max(len(inline), 1),
+        coef_source="coef" if inline is None else "fg_coef")
 
 
 def _quoted(names) -> str:
@@ -197,8 +203,12 @@ def _checked(name, system, form, dtype, input_bounds) -> PolySystem:
     return system
 
 
+COEFFICIENT_LAYOUTS = ("data", "inline")
+
+
 def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str = "float32",
-             out: str | Path | None = None, input_bounds=None) -> GeneratedSources:
+             out: str | Path | None = None, input_bounds=None,
+             coefficients: str = "data") -> GeneratedSources:
     """Emit the C++ units of a module holding one kernel per named system.
 
     Args:
@@ -209,25 +219,39 @@ def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str
         out: if given, also write the files into this folder (see :func:`write_sources`).
         input_bounds: max |raw input| per input for the range check of systems that do not
             name a lens (optional).
+        coefficients: ``data`` (a unit per structure, coefficient blocks in the registry)
+            or ``inline`` (the former layout, kept for comparisons: a unit per kernel
+            holding its own coefficient literals).
     """
     if dtype not in CTYPES:
         raise OptionError(f"unknown dtype {dtype!r}; accepted: {', '.join(CTYPES)}")
     if not systems:
         raise OptionError("generate needs at least one system")
+    if coefficients not in COEFFICIENT_LAYOUTS:
+        raise OptionError(f"unknown coefficient layout {coefficients!r}; accepted: "
+                          f"{', '.join(COEFFICIENT_LAYOUTS)}")
     env = environment()
+    inline: dict[str, np.ndarray] = {}
     units: dict[str, _Unit] = {}
     kernels: list[tuple[KernelSpec, np.ndarray]] = []
     for name, system in systems.items():
         kernel_form = form[name] if isinstance(form, Mapping) else form
         system = _checked(name, system, kernel_form, dtype, input_bounds)
         unit_name, normalised = _structure_key(system, kernel_form, dtype)
-        if unit_name not in units:
-            units[unit_name] = _lower_unit(unit_name, system, kernel_form, dtype, normalised)
+        shape = units.get(unit_name) or _lower_unit(unit_name, system, kernel_form, dtype,
+                                                    normalised)
+        block = pack_coefficients(system, shape.order, normalised)
+        if coefficients == "inline":
+            digest = hashlib.sha256(unit_name.encode() + block.astype(dtype).tobytes())
+            unit_name = "u_" + digest.hexdigest()[:20]
+            shape = replace(shape, spec=replace(shape.spec, name=unit_name))
+            inline[unit_name] = block
+        units.setdefault(unit_name, shape)
         unit = units[unit_name]
-        kernels.append((_kernel_spec(name, system, unit.spec),
-                        pack_coefficients(system, unit.order, normalised)))
+        kernels.append((_kernel_spec(name, system, unit.spec), block))
     ordered = sorted(units.values(), key=lambda u: u.spec.name)
-    files = [(f"{u.spec.name}.cpp", _unit_text(env, u)) for u in ordered]
+    files = [(f"{u.spec.name}.cpp", _unit_text(env, u, inline.get(u.spec.name)))
+             for u in ordered]
     files.append(("registry.cpp", _registry_text(env, [u.spec for u in ordered], kernels,
                                                  dtype)))
     sources = GeneratedSources(files=tuple(files), kernels=tuple(k for k, _ in kernels),

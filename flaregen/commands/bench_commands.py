@@ -154,6 +154,73 @@ def _render_bench(args) -> int:
     return 0
 
 
+RENDER_CASES = (
+    ("default", ()),
+    ("doublet", ("--lens", "doublet", "--light", "5,2.5")),
+    ("double Gauss f/2", ("--lens", "double-gauss", "--light", "6,3", "--blades", "6")),
+    ("double Gauss 4-bounce top:50", ("--lens", "double-gauss", "--light", "6,3", "--blades",
+                                      "6", "--bounces", "4", "--ghosts", "top:50")),
+)
+
+
+def _build_bench(args, say) -> int:
+    from ..bench_build import layout_speed, render_runs
+
+    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
+    ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
+                                                                                  args.ghost)
+    degrees = [d for d in args.degree if d <= 5] or args.degree[:1]
+    forms = [f for f in args.forms if f not in ("naive", "table")] or args.forms
+    rows, facts = layout_speed(lens, ghost, degrees, forms, rays=args.rays,
+                               repeats=args.repeats, say=say)
+    print(f"kernel speed, {lens.name} ghost {ghost} at 12 wavelengths, ns/ray (one thread, "
+          "median over repeats and kernels, layouts timed interleaved)")
+    print(f"{'form':>9} {'deg':>3} {'kernels':>7} {'data (now)':>11} {'inline (old)':>12} "
+          f"{'old/now':>8}")
+    for r in rows:
+        print(f"{r.form:>9} {r.degree:3d} {r.kernels:7d} {r.data_ns:11.2f} {r.inline_ns:12.2f} "
+              f"{r.ratio:8.3f}")
+    for layout, f in facts.items():
+        print(f"{layout} layout: {f['units']} units, {f['compile_s']:.1f} s of unit compiles")
+    runs = render_runs(RENDER_CASES, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
+    print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, bindings "
+          "included; compiler CPU-s of the cold runs, median)")
+    print(f"{'case':>30} {'cold':>7} {'(runs)':>22} {'warm':>6} {'units':>6} {'registry':>8} "
+          f"{'bindings':>8} {'link':>5} {'all':>6}")
+    for run in runs:
+        cpu = {k: run.median([c[k] for c in run.compile_cpu]) or 0.0
+               for k in ("units", "registry", "bindings", "link", "other")}
+        total = run.median([sum(c.values()) for c in run.compile_cpu]) or 0.0
+        print(f"{run.label:>30} {run.median(run.cold_s):7.1f} "
+              f"{' '.join(f'{t:.1f}' for t in run.cold_s):>22} {run.median(run.warm_s):6.2f} "
+              f"{cpu['units']:6.1f} {cpu['registry']:8.1f} {cpu['bindings']:8.1f} "
+              f"{cpu['link']:5.1f} {total:6.1f}")
+    return 0
+
+
+def _refit_bench(args, say) -> int:
+    from ..bench_build import refit_table
+
+    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
+    for degree in args.degree:
+        rows = refit_table(lens, degree=degree, paths=args.paths, say=say)
+        print(f"refit of {lens.name} at degree {degree}, 12 wavelengths: max px on 5000 "
+              "held-out landing rays per wavelength (worst wavelength); rays traced; seconds")
+        print(f"{'path':>10} {'terms':>5} {'old px':>8} {'new px':>8} {'old rays':>10} "
+              f"{'new rays':>10} {'rays x':>7} {'old s':>7} {'new s':>7} {'time x':>7}")
+        for r in rows:
+            print(f"{r.path:>10} {r.terms:5d} {r.old_px:8.3f} {r.new_px:8.3f} {r.old_rays:10d} "
+                  f"{r.new_rays:10d} {r.old_rays / r.new_rays:7.1f} {r.old_s:7.2f} "
+                  f"{r.new_s:7.2f} {r.old_s / r.new_s:7.1f}")
+        old = sum(r.old_rays for r in rows)
+        new = sum(r.new_rays for r in rows)
+        print(f"{'all':>10} {'':5} {max(r.old_px for r in rows):8.3f} "
+              f"{max(r.new_px for r in rows):8.3f} {old:10d} {new:10d} {old / new:7.1f} "
+              f"{sum(r.old_s for r in rows):7.2f} {sum(r.new_s for r in rows):7.2f} "
+              f"{sum(r.old_s for r in rows) / sum(r.new_s for r in rows):7.1f}")
+    return 0
+
+
 def _bench(args) -> int:
     from .render_commands import check_output_path
 
@@ -162,6 +229,11 @@ def _bench(args) -> int:
             check_output_path(value, flag, suffix)
     if args.render:
         return _render_bench(args)
+    say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
+    if args.build:
+        return _build_bench(args, say)
+    if args.refit:
+        return _refit_bench(args, say)
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)
@@ -230,4 +302,15 @@ def register(sub) -> None:
                         "method, times at equal noise")
     p.add_argument("--width", type=positive_int, default=1920,
                    help="--render: image width (default 1920)")
+    p.add_argument("--build", action="store_true",
+                   help="instead: kernel speed of the coefficient layouts (data: a unit per "
+                        "structure, now; inline: a unit per kernel, before) side by side, "
+                        "then cold and warm renders of four scenes with compiler CPU-s")
+    p.add_argument("--cold-repeats", dest="repeats_cold", type=positive_int, default=3,
+                   help="--build: cold and warm runs per scene (default 3)")
+    p.add_argument("--refit", action="store_true",
+                   help="instead: refit accuracy and cost, one refit per wavelength "
+                        "(before) against one joint refit per path (now)")
+    p.add_argument("--paths", type=positive_int, default=4,
+                   help="--refit: how many paths (default 4)")
     p.set_defaults(run=_bench)

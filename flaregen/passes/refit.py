@@ -28,7 +28,7 @@ from .registry import register_pass
 __all__ = ["MIN_SAMPLES_PER_TERM", "SPECTRAL_DEGREE", "refit", "refit_wavelengths"]
 
 MIN_SAMPLES_PER_TERM = 10
-SPECTRAL_DEGREE = 4  # Chebyshev degree in wavelength of a joint refit's coefficients
+SPECTRAL_DEGREE = 6  # Chebyshev degree in wavelength of a joint refit's coefficients
 
 
 def _targets(system: PolySystem, data) -> list[np.ndarray]:
@@ -127,11 +127,25 @@ def _solve(system: PolySystem, powers, targets, expand):
         b = np.column_stack([targets[k] for k in ks])
         norms = np.linalg.norm(a, axis=0)
         norms[norms == 0.0] = 1.0
-        solution = np.linalg.lstsq(a / norms, b, rcond=None)[0] / norms[:, None]
+        solution = _least_squares(a / norms, b) / norms[:, None]
         rms = np.sqrt(np.mean((a @ solution - b) ** 2, axis=0))
         for j, k in enumerate(ks):
             coefs[k], residuals[k] = solution[:, j], float(rms[j])
     return coefs, residuals
+
+
+_MAX_GRAM_CONDITION = 1e12
+
+
+def _least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """argmin |a x - b| for tall ``a`` with unit-norm columns: the normal equations with one
+    step of iterative refinement (a GEMM, far faster than an SVD or QR of ``a`` and, while
+    cond(a)^2 stays well below 1/eps, as accurate), else SVD-based ``lstsq``."""
+    gram = a.T @ a
+    if a.shape[0] >= a.shape[1] and np.linalg.cond(gram) < _MAX_GRAM_CONDITION:
+        x = np.linalg.solve(gram, a.T @ b)
+        return x + np.linalg.solve(gram, a.T @ (b - a @ x))
+    return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
 def _chebyshev(t: np.ndarray, degree: int) -> np.ndarray:
