@@ -211,9 +211,23 @@ class RefitRow:
 
 
 def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
-                samples: int = 20000, say=None) -> list[RefitRow]:
-    """Refit the first ``paths`` paths both ways (in this process, uncached) and measure
-    both against the exact tracer on held-out rays (:func:`flaregen.measure_accuracy`)."""
+                samples: int = 20000, say=None, isolated: bool = False) -> list[RefitRow]:
+    """Refit the first ``paths`` paths both ways (uncached) and measure both against the
+    exact tracer on held-out rays (:func:`flaregen.measure_accuracy`). ``isolated`` runs it
+    all in one worker process with one BLAS thread (as the renderer's refits run), so that
+    a busy machine's BLAS threads do not distort the times."""
+    if isolated:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        from .passes.refit_jobs import _main_hidden
+
+        if say is not None:
+            say(f"refitting {paths} paths of {lens.name} at degree {degree} in a worker")
+        context = multiprocessing.get_context("spawn")
+        with _main_hidden(), cf.ProcessPoolExecutor(1, mp_context=context) as pool:
+            return pool.submit(refit_table, lens, degree, wavelengths, paths,
+                               samples).result()
     from .accuracy import measure_accuracy
     from .domain import _landing_samples
     from .kernels import _shared_structure, kernel_name, lens_paths, render_wavelengths

@@ -203,9 +203,10 @@ def _refit_bench(args, say) -> int:
 
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     for degree in args.degree:
-        rows = refit_table(lens, degree=degree, paths=args.paths, say=say)
+        rows = refit_table(lens, degree=degree, paths=args.paths, say=say, isolated=True)
         print(f"refit of {lens.name} at degree {degree}, 12 wavelengths: max px on 5000 "
-              "held-out landing rays per wavelength (worst wavelength); rays traced; seconds")
+              "held-out landing rays per wavelength (worst wavelength); rays traced; seconds "
+              "(both ways in one worker process with one BLAS thread)")
         print(f"{'path':>10} {'terms':>5} {'old px':>8} {'new px':>8} {'old rays':>10} "
               f"{'new rays':>10} {'rays x':>7} {'old s':>7} {'new s':>7} {'time x':>7}")
         for r in rows:

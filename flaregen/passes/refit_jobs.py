@@ -178,8 +178,12 @@ class RefitRunner:
         self.cache = None
         if cache_dir is not False:
             from ..build.cache import Cache
+            from ..errors import CacheError
 
-            self.cache = Cache(cache_dir)
+            try:
+                self.cache = Cache(cache_dir)
+            except CacheError as exc:  # refitting still works, it just is not remembered
+                warnings.warn(f"refits are not cached: {exc}", CacheWarning, stacklevel=3)
         self._pool: cf.ProcessPoolExecutor | None = None
         self._broken = self.workers == 1
         self.stats = {"hits": 0, "misses": 0, "local": 0}
