@@ -103,7 +103,7 @@ def refit(system: PolySystem, lens=None, ghost="auto", wavelength_nm="auto",
     offsets, scales = _normalisation(system, lens)
     u = (data.inputs[:, :system.n_inputs] - np.array(offsets)) / np.array(scales)
     powers = power_table(u, system.degree)
-    coefs, residuals = _solve(system, powers, _targets(system, data), lambda a: a)
+    coefs, residuals = _solve(system, powers, _targets(system, data), lambda m, rows: m)
     return system.with_terms(
         system.exponents, coefs, f"refit:{data.count}", input_offset=offsets,
         input_scale=scales,
@@ -112,10 +112,15 @@ def refit(system: PolySystem, lens=None, ghost="auto", wavelength_nm="auto",
                "refit_rms": tuple(residuals)})
 
 
+_CHUNK = 2048  # rows of the design matrix formed at a time (kept in cache)
+_MAX_GRAM_CONDITION = 1e12
+
+
 def _solve(system: PolySystem, powers, targets, expand):
     """Least squares per output; outputs with the same exponents share one factorisation
-    (a matrix right-hand side). ``expand(monomials)`` gives the design matrix's columns.
-    Returns the solutions (in ``expand``'s column order) and each output's RMS residual."""
+    (a matrix right-hand side). ``expand(monomials, rows)`` gives the design matrix's
+    columns for a slice of rows. Returns the solutions (in ``expand``'s column order) and
+    each output's RMS residual."""
     groups: dict[bytes, list[int]] = {}
     for k, exps in enumerate(system.exponents):
         groups.setdefault(np.ascontiguousarray(exps).tobytes() + bytes([len(exps)]),
@@ -123,29 +128,48 @@ def _solve(system: PolySystem, powers, targets, expand):
     coefs: list = [None] * system.n_outputs
     residuals: list = [0.0] * system.n_outputs
     for ks in groups.values():
-        a = expand(monomial_values(powers, system.exponents[ks[0]]))
+        m = monomial_values(powers, system.exponents[ks[0]])
         b = np.column_stack([targets[k] for k in ks])
-        norms = np.linalg.norm(a, axis=0)
-        norms[norms == 0.0] = 1.0
-        solution = _least_squares(a / norms, b) / norms[:, None]
-        rms = np.sqrt(np.mean((a @ solution - b) ** 2, axis=0))
+        solution, rms = _least_squares(m, b, expand)
         for j, k in enumerate(ks):
             coefs[k], residuals[k] = solution[:, j], float(rms[j])
     return coefs, residuals
 
 
-_MAX_GRAM_CONDITION = 1e12
+def _chunks(n: int):
+    return (slice(i, min(i + _CHUNK, n)) for i in range(0, n, _CHUNK))
 
 
-def _least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """argmin |a x - b| for tall ``a`` with unit-norm columns: the normal equations with one
-    step of iterative refinement (a GEMM, far faster than an SVD or QR of ``a`` and, while
-    cond(a)^2 stays well below 1/eps, as accurate), else SVD-based ``lstsq``."""
-    gram = a.T @ a
-    if a.shape[0] >= a.shape[1] and np.linalg.cond(gram) < _MAX_GRAM_CONDITION:
-        x = np.linalg.solve(gram, a.T @ b)
-        return x + np.linalg.solve(gram, a.T @ (b - a @ x))
-    return np.linalg.lstsq(a, b, rcond=None)[0]
+def _least_squares(m: np.ndarray, b: np.ndarray, expand) -> tuple[np.ndarray, np.ndarray]:
+    """argmin |A x - b| with A = expand(m): the normal equations of A with unit-norm
+    columns, accumulated over chunks of rows (A is never formed whole), and one step of
+    iterative refinement. That is a GEMM, far faster than an SVD or QR of A and as accurate
+    while cond(A)^2 stays well below 1/eps; otherwise the SVD-based ``lstsq``. Returns the
+    solution and the RMS residual per column of ``b``."""
+    n = len(m)
+    gram, atb = None, None
+    for rows in _chunks(n):
+        a = expand(m[rows], rows)
+        gram = a.T @ a if gram is None else gram + a.T @ a
+        atb = a.T @ b[rows] if atb is None else atb + a.T @ b[rows]
+    norms = np.sqrt(np.diag(gram)).copy()
+    norms[norms == 0.0] = 1.0
+    scaled = gram / np.outer(norms, norms)
+    square = np.zeros(b.shape[1])
+    if n >= len(norms) and np.linalg.cond(scaled) < _MAX_GRAM_CONDITION:
+        x = np.linalg.solve(scaled, atb / norms[:, None]) / norms[:, None]
+        correction = np.zeros_like(atb)
+        for rows in _chunks(n):
+            a = expand(m[rows], rows)
+            r = b[rows] - a @ x
+            correction += a.T @ r
+            square += (r * r).sum(axis=0)  # the residual before the (tiny) refinement
+        x = x + np.linalg.solve(scaled, correction / norms[:, None]) / norms[:, None]
+    else:
+        a = expand(m, slice(0, n))
+        x = np.linalg.lstsq(a / norms, b, rcond=None)[0] / norms[:, None]
+        square = ((a @ x - b) ** 2).sum(axis=0)
+    return x, np.sqrt(square / max(n, 1))
 
 
 def _chebyshev(t: np.ndarray, degree: int) -> np.ndarray:
@@ -211,8 +235,8 @@ def refit_wavelengths(systems: list[PolySystem], lens=None, samples: int = 40000
     u = (data.inputs[:, :first.n_inputs] - np.array(offsets)) / np.array(scales)
     cheb = _chebyshev(t_of(data.inputs[:, first.n_inputs]), order)
 
-    def expand(m):
-        return (m[:, :, None] * cheb[:, None, :]).reshape(len(m), -1)
+    def expand(m, rows):
+        return (m[:, :, None] * cheb[rows, None, :]).reshape(len(m), -1)
 
     solutions, residuals = _solve(first, power_table(u, first.degree),
                                   _targets(first, data), expand)
