@@ -252,7 +252,7 @@ def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
         old_rays, old_s = counts["rays"] - rays0, time.perf_counter() - t0
         _landing_samples.cache_clear()
         rays0, t0 = counts["rays"], time.perf_counter()
-        new = refit_wavelengths(base, lens, samples=JOINT_SAMPLES_FACTOR * samples)
+        new = refit_wavelengths(base, lens, samples=round(JOINT_SAMPLES_FACTOR * samples))
         new_rays, new_s = counts["rays"] - rays0, time.perf_counter() - t0
 
         def worst(systems):

@@ -40,7 +40,7 @@ from .registry import parse_pass
 
 __all__ = ["JOINT_SAMPLES_FACTOR", "RefitJob", "RefitRunner", "refit_key", "run_job"]
 
-JOINT_SAMPLES_FACTOR = 2  # a joint refit of n wavelengths draws 2x one refit's rays, not n x
+JOINT_SAMPLES_FACTOR = 1.5  # a joint refit of n wavelengths draws 1.5x one refit's rays, not n x
 _FORMAT = 1
 _ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _CODE = ("passes/refit.py", "passes/refit_jobs.py", "domain.py", "trace.py", "raymath.py",
@@ -72,7 +72,7 @@ def run_job(job: RefitJob) -> tuple[PolySystem, ...]:
             raise OptionError(f"a refit job takes refit passes only, got {spec!r}")
         samples = dict(parsed.options).get("samples", 20000)
         if _joint(job):
-            systems = refit_wavelengths(systems, samples=JOINT_SAMPLES_FACTOR * samples,
+            systems = refit_wavelengths(systems, samples=round(JOINT_SAMPLES_FACTOR * samples),
                                         seed=job.seed)
         else:
             systems = [refit(s, samples=samples, seed=job.seed) for s in systems]
