@@ -90,28 +90,29 @@ def test_refit_results_do_not_depend_on_the_worker_count(doublet):
 def test_pipelined_build_compiles_units_ahead_and_shows_its_stages(doublet):
     stream = io.StringIO()
     seen = []
+    form, dtype = "shared", "float64"  # structures that no other test builds
 
     def make(pipe):
         systems = fg.lens_kernels(doublet, degree=2, wavelengths=2, stage=pipe.stage,
-                                  on_path=lambda s: pipe.kernels_ready(s, "horner",
-                                                                       "float32"))
+                                  on_path=lambda s: pipe.kernels_ready(s, form, dtype))
         seen.extend(pipe.started)
         pipe.stage("generate", "")
-        return generate(systems)
+        return generate(systems, form=form, dtype=dtype)
 
     with StageProgress("build", 4, stream=stream) as bar:
         def stage(name, detail):
             seen.append(name)
             bar.stage(name, detail)
-        module = build_recipe({"test": "pipelined", "lens": "doublet", "degree": 2}, make,
-                              stage=stage, pipelined=True)
+        module = build_recipe({"test": "pipelined", "lens": "doublet", "degree": 2,
+                               "form": form, "dtype": dtype}, make, stage=stage,
+                              pipelined=True)
     assert any(name.startswith("u_") for name in seen)  # a unit compiled ahead
     assert {"derive", "compile", "compiled", "generate", "link", "linked"} <= set(seen)
     text = stream.getvalue()
     assert "derive 1/4" in text and "compile" in text and "link" in text
     x = np.array([[1.0, 0.5, 0.01, 0.02]])
     reference = fg.lens_kernels(doublet, degree=2, wavelengths=2)["p_w00"].evaluate(x)
-    assert np.allclose(module.evaluate("p_w00", x), reference, rtol=1e-5, atol=1e-5)
+    assert np.allclose(module.evaluate("p_w00", x), reference, rtol=1e-9, atol=1e-9)
 
 
 def test_inline_layout_builds_a_unit_per_kernel_with_the_same_results(doublet):
