@@ -10,6 +10,7 @@ from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
 from ..settings import add_options
+from .piecewise_commands import add_arguments as piecewise_arguments
 
 __all__ = ["register"]
 
@@ -30,6 +31,10 @@ def pass_specs(args) -> list:
 def _accuracy(args) -> int:
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     paths = parse_ghost_selection(args.ghosts, lens)
+    if args.piecewise or args.per_light is not None:
+        from .piecewise_commands import run_piecewise
+
+        return run_piecewise(args, lens, paths)
     specs = pass_specs(args)
     label = "+".join(str(s) for s in specs)
     rows = []
@@ -74,4 +79,5 @@ def register(sub) -> None:
     p.add_argument("--refit-samples", type=positive_int, default=20000, metavar="N",
                    help="landing rays per refit (default 20000)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    piecewise_arguments(p)
     p.set_defaults(run=_accuracy)

@@ -1,0 +1,274 @@
+"""Adaptive piecewise least-squares fits against the exact tracer (and per-light fits).
+
+Takes a lens, a path, a wavelength, a degree and a target error in sensor pixels; returns a
+:class:`~flaregen.poly.piecewise.PiecewiseSystem` and a :class:`FitLog`. The domain is the
+box of normalised inputs (x / R, y / R, dx / sin(field), dy / sin(field)) that holds the
+path's landing rays; with ``direction`` (a point light's normalised (dx, dy)) only the pupil
+(x, y) is fitted and split, and the pieces have zero direction exponents: a per-light kernel
+is an ordinary 4-input system the renderer calls as any other.
+
+The splitter refines only where the error is: it keeps the pieces in order of their error on
+validation rays (clipped landing rays inside the piece, drawn apart from the fit rays), and
+splits the worst at its midpoint along the input whose split lowers the worse child's error
+most (every candidate input is tried: the log counts which inputs paid), until every piece
+is within ``target_px`` or the piece or depth limits stop it. Each piece is a full basis of
+total degree ``degree`` over the fitted inputs, least squares on the rays of its box
+*expanded by* ``overlap`` of its width on every side (a blended-overlap seam treatment: two
+neighbours are fitted on a common band, so they agree across their face to about the
+target), in coordinates local to the piece (its box mapped to [-1, 1], well conditioned at
+any depth). Fit rays extend ``margin`` beyond every rim and the stop (see
+:func:`flaregen.fitdata.box_samples`), so clipping outputs stay right where the renderer clips.
+A piece whose box has too few fit rays keeps its parent's polynomial.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import time
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import FitError
+from ..fitdata import box_samples, raw_scales
+from ..lens.model import Lens
+from ..outputs import OutputSpec, Role
+from ..poly.piecewise import PiecewiseSystem
+from ..poly.system import PolySystem, SystemInfo, monomial_values, power_table
+from .refit import _targets
+
+__all__ = ["FitLog", "fit_per_light", "fit_piecewise", "full_basis"]
+
+INPUTS = ("x", "y", "dx", "dy")
+PLAIN = tuple(OutputSpec(r) for r in (Role.X, Role.Y, Role.DX, Role.DY))
+
+
+def full_basis(degree: int, active: tuple[int, ...], n_inputs: int = 4) -> np.ndarray:
+    """Every monomial of total degree <= ``degree`` in the ``active`` inputs (graded)."""
+    rows = []
+    for d in range(degree + 1):
+        for combo in itertools.combinations_with_replacement(active, d):
+            e = [0] * n_inputs
+            for v in combo:
+                e[v] += 1
+            rows.append(e)
+    return np.array(rows, dtype=np.int64)
+
+
+@dataclass
+class _Node:
+    lo: np.ndarray  # normalised box
+    hi: np.ndarray
+    depth: np.ndarray  # splits per input so far
+    system: PolySystem
+    error_px: float
+    fit_rays: int
+    val_rays: int
+    final: bool = False
+
+
+@dataclass(frozen=True)
+class FitLog:
+    """How a fit went: per piece its normalised box, validation error and ray counts; which
+    inputs the splitter split along; how many least-squares fits it made; seconds."""
+
+    boxes: np.ndarray
+    errors_px: np.ndarray
+    fit_rays: np.ndarray
+    splits: dict = field(default_factory=dict)
+    fits: int = 0
+    seconds: float = 0.0
+
+    @property
+    def max_error_px(self) -> float:
+        return float(self.errors_px.max()) if len(self.errors_px) else 0.0
+
+
+class _Fitter:
+    def __init__(self, lens, ghost, wl, degree, outputs, direction, overlap, margin,
+                 fit_factor, validate, seed):
+        self.lens, self.ghost, self.wl = lens, ghost, float(wl)
+        self.direction = None if direction is None else np.asarray(direction, float)
+        self.active = (0, 1) if direction is not None else (0, 1, 2, 3)
+        self.exps = full_basis(degree, self.active)
+        self.outputs = tuple(outputs)
+        self.template = PolySystem(INPUTS, tuple(o.name for o in self.outputs),
+                                   (self.exps,) * len(self.outputs),
+                                   (np.zeros(len(self.exps)),) * len(self.outputs),
+                                   roles=self.outputs,
+                                   info=SystemInfo(lens=lens, ghost=ghost, wavelength_nm=wl))
+        self.overlap, self.margin = overlap, margin
+        self.n_fit = max(fit_factor * len(self.exps), 1000)
+        self.n_val, self.seed, self.fits = validate, seed, 0
+        self.scales = raw_scales(lens)
+        self.pixel = lens.sensor.pixel_mm
+
+    def _seed(self, lo, hi, salt: int) -> int:
+        return zlib.crc32(np.concatenate([lo, hi, [salt, self.seed]]).tobytes())
+
+    def _box(self, lo, hi):
+        d = len(self.active)
+        return lo[:d], hi[:d]
+
+    def samples(self, lo, hi, count, salt, margin):
+        lo2, hi2 = self._box(lo, hi)
+        return box_samples(self.lens, self.ghost, self.wl, lo2, hi2, count,
+                           self._seed(lo2, hi2, salt), direction=self.direction, margin=margin)
+
+    def fit(self, lo, hi) -> PolySystem | None:
+        """Least squares on the box grown by the overlap, in the box's local coordinates."""
+        width = hi - lo
+        glo, ghi = np.maximum(lo - self.overlap * width, -1.0), np.minimum(
+            hi + self.overlap * width, 1.0)
+        data = self.samples(glo, ghi, self.n_fit, 0, self.margin)
+        if data.count < 2 * len(self.exps):
+            return None
+        self.fits += 1
+        centre, half = 0.5 * (lo + hi) * self.scales, 0.5 * width * self.scales
+        offset = np.where(np.isin(np.arange(4), self.active), centre, 0.0)
+        scale = np.where(np.isin(np.arange(4), self.active), half, 1.0)
+        u = (data.inputs[:, :4] - offset) / scale
+        a = monomial_values(power_table(u, int(self.exps.sum(axis=1).max())), self.exps)
+        norms = np.linalg.norm(a, axis=0)
+        norms[norms == 0.0] = 1.0
+        targets = np.column_stack(_targets(self.template, data))
+        coefs = np.linalg.lstsq(a / norms, targets, rcond=None)[0] / norms[:, None]
+        return self.template.with_terms((self.exps,) * len(self.outputs), tuple(coefs.T),
+                                        f"piece-fit:{data.count}", input_offset=tuple(offset),
+                                        input_scale=tuple(scale))
+
+    def error(self, system: PolySystem, lo, hi) -> tuple[float, int]:
+        """Max sensor error (px) of ``system`` on clipped landing rays of the box."""
+        data = self.samples(lo, hi, self.n_val, 1, None)
+        if data.count == 0:
+            return 0.0, 0
+        got = system.evaluate(data.inputs)
+        xi, yi = system.output_index("x"), system.output_index("y")
+        err = np.hypot(got[:, xi] - data.exact[:, 0], got[:, yi] - data.exact[:, 1])
+        return float(err.max()) / self.pixel, data.count
+
+    def node(self, lo, hi, depth, fallback: PolySystem | None) -> _Node | None:
+        system = self.fit(lo, hi) or fallback
+        if system is None:
+            return None
+        err, n_val = self.error(system, lo, hi)
+        return _Node(lo, hi, depth, system, err, self.n_fit, n_val)
+
+
+def _root_box(fitter: _Fitter, pad: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box of the path's fit rays over the whole domain, padded."""
+    lo, hi = -np.ones(4), np.ones(4)
+    data = fitter.samples(lo, hi, 20_000, 7, fitter.margin)
+    if data.count == 0:
+        raise FitError(f"no ray of path {fitter.ghost} lands near the sensor; nothing to fit")
+    u = data.inputs[:, :4] / fitter.scales
+    d = len(fitter.active)
+    span = u[:, :d].max(axis=0) - u[:, :d].min(axis=0)
+    lo[:d] = np.maximum(u[:, :d].min(axis=0) - pad * span, -1.0)
+    hi[:d] = np.minimum(u[:, :d].max(axis=0) + pad * span, 1.0)
+    if fitter.direction is not None:
+        lo[2:], hi[2:] = fitter.direction, fitter.direction
+    return lo, hi
+
+
+def _split(fitter: _Fitter, node: _Node, max_depth: int) -> tuple[int, list[_Node]] | None:
+    """The best midpoint split of ``node`` (input, children), or None if none helps."""
+    best = None
+    for v in fitter.active:
+        if node.depth[v] >= max_depth:
+            continue
+        mid = 0.5 * (node.lo[v] + node.hi[v])
+        kids = []
+        for lo_v, hi_v in ((node.lo[v], mid), (mid, node.hi[v])):
+            lo, hi = node.lo.copy(), node.hi.copy()
+            lo[v], hi[v] = lo_v, hi_v
+            depth = node.depth.copy()
+            depth[v] += 1
+            kids.append(fitter.node(lo, hi, depth, node.system))
+        score = max(k.error_px for k in kids)
+        if best is None or score < best[0]:
+            best = (score, v, kids)
+    if best is None or best[0] >= 0.95 * node.error_px:
+        return None
+    return best[1], best[2]
+
+
+def _assemble(fitter: _Fitter, root_lo, root_hi, leaves: list[_Node]) -> PiecewiseSystem:
+    n = 4
+    depth = np.max([leaf.depth for leaf in leaves], axis=0)
+    cells = tuple(int(2 ** d) for d in depth)
+    table = np.zeros(cells, dtype=np.int32)
+    span = np.where(root_hi > root_lo, root_hi - root_lo, 1.0)
+    for p, leaf in enumerate(leaves):
+        a = np.rint((leaf.lo - root_lo) / span * np.array(cells)).astype(int)
+        b = np.rint((leaf.hi - root_lo) / span * np.array(cells)).astype(int)
+        b = np.maximum(b, a + 1)
+        table[tuple(slice(a[v], b[v]) for v in range(n))] = p
+    scales = fitter.scales
+    lo_raw, hi_raw = root_lo * scales, root_hi * scales
+    hi_raw = np.where(hi_raw > lo_raw, hi_raw, lo_raw + 1.0)  # unsplit fixed inputs
+    boxes = np.stack([np.column_stack([leaf.lo * scales, leaf.hi * scales]) for leaf in leaves])
+    return PiecewiseSystem(tuple(leaf.system for leaf in leaves), tuple(lo_raw),
+                           tuple(hi_raw), cells, table, boxes)
+
+
+def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int = 5,
+                  target_px: float = 0.1, direction=None, outputs=PLAIN,
+                  max_pieces: int = 64, max_depth: int | None = None, overlap: float = 0.1,
+                  margin: float = 0.03, fit_factor: int = 8, validate: int = 10_000,
+                  safety: float = 0.8, seed: int = 0) -> tuple[PiecewiseSystem, FitLog]:
+    """Split and fit until every piece is within ``target_px`` (see the module docstring).
+
+    Args:
+        direction: a point light's normalised (dx / sin(field), dy / sin(field)): fit the
+            pupil only (per-light); None fits positions and directions.
+        outputs: the output descriptors to fit (default x, y, dx, dy; the renderer's stop and
+            rim outputs are fitted the same way).
+        max_pieces, max_depth: limits (max_depth: splits per input; default 6 per-light, 4).
+        overlap: each piece is fitted on its box grown by this fraction of its width.
+        margin: fit rays reach this fraction beyond every rim and the stop.
+        fit_factor: fit rays per basis term; validate: validation rays per piece.
+        safety: a piece is done when its validation max is below ``safety * target_px``
+            (the max over a piece's few thousand rays underestimates the max over more).
+    """
+    t0 = time.perf_counter()
+    fitter = _Fitter(lens, ghost, wavelength_nm, degree, outputs, direction, overlap, margin,
+                     fit_factor, validate, seed)
+    max_depth = (6 if direction is not None else 4) if max_depth is None else max_depth
+    root_lo, root_hi = _root_box(fitter)
+    root = fitter.node(root_lo, root_hi, np.zeros(4, dtype=int), None)
+    if root is None:
+        raise FitError(f"too few rays of path {ghost} land near the sensor to fit degree "
+                       f"{degree}")
+    splits = {INPUTS[v]: 0 for v in fitter.active}
+    counter = itertools.count()
+    heap = [(-root.error_px, next(counter), root)]
+    done: list[_Node] = []
+    while heap:
+        neg, _, node = heapq.heappop(heap)
+        if -neg <= safety * target_px or len(heap) + len(done) + 1 >= max_pieces:
+            done.append(node)
+            continue
+        result = _split(fitter, node, max_depth)
+        if result is None:
+            done.append(node)
+            continue
+        v, kids = result
+        splits[INPUTS[v]] += 1
+        for kid in kids:
+            heapq.heappush(heap, (-kid.error_px, next(counter), kid))
+    done.sort(key=lambda n: tuple(n.lo))
+    log = FitLog(np.stack([np.column_stack([n.lo, n.hi]) for n in done]),
+                 np.array([n.error_px for n in done]), np.array([n.val_rays for n in done]),
+                 splits, fitter.fits, time.perf_counter() - t0)
+    return _assemble(fitter, root_lo, root_hi, done), log
+
+
+def fit_per_light(lens: Lens, ghost, direction_raw, wavelength_nm: float = 550.0,
+                  degree: int = 9, target_px: float = 0.1, **options):
+    """The per-light fit of a light of raw direction (dx, dy) (``fit_piecewise`` over the
+    pupil; ``max_pieces=1`` gives a single polynomial)."""
+    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
+    return fit_piecewise(lens, ghost, wavelength_nm, degree, target_px, direction=d, **options)
