@@ -82,6 +82,16 @@ def _check_finite(name: str):
     return check
 
 
+def _check_positive(name: str):
+    finite = _check_finite(name)
+
+    def check(value):
+        if finite(value) <= 0:
+            raise OptionError(f"{name} must be a positive number, got {value!r}")
+        return value
+    return check
+
+
 def _check_threshold(value):
     if not isinstance(value, int | float) or not 0.0 <= value < 1.0:
         raise OptionError(f"threshold must lie in [0, 1), got {value!r}")
@@ -224,13 +234,19 @@ _TABLE = [
            "550 nm), INDEX:WAVELENGTH (e.g. 1.38:550) or mixed (MgF2 tuned to 460-640 nm "
            "surface by surface) (default: the lens file's)", str,
            check=_check_coating),
+    Option("per_light", "--per-light", False, "refit every kernel over the pupil for the "
+           "one point light (a pupil polynomial per path and wavelength, built and cached per "
+           "light direction; see --target-px)", None),
+    Option("target_px", "--target-px", 0.1, "per-light kernels: the lowest degree (5..15) "
+           "within this many sensor pixels (default 0.1)", float,
+           check=_check_positive("target-px")),
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit", "fstop", "focus")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
                   "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
-                  "select", "starburst", "coating")
+                  "select", "starburst", "coating", "per_light", "target_px")
 
 
 def check_values(values: dict) -> dict:

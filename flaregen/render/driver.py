@@ -94,6 +94,8 @@ class RenderSettings:
     fstop: float | None = _default("fstop")
     focus: float | None = _default("focus")
     coating: str | None = _default("coating")
+    per_light: bool = _default("per_light")
+    target_px: float = _default("target_px")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
     lambert: bool = True
@@ -142,22 +144,33 @@ def _with_coating(lens: Lens, coating: str | None) -> Lens:
                                         for s, c in zip(lens.surfaces, films, strict=True)))
 
 
-def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool):
+def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool,
+            emitters: Emitters):
     """The kernel module of this render, looked up by the lens's optical content (a renamed,
-    re-described or re-coated lens hits the cache) and the kernel choices."""
+    re-described or re-coated lens hits the cache) and the kernel choices (with
+    ``per_light``, the light's direction: :mod:`flaregen.perlight`)."""
     from ..build import build_recipe
     from ..codegen import generate
+    from ..perlight import per_light_recipe
 
     ghosts = [p for p in paths if p is not None]
     recipe = {"optics": optical_key(lens), "degree": settings.degree,
               "wavelengths": settings.wavelengths, "passes": settings.passes,
               "layout": settings.layout, "paths": repr(paths), "form": settings.form,
-              "dtype": settings.dtype, "jacobian": jacobian}
+              "dtype": settings.dtype, "jacobian": jacobian,
+              **per_light_recipe(settings, emitters)}
 
     def sources():
-        systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
-                               prune=settings.passes, layout=settings.layout,
-                               primary=None in paths, ghosts=ghosts, jacobian=jacobian)
+        if settings.per_light and not settings.exact:
+            from ..perlight import per_light_kernels
+            systems = per_light_kernels(lens, emitters.directions[0], paths,
+                                        render_wavelengths(settings.wavelengths),
+                                        settings.target_px, jacobian)
+        else:
+            systems = lens_kernels(lens, degree=settings.degree,
+                                   wavelengths=settings.wavelengths, prune=settings.passes,
+                                   layout=settings.layout, primary=None in paths,
+                                   ghosts=ghosts, jacobian=jacobian)
         return generate(systems, form=settings.form, dtype=settings.dtype)
 
     with Progress(len(paths) * settings.wavelengths + 2, "build", enabled=progress) as bar:
@@ -411,7 +424,10 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     emitters, source_text = _emitters(lens, source, settings)
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
-    module = _module(lens, settings, paths, jacobian, progress)
+    module = _module(lens, settings, paths, jacobian, progress, emitters)
+    if settings.per_light and not settings.exact:  # paths the light misses have no kernel
+        have = {k.name for k in module.kernels}
+        paths = [p for p in paths if kernel_name(p, 0) in have]
     names, layer_of = _layer_names(paths, lens, settings.layers)
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
