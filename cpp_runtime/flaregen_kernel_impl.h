@@ -42,4 +42,14 @@ __attribute__((always_inline)) inline T fg_pow(T base) {
     }
 }
 
+// The grid cell of one input of a piecewise unit: (v - lo) * scale clamped to 0..last and
+// truncated (a floor, since it is >= 0). Branch-free: the clamps compile to min/max.
+template <typename T>
+__attribute__((always_inline)) inline long fg_cell(T v, T lo, T scale, T last) {
+    T c = (v - lo) * scale;
+    c = c > T(0) ? c : T(0);
+    c = c < last ? c : last;
+    return static_cast<long>(c);
+}
+
 #endif  // FLAREGEN_KERNEL_IMPL_H

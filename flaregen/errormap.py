@@ -17,7 +17,8 @@ import numpy as np
 from .lens.model import Lens
 from .path import path_events
 
-__all__ = ["ErrorMap", "ErrorStats", "error_map", "error_stats", "sensor_errors_px"]
+__all__ = ["ErrorMap", "ErrorStats", "error_map", "error_stats", "seam_steps_px",
+           "sensor_errors_px"]
 
 
 @dataclass(frozen=True)
@@ -88,3 +89,32 @@ def error_map(lens: Lens, ghost, data, err_px: np.ndarray, bins: int = 5,
                             f[top], np.hypot(data.exact[top, 0], data.exact[top, 1]),
                             ratio[top]])
     return ErrorMap(edges, edges, grid, rows)
+
+
+def seam_steps_px(system, data, lens: Lens, band: float = 0.05) -> np.ndarray:
+    """The step (px) a :class:`~flaregen.poly.piecewise.PiecewiseSystem` makes across its
+    piece faces: for every held-out ray within ``band`` of a cell width of a grid face whose
+    far side is another piece, the distance between the (x, y) of its own piece and of the
+    piece across the face, both evaluated at the ray."""
+    x = np.asarray(data.inputs[:, :4], dtype=float)
+    own = system.piece_of(x)
+    lo, hi, cells = np.asarray(system.lo), np.asarray(system.hi), np.asarray(system.cells)
+    width = (hi - lo) / cells
+    xi, yi = system.output_index("x"), system.output_index("y")
+    steps = []
+    for v in np.nonzero(cells > 1)[0]:
+        pos = (x[:, v] - lo[v]) / width[v]
+        frac = pos - np.floor(pos)
+        side = np.where(frac < 0.5, -1.0, 1.0)
+        near = np.minimum(frac, 1.0 - frac) < band
+        moved = x.copy()
+        moved[:, v] += side * band * width[v] * 2.0
+        other = system.piece_of(moved)
+        rows = np.nonzero(near & (other != own))[0]
+        for p, q in set(zip(own[rows].tolist(), other[rows].tolist(), strict=True)):
+            sel = rows[(own[rows] == p) & (other[rows] == q)]
+            a = system.pieces[p].evaluate(x[sel])
+            b = system.pieces[q].evaluate(x[sel])
+            steps.append(np.hypot(a[:, xi] - b[:, xi], a[:, yi] - b[:, yi]))
+    out = np.concatenate(steps) if steps else np.zeros(0)
+    return out / lens.sensor.pixel_mm

@@ -27,8 +27,8 @@ from .lens.model import Lens
 from .path import reflections_of
 from .trace import trace
 
-__all__ = ["HELDOUT_RAYS", "HELDOUT_SEED", "box_samples", "heldout", "light_direction", "normalised",
-           "raw_scales"]
+__all__ = ["HELDOUT_RAYS", "HELDOUT_SEED", "box_samples", "heldout", "light_direction",
+           "normalised", "raw_scales"]
 
 HELDOUT_RAYS = 100_000
 HELDOUT_SEED = 2_000_029

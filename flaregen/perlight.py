@@ -1,21 +1,18 @@
 """Per-light kernels: the render kernel set of one point light, refitted over its pupil.
 
 Takes a lens, a point light's raw direction (dx, dy), the render's paths and wavelengths and
-a target error in sensor pixels; returns ``{kernel name: PolySystem}`` named and laid out as
+a target error in sensor pixels; returns ``{kernel name: system}`` named and laid out as
 :func:`flaregen.kernels.lens_kernels` (baked layout) names them, so the code generator, the
-cache and the renderer take them as they are. Every kernel is one polynomial over the pupil
-(x, y) with zero direction exponents: an ordinary 4-input system the renderer calls with the
-light's direction as always. Per path the degree is the lowest of :data:`DEGREES` whose fit
-at the middle wavelength is within ``target_px`` on validation rays (clipped landing rays
-apart from the fit rays); every wavelength of the path is then fitted at that degree, so the
-path's kernels share one structure (one compiled unit). Outputs are the renderer's: sensor
-ray, stop crossings, the rims that vignette the path, the Jacobian by differentiation.
-
-Why one polynomial and not pieces: at a fixed direction the map is smooth enough that one
-polynomial of degree <= 15 in two inputs (at most 136 terms per output, about a degree-5
-polynomial in four inputs) meets 0.1 px on the double Gauss 2-bounce paths (measured, see
-the README); pieces reach it at a lower degree (:mod:`flaregen.poly.piecewise`) but need the
-renderer to group its pupil cells by piece, which it does not do yet.
+cache and the renderer take them as they are. Every kernel lives on the pupil (x, y) with zero
+direction exponents: a 4-input kernel the renderer calls with the light's direction as always.
+Per path, at the middle wavelength, it is the cheaper in FP operations per ray of (a) one
+polynomial of the lowest degree in :data:`DEGREES` within ``target_px`` on validation rays and
+(b) adaptive pupil pieces of degree :data:`PIECE_DEGREE` (a
+:class:`~flaregen.poly.piecewise.PiecewiseSystem`, compiled as a piecewise unit: a grid lookup
+per ray, then straight-line runs of one piece); the other wavelengths refit the same degree or
+the same partition, so a path's kernels share one compiled unit. Outputs are the renderer's:
+sensor ray, stop crossings, the rims that vignette the path, the Jacobian by differentiation
+(per piece).
 """
 
 from __future__ import annotations
@@ -26,15 +23,19 @@ from .errors import FitError
 from .kernels import kernel_name
 from .lens.model import Lens
 from .outputs import render_outputs
-from .passes.piecewise_fit import fit_piecewise
+from .passes.piecewise_fit import fit_piecewise, refit_partition
 from .path import path_events, path_label
 from .poly.jacobian import with_jacobian
+from .poly.piecewise import PiecewiseSystem
 from .poly.system import PolySystem
 from .vignetting import clipping_events
 
-__all__ = ["DEGREES", "per_light_kernels", "per_light_system"]
+__all__ = ["DEGREES", "PIECE_DEGREE", "per_light_kernels", "per_light_recipe",
+           "per_light_system"]
 
 DEGREES = (5, 7, 9, 11, 13, 15)
+PIECE_DEGREE = 7
+METHOD_VERSION = 2  # enters the cache key: raise it when the fitting changes its results
 
 
 def _outputs(lens: Lens, path):
@@ -52,31 +53,57 @@ def per_light_system(lens: Lens, path, direction_raw, wavelength_nm: float, degr
     return system.pieces[0], log.max_error_px
 
 
+def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: float,
+            outputs):
+    """The path's kernel at one wavelength: the cheaper (FP operations per ray) of the
+    lowest-degree single pupil polynomial and the pupil pieces of degree
+    :data:`PIECE_DEGREE` that meet the target on validation rays."""
+    from .costmodel import flops_per_ray
+
+    options = []
+    for degree in DEGREES:
+        single, err = per_light_system(lens, path, direction_raw, wavelength_nm, degree,
+                                       target_px, outputs)
+        if err <= target_px:
+            options.append(single)
+            break
+    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
+    pieces, log = fit_piecewise(lens, path, wavelength_nm, PIECE_DEGREE, target_px,
+                                direction=d, outputs=outputs)
+    if log.max_error_px <= target_px or not options:
+        options.append(pieces if pieces.n_pieces > 1 else pieces.pieces[0])
+    return min(options, key=flops_per_ray)
+
+
 def per_light_kernels(lens: Lens, direction_raw, paths: list, wavelengths,
                       target_px: float = 0.1, jacobian: bool = False,
-                      report=None) -> dict[str, PolySystem]:
+                      report=None) -> dict:
     """The kernels of every path and wavelength for one light (see the module docstring).
 
     ``report(done, total, label)`` is called after each path."""
     wls = np.asarray(wavelengths, dtype=float)
     middle = float(wls[len(wls) // 2])
-    systems: dict[str, PolySystem] = {}
+    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
+    systems: dict = {}
     for i, path in enumerate(paths):
         outputs = _outputs(lens, path)
         try:
-            for degree in DEGREES:
-                chosen, err = per_light_system(lens, path, direction_raw, middle, degree,
-                                               target_px, outputs)
-                if err <= target_px:
-                    break
+            chosen = _choose(lens, path, direction_raw, middle, target_px, outputs)
         except FitError:
             continue  # no ray of this path lands for this light: it draws nothing
+        piecewise = isinstance(chosen, PiecewiseSystem)
         for k, wl in enumerate(wls):
-            system = chosen if float(wl) == middle else per_light_system(
-                lens, path, direction_raw, float(wl), degree, target_px, outputs)[0]
-            system = system.with_terms(system.exponents, system.coefficients,
-                                       f"per-light:{path_label(path)}")
-            systems[kernel_name(path, k)] = with_jacobian(system) if jacobian else system
+            if float(wl) == middle:
+                system = chosen
+            elif piecewise:
+                system = refit_partition(chosen, lens, path, float(wl), d, outputs)
+            else:
+                system = per_light_system(lens, path, direction_raw, float(wl),
+                                          chosen.degree, target_px, outputs)[0]
+            if jacobian:
+                system = system.map_pieces(with_jacobian) if piecewise else with_jacobian(
+                    system)
+            systems[kernel_name(path, k)] = system
         if report is not None:
             report(i + 1, len(paths), path_label(path))
     return systems
@@ -102,4 +129,5 @@ def per_light_recipe(settings, emitters) -> dict:
         raise OptionError("--per-light kernels are fitted, not pruned or refitted; drop "
                           "--prune/--refit")
     d = emitters.directions[0]
-    return {"per_light": [float(d[0]).hex(), float(d[1]).hex(), float(settings.target_px)]}
+    return {"per_light": [float(d[0]).hex(), float(d[1]).hex(), float(settings.target_px),
+                          list(DEGREES), PIECE_DEGREE, METHOD_VERSION]}

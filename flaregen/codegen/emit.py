@@ -59,14 +59,18 @@ class _Unit:
     body: tuple[str, ...]
     int_tables: tuple
     order: np.ndarray  # order[slot] = index of the term (outputs concatenated) in that slot
+    split: tuple[int, ...] | None = None  # piecewise units: the inputs the grid splits
 
 
-def _structure_key(system: PolySystem, form: str, dtype: str) -> tuple[str, bool]:
-    normalised = system.is_normalised
-    payload = json.dumps({"form": form, "dtype": dtype, "inputs": system.n_inputs,
-                          "normalised": normalised,
-                          "exponents": [e.tolist() for e in system.exponents]},
-                         separators=(",", ":"))
+def _structure_key(system, form: str, dtype: str) -> tuple[str, bool]:
+    split = getattr(system, "split_dims", None)
+    system = system.pieces[0] if split is not None else system
+    normalised = system.is_normalised or split is not None
+    key = {"form": form, "dtype": dtype, "inputs": system.n_inputs, "normalised": normalised,
+           "exponents": [e.tolist() for e in system.exponents]}
+    if split is not None:
+        key["piecewise"] = list(split)
+    payload = json.dumps(key, separators=(",", ":"))
     return "u_" + hashlib.sha256(payload.encode()).hexdigest()[:20], normalised
 
 
@@ -75,10 +79,11 @@ def unit_of(system: PolySystem, form: str, dtype: str) -> str:
     return _structure_key(system, form, dtype)[0]
 
 
-def _lower_unit(name: str, system: PolySystem, form: str, dtype: str,
-                normalised: bool) -> _Unit:
+def _lower_unit(name: str, system, form: str, dtype: str, normalised: bool) -> _Unit:
     """Lower the structure of ``system``: its terms carry their own numbers as coefficients,
     which gives the slot of every term in the unit's coefficient array."""
+    split = getattr(system, "split_dims", None)
+    system = system.pieces[0] if split is not None else system
     ids, start = [], 1.0
     for c in system.coefficients:
         ids.append(np.arange(start, start + len(c)))
@@ -99,12 +104,17 @@ def _lower_unit(name: str, system: PolySystem, form: str, dtype: str,
     tables = tuple({"name": t, "size": len(values), "lines": _wrap([str(v) for v in values], 16)}
                    for t, values in sorted(lowered.int_tables.items()))
     body = tuple(CppPrinter(dtype).statements(lowered.statements))
-    return _Unit(spec, body, tables, order)
+    return _Unit(spec, body, tables, order, split)
 
 
-def pack_coefficients(system: PolySystem, order: np.ndarray, normalised: bool) -> np.ndarray:
+def pack_coefficients(system, order: np.ndarray, normalised: bool) -> np.ndarray:
     """The coefficient block of ``system`` for a unit with slot ``order``: the input
-    normalisation (offsets, reciprocal scales) when the unit has it, then the terms."""
+    normalisation (offsets, reciprocal scales) when the unit has it, then the terms. A
+    piecewise system's block is its grid and table (:func:`pack_piecewise`), then a block of
+    each piece."""
+    if getattr(system, "split_dims", None) is not None:
+        return pack_piecewise(system, [pack_coefficients(p, order, True)
+                                       for p in system.pieces])
     flat = np.concatenate([*system.coefficients, np.zeros(0)])[order]
     if not normalised:
         return flat
@@ -113,10 +123,53 @@ def pack_coefficients(system: PolySystem, order: np.ndarray, normalised: bool) -
     return np.concatenate([offsets, inv_scales, flat])
 
 
+def pack_piecewise(system, blocks: list[np.ndarray]) -> np.ndarray:
+    """The block of a piecewise unit, for the g inputs it splits: per split input the grid's
+    lower bound, cells per unit, last cell index and the table stride (4 g entries); the
+    table (one entry per grid cell, row-major: the offset of its piece's block from the start);
+    then the pieces' blocks."""
+    split = list(system.split_dims)
+    lo, hi = np.asarray(system.lo)[split], np.asarray(system.hi)[split]
+    cells = np.asarray(system.cells)[split]
+    table = system.table.reshape(tuple(system.cells))
+    table = table[tuple(slice(None) if v in split else 0 for v in range(len(system.cells)))]
+    strides = np.array([int(np.prod(cells[i + 1:])) for i in range(len(split))], dtype=float)
+    header = np.concatenate([lo, cells / (hi - lo), cells - 1.0, strides])
+    start = len(header) + table.size
+    offsets = start + np.cumsum([0] + [len(b) for b in blocks[:-1]])
+    return np.concatenate([header, offsets[table.ravel()].astype(float), *blocks])
+
+
+def _piecewise_text(env, unit: _Unit) -> str:
+    """A piecewise unit (``templates/piecewise.cpp.j2``): the grid lookup of
+    :func:`pack_piecewise` over the inputs ``unit.split``, then the pieces' straight-line
+    body on runs of rays of one piece."""
+    s = unit.spec
+    n, g = s.n_inputs, len(unit.split)
+    select = [f"cell += fg_cell(v[{v}], N[{i}], N[{g + i}], N[{2 * g + i}]) * "
+              f"static_cast<long>(N[{3 * g + i}]);" for i, v in enumerate(unit.split)]
+    description = [f"unit {s.name}: form {s.form}, {s.dtype}, piecewise",
+                   f"inputs: {n}, pieces over inputs {', '.join(map(str, unit.split))} "
+                   "(grid lookup), each normalised from its block",
+                   f"terms per output: {', '.join(map(str, s.terms_per_output))} "
+                   f"(total {sum(s.terms_per_output)})",
+                   f"cost per ray: {s.muls} mul, {s.adds} add, {s.fmas} fma"]
+    return env.get_template("piecewise.cpp.j2").render(
+        version=__version__, unit_kind="unit", description=description,
+        ctype=CTYPES[s.dtype], int_tables=list(unit.int_tables), n_inputs=n,
+        n_outputs=s.n_outputs, body=list(unit.body), symbol=s.name, header=2 * n,
+        n_terms=sum(s.terms_per_output), select_lines=select, table_at=4 * g,
+        chunk_loads=", ".join(f"in{i}[c0 + q]" for i in range(n)),
+        ray_loads=", ".join(f"(in{i}[q] - B[{i}]) * B[{n + i}]" for i in range(n)),
+        scalar_loads=", ".join(f"(in[{i}] - B[{i}]) * B[{n + i}]" for i in range(n)))
+
+
 def _unit_text(env, unit: _Unit) -> str:
     s = unit.spec
     n = s.n_inputs
     header = 2 * n if s.normalised else 0
+    if unit.split is not None:
+        return _piecewise_text(env, unit)
     if s.normalised:
         loads = [f"(in{i}[r] - N[{i}]) * N[{n + i}]" for i in range(n)]
         scalar = [f"(in[{i}] - N[{i}]) * N[{n + i}]" for i in range(n)]
@@ -174,7 +227,8 @@ def _registry_text(env, units: list[UnitSpec], kernels: list[tuple[KernelSpec, n
         version=__version__, unit_kind="registry", units=unit_rows, kernels=kernel_rows)
 
 
-def _kernel_spec(name: str, system: PolySystem, unit: UnitSpec) -> KernelSpec:
+def _kernel_spec(name: str, system, unit: UnitSpec) -> KernelSpec:
+    system = system.pieces[0] if getattr(system, "split_dims", None) is not None else system
     info = system.info
     return KernelSpec(name=name, form=unit.form, dtype=unit.dtype, inputs=system.inputs,
                       outputs=system.outputs, terms_per_output=system.terms_per_output,
@@ -185,15 +239,22 @@ def _kernel_spec(name: str, system: PolySystem, unit: UnitSpec) -> KernelSpec:
 
 
 def _checked(name, system, form, dtype, input_bounds) -> PolySystem:
+    from ..poly.piecewise import PiecewiseSystem
+
     check_identifier(name, "kernel name")
-    if not isinstance(system, PolySystem):
-        raise OptionError(f"kernel {name!r}: expected a PolySystem, got {type(system)}")
+    if not isinstance(system, PolySystem | PiecewiseSystem):
+        raise OptionError(f"kernel {name!r}: expected a PolySystem or PiecewiseSystem, got "
+                          f"{type(system)}")
+    if isinstance(system, PiecewiseSystem) and system.structures != 1:
+        raise OptionError(f"kernel {name!r}: the pieces of a piecewise kernel need one "
+                          f"exponent structure, got {system.structures}")
     for label, names in (("input", system.inputs), ("output", system.outputs)):
         for n in names:
             check_identifier(n, f"kernel {name!r}: {label} name")
     if form not in FORMS:
         raise OptionError(f"unknown form {form!r}; accepted: {', '.join(FORMS)}")
-    check_representable(name, system, dtype, input_bounds)
+    for piece in getattr(system, "pieces", (system,)):
+        check_representable(name, piece, dtype, input_bounds)
     return system
 
 

@@ -8,7 +8,8 @@ path's landing rays; with ``direction`` (a point light's normalised (dx, dy)) on
 is an ordinary 4-input system the renderer calls as any other.
 
 The splitter refines only where the error is: it keeps the pieces in order of their error on
-validation rays (clipped landing rays inside the piece, drawn apart from the fit rays), and
+validation rays (clipped landing rays inside the piece, drawn apart from the fit rays, and the
+fit rays inside it, which reach beyond the rims), and
 splits the worst at its midpoint along the input whose split lowers the worse child's error
 most (every candidate input is tried: the log counts which inputs paid), until every piece
 is within ``target_px`` or the piece or depth limits stop it. Each piece is a full basis of
@@ -27,7 +28,7 @@ import heapq
 import itertools
 import time
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from ..poly.piecewise import PiecewiseSystem
 from ..poly.system import PolySystem, SystemInfo, monomial_values, power_table
 from .refit import _targets
 
-__all__ = ["FitLog", "fit_per_light", "fit_piecewise", "full_basis"]
+__all__ = ["FitLog", "fit_per_light", "fit_piecewise", "full_basis", "refit_partition"]
 
 INPUTS = ("x", "y", "dx", "dy")
 PLAIN = tuple(OutputSpec(r) for r in (Role.X, Role.Y, Role.DX, Role.DY))
@@ -140,13 +141,23 @@ class _Fitter:
                                         input_scale=tuple(scale))
 
     def error(self, system: PolySystem, lo, hi) -> tuple[float, int]:
-        """Max sensor error (px) of ``system`` on clipped landing rays of the box."""
+        """Max sensor error (px) of ``system`` in the box: on its clipped landing validation
+        rays and on the fit rays (reaching beyond the rims) that fall inside it."""
         data = self.samples(lo, hi, self.n_val, 1, None)
-        if data.count == 0:
+        width = hi - lo
+        grown = self.samples(np.maximum(lo - self.overlap * width, -1.0),
+                             np.minimum(hi + self.overlap * width, 1.0), self.n_fit, 0,
+                             self.margin)
+        u = grown.inputs[:, :4] / self.scales
+        d = len(self.active)
+        inside = np.all((u[:, :d] >= lo[:d]) & (u[:, :d] <= hi[:d]), axis=1)
+        inputs = np.concatenate([data.inputs[:, :4], grown.inputs[inside, :4]])
+        exact = np.concatenate([data.exact, grown.exact[inside]])
+        if not len(inputs):
             return 0.0, 0
-        got = system.evaluate(data.inputs)
+        got = system.evaluate(inputs)
         xi, yi = system.output_index("x"), system.output_index("y")
-        err = np.hypot(got[:, xi] - data.exact[:, 0], got[:, yi] - data.exact[:, 1])
+        err = np.hypot(got[:, xi] - exact[:, 0], got[:, yi] - exact[:, 1])
         return float(err.max()) / self.pixel, data.count
 
     def node(self, lo, hi, depth, fallback: PolySystem | None) -> _Node | None:
@@ -211,14 +222,14 @@ def _assemble(fitter: _Fitter, root_lo, root_hi, leaves: list[_Node]) -> Piecewi
     hi_raw = np.where(hi_raw > lo_raw, hi_raw, lo_raw + 1.0)  # unsplit fixed inputs
     boxes = np.stack([np.column_stack([leaf.lo * scales, leaf.hi * scales]) for leaf in leaves])
     return PiecewiseSystem(tuple(leaf.system for leaf in leaves), tuple(lo_raw),
-                           tuple(hi_raw), cells, table, boxes)
+                           tuple(hi_raw), cells, table, boxes, fitter.active)
 
 
 def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int = 5,
                   target_px: float = 0.1, direction=None, outputs=PLAIN,
                   max_pieces: int = 64, max_depth: int | None = None, overlap: float = 0.1,
                   margin: float = 0.03, fit_factor: int = 8, validate: int = 10_000,
-                  safety: float = 0.8, seed: int = 0) -> tuple[PiecewiseSystem, FitLog]:
+                  safety: float = 0.7, seed: int = 0) -> tuple[PiecewiseSystem, FitLog]:
     """Split and fit until every piece is within ``target_px`` (see the module docstring).
 
     Args:
@@ -264,6 +275,23 @@ def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int =
                  np.array([n.error_px for n in done]), np.array([n.val_rays for n in done]),
                  splits, fitter.fits, time.perf_counter() - t0)
     return _assemble(fitter, root_lo, root_hi, done), log
+
+
+def refit_partition(system: PiecewiseSystem, lens: Lens, ghost, wavelength_nm: float,
+                    direction=None, outputs=None, overlap: float = 0.1, margin: float = 0.03,
+                    fit_factor: int = 8, seed: int = 0) -> PiecewiseSystem:
+    """The partition of ``system`` with every piece refitted at ``wavelength_nm`` (no
+    splitting: the pieces of a path's wavelengths share their boxes' fitting effort)."""
+    first = system.pieces[0]
+    degree = first.degree
+    fitter = _Fitter(lens, ghost, wavelength_nm, degree, outputs or first.roles, direction,
+                     overlap, margin, fit_factor, 1, seed)
+    scales = raw_scales(lens)
+    pieces = []
+    for piece, box in zip(system.pieces, system.boxes, strict=True):
+        lo, hi = box[:, 0] / scales, box[:, 1] / scales
+        pieces.append(fitter.fit(lo, hi) or piece)
+    return replace(system, pieces=tuple(pieces))
 
 
 def fit_per_light(lens: Lens, ghost, direction_raw, wavelength_nm: float = 550.0,

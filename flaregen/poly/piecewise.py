@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InputError
 from .system import PolySystem
 
-__all__ = ["PiecewiseSystem", "SELECT_OPS_PER_INPUT"]
+__all__ = ["SELECT_OPS_PER_INPUT", "PiecewiseSystem"]
 
 SELECT_OPS_PER_INPUT = 5  # subtract, multiply, truncate, clamp (min, max); plus an index FMA
 
@@ -35,6 +35,8 @@ class PiecewiseSystem:
         cells: per input the number of grid cells (powers of two; 1 if never split).
         table: int array of shape ``cells``: the piece of every cell.
         boxes: (P, n_inputs, 2) raw bounds of every piece (for reports and seam checks).
+        split: the inputs the partition may split (structure: systems of one split and piece
+            structure share a compiled unit whatever their grids); default those with cells.
     """
 
     pieces: tuple[PolySystem, ...]
@@ -43,6 +45,7 @@ class PiecewiseSystem:
     cells: tuple[int, ...]
     table: np.ndarray
     boxes: np.ndarray
+    split: tuple[int, ...] = ()
 
     def __post_init__(self):
         first = self.pieces[0]
@@ -59,6 +62,16 @@ class PiecewiseSystem:
                              f"0..{len(self.pieces) - 1}")
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
+        split = tuple(int(v) for v in self.split) or tuple(
+            v for v, c in enumerate(self.cells) if c > 1)
+        if any(c > 1 and v not in split for v, c in enumerate(self.cells)):
+            raise InputError(f"cells {self.cells} split inputs outside split={split}")
+        object.__setattr__(self, "split", split)
+
+    @property
+    def split_dims(self) -> tuple[int, ...]:
+        """The inputs the grid lookup reads (at least one)."""
+        return self.split or (0,)
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -93,7 +106,13 @@ class PiecewiseSystem:
     @property
     def select_ops(self) -> int:
         """FP/integer operations per ray to find its piece."""
-        return SELECT_OPS_PER_INPUT * len(self.split_inputs) + 1
+        return SELECT_OPS_PER_INPUT * len(self.split_dims) + 1
+
+    def map_pieces(self, fn) -> PiecewiseSystem:
+        """The same partition with ``fn(piece)`` as every piece."""
+        from dataclasses import replace
+
+        return replace(self, pieces=tuple(fn(p) for p in self.pieces))
 
     def piece_of(self, x: np.ndarray) -> np.ndarray:
         """The piece index of every raw input row (N, n_inputs)."""

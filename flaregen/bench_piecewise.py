@@ -1,0 +1,151 @@
+"""Benchmark: per path the cheapest kernel within a target, timed as compiled kernels in one run.
+
+Takes a lens, a point light, paths and a target (px); for every path builds the cost model's
+candidates (:mod:`flaregen.costmodel`), picks the cheapest within the target, and times, in
+one build and one run, the chosen kernel of every path next to the path's best single
+polynomial over the whole domain (the refit of the highest degree tried) on the path's
+held-out rays at the light's direction: Horner batch kernels, float32, one thread, median of
+repeats. A piecewise kernel's time is each piece timed on the rays of its own box (the
+renderer groups rays by piece), weighted by the share of held-out rays in that piece; the
+piece selection is counted in its FP operations, not timed.
+
+Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
+[--target-px X] [--json FILE]``; prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+
+import numpy as np
+
+from .build import build
+from .codegen import generate
+from .costmodel import Candidate, candidates, cheapest
+from .fitdata import heldout
+from .lens import load_lens
+from .path import path_label, path_name
+
+__all__ = ["main", "path_rows", "time_kernels"]
+
+RAYS = 1 << 15
+
+
+def time_kernels(named: dict, inputs: dict, repeats: int = 9) -> dict[str, float]:
+    """ns/ray (median of ``repeats``) of every system in ``named`` on its ``inputs`` (N, 4),
+    compiled into one module (Horner, float32)."""
+    module = build(generate(named, form="horner", dtype="float32"))
+    out = {}
+    for name, system in named.items():
+        x = inputs[name]
+        soa = np.ascontiguousarray(np.resize(x, (max(len(x), 1024), 4)).T, dtype=np.float32)
+        res = np.empty((system.n_outputs, soa.shape[1]), dtype=np.float32)
+        index = module.kernel(name).index
+        out[name] = statistics.median(module.native.time_batch(index, soa, res, repeats, 1))
+    return out
+
+
+def _timed_entries(label: str, cand: Candidate, data) -> tuple[dict, dict, dict]:
+    """Kernels to time for one candidate: the system, or each piece with the share of rays
+    it serves."""
+    x = np.asarray(data.inputs[:RAYS, :4])
+    system = cand.system
+    if getattr(system, "pieces", None) is None:
+        return {label: system}, {label: x}, {label: 1.0}
+    which = system.piece_of(x)
+    named, inputs, share = {}, {}, {}
+    for p, piece in enumerate(system.pieces):
+        rows = x[which == p]
+        if len(rows):
+            key = f"{label}_p{p}"
+            named[key], inputs[key], share[key] = piece, rows, len(rows) / len(x)
+    return named, inputs, share
+
+
+def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]:
+    """One row per path: the chosen candidate and the best single polynomial, with ns/ray."""
+    chosen = []
+    for path in paths:
+        found = candidates(lens, path, light, target_px)
+        best = cheapest(found, target_px)
+        single = [c for c in found if c.kind == "refit"][-1]
+        chosen.append((path, found, best, single))
+        if progress:
+            progress(f"{path_label(path)}: {best.kind if best else 'none'}")
+    named, inputs, shares = {}, {}, {}
+    for path, _, best, single in chosen:
+        data = heldout(lens, path, 550.0, light)
+        for tag, cand in (("best", best), ("single", single)):
+            if cand is None:
+                continue
+            n, i, s = _timed_entries(f"{path_name(path)}_{tag}", cand, data)
+            named.update(n)
+            inputs.update(i)
+            shares.update(s)
+    ns = time_kernels(named, inputs)
+    rows = []
+    def ns_of(path, tag):
+        prefix = f"{path_name(path)}_{tag}"
+        keys = [k for k in ns if k == prefix or k.startswith(prefix + "_p")]
+        return sum(ns[k] * shares[k] for k in keys) if keys else None
+
+    for path, found, best, single in chosen:
+        row = {"path": path_label(path), "target_px": target_px,
+               "single_kind": f"refit d{single.degree}", "single_terms": single.terms,
+               "single_max_px": single.max_px, "single_p999_px": single.p999_px,
+               "single_flops": single.flops, "single_ns": ns_of(path, "single"),
+               "candidates": [{k: v for k, v in c.__dict__.items() if k != "system"}
+                              for c in found]}
+        if best is not None:
+            row.update(kind=best.kind, degree=best.degree, pieces=best.pieces,
+                       terms=best.terms, flops=best.flops, build_s=best.build_s,
+                       max_px=best.max_px, p999_px=best.p999_px, ns=ns_of(path, "best"))
+        rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    head = ("| path | chosen | deg | pieces | terms | FP ops | ns/ray | max px | p99.9 px | "
+            "build s | single poly | terms | ns/ray | max px | p99.9 px |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rows:
+        if "kind" in r:
+            chosen = (f"{r['kind']} | {r['degree']} | {r['pieces']} | {r['terms']} | "
+                      f"{r['flops']} | {r['ns']:.2f} | {r['max_px']:.3g} | "
+                      f"{r['p999_px']:.3g} | {r['build_s']:.1f}")
+        else:
+            chosen = "none within target | | | | | | | |"
+        lines.append(f"| {r['path']} | {chosen} | {r['single_kind']} | {r['single_terms']} | "
+                     f"{r['single_ns']:.2f} | {r['single_max_px']:.3g} | "
+                     f"{r['single_p999_px']:.3g} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    from .options import parse_float_list, parse_ghost_selection
+
+    p = argparse.ArgumentParser(prog="python -m flaregen.bench_piecewise")
+    p.add_argument("lens", nargs="?", default="double-gauss")
+    p.add_argument("--light", default="6,3")
+    p.add_argument("--ghosts", nargs="+", default=["all"])
+    p.add_argument("--target-px", type=float, default=0.1)
+    p.add_argument("--json")
+    args = p.parse_args(argv)
+    lens = load_lens(args.lens)
+    light = tuple(parse_float_list(args.light, "--light", count=2))
+    paths = parse_ghost_selection(args.ghosts, lens)
+    rows = path_rows(lens, light, paths, args.target_px,
+                     progress=lambda t: print(t, file=sys.stderr, flush=True))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+    print(markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
