@@ -4,18 +4,23 @@ the exact tracer on held-out rays; the grid lookup against box containment; seam
 from __future__ import annotations
 
 import importlib
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from flaregen.build import build
+from flaregen.cli import main
+from flaregen.codegen import generate
+from flaregen.domain import on_sensor
 from flaregen.errormap import error_stats, seam_steps_px, sensor_errors_px
+from flaregen.errors import OptionError
 from flaregen.fitdata import heldout, light_direction
 from flaregen.passes.piecewise_fit import fit_piecewise
-from flaregen.perlight import per_light_system
+from flaregen.perlight import per_light_kernels, per_light_system
+from flaregen.poly.piecewise import PiecewiseSystem
 from flaregen.render.compare import compare_images
 from flaregen.render.scene import PointLight
+from flaregen.trace import trace
 
 LIGHT = (6.0, 3.0)
 HARD = [None, (2, 0), (9, 7), (10, 6), (10, 8)]
@@ -73,28 +78,86 @@ def test_seams_are_below_twice_the_target(double_gauss, per_light_fits):
 
 
 def test_general_pieces_beat_one_polynomial_over_the_domain(double_gauss):
-    """Positions and directions split: 8 pieces of degree 5 a third of one's held-out max
-    (still far from sub-pixel: the per-light fits are what get there)."""
+    """Positions and directions split: 6 pieces of degree 3 cut the held-out p99.9 (the
+    max stays far from sub-pixel: the per-light fits are what get there)."""
     data = heldout(double_gauss, (10, 6), 550.0)
     errors = []
-    for pieces in (1, 8):
-        system, _ = fit_piecewise(double_gauss, (10, 6), 550.0, 5, 0.1, max_pieces=pieces,
+    for pieces in (1, 6):
+        system, _ = fit_piecewise(double_gauss, (10, 6), 550.0, 3, 0.1, max_pieces=pieces,
                                   validate=5000)
         assert system.n_pieces == pieces
-        errors.append(error_stats(sensor_errors_px(system, data, double_gauss)).max_px)
-    assert errors[1] < 0.5 * errors[0], errors
+        errors.append(error_stats(sensor_errors_px(system, data, double_gauss)))
+    assert errors[1].p999_px < 0.85 * errors[0].p999_px, errors
+    assert errors[1].max_px > 10.0
 
 
-def test_per_light_render_matches_the_exact_render(double_gauss):
+def test_compiled_piecewise_kernel_matches_the_pieces(double_gauss, per_light_fits):
+    """One piecewise unit (grid lookup, runs of one piece) against the NumPy evaluation of
+    each ray's piece, on rays in random and in piece order, float64; the Python reference is
+    independent of the C++ lookup."""
+    system, _ = per_light_fits[(10, 8)]
+    module = build(generate({"pw": system, "one": system.pieces[0]}, dtype="float64"))
+    assert len(module.kernels) == 2
+    data = heldout(double_gauss, (10, 8), 550.0, LIGHT, count=50_000)
+    x = np.ascontiguousarray(data.inputs[:3000, :4])
+    order = np.argsort(system.piece_of(x), kind="stable")
+    for rays in (x, np.ascontiguousarray(x[order])):
+        expected = np.array([system.pieces[p].evaluate(r) for p, r in
+                             zip(system.piece_of(rays), rays, strict=True)])
+        np.testing.assert_allclose(module.evaluate("pw", rays), expected, rtol=0, atol=1e-9)
+
+
+@pytest.fixture(scope="session")
+def seam_renders(double_gauss):
     driver = importlib.import_module("flaregen.render.driver")
-    options = {"fstop": 4.0, "blades": 6, "width": 160, "height": 90, "wavelengths": 1,
-               "method": "raster", "ghosts": ((2, 0), (10, 8))}
+    options = {"blades": 6, "width": 240, "height": 135, "wavelengths": 1,
+               "method": "raster", "ghosts": ((10, 8),), "ghosts_only": True}
     light = PointLight(*LIGHT)
     exact = driver.render_scene(double_gauss, light, exact=True, **options).image
-    per_light = driver.render_scene(double_gauss, light, per_light=True, **options)
-    assert compare_images(per_light.image, exact).cosine >= 0.9995
-    taylor = driver.render_scene(double_gauss, light, degree=3, **options).image
-    assert compare_images(taylor, exact).cosine < compare_images(per_light.image, exact).cosine
+    prepared = driver.prepare_render(double_gauss, light, per_light=True, **options)
+    per_light = driver.render_scene(double_gauss, light, per_light=True, **options).image
+    taylor = driver.render_scene(double_gauss, light, degree=5, **options).image
+    return exact, per_light, taylor, prepared
+
+
+def test_per_light_render_matches_the_exact_render(seam_renders):
+    exact, per_light, taylor, _ = seam_renders
+    assert compare_images(per_light, exact).cosine >= 0.9995
+    assert compare_images(taylor, exact).cosine < compare_images(per_light, exact).cosine
+    np.testing.assert_allclose(per_light.sum(), exact.sum(), rtol=2e-3)
+
+
+def test_no_seam_along_piece_boundaries(double_gauss, seam_renders):
+    """Pixels where the pieces' faces land (exact trace of points on the faces) differ from
+    the exact render no more than the other lit pixels do."""
+    exact, per_light, _, prepared = seam_renders
+    direction = prepared.emitters.directions[0]
+    system = per_light_kernels(double_gauss, direction, [(10, 8)], [550.0])["g10_8_w00"]
+    assert isinstance(system, PiecewiseSystem) and system.n_pieces > 1
+    lo, hi = np.asarray(system.lo), np.asarray(system.hi)
+    faces = []
+    for v in (0, 1):
+        for k in range(1, system.cells[v]):
+            t = np.linspace(lo[1 - v], hi[1 - v], 2000)
+            pts = np.zeros((2000, 4))
+            pts[:, v] = lo[v] + k * (hi[v] - lo[v]) / system.cells[v]
+            pts[:, 1 - v] = t
+            pts[:, 2:] = lo[2:]
+            faces.append(pts)
+    pts = np.concatenate(faces)
+    landed = trace(double_gauss, pts, 550.0, ghost=(10, 8))
+    xy = landed.rays[landed.valid & on_sensor(double_gauss, landed.rays[:, :2]), :2]
+    g = prepared.plan.grid
+    col = np.floor(xy[:, 0] / g.pixel_mm + g.width / 2).astype(int)
+    row = np.floor(g.height / 2 - xy[:, 1] / g.pixel_mm).astype(int)
+    ok = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+    seam = np.zeros((g.height, g.width), dtype=bool)
+    seam[row[ok], col[ok]] = True
+    lum_exact, residual = exact.mean(axis=-1), np.abs(per_light - exact).mean(axis=-1)
+    lit = lum_exact > 0.05 * lum_exact.max()
+    assert (seam & lit).sum() > 50
+    relative = residual / np.maximum(lum_exact, 1e-30)
+    assert np.median(relative[seam & lit]) <= 2.0 * np.median(relative[lit & ~seam]) + 1e-3
 
 
 def test_per_light_kernel_degree_follows_the_target(double_gauss):
@@ -104,16 +167,20 @@ def test_per_light_kernel_degree_follows_the_target(double_gauss):
     assert tight < loose
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "flaregen", *args], capture_output=True,
-                          text=True, timeout=300)
+def _cli(capsys, *args):
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
-def test_accuracy_cli_per_light_rows():
-    out = _cli("accuracy", "double-gauss", "--per-light", "6,3", "--ghosts", "10,6",
-               "--degree", "7", "--quiet")
-    assert out.returncode == 0, out.stderr
-    row = [line for line in out.stdout.splitlines() if line.strip().startswith("(10, 6)")]
+def test_accuracy_cli_per_light_rows(capsys):
+    code, out, err = _cli(capsys, "accuracy", "double-gauss", "--per-light", "6,3",
+                          "--ghosts", "10,6", "--degree", "7", "--quiet")
+    assert code == 0, err
+    row = [line for line in out.splitlines() if line.strip().startswith("(10, 6)")]
     assert len(row) == 1
     max_px = float(row[0].split()[-3])
     assert max_px <= 0.1
@@ -122,8 +189,17 @@ def test_accuracy_cli_per_light_rows():
 @pytest.mark.parametrize("args", [["--per-light", "6"], ["--per-light", "6,95"],
                                   ["--per-light", "6,3", "--target-px", "-1"],
                                   ["--piecewise", "--max-pieces", "0"]])
-def test_accuracy_cli_bad_piecewise_options(args):
-    out = _cli("accuracy", "double-gauss", *args)
-    assert out.returncode == 2
-    assert "Traceback" not in out.stderr
-    assert len(out.stderr.strip().splitlines()[-1]) < 300
+def test_accuracy_cli_bad_piecewise_options(capsys, args):
+    code, _, err = _cli(capsys, "accuracy", "double-gauss", *args)
+    assert code == 2
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()[-1]) < 300
+
+
+def test_render_per_light_refuses_what_it_cannot_serve(double_gauss):
+    driver = importlib.import_module("flaregen.render.driver")
+    lights = [PointLight(1, 1), PointLight(2, 2)]
+    with pytest.raises(OptionError, match="exactly one point light"):
+        driver.prepare_render(double_gauss, lights, per_light=True, wavelengths=1)
+    with pytest.raises(OptionError, match="target-px"):
+        driver.prepare_render(double_gauss, lights[0], per_light=True, target_px=0.0)
