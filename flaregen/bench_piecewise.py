@@ -5,9 +5,8 @@ candidates (:mod:`flaregen.costmodel`), picks the cheapest within the target, an
 one build and one run, the chosen kernel of every path next to the path's best single
 polynomial over the whole domain (the refit of the highest degree tried) on the path's
 held-out rays at the light's direction: Horner batch kernels, float32, one thread, median of
-repeats. A piecewise kernel's time is each piece timed on the rays of its own box (the
-renderer groups rays by piece), weighted by the share of held-out rays in that piece; the
-piece selection is counted in its FP operations, not timed.
+repeats. A piecewise kernel is its compiled piecewise unit (grid lookup and runs of one
+piece) on the rays in a pupil grid's scan order, as the renderer calls it.
 
 Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
 [--target-px X] [--json FILE]``; prints a Markdown table.
@@ -48,21 +47,13 @@ def time_kernels(named: dict, inputs: dict, repeats: int = 9) -> dict[str, float
     return out
 
 
-def _timed_entries(label: str, cand: Candidate, data) -> tuple[dict, dict, dict]:
-    """Kernels to time for one candidate: the system, or each piece with the share of rays
-    it serves."""
+def _timed_entries(label: str, cand: Candidate, data) -> tuple[dict, dict]:
+    """The kernel to time for one candidate and its rays (a piecewise kernel gets them in a
+    pupil grid's scan order, as the renderer calls it)."""
     x = np.asarray(data.inputs[:RAYS, :4])
-    system = cand.system
-    if getattr(system, "pieces", None) is None:
-        return {label: system}, {label: x}, {label: 1.0}
-    which = system.piece_of(x)
-    named, inputs, share = {}, {}, {}
-    for p, piece in enumerate(system.pieces):
-        rows = x[which == p]
-        if len(rows):
-            key = f"{label}_p{p}"
-            named[key], inputs[key], share[key] = piece, rows, len(rows) / len(x)
-    return named, inputs, share
+    if getattr(cand.system, "pieces", None) is not None:
+        x = _scan_order(x)
+    return {label: cand.system}, {label: x}
 
 
 def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]:
@@ -107,6 +98,60 @@ def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]
     return rows
 
 
+def _scan_order(x: np.ndarray, cells: int = 256) -> np.ndarray:
+    """``x`` in the order a renderer's pupil grid visits it (rows of y, then x)."""
+    u = np.floor((x[:, :2] - x[:, :2].min(axis=0)) / np.ptp(x[:, :2], axis=0) * (cells - 1))
+    return x[np.lexsort((u[:, 0], u[:, 1]))]
+
+
+def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
+               piece_degrees=(5, 7)) -> list[dict]:
+    """Per path, in one build and run: the compiled per-light piecewise kernels (one
+    piecewise unit each, rays in the pupil grid's scan order and in random order), the
+    per-light single polynomial of the lowest degree within the target, and the refit single
+    polynomials over the whole domain; ns/ray next to held-out max and p99.9."""
+    from .errormap import error_stats, sensor_errors_px
+    from .fitdata import light_direction
+    from .passes.piecewise_fit import fit_piecewise
+    from .passes.refit import refit
+    from .perlight import DEGREES
+    from .poly.transfer import ghost_system
+
+    d = light_direction(lens, light)
+    entries = []  # (path, label, system)
+    for path in paths:
+        for degree in piece_degrees:
+            system, _ = fit_piecewise(lens, path, 550.0, degree, target_px, direction=d)
+            entries.append((path, f"per-light pieces d{degree}", system))
+        for degree in DEGREES:
+            system, _ = fit_piecewise(lens, path, 550.0, degree, target_px, direction=d,
+                                      max_pieces=1)
+            data = heldout(lens, path, 550.0, light)
+            if error_stats(sensor_errors_px(system, data, lens)).max_px <= target_px:
+                break
+        entries.append((path, f"per-light single d{degree}", system.pieces[0]))
+        for degree in single_degrees:
+            taylor = ghost_system(lens, path, degree, 550.0)
+            entries.append((path, f"refit d{degree} (whole domain)",
+                            refit(taylor, lens, samples=12 * max(taylor.terms_per_output))))
+    named, inputs = {}, {}
+    for i, (path, _, system) in enumerate(entries):
+        x = np.asarray(heldout(lens, path, 550.0, light).inputs[:RAYS, :4])
+        named[f"k{i}"], inputs[f"k{i}"] = system, _scan_order(x)
+        if getattr(system, "pieces", None) is not None:
+            named[f"k{i}_random"], inputs[f"k{i}_random"] = system, x
+    ns = time_kernels(named, inputs)
+    rows = []
+    for i, (path, label, system) in enumerate(entries):
+        stats = error_stats(sensor_errors_px(system, heldout(lens, path, 550.0, light), lens))
+        rows.append({"path": path_label(path), "kernel": label,
+                     "pieces": getattr(system, "n_pieces", 1),
+                     "terms": getattr(system, "terms_per_piece", None) or system.terms,
+                     "ns": ns[f"k{i}"], "ns_random": ns.get(f"k{i}_random"),
+                     "max_px": stats.max_px, "p999_px": stats.p999_px})
+    return rows
+
+
 def markdown(rows: list[dict]) -> str:
     head = ("| path | chosen | deg | pieces | terms | FP ops | ns/ray | max px | p99.9 px | "
             "build s | single poly | terms | ns/ray | max px | p99.9 px |\n"
@@ -134,10 +179,24 @@ def main(argv=None) -> int:
     p.add_argument("--ghosts", nargs="+", default=["all"])
     p.add_argument("--target-px", type=float, default=0.1)
     p.add_argument("--json")
+    p.add_argument("--hard", action="store_true",
+                   help="the piecewise kernels of the paths against single polynomials")
     args = p.parse_args(argv)
     lens = load_lens(args.lens)
     light = tuple(parse_float_list(args.light, "--light", count=2))
     paths = parse_ghost_selection(args.ghosts, lens)
+    if args.hard:
+        rows = hard_bench(lens, light, paths, args.target_px)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        print("| path | kernel | pieces | terms | ns/ray (scan order) | ns/ray (random) | "
+              "max px | p99.9 px |\n|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            rnd = "" if r["ns_random"] is None else f"{r['ns_random']:.2f}"
+            print(f"| {r['path']} | {r['kernel']} | {r['pieces']} | {r['terms']} | "
+                  f"{r['ns']:.2f} | {rnd} | {r['max_px']:.3g} | {r['p999_px']:.3g} |")
+        return 0
     rows = path_rows(lens, light, paths, args.target_px,
                      progress=lambda t: print(t, file=sys.stderr, flush=True))
     if args.json:

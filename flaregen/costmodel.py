@@ -8,8 +8,10 @@ returns them as :class:`Candidate` rows with :func:`cheapest` picking the one wi
 floating-point operations per ray among those within the target (build seconds break ties).
 Operations per ray are the Horner lowering's count (:meth:`flaregen.codegen.ir.Cost.flops`,
 an FMA counted as two) plus, for pieces, the piece selection
-(:attr:`~flaregen.poly.piecewise.PiecewiseSystem.select_ops`). Every candidate has the same
-outputs (x, y, dx, dy), so the counts compare.
+(:attr:`~flaregen.poly.piecewise.PiecewiseSystem.select_ops`) and the run overhead of a
+piecewise unit (:data:`PIECE_RUN_FLOPS`: the lookup pass and the short runs of one piece that
+rays in a pupil grid's scan order make, in operation equivalents; measured, see the README).
+Every candidate has the same outputs (x, y, dx, dy), so the counts compare.
 """
 
 from __future__ import annotations
@@ -25,7 +27,12 @@ from .passes.piecewise_fit import fit_piecewise
 from .passes.refit import refit
 from .poly.transfer import ghost_system
 
-__all__ = ["Candidate", "candidates", "cheapest", "flops_per_ray"]
+__all__ = ["PIECE_RUN_FLOPS", "Candidate", "candidates", "cheapest", "flops_per_ray"]
+
+# A piecewise unit on rays in scan order took 4.9-5.7 ns/ray where its pieces alone take
+# 1.0-1.8 ns and single polynomials take about 160 operations per ns (bench_piecewise --hard):
+# about 600 operations' worth per ray.
+PIECE_RUN_FLOPS = 600
 
 
 @dataclass(frozen=True)
@@ -52,7 +59,8 @@ def flops_per_ray(system) -> int:
     pieces = getattr(system, "pieces", None)
     if pieces is None:
         return lower(system, "horner").cost.flops
-    return max(lower(p, "horner").cost.flops for p in pieces) + system.select_ops
+    return (max(lower(p, "horner").cost.flops for p in pieces) + system.select_ops
+            + PIECE_RUN_FLOPS)
 
 
 def _candidate(kind, system, degree, seconds, data, lens) -> Candidate:

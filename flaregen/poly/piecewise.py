@@ -82,6 +82,14 @@ class PiecewiseSystem:
         return self.pieces[0].outputs
 
     @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.outputs)
+
+    @property
     def n_pieces(self) -> int:
         return len(self.pieces)
 
