@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..accuracy import measure_accuracy
+from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
 from ..options import parse_ghost_selection, parse_int_list, positive_int
@@ -31,11 +32,14 @@ def pass_specs(args) -> list:
 def _accuracy(args) -> int:
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     paths = parse_ghost_selection(args.ghosts, lens)
+    specs = pass_specs(args)
     if args.piecewise or args.per_light is not None:
         from .piecewise_commands import run_piecewise
 
+        if specs:
+            raise OptionError("--piecewise and --per-light fit their own pieces; drop "
+                              "--prune/--refit")
         return run_piecewise(args, lens, paths)
-    specs = pass_specs(args)
     label = "+".join(str(s) for s in specs)
     rows = []
     with Progress(len(paths) * len(args.degree), "accuracy", enabled=not args.quiet) as bar:
