@@ -428,6 +428,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     if settings.per_light and not settings.exact:  # paths the light misses have no kernel
         have = {k.name for k in module.kernels}
         paths = [p for p in paths if kernel_name(p, 0) in have]
+        methods = _methods(settings, emitters, paths)
     names, layer_of = _layer_names(paths, lens, settings.layers)
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
@@ -495,6 +496,8 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "flaregen_version": __version__,
+        **({"per_light_target_px": settings.target_px}
+           if settings.per_light and not settings.exact else {}),
     }
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
