@@ -66,22 +66,19 @@ def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]
         chosen.append((path, found, best, single))
         if progress:
             progress(f"{path_label(path)}: {best.kind if best else 'none'}")
-    named, inputs, shares = {}, {}, {}
+    named, inputs = {}, {}
     for path, _, best, single in chosen:
         data = heldout(lens, path, 550.0, light)
         for tag, cand in (("best", best), ("single", single)):
-            if cand is None:
-                continue
-            n, i, s = _timed_entries(f"{path_name(path)}_{tag}", cand, data)
-            named.update(n)
-            inputs.update(i)
-            shares.update(s)
+            if cand is not None:
+                n, i = _timed_entries(f"{path_name(path)}_{tag}", cand, data)
+                named.update(n)
+                inputs.update(i)
     ns = time_kernels(named, inputs)
     rows = []
+
     def ns_of(path, tag):
-        prefix = f"{path_name(path)}_{tag}"
-        keys = [k for k in ns if k == prefix or k.startswith(prefix + "_p")]
-        return sum(ns[k] * shares[k] for k in keys) if keys else None
+        return ns.get(f"{path_name(path)}_{tag}")
 
     for path, found, best, single in chosen:
         row = {"path": path_label(path), "target_px": target_px,
