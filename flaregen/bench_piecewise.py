@@ -56,6 +56,15 @@ def _timed_entries(label: str, cand: Candidate, data) -> tuple[dict, dict]:
     return {label: cand.system}, {label: x}
 
 
+def _build_seconds(found: list[Candidate], best: Candidate) -> float:
+    """What building ``best`` costs: a per-light polynomial's fits of every degree tried up
+    to it (they share their traced rays), or the candidate's own seconds."""
+    if best.kind != "per-light":
+        return best.build_s
+    tried = [c for c in found if c.kind == "per-light"]
+    return sum(c.build_s for c in tried[:tried.index(best) + 1])
+
+
 def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]:
     """One row per path: the chosen candidate and the best single polynomial, with ns/ray."""
     chosen = []
@@ -89,7 +98,7 @@ def path_rows(lens, light, paths, target_px: float, progress=None) -> list[dict]
                               for c in found]}
         if best is not None:
             row.update(kind=best.kind, degree=best.degree, pieces=best.pieces,
-                       terms=best.terms, flops=best.flops, build_s=best.build_s,
+                       terms=best.terms, flops=best.flops, build_s=_build_seconds(found, best),
                        max_px=best.max_px, p999_px=best.p999_px, ns=ns_of(path, "best"))
         rows.append(row)
     return rows

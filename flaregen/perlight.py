@@ -35,7 +35,7 @@ __all__ = ["DEGREES", "PIECE_DEGREE", "per_light_kernels", "per_light_recipe",
 
 DEGREES = (5, 7, 9, 11, 13, 15)
 PIECE_DEGREE = 7
-METHOD_VERSION = 2  # enters the cache key: raise it when the fitting changes its results
+METHOD_VERSION = 3  # enters the cache key: raise it when the fitting changes its results
 
 
 def _outputs(lens: Lens, path):
