@@ -98,8 +98,11 @@ def per_light_kernels(lens: Lens, direction_raw, paths: list, wavelengths,
             elif piecewise:
                 system = refit_partition(chosen, lens, path, float(wl), d, outputs)
             else:
-                system = per_light_system(lens, path, direction_raw, float(wl),
-                                          chosen.degree, target_px, outputs)[0]
+                try:
+                    system = per_light_system(lens, path, direction_raw, float(wl),
+                                              chosen.degree, target_px, outputs)[0]
+                except FitError:  # too few rays land at this wavelength to refit
+                    system = chosen
             if jacobian:
                 system = system.map_pieces(with_jacobian) if piecewise else with_jacobian(
                     system)
