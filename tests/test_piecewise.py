@@ -203,3 +203,15 @@ def test_render_per_light_refuses_what_it_cannot_serve(double_gauss):
         driver.prepare_render(double_gauss, lights, per_light=True, wavelengths=1)
     with pytest.raises(OptionError, match="target-px"):
         driver.prepare_render(double_gauss, lights[0], per_light=True, target_px=0.0)
+
+
+def test_generate_per_light_writes_pupil_kernels(capsys, tmp_path):
+    code, out, err = _cli(capsys, "generate", "doublet", "--per-light", "3,2",
+                          "--wavelengths", "2", "--out", str(tmp_path))
+    assert code == 0, err
+    assert "generated 8 " in out  # primary and three ghosts at two wavelengths
+    units = [p for p in tmp_path.glob("u_*.cpp")]
+    assert units and (tmp_path / "registry.cpp").is_file()
+    code, _, err = _cli(capsys, "generate", "doublet", "--per-light", "3,2", "--refit",
+                        "--out", str(tmp_path))
+    assert code == 2 and "drop" in err

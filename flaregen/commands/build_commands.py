@@ -17,13 +17,38 @@ from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_a
 __all__ = ["register", "sources_for_lens"]
 
 
-def sources_for_lens(lens_name: str, values: dict, out=None) -> GeneratedSources:
-    """Systems of a lens by the kernel options, generated (and written to ``out`` if given)."""
+def sources_for_lens(lens_name: str, values: dict, out=None,
+                     per_light=None, target_px: float = 0.1) -> GeneratedSources:
+    """Systems of a lens by the kernel options, generated (and written to ``out`` if given);
+    with ``per_light`` (field angles in degrees) the per-light kernels of that light
+    (:mod:`flaregen.perlight`)."""
     lens = adjusted(load_lens(lens_name), values["fstop"], values["focus"])
-    systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
-                           wavelengths=values["wavelengths"], layout=values["layout"],
-                           prune=kernel_passes(values["prune"], values["refit"]))
+    if per_light is not None:
+        from ..fitdata import light_direction
+        from ..kernels import lens_paths, render_wavelengths
+        from ..perlight import per_light_kernels
+
+        if values["layout"] != "baked" or values["prune"] or values["refit"]:
+            raise OptionError("--per-light kernels are fitted per wavelength: drop --layout "
+                              "spectral, --prune and --refit")
+        direction = light_direction(lens, per_light) * lens.field_sine
+        systems = per_light_kernels(lens, direction, lens_paths(lens, True, values["bounces"]),
+                                    render_wavelengths(values["wavelengths"]), target_px)
+    else:
+        systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
+                               wavelengths=values["wavelengths"], layout=values["layout"],
+                               prune=kernel_passes(values["prune"], values["refit"]))
     return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
+
+
+def _per_light_arguments(p) -> None:
+    from .piecewise_commands import angles_option, target_option
+
+    p.add_argument("--per-light", type=angles_option, metavar="TX,TY",
+                   help="kernels fitted to one point light at these field angles (deg): "
+                        "pupil polynomials or pieces per path and wavelength")
+    p.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
+                   help="per-light kernels: within X sensor pixels (default 0.1)")
 
 
 def check_output_folder(text: str, what: str) -> Path:
@@ -46,7 +71,8 @@ def check_output_folder(text: str, what: str) -> Path:
 def _generate(args) -> int:
     check_output_folder(args.out, "--out")
     values = values_from_args(args, KERNEL_OPTIONS)
-    sources = sources_for_lens(args.lens, values, out=args.out)
+    sources = sources_for_lens(args.lens, values, out=args.out, per_light=args.per_light,
+                               target_px=args.target_px)
     terms = sum(sum(k.terms_per_output) for k in sources.kernels)
     print(f"generated {len(sources.kernels)} {values['form']} {values['dtype']} kernels "
           f"({terms} terms) in {len(sources.files)} files under {Path(args.out).resolve()}")
@@ -65,7 +91,8 @@ def _build(args) -> int:
     if target.is_dir():
         sources = _sources_from_dir(target)
     else:
-        sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS))
+        sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS),
+                                   per_light=args.per_light, target_px=args.target_px)
     with Progress(len(sources.files) + 1, "build", enabled=not args.quiet) as bar:
         def report(done, total, label):
             bar.total = max(total, 1)
@@ -81,6 +108,7 @@ def register(sub) -> None:
     p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
     add_options(p, KERNEL_OPTIONS)
     p.add_argument("--out", default="generated", help="output folder (default: generated)")
+    _per_light_arguments(p)
     p.set_defaults(run=_generate)
 
     p = sub.add_parser("build", help="compile a lens's kernels (or a folder of generated "
@@ -91,4 +119,5 @@ def register(sub) -> None:
     p.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE or "
                                                  "~/.cache/flaregen)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    _per_light_arguments(p)
     p.set_defaults(run=_build)

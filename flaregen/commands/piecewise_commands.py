@@ -22,7 +22,7 @@ from ..progress import Progress
 __all__ = ["add_arguments", "run_piecewise"]
 
 
-def _angles(text: str) -> tuple[float, float]:
+def angles_option(text: str) -> tuple[float, float]:
     values = parse_float_list(text, "--per-light", count=2)
     if not all(math.isfinite(v) and abs(v) < 90.0 for v in values):
         raise argparse.ArgumentTypeError(f"--per-light: field angles must be finite and within "
@@ -30,7 +30,7 @@ def _angles(text: str) -> tuple[float, float]:
     return values[0], values[1]
 
 
-def _target(text: str) -> float:
+def target_option(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -55,9 +55,9 @@ def add_arguments(p) -> None:
     g = p.add_argument_group("piecewise and per-light fits")
     g.add_argument("--piecewise", action="store_true",
                    help="adaptive pieces over positions and directions")
-    g.add_argument("--per-light", type=_angles, metavar="TX,TY",
+    g.add_argument("--per-light", type=angles_option, metavar="TX,TY",
                    help="fit the pupil only, for a point light at these field angles (deg)")
-    g.add_argument("--target-px", type=_target, default=0.1, metavar="X",
+    g.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
                    help="split pieces until each is within X sensor pixels (default 0.1)")
     g.add_argument("--max-pieces", type=_pieces, default=64, metavar="N",
                    help="at most N pieces per path (default 64)")
