@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..accuracy import measure_accuracy
+from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
 from ..options import parse_ghost_selection, parse_int_list, positive_int
@@ -10,6 +11,7 @@ from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
 from ..settings import add_options
+from .piecewise_commands import add_arguments as piecewise_arguments
 
 __all__ = ["register"]
 
@@ -31,6 +33,13 @@ def _accuracy(args) -> int:
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     paths = parse_ghost_selection(args.ghosts, lens)
     specs = pass_specs(args)
+    if args.piecewise or args.per_light is not None:
+        from .piecewise_commands import run_piecewise
+
+        if specs:
+            raise OptionError("--piecewise and --per-light fit their own pieces; drop "
+                              "--prune/--refit")
+        return run_piecewise(args, lens, paths)
     label = "+".join(str(s) for s in specs)
     rows = []
     with Progress(len(paths) * len(args.degree), "accuracy", enabled=not args.quiet) as bar:
@@ -74,4 +83,5 @@ def register(sub) -> None:
     p.add_argument("--refit-samples", type=positive_int, default=20000, metavar="N",
                    help="landing rays per refit (default 20000)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    piecewise_arguments(p)
     p.set_defaults(run=_accuracy)

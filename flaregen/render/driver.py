@@ -99,6 +99,8 @@ class RenderSettings:
     fresnel: str = _default("fresnel")
     iris_texture: str | None = _default("iris_texture")
     dust: int = _default("dust")
+    per_light: bool = _default("per_light")
+    target_px: float = _default("target_px")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
     lambert: bool = True
@@ -147,30 +149,40 @@ def _with_coating(lens: Lens, coating: str | None) -> Lens:
                                         for s, c in zip(lens.surfaces, films, strict=True)))
 
 
-def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool):
+def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, progress: bool,
+            emitters: Emitters):
     """The kernel module of this render, looked up by the lens's optical content (a renamed,
     re-described or re-coated lens hits the cache) and the kernel choices (angle-dependent
-    coatings add the incidence cosines of the ghosts' reflections)."""
+    coatings add the incidence cosines of the ghosts' reflections; with ``per_light``, the
+    light's direction: :mod:`flaregen.perlight`)."""
     from ..build import build_recipe
     from ..codegen import generate
+    from ..perlight import per_light_recipe
 
     ghosts = [p for p in paths if p is not None]
     recipe = {"optics": optical_key(lens), "degree": settings.degree,
               "wavelengths": settings.wavelengths, "passes": settings.passes,
               "layout": settings.layout, "paths": repr(paths), "form": settings.form,
-              "dtype": settings.dtype, "jacobian": jacobian}
+              "dtype": settings.dtype, "jacobian": jacobian,
+              **per_light_recipe(settings, emitters)}
     incidence = settings.fresnel == "angle"
     if incidence:  # (absent when off, so that recipes made before the option still match)
         recipe["incidence"] = True
 
     def sources(pipe):  # units compile as their paths are derived (build.pipeline)
-        systems = lens_kernels(lens, degree=settings.degree, wavelengths=settings.wavelengths,
-                               prune=settings.passes, layout=settings.layout,
-                               primary=None in paths, ghosts=ghosts, jacobian=jacobian,
-                               incidence=incidence,
-                               on_path=lambda s: pipe.kernels_ready(s, settings.form,
-                                                                    settings.dtype),
-                               stage=pipe.stage)
+        if settings.per_light and not settings.exact:
+            from ..perlight import per_light_kernels
+            systems = per_light_kernels(lens, emitters.directions[0], paths,
+                                        render_wavelengths(settings.wavelengths),
+                                        settings.target_px, jacobian, incidence=incidence)
+        else:
+            systems = lens_kernels(lens, degree=settings.degree,
+                                   wavelengths=settings.wavelengths, prune=settings.passes,
+                                   layout=settings.layout, primary=None in paths,
+                                   ghosts=ghosts, jacobian=jacobian, incidence=incidence,
+                                   on_path=lambda s: pipe.kernels_ready(s, settings.form,
+                                                                        settings.dtype),
+                                   stage=pipe.stage)
         pipe.stage("generate", f"{len(systems)} kernels")
         return generate(systems, form=settings.form, dtype=settings.dtype)
 
@@ -433,7 +445,11 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
     module = module if module is not None else _module(lens, settings, paths, jacobian,
-                                                       progress)
+                                                       progress, emitters)
+    if settings.per_light and not settings.exact:  # paths the light misses have no kernel
+        have = {k.name for k in module.kernels}
+        paths = [p for p in paths if kernel_name(p, 0) in have]
+        methods = _methods(settings, emitters, paths)
     names, layer_of = _layer_names(paths, lens, settings.layers)
     tables = reflectance_tables(lens, paths, wls) if settings.fresnel == "angle" else None
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
@@ -509,6 +525,8 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
         "dust": settings.dust, "flaregen_version": __version__,
+        **({"per_light_target_px": settings.target_px}
+           if settings.per_light and not settings.exact else {}),
     }
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
