@@ -45,7 +45,7 @@ struct Context {
     Reflectance reflectance;
     EvaluatorFactory make_evaluator;
     std::vector<std::vector<int>> probe_jobs;      // per path: jobs the pre-pass evaluates
-    std::vector<std::vector<size_t>> members;      // per emitter group: emitter indices
+    std::vector<std::vector<size_t>> members;      // per emitter group: the splat's emitters
     std::vector<Mask> masks;                       // per (path, group)
     const std::atomic<bool>* cancel = nullptr;
 
@@ -55,7 +55,8 @@ struct Context {
         for (size_t j = 0; j < p.jobs.size(); ++j)
             if (p.jobs[j].probe) probe_jobs[p.jobs[j].path_id].push_back(int(j));
         members.resize(p.n_groups());
-        for (size_t e = 0; e < p.emitters.size(); ++e) members[p.emitters[e].group].push_back(e);
+        for (size_t e = 0; e < p.emitters.size(); ++e)
+            if (p.emitters[e].role != 2) members[p.emitters[e].group].push_back(e);
         masks.resize(size_t(p.n_paths) * p.n_groups());
     }
     Mask& mask(int path, int group) { return masks[size_t(path) * plan.n_groups() + group]; }

@@ -75,11 +75,13 @@ struct Job {
 };
 
 // A light direction: (dx, dy) on the entrance plane, its footprint half-widths (jx, jy),
-// cos(theta_in), its pre-pass group and its sample budget (splat method).
+// cos(theta_in), its pre-pass group, its sample budget (splat method) and which jobs use it
+// (an image source's pixels are splatted; its ghosts may be rasterised per cluster of them).
 struct Emitter {
     double dx = 0.0, dy = 0.0, jx = 0.0, jy = 0.0, cos_in = 1.0;
     int group = 0;
     long samples = 0;
+    int role = 0;  // 0: every job; 1: splat jobs only; 2: raster jobs only (a cluster)
 };
 
 struct Probe {
@@ -197,6 +199,7 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
                 at + ": footprint must be finite and >= 0");
         require(finite(m.cos_in) && m.cos_in >= 0 && m.cos_in <= 1, at + ".cos_in must be in [0, 1]");
         require(m.samples >= 0, at + ".samples must be >= 0");
+        require(m.role >= 0 && m.role <= 2, at + ".role must be 0, 1 or 2");
     }
     for (size_t i = 0; i < p.probes.size(); ++i) {
         const Probe& q = p.probes[i];

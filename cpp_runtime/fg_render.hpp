@@ -100,7 +100,8 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
             const int path = plan.jobs[j].path_id;
             if (plan.jobs[j].method == Method::Raster) {
                 for (size_t e = 0; e < plan.emitters.size(); ++e)
-                    if (cx.mask(path, plan.emitters[e].group).count() > 0)
+                    if (plan.emitters[e].role != 1 &&
+                        cx.mask(path, plan.emitters[e].group).count() > 0)
                         units.push_back({int(j), plan.emitters[e].group, long(e), 0});
                 continue;
             }

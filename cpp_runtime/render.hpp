@@ -165,11 +165,11 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     auto edx = field<double>(emitters, "dx", 1), edy = field<double>(emitters, "dy", 1),
          ejx = field<double>(emitters, "jx", 1), ejy = field<double>(emitters, "jy", 1),
          ecos = field<double>(emitters, "cos_in", 1);
-    auto egroup = field<int>(emitters, "group", 1);
+    auto egroup = field<int>(emitters, "group", 1), erole = field<int>(emitters, "role", 1);
     auto esamples = field<long>(emitters, "samples", 1);
     for (long e = 0; e < ne; ++e)
         p.emitters.push_back({edx.at(e), edy.at(e), ejx.at(e), ejy.at(e), ecos.at(e),
-                              egroup.at(e), esamples.at(e)});
+                              egroup.at(e), esamples.at(e), erole.at(e)});
     auto pdx = field<double>(probes, "dx", 1), pdy = field<double>(probes, "dy", 1);
     auto pgroup = field<int>(probes, "group", 1);
     for (long q = 0; q < long(probes.size()); ++q)

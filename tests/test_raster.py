@@ -3,6 +3,7 @@ with the exact tracer, no noise, layers, half-float output, threads, SIGINT."""
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import subprocess
@@ -202,3 +203,17 @@ def test_per_channel_energy_of_the_double_gauss_matches_the_exact_render(double_
     poly = render_scene(double_gauss, light, **options).image.sum(axis=(0, 1))
     exact = render_scene(double_gauss, light, exact=True, **options).image.sum(axis=(0, 1))
     np.testing.assert_allclose(poly / exact, 1.0, atol=1e-3)
+
+
+def test_image_source_ghosts_rasterised_per_block_match_per_pixel(doublet):
+    """The bundled spot's ghosts, rasterised per 4x4 block of source pixels (the default) and
+    per source pixel: the same image to 1e-4 in cosine and energy, with fewer emitters."""
+    driver = importlib.import_module("flaregen.render.driver")
+    options = {"width": 240, "ghosts_only": True, "gamut_fix": False, "wavelengths": 3}
+    blocks = driver.prepare_render(doublet, **options)
+    roles = blocks.plan.emitters["role"]
+    assert (roles == 2).sum() < (roles == 1).sum() / 4
+    a = driver.render_scene(doublet, **options).image
+    b = driver.render_scene(doublet, cluster_px=1, **options).image
+    assert compare_images(a, b).cosine >= 0.9999
+    assert a.sum() == pytest.approx(b.sum(), rel=1e-4)

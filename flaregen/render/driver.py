@@ -53,7 +53,14 @@ from .plan import (
     empty_jobs,
 )
 from .reflectance import ReflectanceTables, reflectance_tables
-from .scene import Emitters, PointLight, emitters_from_image, emitters_from_lights, sample_counts
+from .scene import (
+    Emitters,
+    PointLight,
+    clustered,
+    emitters_from_image,
+    emitters_from_lights,
+    sample_counts,
+)
 from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
 from .texture import iris_texture
@@ -107,6 +114,7 @@ class RenderSettings:
     restrict_pupil: bool = True
     gamut_fix: bool = True
     packet: int = 256
+    cluster_px: int = 4  # image sources: rasterise ghosts per block of N x N source pixels
 
     def validated(self) -> RenderSettings:
         from ..settings import check_values
@@ -392,6 +400,15 @@ def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.nda
     weights = channel_weights(wls)
     stop = lens.stop_index
     records, probes = _emitter_records(emitters, sample_counts(emitters, settings.samples))
+    spectra = rgb_to_spectra(emitters.rgb, weights)
+    if settings.method == "auto" and np.any(emitters.jitter) and method != "splat":
+        # an image source whose ghosts are rasterised: its pixels are splatted (the primary
+        # image), its ghosts rasterised per block of pixels
+        blocks = clustered(emitters, settings.cluster_px)
+        extra, _ = _emitter_records(blocks, np.zeros(blocks.count, dtype=np.int64))
+        records["role"], extra["role"] = 1, 2
+        records = np.concatenate([records, extra])
+        spectra = np.vstack([spectra, rgb_to_spectra(blocks.rgb, weights)])
     exact = settings.exact
     return RenderPlan(
         grid=SensorGrid(width, height, pixel_mm),
@@ -399,7 +416,7 @@ def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.nda
                       lens.surfaces[stop].semi_aperture if stop is not None else 0.0,
                       stop is not None),
         entrance_radius=lens.entrance_radius, jobs=jobs, emitters=records, probes=probes,
-        spectra=np.ascontiguousarray(rgb_to_spectra(emitters.rgb, weights)),
+        spectra=np.ascontiguousarray(spectra),
         rgb=np.ascontiguousarray(weights), n_paths=n_paths, method=method,
         prepass=PrepassSpec(coarse_margin_mm=0.5 * width * pixel_mm,
                             fine_margin_mm=4.0 * pixel_mm,

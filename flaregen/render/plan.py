@@ -37,9 +37,10 @@ JOB_DTYPE = np.dtype([
     ("rim_r2", np.float64, (MAX_RIMS,)), ("n_reflect", np.int32),
     ("cos_cols", np.int32, (MAX_REFLECTIONS,)), ("reflect_rows", np.int32, (MAX_REFLECTIONS,)),
 ])
+# role: 0 every job uses the emitter; 1 splat jobs only; 2 raster jobs only (a cluster)
 EMITTER_DTYPE = np.dtype([("dx", np.float64), ("dy", np.float64), ("jx", np.float64),
                           ("jy", np.float64), ("cos_in", np.float64), ("group", np.int32),
-                          ("samples", np.int64)])
+                          ("samples", np.int64), ("role", np.int32)])
 PROBE_DTYPE = np.dtype([("dx", np.float64), ("dy", np.float64), ("group", np.int32)])
 
 
@@ -239,6 +240,8 @@ class RenderPlan:
             _require(bool(((e["cos_in"] >= 0) & (e["cos_in"] <= 1)).all()),
                      "emitters.cos_in must lie in [0, 1]")
             _require(bool((e["samples"] >= 0).all()), "emitters.samples must be >= 0")
+            _require(bool(((e["role"] >= 0) & (e["role"] <= 2)).all()),
+                     "emitters.role must be 0, 1 or 2")
         groups = int(e["group"].max()) + 1 if n_e else 1
         q = self.probes
         _require(bool(((q["group"] >= 0) & (q["group"] < groups)).all()),

@@ -27,7 +27,7 @@ from ..errors import ImageError, OptionError
 from ..lens.model import Lens
 from ..trace import trace
 
-__all__ = ["Emitters", "PointLight", "emitters_from_image", "emitters_from_lights",
+__all__ = ["Emitters", "PointLight", "clustered", "emitters_from_image", "emitters_from_lights",
            "sample_counts", "sensor_directions"]
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # linear sRGB -> Y
@@ -171,6 +171,32 @@ def emitters_from_image(lens: Lens, pixels: np.ndarray, threshold: float = 1e-3,
             for cy in (lo[1], hi[1]):
                 probes.append([cx, cy, g])
     return Emitters(dirs, footprint, img[rows, cols], group.astype(np.int64), np.array(probes))
+
+
+def clustered(emitters: Emitters, pixels: int) -> Emitters:
+    """The emitters of an image source merged in square blocks of ``pixels`` x ``pixels``
+    source pixels (by their footprints): per block one emitter at the power-weighted mean
+    direction carrying the block's summed power, in the group of its brightest member, with
+    no footprint. A ghost of a direction moves smoothly with it, so the block's ghosts are,
+    to first order in the block's extent, its mean direction's ghost (for rasterising ghosts,
+    whose cost grows with the emitters). ``pixels`` = 1 keeps every emitter."""
+    if pixels <= 1 or emitters.count == 0 or not np.any(emitters.jitter):
+        return emitters
+    size = 2.0 * pixels * np.maximum(emitters.jitter.max(axis=0), 1e-12)
+    cell = np.floor(emitters.directions / size).astype(np.int64)
+    _, block = np.unique(cell, axis=0, return_inverse=True)
+    block = block.reshape(-1)
+    lum = np.maximum(emitters.rgb @ LUMINANCE, 0.0) + 1e-300
+    n = int(block.max()) + 1
+    weight = np.bincount(block, lum, n)
+    dirs = np.column_stack([np.bincount(block, lum * emitters.directions[:, k], n) / weight
+                            for k in (0, 1)])
+    rgb = np.column_stack([np.bincount(block, emitters.rgb[:, c], n) for c in range(3)])
+    brightest = np.zeros(n, dtype=np.int64)
+    for e in np.argsort(lum):  # ascending: the brightest member is written last
+        brightest[block[e]] = e
+    return Emitters(dirs, np.zeros_like(dirs), rgb, emitters.group[brightest],
+                    emitters.probes)
 
 
 def sample_counts(emitters: Emitters, samples: int) -> np.ndarray:

@@ -209,6 +209,22 @@ static void test_reflectance_and_texture_weight_the_power() {
     CHECK(refused, "a reflection naming no table row was accepted");
 }
 
+static void test_emitter_roles_pick_the_method() {
+    // a second emitter that only the other method uses adds nothing
+    const double base = 25.0 / 36.0;
+    for (Method m : {Method::Raster, Method::Splat}) {
+        Plan p = scene(m, 0);
+        Emitter other = p.emitters[0];
+        other.role = m == Method::Raster ? 1 : 2;
+        p.emitters.push_back(other);
+        p.spectra.push_back(1.0);
+        const double got = total(run(p));
+        CHECK(std::fabs(got / base - 1.0) < (m == Method::Raster ? 2e-3 : 1e-2),
+              "method %d with an emitter of the other role: energy %.6f expected %.6f",
+              int(m), got, base);
+    }
+}
+
 static void test_bad_plans_are_refused() {
     Plan p = scene(Method::Raster, 0);
     p.jobs[0].stop_cols[1] = 99;
@@ -239,6 +255,7 @@ int main() {
     test_sampler_stratification();
     test_bad_plans_are_refused();
     test_reflectance_and_texture_weight_the_power();
+    test_emitter_roles_pick_the_method();
     std::printf("%s: %d failure(s)\n", failures ? "FAILED" : "ok", failures);
     return failures ? 1 : 0;
 }
