@@ -71,17 +71,20 @@ def enumerate_ghosts(lens: Lens, bounces: int = 2) -> list[Ghost]:
     return ghosts
 
 
-def path_transmission(lens: Lens, ghost, wavelength_nm=550.0):
+def path_transmission(lens: Lens, ghost, wavelength_nm=550.0, reflections: bool = True):
     """Fraction of the light that follows the path at normal incidence (float or array).
 
     ``ghost`` is None (primary path: the product of transmittances), a reflection tuple or a
-    :class:`Ghost`.
+    :class:`Ghost`. ``reflections=False`` leaves the reflections' factors out (the refractions'
+    transmission alone: the renderer takes the reflections at each ray's angle).
     """
     refl = reflections_of(ghost)
     wl = checked_wavelengths(wavelength_nm)
     total = np.ones_like(wl)
     for ev in path_events(lens, refl):
         if ev.medium_in == ev.medium_out:
+            continue
+        if ev.reflect and not reflections:
             continue
         r = reflectance(ev.medium_in.index(wl), ev.medium_out.index(wl),
                         lens.surfaces[ev.surface].coating, wl)

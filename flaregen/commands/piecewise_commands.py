@@ -18,6 +18,7 @@ from ..options import parse_float_list
 from ..passes.piecewise_fit import fit_piecewise
 from ..path import path_label
 from ..progress import Progress
+from ..settings import OPTIONS
 
 __all__ = ["add_arguments", "run_piecewise"]
 
@@ -31,13 +32,8 @@ def angles_option(text: str) -> tuple[float, float]:
 
 
 def target_option(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--target-px: {text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"--target-px: must be a positive number, got {text}")
-    return value
+    """The ``--target-px`` argparse type: the option table's (flaregen.settings)."""
+    return OPTIONS["target_px"].cli_type()(text)
 
 
 def _pieces(text: str) -> int:

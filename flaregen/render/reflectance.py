@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..ghosts import path_transmission
 from ..lens.model import Lens
 from ..lens.thinfilm import FilmStack, reflectance, reflectance_from_substrate
 from ..path import Event, path_events
 
-__all__ = ["SAMPLES", "ReflectanceTables", "event_reflectance", "reflectance_tables",
-           "refraction_transmission"]
+__all__ = ["SAMPLES", "ReflectanceTables", "event_reflectance", "reflectance_tables"]
 
 SAMPLES = 4097
 
@@ -47,19 +47,6 @@ def event_reflectance(lens: Lens, ev: Event, wavelength_nm, cos_theta):
     if stack is None or bool(np.all(n_in <= n_out)):
         return reflectance(n_in, n_out, stack, wavelength_nm, cos_theta)
     return reflectance_from_substrate(n_out, n_in, stack, wavelength_nm, cos_theta)
-
-
-def refraction_transmission(lens: Lens, path, wavelengths_nm) -> np.ndarray:
-    """Transmission of a path's refractions at normal incidence, per wavelength (its
-    reflections left out: the tables give them at the ray's angle)."""
-    wl = np.atleast_1d(np.asarray(wavelengths_nm, dtype=float))
-    total = np.ones_like(wl)
-    for ev in path_events(lens, path):
-        if ev.reflect or ev.medium_in == ev.medium_out:
-            continue
-        rs, rp = event_reflectance(lens, ev, wl, 1.0)
-        total = total * (1.0 - 0.5 * (rs + rp))
-    return total
 
 
 @dataclass(frozen=True)
@@ -97,7 +84,8 @@ def reflectance_tables(lens: Lens, paths: list, wavelengths_nm) -> ReflectanceTa
                 per_wl[li].append(keys[key] * len(wl) + li)
         rows.append(per_wl)
         events.append(reflect)
-        transmission.append(refraction_transmission(lens, path, wl))
+        transmission.append(np.atleast_1d(path_transmission(lens, path, wl,
+                                                            reflections=False)))
     if blocks:
         table = np.ascontiguousarray(np.clip(np.concatenate(blocks, axis=0), 0.0, 1.0))
     else:

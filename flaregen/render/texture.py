@@ -24,7 +24,7 @@ from .starburst import dust_texture
 
 __all__ = ["MAX_TEXTURE", "iris_texture", "read_texture"]
 
-MAX_TEXTURE = 8192
+MAX_TEXTURE = 2048  # ample for a bilinear lookup; bounds the PNG decoder's per-byte filters
 MAX_FILE_BYTES = 256 * 1024 * 1024
 DUST_SIZE = 1024
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
