@@ -313,8 +313,8 @@ def _methods(settings: RenderSettings, emitters: Emitters, paths: list) -> list[
     """Each path's method. ``auto``: raster for point lights; for an image source, whose
     emitters have a footprint, splat for the primary image (its direction jitter integrates
     over each source pixel, so the light's image is the source resampled) and raster for the
-    ghosts (each emitter rasterised at its centre direction: ghosts are far wider than the
-    source pixels' footprints, and the raster is free of noise) while the source has at most
+    ghosts (per block of source pixels, :func:`.scene.clustered`: ghosts are far wider than
+    the source pixels' footprints, and the raster is free of noise) while the source has at most
     :data:`RASTER_EMITTERS` emitting pixels; a larger source is splatted throughout, since
     the raster's cost grows with emitters times covered pixels."""
     if settings.method != "auto":
