@@ -77,6 +77,10 @@ class FitError(FlaregenError, ValueError):
     """A least-squares refit that cannot be done reliably (e.g. too few valid rays)."""
 
 
+class FitWarning(UserWarning):
+    """A fitted kernel that stays above the requested error target (the render goes on)."""
+
+
 class CompilerNotFoundError(FlaregenError):
     """No C++ compiler could be found."""
 

@@ -253,8 +253,12 @@ _TABLE = [
     Option("per_light", "--per-light", False, "refit every kernel over the pupil for the "
            "one point light (a pupil polynomial per path and wavelength, built and cached per "
            "light direction; see --target-px)", None),
-    Option("target_px", "--target-px", 0.1, "per-light kernels: the lowest degree (5..15) "
-           "within this many sensor pixels (default 0.1)", float,
+    Option("piecewise", "--piecewise", False, "fit every kernel against the exact tracer to "
+           "--target-px: per-light kernels for point lights (each light its own), pieces over "
+           "positions and directions for an image source (which may stay above the target: "
+           "a warning names such paths)", None),
+    Option("target_px", "--target-px", 0.1, "per-light and piecewise kernels: the error "
+           "target in sensor pixels (default 0.1)", float,
            check=_check_positive("target-px")),
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
@@ -263,7 +267,7 @@ KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout",
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
                   "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
                   "select", "starburst", "coating", "fresnel", "iris_texture", "dust",
-                  "per_light", "target_px")
+                  "per_light", "piecewise", "target_px")
 
 
 def check_values(values: dict) -> dict:

@@ -196,6 +196,40 @@ def test_accuracy_cli_bad_piecewise_options(capsys, args):
     assert len(err.strip().splitlines()[-1]) < 300
 
 
+def test_per_light_render_of_two_lights_matches_the_exact_render(double_gauss):
+    """Several point lights: each renders with its own per-light kernels; the sum matches an
+    exact render of both lights, and the layers keep their names."""
+    driver = importlib.import_module("flaregen.render.driver")
+    options = {"blades": 6, "width": 160, "height": 90, "wavelengths": 1, "layers": 1,
+               "method": "raster", "ghosts": ((10, 6),), "ghosts_only": True}
+    lights = [PointLight(6.0, 3.0), PointLight(-4.0, 2.0, 0.5)]
+    exact = driver.render_scene(double_gauss, lights, exact=True, **options)
+    both = driver.render_scene(double_gauss, lights, piecewise=True, **options)
+    assert both.metadata["fitted_kernels"] == "per-light"  # --piecewise's pick for lights
+    assert compare_images(both.image, exact.image).cosine >= 0.9995
+    np.testing.assert_allclose(both.image.sum(), exact.image.sum(), rtol=2e-3)
+    assert list(both.layers) == list(exact.layers)
+    assert both.stats["evaluated"] == sum(j["evaluated"] for j in both.stats["per_job"])
+
+
+def test_piecewise_render_of_an_image_source_matches_the_exact_render(doublet):
+    """An image source takes pieces over positions and directions; its ghosts match an
+    exact render."""
+    driver = importlib.import_module("flaregen.render.driver")
+    w = 32
+    h = round(w * doublet.sensor.height_px / doublet.sensor.width_px)
+    source = np.zeros((h, w, 3))
+    source[h // 3, 3 * w // 4] = 1.0
+    source[3 * h // 4, w // 5] = (0.2, 0.5, 1.0)  # far apart: the kernels need direction
+    options = {"width": 192, "wavelengths": 1, "ghosts_only": True, "samples": 64}
+    exact = driver.render_scene(doublet, source, exact=True, **options)
+    pieces = driver.render_scene(doublet, source, piecewise=True, **options)
+    assert pieces.metadata["fitted_kernels"] == "pieces"
+    assert pieces.metadata["method"] == "raster"
+    assert compare_images(pieces.image, exact.image).cosine >= 0.9995
+    np.testing.assert_allclose(pieces.image.sum(), exact.image.sum(), rtol=2e-3)
+
+
 def test_render_per_light_refuses_what_it_cannot_serve(double_gauss):
     driver = importlib.import_module("flaregen.render.driver")
     lights = [PointLight(1, 1), PointLight(2, 2)]
@@ -215,3 +249,13 @@ def test_generate_per_light_writes_pupil_kernels(capsys, tmp_path):
     code, _, err = _cli(capsys, "generate", "doublet", "--per-light", "3,2", "--refit",
                         "--out", str(tmp_path))
     assert code == 2 and "drop" in err
+
+
+def test_generate_piecewise_writes_kernels_over_the_whole_domain(capsys, tmp_path, doublet):
+    code, out, err = _cli(capsys, "generate", "doublet", "--piecewise", "--wavelengths", "1",
+                          "--target-px", "0.5", "--quiet", "--out", str(tmp_path))
+    assert code == 0, err
+    assert "generated 4 " in out  # primary and three ghosts
+    code, _, err = _cli(capsys, "generate", "doublet", "--piecewise", "--per-light", "3,2",
+                        "--out", str(tmp_path))
+    assert code == 2 and "not allowed with" in err

@@ -17,23 +17,16 @@ from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_a
 __all__ = ["register", "sources_for_lens"]
 
 
-def sources_for_lens(lens_name: str, values: dict, out=None,
-                     per_light=None, target_px: float = 0.1) -> GeneratedSources:
+def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
+                     target_px: float = 0.1, piecewise: bool = False,
+                     progress: bool = False) -> GeneratedSources:
     """Systems of a lens by the kernel options, generated (and written to ``out`` if given);
-    with ``per_light`` (field angles in degrees) the per-light kernels of that light
-    (:mod:`flaregen.perlight`)."""
+    with ``per_light`` (field angles in degrees) the per-light kernels of that light, with
+    ``piecewise`` pieces over positions and directions (:mod:`flaregen.perlight`), both
+    fitted to ``target_px``."""
     lens = adjusted(load_lens(lens_name), values["fstop"], values["focus"])
-    if per_light is not None:
-        from ..fitdata import light_direction
-        from ..kernels import lens_paths, render_wavelengths
-        from ..perlight import per_light_kernels
-
-        if values["layout"] != "baked" or values["prune"] or values["refit"]:
-            raise OptionError("--per-light kernels are fitted per wavelength: drop --layout "
-                              "spectral, --prune and --refit")
-        direction = light_direction(lens, per_light) * lens.field_sine
-        systems = per_light_kernels(lens, direction, lens_paths(lens, True, values["bounces"]),
-                                    render_wavelengths(values["wavelengths"]), target_px)
+    if per_light is not None or piecewise:
+        systems = _fitted_systems(lens, values, per_light, target_px, progress)
     else:
         systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
                                wavelengths=values["wavelengths"], layout=values["layout"],
@@ -41,14 +34,40 @@ def sources_for_lens(lens_name: str, values: dict, out=None,
     return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
 
 
-def _per_light_arguments(p) -> None:
+def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: bool) -> dict:
+    from ..fitdata import light_direction
+    from ..kernels import lens_paths, render_wavelengths
+    from ..perlight import per_light_kernels, piecewise_kernels
+
+    flag = "--per-light" if per_light is not None else "--piecewise"
+    if values["layout"] != "baked" or values["prune"] or values["refit"]:
+        raise OptionError(f"{flag} kernels are fitted per wavelength: drop --layout "
+                          "spectral, --prune and --refit")
+    paths = lens_paths(lens, True, values["bounces"])
+    wls = render_wavelengths(values["wavelengths"])
+    with Progress(len(paths), "fit", enabled=progress) as bar:
+        def report(done, total, label):
+            bar.advance(done - bar.done, label)
+
+        if per_light is not None:
+            direction = light_direction(lens, per_light) * lens.field_sine
+            return per_light_kernels(lens, direction, paths, wls, target_px, report=report)
+        return piecewise_kernels(lens, paths, wls, target_px, report=report)
+
+
+def _fitted_arguments(p) -> None:
     from .piecewise_commands import angles_option, target_option
 
-    p.add_argument("--per-light", type=angles_option, metavar="TX,TY",
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--per-light", type=angles_option, metavar="TX,TY",
                    help="kernels fitted to one point light at these field angles (deg): "
                         "pupil polynomials or pieces per path and wavelength")
+    g.add_argument("--piecewise", action="store_true",
+                   help="kernels fitted over positions and directions: adaptive pieces per "
+                        "path (a warning names paths that stay above --target-px)")
     p.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
-                   help="per-light kernels: within X sensor pixels (default 0.1)")
+                   help="per-light and piecewise kernels: within X sensor pixels "
+                        "(default 0.1)")
 
 
 def check_output_folder(text: str, what: str) -> Path:
@@ -72,7 +91,8 @@ def _generate(args) -> int:
     check_output_folder(args.out, "--out")
     values = values_from_args(args, KERNEL_OPTIONS)
     sources = sources_for_lens(args.lens, values, out=args.out, per_light=args.per_light,
-                               target_px=args.target_px)
+                               target_px=args.target_px, piecewise=args.piecewise,
+                               progress=not args.quiet)
     terms = sum(sum(k.terms_per_output) for k in sources.kernels)
     print(f"generated {len(sources.kernels)} {values['form']} {values['dtype']} kernels "
           f"({terms} terms) in {len(sources.files)} files under {Path(args.out).resolve()}")
@@ -92,7 +112,8 @@ def _build(args) -> int:
         sources = _sources_from_dir(target)
     else:
         sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS),
-                                   per_light=args.per_light, target_px=args.target_px)
+                                   per_light=args.per_light, target_px=args.target_px,
+                                   piecewise=args.piecewise, progress=not args.quiet)
     with Progress(len(sources.files) + 1, "build", enabled=not args.quiet) as bar:
         def report(done, total, label):
             bar.total = max(total, 1)
@@ -108,7 +129,8 @@ def register(sub) -> None:
     p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
     add_options(p, KERNEL_OPTIONS)
     p.add_argument("--out", default="generated", help="output folder (default: generated)")
-    _per_light_arguments(p)
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    _fitted_arguments(p)
     p.set_defaults(run=_generate)
 
     p = sub.add_parser("build", help="compile a lens's kernels (or a folder of generated "
@@ -119,5 +141,5 @@ def register(sub) -> None:
     p.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE or "
                                                  "~/.cache/flaregen)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    _per_light_arguments(p)
+    _fitted_arguments(p)
     p.set_defaults(run=_build)

@@ -37,6 +37,7 @@ from ..lens.identity import optical_key
 from ..lens.model import Lens
 from ..outputs import OutputSpec, Role, render_outputs
 from ..path import path_events
+from ..perlight import fitted_route
 from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
@@ -107,6 +108,7 @@ class RenderSettings:
     iris_texture: str | None = _default("iris_texture")
     dust: int = _default("dust")
     per_light: bool = _default("per_light")
+    piecewise: bool = _default("piecewise")
     target_px: float = _default("target_px")
     ghosts: tuple[tuple[int, ...], ...] | None = None  # explicit paths instead of bounces
     raster: RasterSpec = field(default_factory=RasterSpec)  # quadtree limits (API only)
@@ -165,24 +167,36 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
     light's direction: :mod:`flaregen.perlight`)."""
     from ..build import build_recipe
     from ..codegen import generate
-    from ..perlight import per_light_recipe
+    from ..perlight import fitted_recipe
 
     ghosts = [p for p in paths if p is not None]
     recipe = {"optics": optical_key(lens), "degree": settings.degree,
               "wavelengths": settings.wavelengths, "passes": settings.passes,
               "layout": settings.layout, "paths": repr(paths), "form": settings.form,
               "dtype": settings.dtype, "jacobian": jacobian,
-              **per_light_recipe(settings, emitters)}
+              **fitted_recipe(settings, emitters)}
+    route = fitted_route(settings, emitters)
     incidence = settings.fresnel == "angle"
     if incidence:  # (absent when off, so that recipes made before the option still match)
         recipe["incidence"] = True
 
     def sources(pipe):  # units compile as their paths are derived (build.pipeline)
-        if settings.per_light and not settings.exact:
+        def fitted(done, total, label):
+            pipe.stage("derive", f"fitted {label}")
+
+        def ready(systems):
+            pipe.kernels_ready(systems, settings.form, settings.dtype)
+
+        wls = render_wavelengths(settings.wavelengths)
+        if route == "per-light":
             from ..perlight import per_light_kernels
-            systems = per_light_kernels(lens, emitters.directions[0], paths,
-                                        render_wavelengths(settings.wavelengths),
-                                        settings.target_px, jacobian, incidence=incidence)
+            systems = per_light_kernels(lens, emitters.directions[0], paths, wls,
+                                        settings.target_px, jacobian, report=fitted,
+                                        incidence=incidence, on_path=ready)
+        elif route == "pieces":
+            from ..perlight import piecewise_kernels
+            systems = piecewise_kernels(lens, paths, wls, settings.target_px, jacobian,
+                                        report=fitted, incidence=incidence, on_path=ready)
         else:
             systems = lens_kernels(lens, degree=settings.degree,
                                    wavelengths=settings.wavelengths, prune=settings.passes,
@@ -463,11 +477,13 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     jacobian = "raster" in methods
     module = module if module is not None else _module(lens, settings, paths, jacobian,
                                                        progress, emitters)
-    if settings.per_light and not settings.exact:  # paths the light misses have no kernel
-        have = {k.name for k in module.kernels}
-        paths = [p for p in paths if kernel_name(p, 0) in have]
-        methods = _methods(settings, emitters, paths)
+    # layers are named from every path, so that the lights of a per-light render share them
     names, layer_of = _layer_names(paths, lens, settings.layers)
+    if fitted_route(settings, emitters):  # paths no ray of the fit lands on have no kernel
+        have = {k.name for k in module.kernels}
+        kept = [i for i, p in enumerate(paths) if kernel_name(p, 0) in have]
+        paths, layer_of = [paths[i] for i in kept], [layer_of[i] for i in kept]
+        methods = _methods(settings, emitters, paths)
     tables = reflectance_tables(lens, paths, wls) if settings.fresnel == "angle" else None
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
@@ -515,13 +531,20 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         module: the built kernel module to use (see :func:`prepare_render`).
     """
     t_start = time.perf_counter()
-    p = prepare_render(lens, source, settings, progress, lenient, module, **options)
-    settings, plan = p.settings, p.plan
-    t_setup = time.perf_counter()
-    layers, raw = run_native(p, progress=progress)
-    t_native = time.perf_counter()
-    if settings.starburst > 0 and not settings.ghosts_only:
-        add_starbursts(layers[0], p.lens, p.emitters, plan, settings)
+    settings = _settings(settings, options)
+    sources = _one_by_one(source, settings, module)
+    passes, t_setup, t_native = [], 0.0, 0.0
+    for one in sources:  # one pass, or per-light kernels for each of several point lights
+        t0 = time.perf_counter()
+        p = prepare_render(lens, one, settings, progress, lenient, module)
+        t1 = time.perf_counter()
+        layers, raw = run_native(p, progress=progress)
+        t_setup, t_native = t_setup + t1 - t0, t_native + time.perf_counter() - t1
+        if settings.starburst > 0 and not settings.ghosts_only:
+            add_starbursts(layers[0], p.lens, p.emitters, p.plan, settings)
+        passes.append((p, layers, _stats(raw, p.plan.jobs, p.paths, {})))
+    p = passes[0][0]
+    layers = [sum(layer) for layer in zip(*(q[1] for q in passes), strict=True)]
     if settings.gamut_fix:
         for layer in layers:
             gamut_fix(layer, out=layer)
@@ -529,25 +552,54 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     for layer in layers[1:]:
         image += layer
     ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
-    times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup - t_start,
-             "native_seconds": t_native - t_setup}
-    stats = _stats(raw, plan.jobs, p.paths, times)
+    times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup,
+             "native_seconds": t_native}
+    stats = {**_merged_stats([q[2] for q in passes]), **times}
     wls = render_wavelengths(settings.wavelengths)
+    paths = list(dict.fromkeys(path for q in passes for path in q[0].paths))
+    methods = {q[0].plan.method for q in passes}
     metadata = {
-        "lens": p.lens.name, "source": p.source_text,
-        "mode": "exact" if settings.exact else "poly", "method": plan.method,
-        "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in p.paths),
+        "lens": p.lens.name, "source": "; ".join(q[0].source_text for q in passes),
+        "mode": "exact" if settings.exact else "poly",
+        "method": methods.pop() if len(methods) == 1 else "mixed",
+        "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in paths),
         "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": settings.samples,
         "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
         "dust": settings.dust, "flaregen_version": __version__,
-        **({"per_light_target_px": settings.target_px}
-           if settings.per_light and not settings.exact else {}),
+        **({"fitted_kernels": route, "target_px": settings.target_px}
+           if (route := fitted_route(settings, p.emitters)) else {}),
     }
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
                         ghost_image=ghost_image)
+
+
+def _one_by_one(source, settings: RenderSettings, module) -> list:
+    """The sources of a render's passes: per-light kernels serve one point light, so several
+    point lights render one by one (their layers add up); anything else is one pass."""
+    several = (isinstance(source, (list, tuple)) and len(source) > 1
+               and all(isinstance(s, PointLight) for s in source))
+    if not ((settings.per_light or settings.piecewise) and not settings.exact and several):
+        return [source]
+    if module is not None:
+        raise OptionError("a per-light render of several lights builds one kernel module per "
+                          "light; it cannot take a prebuilt module")
+    return [[light] for light in source]
+
+
+def _merged_stats(parts: list[dict]) -> dict:
+    """The statistics of several passes of one render: counts and seconds add up."""
+    if len(parts) == 1:
+        return parts[0]
+    merged = {key: sum(p[key] for p in parts) for key in parts[0]
+              if key not in ("threads", "per_job", "ghost_landing_share")}
+    merged["threads"] = parts[0]["threads"]
+    merged["per_job"] = [job for p in parts for job in p["per_job"]]
+    evals = merged["ghost_evaluated"]
+    merged["ghost_landing_share"] = merged["ghost_landed"] / evals if evals else 0.0
+    return merged
 
 
 def render(lens, source=None, **options) -> np.ndarray:
