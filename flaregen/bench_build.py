@@ -220,12 +220,12 @@ def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
         import concurrent.futures as cf
         import multiprocessing
 
-        from .passes.refit_jobs import _main_hidden
+        from .workers import main_hidden
 
         if say is not None:
             say(f"refitting {paths} paths of {lens.name} at degree {degree} in a worker")
         context = multiprocessing.get_context("spawn")
-        with _main_hidden(), cf.ProcessPoolExecutor(1, mp_context=context) as pool:
+        with main_hidden(), cf.ProcessPoolExecutor(1, mp_context=context) as pool:
             return pool.submit(refit_table, lens, degree, wavelengths, paths,
                                samples).result()
     from .accuracy import measure_accuracy

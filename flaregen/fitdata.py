@@ -87,7 +87,9 @@ def _lands(lens: Lens, result, margin: float | None) -> np.ndarray:
     return ok
 
 
-@functools.lru_cache(maxsize=4096)
+# a fit reuses a box's rays while it fits and validates that piece; older entries are dead
+# weight (a long per-light build held 5 GB with 4096 entries)
+@functools.lru_cache(maxsize=256)
 def _box_samples(lens, ghost, wl, lo, hi, direction, count, seed, margin, max_draws,
                  batch) -> LandingSamples:
     rng = np.random.default_rng(seed)

@@ -29,7 +29,9 @@ import warnings
 
 import numpy as np
 
+from .errormap import sensor_errors_px
 from .errors import FitError, FitWarning
+from .fitdata import box_samples, raw_scales
 from .kernels import kernel_name
 from .lens.model import Lens
 from .outputs import render_outputs
@@ -47,7 +49,9 @@ DEGREES = (5, 7, 9, 11, 13, 15)
 PIECE_DEGREE = 7
 GENERAL_DEGREE = 5
 GENERAL_MAX_PIECES = 16
-METHOD_VERSION = 3  # enters the cache key: raise it when the fitting changes its results
+SAFETY = 0.7  # a fit is accepted when its validation max is below SAFETY x the target
+CHECK_RAYS, CHECK_SEED = 5000, 1_000_003  # rays checking pieces refitted at a wavelength
+METHOD_VERSION = 4  # enters the cache key: raise it when the fitting changes its results
 
 
 def _outputs(lens: Lens, path, incidence: bool = False):
@@ -67,18 +71,19 @@ def per_light_system(lens: Lens, path, direction_raw, wavelength_nm: float, degr
 
 
 def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: float,
-            outputs):
+            outputs, lowest: int = DEGREES[0]):
     """The path's kernel at one wavelength: the cheaper (FP operations per ray) of the
-    lowest-degree single pupil polynomial and the pupil pieces of degree
-    :data:`PIECE_DEGREE` that meet the target on validation rays."""
+    lowest-degree single pupil polynomial (from ``lowest`` up) and the pupil pieces of degree
+    :data:`PIECE_DEGREE` that meet the target, with its :data:`SAFETY` margin, on validation
+    rays (the max over a few thousand rays underestimates the max over more)."""
     from .costmodel import PIECE_RUN_FLOPS, flops_per_ray
 
     options, tried = [], {}
-    for degree in DEGREES:
+    for degree in (d for d in DEGREES if d >= lowest):
         single, err = per_light_system(lens, path, direction_raw, wavelength_nm, degree,
                                        target_px, outputs)
         tried[degree] = single
-        if err <= target_px:
+        if err <= SAFETY * target_px:
             options.append(single)
             break
     # pieces cost at least one piece of PIECE_DEGREE and the run overhead: skip fitting them
@@ -96,86 +101,135 @@ def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: fl
     return min(options, key=flops_per_ray)
 
 
+def _pieces_error_px(system: PiecewiseSystem, lens: Lens, path, wavelength_nm: float,
+                     direction) -> float:
+    """Max error (px) of pupil pieces on :data:`CHECK_RAYS` clipped landing rays of the
+    light (``direction`` normalised) inside the partition, at ``wavelength_nm``."""
+    scales = raw_scales(lens)[:2]
+    data = box_samples(lens, path, wavelength_nm, np.asarray(system.lo[:2]) / scales,
+                       np.asarray(system.hi[:2]) / scales, CHECK_RAYS, CHECK_SEED,
+                       direction=direction)
+    return float(sensor_errors_px(system, data, lens).max()) if data.count else 0.0
+
+
+def _per_light_path(lens: Lens, path, direction_raw, wls: np.ndarray, target_px: float,
+                    outputs) -> list:
+    """One light's kernels of ``path`` at every wavelength, all of one structure: chosen at
+    the middle wavelength, refitted at the others on the same degree (a single polynomial:
+    if one misses the target, the whole path moves up a degree) or the same partition
+    (pieces: a wavelength whose refit misses the target is split anew, at the same degree);
+    "misses" means a validation max above :data:`SAFETY` x the target."""
+    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
+    middle = float(wls[len(wls) // 2])
+    lowest = DEGREES[0]
+    while True:
+        chosen = _choose(lens, path, direction_raw, middle, target_px, outputs, lowest)
+        systems, worst = [], 0.0
+        for wl in map(float, wls):
+            if wl == middle:
+                systems.append(chosen)
+            elif isinstance(chosen, PiecewiseSystem):
+                system = refit_partition(chosen, lens, path, wl, d, outputs)
+                if _pieces_error_px(system, lens, path, wl, d) > SAFETY * target_px:
+                    system = fit_piecewise(lens, path, wl, chosen.pieces[0].degree,
+                                           target_px, direction=d, outputs=outputs)[0]
+                systems.append(system)
+            else:
+                try:
+                    system, err = per_light_system(lens, path, direction_raw, wl,
+                                                   chosen.degree, target_px, outputs)
+                except FitError:  # too few rays land at this wavelength to refit
+                    system, err = chosen, 0.0
+                systems.append(system)
+                worst = max(worst, err)
+        higher = [g for g in DEGREES if g > getattr(chosen, "degree", DEGREES[-1])]
+        if worst <= SAFETY * target_px or isinstance(chosen, PiecewiseSystem) or not higher:
+            return systems
+        lowest = higher[0]
+
+
 def per_light_kernels(lens: Lens, direction_raw, paths: list, wavelengths,
                       target_px: float = 0.1, jacobian: bool = False,
-                      report=None, incidence: bool = False, on_path=None) -> dict:
+                      report=None, incidence: bool = False, on_path=None,
+                      workers: int | None = None) -> dict:
     """The kernels of every path and wavelength for one light (see the module docstring;
     ``incidence`` adds the reflections' incidence cosines, fitted like the other outputs).
 
     ``report(done, total, label)`` is called after each path, ``on_path(systems)`` with
-    each path's kernels (e.g. to start compiling them)."""
-    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
-
-    def choose(path, wl, outputs):
-        return _choose(lens, path, direction_raw, wl, target_px, outputs)
-
-    def other(chosen, path, wl, outputs):
-        return per_light_system(lens, path, direction_raw, wl, chosen.degree, target_px,
-                                outputs)[0]
-
-    return _fitted(lens, paths, wavelengths, d, choose, other, jacobian, report, incidence,
-                   on_path)
+    each path's kernels (e.g. to start compiling them); paths are fitted in ``workers``
+    processes (:func:`flaregen.workers.worker_count`)."""
+    wls = tuple(map(float, wavelengths))
+    jobs = [(lens, path, tuple(map(float, direction_raw)), wls, float(target_px), incidence)
+            for path in paths]
+    return _fitted(paths, len(wls), _per_light_job, jobs, jacobian, report, on_path, workers)
 
 
 def piecewise_kernels(lens: Lens, paths: list, wavelengths, target_px: float = 0.1,
                       jacobian: bool = False, report=None, incidence: bool = False,
                       on_path=None, degree: int = GENERAL_DEGREE,
-                      max_pieces: int = GENERAL_MAX_PIECES) -> dict:
+                      max_pieces: int = GENERAL_MAX_PIECES, workers: int | None = None) -> dict:
     """The kernels of every path and wavelength over the whole domain: adaptive pieces over
     positions and directions (see the module docstring); warns of paths above the target.
-    ``report`` and ``on_path`` as for :func:`per_light_kernels`."""
+    ``report``, ``on_path`` and ``workers`` as for :func:`per_light_kernels`."""
+    wls = tuple(map(float, wavelengths))
+    jobs = [(lens, path, wls, float(target_px), incidence, int(degree), int(max_pieces))
+            for path in paths]
+    return _fitted(paths, len(wls), _pieces_job, jobs, jacobian, report, on_path, workers)
 
-    def choose(path, wl, outputs):
-        system, log = fit_piecewise(lens, path, wl, degree, target_px, outputs=outputs,
+
+def _per_light_job(job) -> tuple[list, str | None]:
+    """One path's per-light kernels (run in a worker): (systems, None); none if no ray of
+    the path lands for this light."""
+    lens, path, direction_raw, wls, target_px, incidence = job
+    try:
+        return _per_light_path(lens, path, direction_raw, np.asarray(wls), target_px,
+                               _outputs(lens, path, incidence)), None
+    except FitError:
+        return [], None
+
+
+def _pieces_job(job) -> tuple[list, str | None]:
+    """One path's pieces over the whole domain at every wavelength (run in a worker), and
+    a warning if they stay above the target."""
+    lens, path, wls, target_px, incidence, degree, max_pieces = job
+    outputs = _outputs(lens, path, incidence)
+    middle = wls[len(wls) // 2]
+    try:
+        chosen, log = fit_piecewise(lens, path, middle, degree, target_px, outputs=outputs,
                                     max_pieces=max_pieces)
-        if log.max_error_px > target_px:
-            why = (f"the limit of {max_pieces} pieces" if system.n_pieces >= max_pieces
-                   else "no split of the worst piece lowered its error")
-            warnings.warn(FitWarning(
-                f"path {path_label(path)}: {system.n_pieces} piece(s) of degree {degree} "
+    except FitError:
+        return [], None
+    note = None
+    if log.max_error_px > target_px:
+        why = (f"the limit of {max_pieces} pieces" if chosen.n_pieces >= max_pieces
+               else "no split of the worst piece lowered its error")
+        note = (f"path {path_label(path)}: {chosen.n_pieces} piece(s) of degree {degree} "
                 f"reach {log.max_error_px:.3g} px on validation rays, above --target-px "
-                f"{target_px:g} ({why})"), stacklevel=3)
-        return system if system.n_pieces > 1 else system.pieces[0]
-
-    def other(chosen, path, wl, outputs):
-        return fit_piecewise(lens, path, wl, chosen.degree, target_px, outputs=outputs,
-                             max_pieces=1)[0].pieces[0]
-
-    return _fitted(lens, paths, wavelengths, None, choose, other, jacobian, report, incidence,
-                   on_path)
+                f"{target_px:g} ({why})")
+    systems = [chosen if wl == middle else refit_partition(chosen, lens, path, wl, None,
+                                                           outputs) for wl in wls]
+    return [s if s.n_pieces > 1 else s.pieces[0] for s in systems], note
 
 
-def _fitted(lens: Lens, paths: list, wavelengths, direction, choose, other, jacobian: bool,
-            report, incidence: bool, on_path) -> dict:
-    """Per path: ``choose(path, wl, outputs)`` at the middle wavelength, then the same
-    partition (pieces) or degree (``other(chosen, path, wl, outputs)``) at the others."""
-    wls = np.asarray(wavelengths, dtype=float)
-    middle = float(wls[len(wls) // 2])
+def _fitted(paths: list, n_wavelengths: int, job_fn, jobs: list, jacobian: bool, report,
+            on_path, workers) -> dict:
+    """Every path's kernels by ``job_fn(job)`` (one system per wavelength and a warning or
+    None), fitted in worker processes, named in path order."""
+    from .workers import ordered_map
+
     systems: dict = {}
-    for i, path in enumerate(paths):
-        outputs = _outputs(lens, path, incidence)
-        try:
-            chosen = choose(path, middle, outputs)
-        except FitError:
-            continue  # no ray of this path lands (for this light): it draws nothing
-        piecewise = isinstance(chosen, PiecewiseSystem)
-        for k, wl in enumerate(wls):
-            if float(wl) == middle:
-                system = chosen
-            elif piecewise:
-                system = refit_partition(chosen, lens, path, float(wl), direction, outputs)
-            else:
-                try:
-                    system = other(chosen, path, float(wl), outputs)
-                except FitError:  # too few rays land at this wavelength to refit
-                    system = chosen
+    found = ordered_map(job_fn, jobs, workers, "per-path fit")
+    for i, (path, (path_systems, note)) in enumerate(zip(paths, found, strict=True)):
+        if note is not None:
+            warnings.warn(FitWarning(note), stacklevel=3)
+        names = [kernel_name(path, k) for k in range(n_wavelengths)] if path_systems else []
+        for name, system in zip(names, path_systems, strict=True):
             if jacobian:
-                system = system.map_pieces(with_jacobian) if piecewise else with_jacobian(
-                    system)
-            systems[kernel_name(path, k)] = system
-        if on_path is not None:
-            on_path({kernel_name(path, k): systems[kernel_name(path, k)]
-                     for k in range(len(wls))})
+                system = (system.map_pieces(with_jacobian)
+                          if isinstance(system, PiecewiseSystem) else with_jacobian(system))
+            systems[name] = system
+        if on_path is not None and names:
+            on_path({name: systems[name] for name in names})
         if report is not None:
             report(i + 1, len(paths), path_label(path))
     return systems

@@ -19,13 +19,9 @@ A path baked at several wavelengths gets one joint refit
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import functools
 import hashlib
 import json
-import multiprocessing
-import os
-import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,6 +31,7 @@ import numpy as np
 
 from ..errors import CacheWarning, OptionError
 from ..poly.system import PolySystem
+from ..workers import main_hidden, process_pool, worker_count
 from .refit import SPECTRAL_DEGREE, refit, refit_wavelengths
 from .registry import parse_pass
 
@@ -42,7 +39,6 @@ __all__ = ["JOINT_SAMPLES_FACTOR", "RefitJob", "RefitRunner", "refit_key", "run_
 
 JOINT_SAMPLES_FACTOR = 1.5  # a joint refit of n wavelengths draws 1.5x one refit's rays, not n x
 _FORMAT = 1
-_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _CODE = ("passes/refit.py", "passes/refit_jobs.py", "domain.py", "trace.py", "raymath.py",
          "lens/glass.py", "path.py", "outputs.py")
 
@@ -158,15 +154,6 @@ def _decode(data: bytes, originals: Sequence[PolySystem]) -> tuple[PolySystem, .
         return None
 
 
-def _workers(workers: int | None) -> int:
-    if workers is None:
-        env = os.environ.get("FLAREGEN_REFIT_WORKERS", "").strip()
-        workers = int(env) if env.isdigit() else min(2, os.cpu_count() or 1)
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise OptionError(f"refit workers must be a positive integer; got {workers!r}")
-    return workers
-
-
 class RefitRunner:
     """``with RefitRunner(cache_dir, workers) as runner: f = runner.submit(job);
     f.result()``: cached lookups, then parallel refits (see the module docstring).
@@ -174,7 +161,7 @@ class RefitRunner:
     this process."""
 
     def __init__(self, cache_dir=None, workers: int | None = None):
-        self.workers = _workers(workers)
+        self.workers = worker_count(workers)
         self.cache = None
         if cache_dir is not False:
             from ..build.cache import Cache
@@ -212,7 +199,7 @@ class RefitRunner:
         pool = self._pool_or_none()
         if pool is not None:
             try:
-                with _main_hidden():  # workers start here, without re-running __main__
+                with main_hidden():  # workers start here, without re-running __main__
                     return pool.submit(run_job, job)
             except (cf.BrokenExecutor, RuntimeError, OSError) as exc:
                 self._give_up(exc)
@@ -230,10 +217,7 @@ class RefitRunner:
     def _pool_or_none(self) -> cf.ProcessPoolExecutor | None:
         if self._pool is None and not self._broken:
             try:
-                methods = multiprocessing.get_all_start_methods()
-                context = multiprocessing.get_context(
-                    "forkserver" if "forkserver" in methods else "spawn")
-                self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=context)
+                self._pool = process_pool(self.workers)
             except (OSError, ValueError, RuntimeError, ImportError) as exc:
                 self._give_up(exc)
         return self._pool
@@ -246,32 +230,6 @@ class RefitRunner:
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
-
-
-@contextlib.contextmanager
-def _main_hidden():
-    """Hide the main module's file and spec while worker processes start: they need only
-    flaregen (jobs are pickled by reference), and a script without a ``__main__`` guard
-    must not run again in them."""
-    main = sys.modules.get("__main__")
-    saved = {name: main.__dict__[name] for name in ("__file__", "__spec__")
-             if main is not None and name in main.__dict__}
-    env = {name: os.environ.get(name) for name in _ONE_THREAD}
-    os.environ.update(dict.fromkeys(_ONE_THREAD, "1"))  # one BLAS thread per worker
-    try:
-        if main is not None:
-            main.__dict__.pop("__file__", None)
-            main.__dict__["__spec__"] = None
-        yield
-    finally:
-        if main is not None:
-            main.__dict__.pop("__spec__", None)
-            main.__dict__.update(saved)
-        for name, value in env.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 def _done(value) -> cf.Future:

@@ -1,0 +1,42 @@
+"""Worker processes of the builds' fits: results in order, the same as in this process."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flaregen.errors import OptionError
+from flaregen.kernels import kernel_name
+from flaregen.perlight import per_light_kernels
+from flaregen.workers import ordered_map, worker_count
+
+
+def test_ordered_map_gives_results_in_order():
+    assert list(ordered_map(math.factorial, range(7), 2)) == [1, 1, 2, 6, 24, 120, 720]
+
+
+def test_ordered_map_raises_at_the_failing_item():
+    found = ordered_map(math.sqrt, [4.0, 9.0, -1.0], 2)
+    assert next(found) == 2.0 and next(found) == 3.0
+    with pytest.raises(ValueError):
+        next(found)
+
+
+@pytest.mark.parametrize("bad", [0, -2, True, 1.5])
+def test_worker_count_refuses_what_is_not_a_positive_integer(bad):
+    with pytest.raises(OptionError, match="positive integer"):
+        worker_count(bad)
+
+
+def test_per_light_kernels_are_the_same_in_workers(doublet):
+    paths, wls = [None, (2, 0)], [480.0, 600.0]
+    light = np.array([0.05, 0.03])
+    here = per_light_kernels(doublet, light, paths, wls, 0.1, workers=1)
+    there = per_light_kernels(doublet, light, paths, wls, 0.1, workers=2)
+    assert sorted(here) == sorted(there) == sorted(kernel_name(p, k) for p in paths
+                                                    for k in range(2))
+    for name, system in here.items():
+        for a, b in zip(system.coefficients, there[name].coefficients, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
