@@ -11,8 +11,9 @@ cache and the renderer take them as they are:
   lowest degree in :data:`DEGREES` within ``target_px`` on validation rays and (b) adaptive
   pupil pieces of degree :data:`PIECE_DEGREE` (fitted only when they could be cheaper).
 - :func:`piecewise_kernels`: kernels over the whole domain (pupil and direction, any light
-  or image source): adaptive pieces of degree :data:`GENERAL_DEGREE` over positions and
-  directions, at most :data:`GENERAL_MAX_PIECES` per path. They do not reach every target:
+  or image source): adaptive pieces over positions and directions at each degree of
+  :data:`GENERAL_DEGREES` in turn (the cheapest within the target, else the most accurate),
+  at most :data:`GENERAL_MAX_PIECES` per path. They do not reach every target:
   a path whose pieces stay above it is reported by a :class:`~flaregen.errors.FitWarning`
   with the error its pieces reach.
 
@@ -31,7 +32,7 @@ import numpy as np
 
 from .errormap import sensor_errors_px
 from .errors import FitError, FitWarning
-from .fitdata import box_samples, raw_scales
+from .fitdata import box_samples
 from .kernels import kernel_name
 from .lens.model import Lens
 from .outputs import render_outputs
@@ -42,16 +43,16 @@ from .poly.piecewise import PiecewiseSystem
 from .poly.system import PolySystem
 from .vignetting import clipping_events
 
-__all__ = ["DEGREES", "GENERAL_DEGREE", "GENERAL_MAX_PIECES", "PIECE_DEGREE",
+__all__ = ["DEGREES", "GENERAL_DEGREES", "GENERAL_MAX_PIECES", "PIECE_DEGREE",
            "fitted_recipe", "per_light_kernels", "per_light_system", "piecewise_kernels"]
 
 DEGREES = (5, 7, 9, 11, 13, 15)
 PIECE_DEGREE = 7
-GENERAL_DEGREE = 5
+GENERAL_DEGREES = (5, 7)
 GENERAL_MAX_PIECES = 16
 SAFETY = 0.7  # a fit is accepted when its validation max is below SAFETY x the target
 CHECK_RAYS, CHECK_SEED = 5000, 1_000_003  # rays checking pieces refitted at a wavelength
-METHOD_VERSION = 4  # enters the cache key: raise it when the fitting changes its results
+METHOD_VERSION = 5  # enters the cache key: raise it when the fitting changes its results
 
 
 def _outputs(lens: Lens, path, incidence: bool = False):
@@ -71,80 +72,72 @@ def per_light_system(lens: Lens, path, direction_raw, wavelength_nm: float, degr
 
 
 def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: float,
-            outputs, lowest: int = DEGREES[0]):
+            outputs, lowest: int = DEGREES[0]) -> PiecewiseSystem:
     """The path's kernel at one wavelength: the cheaper (FP operations per ray) of the
     lowest-degree single pupil polynomial (from ``lowest`` up) and the pupil pieces of degree
     :data:`PIECE_DEGREE` that meet the target, with its :data:`SAFETY` margin, on validation
-    rays (the max over a few thousand rays underestimates the max over more)."""
+    rays (the max over a few thousand rays underestimates the max over more). A single
+    polynomial comes as one piece, so that its box serves the other wavelengths."""
     from .costmodel import PIECE_RUN_FLOPS, flops_per_ray
 
+    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
     options, tried = [], {}
-    for degree in (d for d in DEGREES if d >= lowest):
-        single, err = per_light_system(lens, path, direction_raw, wavelength_nm, degree,
-                                       target_px, outputs)
-        tried[degree] = single
-        if err <= SAFETY * target_px:
+    for degree in (g for g in DEGREES if g >= lowest):
+        single, log = fit_piecewise(lens, path, wavelength_nm, degree, target_px, direction=d,
+                                    outputs=outputs, max_pieces=1)
+        tried[degree] = single.pieces[0]
+        if log.max_error_px <= SAFETY * target_px:
             options.append(single)
             break
     # pieces cost at least one piece of PIECE_DEGREE and the run overhead: skip fitting them
     # when a single polynomial within the target is already as cheap
-    if options and PIECE_DEGREE in tried and flops_per_ray(options[0]) <= (
-            flops_per_ray(tried[PIECE_DEGREE]) + PIECE_RUN_FLOPS):
+    if options and (options[0].pieces[0].degree <= PIECE_DEGREE or (
+            PIECE_DEGREE in tried and flops_per_ray(options[0].pieces[0]) <= (
+                flops_per_ray(tried[PIECE_DEGREE]) + PIECE_RUN_FLOPS))):
         return options[0]
-    if options and options[0].degree <= PIECE_DEGREE:
-        return options[0]
-    d = np.asarray(direction_raw, float)[:2] / lens.field_sine
     pieces, log = fit_piecewise(lens, path, wavelength_nm, PIECE_DEGREE, target_px,
                                 direction=d, outputs=outputs)
     if log.max_error_px <= target_px or not options:
-        options.append(pieces if pieces.n_pieces > 1 else pieces.pieces[0])
-    return min(options, key=flops_per_ray)
+        options.append(pieces)
+    return min(options, key=lambda o: flops_per_ray(o if o.n_pieces > 1 else o.pieces[0]))
 
 
-def _pieces_error_px(system: PiecewiseSystem, lens: Lens, path, wavelength_nm: float,
-                     direction) -> float:
-    """Max error (px) of pupil pieces on :data:`CHECK_RAYS` clipped landing rays of the
-    light (``direction`` normalised) inside the partition, at ``wavelength_nm``."""
-    scales = raw_scales(lens)[:2]
-    data = box_samples(lens, path, wavelength_nm, np.asarray(system.lo[:2]) / scales,
-                       np.asarray(system.hi[:2]) / scales, CHECK_RAYS, CHECK_SEED,
-                       direction=direction)
+def _pupil_error_px(system, lens: Lens, path, wavelength_nm: float, direction) -> float:
+    """Max error (px) of a pupil kernel on :data:`CHECK_RAYS` clipped landing rays of the
+    light (``direction`` normalised) over the whole pupil, at ``wavelength_nm``."""
+    data = box_samples(lens, path, wavelength_nm, -np.ones(2), np.ones(2), CHECK_RAYS,
+                       CHECK_SEED, direction=direction)
     return float(sensor_errors_px(system, data, lens).max()) if data.count else 0.0
 
 
 def _per_light_path(lens: Lens, path, direction_raw, wls: np.ndarray, target_px: float,
                     outputs) -> list:
     """One light's kernels of ``path`` at every wavelength, all of one structure: chosen at
-    the middle wavelength, refitted at the others on the same degree (a single polynomial:
-    if one misses the target, the whole path moves up a degree) or the same partition
-    (pieces: a wavelength whose refit misses the target is split anew, at the same degree);
-    "misses" means a validation max above :data:`SAFETY` x the target."""
+    the middle wavelength, refitted at the others on the same partition (one piece for a
+    single polynomial), each checked on its own rays. If a single polynomial misses the
+    target at a wavelength the whole path moves up a degree; a wavelength whose pieces miss
+    it is split anew at the same degree. "Misses" means a max above :data:`SAFETY` x the
+    target."""
     d = np.asarray(direction_raw, float)[:2] / lens.field_sine
     middle = float(wls[len(wls) // 2])
     lowest = DEGREES[0]
     while True:
         chosen = _choose(lens, path, direction_raw, middle, target_px, outputs, lowest)
-        systems, worst = [], 0.0
+        degree = chosen.pieces[0].degree
+        systems, missed = [], False
         for wl in map(float, wls):
-            if wl == middle:
-                systems.append(chosen)
-            elif isinstance(chosen, PiecewiseSystem):
-                system = refit_partition(chosen, lens, path, wl, d, outputs)
-                if _pieces_error_px(system, lens, path, wl, d) > SAFETY * target_px:
-                    system = fit_piecewise(lens, path, wl, chosen.pieces[0].degree,
-                                           target_px, direction=d, outputs=outputs)[0]
-                systems.append(system)
-            else:
-                try:
-                    system, err = per_light_system(lens, path, direction_raw, wl,
-                                                   chosen.degree, target_px, outputs)
-                except FitError:  # too few rays land at this wavelength to refit
-                    system, err = chosen, 0.0
-                systems.append(system)
-                worst = max(worst, err)
-        higher = [g for g in DEGREES if g > getattr(chosen, "degree", DEGREES[-1])]
-        if worst <= SAFETY * target_px or isinstance(chosen, PiecewiseSystem) or not higher:
-            return systems
+            system = chosen if wl == middle else refit_partition(chosen, lens, path, wl, d,
+                                                                 outputs)
+            if wl != middle and _pupil_error_px(system, lens, path, wl, d) > (
+                    SAFETY * target_px):
+                missed = True
+                if chosen.n_pieces > 1:
+                    system = fit_piecewise(lens, path, wl, degree, target_px, direction=d,
+                                           outputs=outputs)[0]
+            systems.append(system)
+        higher = [g for g in DEGREES if g > degree]
+        if not missed or chosen.n_pieces > 1 or not higher:
+            return [s if s.n_pieces > 1 else s.pieces[0] for s in systems]
         lowest = higher[0]
 
 
@@ -166,14 +159,14 @@ def per_light_kernels(lens: Lens, direction_raw, paths: list, wavelengths,
 
 def piecewise_kernels(lens: Lens, paths: list, wavelengths, target_px: float = 0.1,
                       jacobian: bool = False, report=None, incidence: bool = False,
-                      on_path=None, degree: int = GENERAL_DEGREE,
+                      on_path=None, degrees=GENERAL_DEGREES,
                       max_pieces: int = GENERAL_MAX_PIECES, workers: int | None = None) -> dict:
     """The kernels of every path and wavelength over the whole domain: adaptive pieces over
     positions and directions (see the module docstring); warns of paths above the target.
     ``report``, ``on_path`` and ``workers`` as for :func:`per_light_kernels`."""
     wls = tuple(map(float, wavelengths))
-    jobs = [(lens, path, wls, float(target_px), incidence, int(degree), int(max_pieces))
-            for path in paths]
+    jobs = [(lens, path, wls, float(target_px), incidence, tuple(map(int, degrees)),
+             int(max_pieces)) for path in paths]
     return _fitted(paths, len(wls), _pieces_job, jobs, jacobian, report, on_path, workers)
 
 
@@ -191,24 +184,45 @@ def _per_light_job(job) -> tuple[list, str | None]:
 def _pieces_job(job) -> tuple[list, str | None]:
     """One path's pieces over the whole domain at every wavelength (run in a worker), and
     a warning if they stay above the target."""
-    lens, path, wls, target_px, incidence, degree, max_pieces = job
+    lens, path, wls, target_px, incidence, degrees, max_pieces = job
     outputs = _outputs(lens, path, incidence)
     middle = wls[len(wls) // 2]
     try:
-        chosen, log = fit_piecewise(lens, path, middle, degree, target_px, outputs=outputs,
-                                    max_pieces=max_pieces)
+        chosen, error = _general_choice(lens, path, middle, target_px, outputs, degrees,
+                                        max_pieces)
     except FitError:
         return [], None
     note = None
-    if log.max_error_px > target_px:
+    if error > target_px:
         why = (f"the limit of {max_pieces} pieces" if chosen.n_pieces >= max_pieces
                else "no split of the worst piece lowered its error")
-        note = (f"path {path_label(path)}: {chosen.n_pieces} piece(s) of degree {degree} "
-                f"reach {log.max_error_px:.3g} px on validation rays, above --target-px "
-                f"{target_px:g} ({why})")
+        note = (f"path {path_label(path)}: {chosen.n_pieces} piece(s) of degree "
+                f"{chosen.pieces[0].degree} reach {error:.3g} px on validation rays, above "
+                f"--target-px {target_px:g} ({why})")
     systems = [chosen if wl == middle else refit_partition(chosen, lens, path, wl, None,
                                                            outputs) for wl in wls]
     return [s if s.n_pieces > 1 else s.pieces[0] for s in systems], note
+
+
+def _general_choice(lens: Lens, path, wavelength_nm: float, target_px: float, outputs,
+                    degrees, max_pieces: int) -> tuple[PiecewiseSystem, float]:
+    """Pieces over the whole domain at each of ``degrees`` in turn (stopping at one piece
+    within the target): the fewest FP operations per ray among those within the target,
+    else the most accurate; with its validation max."""
+    from .costmodel import flops_per_ray
+
+    found = []
+    for degree in degrees:
+        system, log = fit_piecewise(lens, path, wavelength_nm, degree, target_px,
+                                    outputs=outputs, max_pieces=max_pieces)
+        found.append((system, log.max_error_px))
+        if log.max_error_px <= target_px and system.n_pieces == 1:
+            break
+    within = [f for f in found if f[1] <= target_px]
+    if within:
+        return min(within, key=lambda f: flops_per_ray(
+            f[0] if f[0].n_pieces > 1 else f[0].pieces[0]))
+    return min(found, key=lambda f: f[1])
 
 
 def _fitted(paths: list, n_wavelengths: int, job_fn, jobs: list, jacobian: bool, report,
@@ -261,8 +275,8 @@ def fitted_recipe(settings, emitters) -> dict:
         raise OptionError(f"{flag} kernels are fitted, not pruned or refitted; drop "
                           "--prune/--refit")
     if route == "pieces":
-        return {"pieces": [float(settings.target_px), GENERAL_DEGREE, GENERAL_MAX_PIECES,
-                           METHOD_VERSION]}
+        return {"pieces": [float(settings.target_px), list(GENERAL_DEGREES),
+                           GENERAL_MAX_PIECES, METHOD_VERSION]}
     if emitters.count != 1 or np.any(emitters.jitter):
         raise OptionError(f"{flag} per-light kernels need exactly one point light (--light "
                           f"TX,TY; several lights render one by one); got {emitters.count} "

@@ -160,6 +160,18 @@ def test_no_seam_along_piece_boundaries(double_gauss, seam_renders):
     assert np.median(relative[seam & lit]) <= 2.0 * np.median(relative[lit & ~seam]) + 1e-3
 
 
+def test_per_light_kernels_meet_the_target_at_every_wavelength(double_gauss):
+    """The render's kernels of (2, 0) (once 0.107 px at 550 nm: a validation max of 0.079
+    px on 10 000 rays was accepted) within 0.1 px on the held-out rays of every wavelength."""
+    d = light_direction(double_gauss, LIGHT) * double_gauss.field_sine
+    wls = [440.0, 550.0, 660.0]
+    kernels = per_light_kernels(double_gauss, d, [(2, 0)], wls, 0.1)
+    for k, wl in enumerate(wls):
+        data = heldout(double_gauss, (2, 0), wl, LIGHT)
+        err = sensor_errors_px(kernels[f"g2_0_w{k:02d}"], data, double_gauss)
+        assert error_stats(err).max_px <= 0.1, wl
+
+
 def test_per_light_kernel_degree_follows_the_target(double_gauss):
     d = np.array([0.1, 0.05])
     _, loose = per_light_system(double_gauss, (10, 6), d, 550.0, 5, 1.0)
