@@ -16,13 +16,15 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 
 from .errors import CacheWarning, OptionError
 
-__all__ = ["WORKERS_ENV", "main_hidden", "ordered_map", "process_pool", "worker_count"]
+__all__ = ["WORKERS_ENV", "main_hidden", "ordered_map", "process_pool", "stop_pool",
+           "worker_count"]
 
 WORKERS_ENV = "FLAREGEN_REFIT_WORKERS"
 _ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -65,12 +67,28 @@ def main_hidden():
                 os.environ[name] = value
 
 
+def _ignore_interrupts() -> None:
+    """Workers leave Ctrl-C (which the terminal sends the whole process group) to the
+    caller, which stops them (:func:`stop_pool`) and reports it once."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def process_pool(workers: int) -> cf.ProcessPoolExecutor:
-    """A pool of ``workers`` forkserver (else spawn) processes; submit inside
-    :func:`main_hidden`."""
+    """A pool of ``workers`` forkserver (else spawn) processes that ignore SIGINT; submit
+    inside :func:`main_hidden`."""
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    return cf.ProcessPoolExecutor(workers, mp_context=context)
+    return cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_interrupts)
+
+
+def stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end the workers now (an interrupted build must not
+    wait for their fits; Python 3.11's executor has no public way to end its workers)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            process.terminate()
 
 
 def _pool_failed(what: str, exc: BaseException) -> None:
@@ -110,6 +128,11 @@ def ordered_map(fn: Callable, items: Iterable, workers: int | None = None,
                 futures = futures[:i]  # this item and the rest run here
                 result = fn(item)
             yield result
+    except BaseException:  # an interrupt, or the caller's error: stop the workers at once
+        if pool is not None:
+            stop_pool(pool)
+            pool = None
+        raise
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)

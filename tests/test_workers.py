@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -40,3 +45,34 @@ def test_per_light_kernels_are_the_same_in_workers(doublet):
     for name, system in here.items():
         for a, b in zip(system.coefficients, there[name].coefficients, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_ctrl_c_during_per_light_fits_stops_every_process(tmp_path):
+    """Ctrl-C reaches the whole process group (as from a terminal): the command says it was
+    interrupted, once, without a traceback, and no worker outlives it."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "FLAREGEN_CACHE": str(tmp_path / "cache"),
+           "FLAREGEN_REFIT_WORKERS": "2"}
+    args = [sys.executable, "-m", "flaregen.cli", "generate", "double-gauss", "--per-light",
+            "6,3", "--quiet", "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(8.0)  # the workers are fitting by now
+    assert proc.poll() is None, proc.stderr.read()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    text = err.decode()
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and text.count("interrupted") == 1, text
+    deadline = time.monotonic() + 10
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _group_alive(proc.pid)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import CacheWarning, OptionError
 from ..poly.system import PolySystem
-from ..workers import main_hidden, process_pool, worker_count
+from ..workers import main_hidden, process_pool, stop_pool, worker_count
 from .refit import SPECTRAL_DEGREE, refit, refit_wavelengths
 from .registry import parse_pass
 
@@ -180,7 +180,10 @@ class RefitRunner:
 
     def __exit__(self, *exc) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=exc[0] is None, cancel_futures=exc[0] is not None)
+            if exc[0] is None:
+                self._pool.shutdown(wait=True)
+            else:  # an interrupt or an error: the running refits are not waited for
+                stop_pool(self._pool)
             self._pool = None
 
     def submit(self, job: RefitJob) -> Pending:
