@@ -200,6 +200,8 @@ keys = [{ frame = 1, x = 1.0, y = 0.5 }, { frame = 4, x = 2.0, y = 1.0 }]
     (lambda t: "half = true\n" + t, "half: half floats lose values below 6e-8"),
     (lambda t: t.replace("x = 2.0", "x = 2.0, intensity = 0"), "intensity: must be a number > 0"),
     (lambda t: t.replace("x = 2.0", "x = 40.0"), "frame 2: the light at 14.01 deg lies outside"),
+    (lambda t: t + "[render]\nper_light = true\n", "[render] per_light: kernels fitted to each"),
+    (lambda t: t + "[render]\npiecewise = true\n", "[render] piecewise: kernels fitted to each"),
 ])
 def test_bad_shot_files_give_one_line_errors(tmp_path, capsys, edit, fragment):
     shot = _write(tmp_path / "shot.toml", edit(GOOD))

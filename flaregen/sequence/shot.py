@@ -309,6 +309,12 @@ def _render(w: _Where, value) -> RenderSettings:
     table = w.table(value, "[render]")
     w.unknown(table, RENDER_KEYS, "[render]")
     options = {"threads": 1}  # frames run in parallel, one per worker thread
+    for name in ("per_light", "piecewise"):
+        if table.get(name):  # their kernels follow the lights, which move between frames
+            raise w.error(f"[render] {name}", "kernels fitted to each light's direction are "
+                          "not built per frame; a shot renders with the polynomial kernels "
+                          "of [render] degree (render single frames with flaregen render "
+                          "--piecewise)")
     for name, v in table.items():
         if name in _LIST_OPTIONS:
             v = tuple(v) if isinstance(v, list) else (v,) if name == "prune" else v
