@@ -15,7 +15,7 @@ from flaregen.domain import on_sensor
 from flaregen.errormap import error_stats, seam_steps_px, sensor_errors_px
 from flaregen.errors import OptionError
 from flaregen.fitdata import heldout, light_direction
-from flaregen.passes.piecewise_fit import fit_piecewise
+from flaregen.passes.piecewise_fit import fit_piecewise, refit_partition
 from flaregen.perlight import per_light_kernels, per_light_system
 from flaregen.poly.piecewise import PiecewiseSystem
 from flaregen.render.compare import compare_images
@@ -170,6 +170,16 @@ def test_per_light_kernels_meet_the_target_at_every_wavelength(double_gauss):
         data = heldout(double_gauss, (2, 0), wl, LIGHT)
         err = sensor_errors_px(kernels[f"g2_0_w{k:02d}"], data, double_gauss)
         assert error_stats(err).max_px <= 0.1, wl
+
+
+def test_a_wavelength_where_too_few_rays_land_keeps_the_fitted_pieces(double_gauss,
+                                                                     per_light_fits):
+    """Refitting pieces where no ray of the light lands (a direction far outside the field)
+    keeps each piece as it was instead of failing or fitting noise."""
+    system, _ = per_light_fits[(10, 8)]
+    kept = refit_partition(system, double_gauss, (10, 8), 600.0, np.array([5.0, 5.0]),
+                           system.pieces[0].roles)
+    assert all(a is b for a, b in zip(kept.pieces, system.pieces, strict=True))
 
 
 def test_per_light_kernel_degree_follows_the_target(double_gauss):
