@@ -250,9 +250,9 @@ _TABLE = [
     Option("dust", "--dust", 0, "procedural dust on the iris: this many specks (and a "
            "quarter as many scratches), seeded by --seed (0: clean)",
            check=_checked_int("dust", 0, 10000)),
-    Option("per_light", "--per-light", False, "refit every kernel over the pupil for the "
-           "one point light (a pupil polynomial per path and wavelength, built and cached per "
-           "light direction; see --target-px)", None),
+    Option("per_light", "--per-light", False, "fit every kernel over the pupil for each "
+           "point light (pupil polynomials or pieces per path and wavelength, built and cached "
+           "per light direction; several lights render one by one; see --target-px)", None),
     Option("piecewise", "--piecewise", False, "fit every kernel against the exact tracer to "
            "--target-px: per-light kernels for point lights (each light its own), pieces over "
            "positions and directions for an image source (which may stay above the target: "
