@@ -15,7 +15,7 @@ static inline const T* fg_launder(const T* p) {
 // out of line so that the `naive` baseline form really executes it per term.
 template <typename T>
 __attribute__((noinline)) T fg_ipow(T base, int exponent) {
-    T result = T(1);
+    T result = T{} + 1.0f;  // one, for a scalar or a vector T
     while (exponent) {
         if (exponent & 1) result *= base;
         exponent >>= 1;
@@ -43,13 +43,52 @@ __attribute__((always_inline)) inline T fg_pow(T base) {
 }
 
 // The grid cell of one input of a piecewise unit: (v - lo) * scale clamped to 0..last and
-// truncated (a floor, since it is >= 0). Branch-free: the clamps compile to min/max.
+// truncated (a floor, since it is >= 0). Branch-free: the clamps compile to min/max, and a
+// loop of them vectorises (an int result).
 template <typename T>
-__attribute__((always_inline)) inline long fg_cell(T v, T lo, T scale, T last) {
+__attribute__((always_inline)) inline int fg_cell(T v, T lo, T scale, T last) {
     T c = (v - lo) * scale;
     c = c > T(0) ? c : T(0);
     c = c < last ? c : last;
-    return static_cast<long>(c);
+    return static_cast<int>(c);
+}
+
+// Piecewise units evaluate blocks of rays in explicit vectors (GCC/Clang vector extensions)
+// of the widest width the flags allow; without AVX two SSE registers' worth.
+#if defined(__AVX512F__)
+#define FG_VECTOR_BYTES 64
+#elif defined(__AVX__)
+#define FG_VECTOR_BYTES 32
+#else
+#define FG_VECTOR_BYTES 16
+#endif
+
+// A vector of V from p (unaligned), and back.
+template <typename V, typename T>
+__attribute__((always_inline)) inline V fg_load(const T* p) {
+    V v;
+    __builtin_memcpy(&v, p, sizeof v);
+    return v;
+}
+template <typename V, typename T>
+__attribute__((always_inline)) inline void fg_store(T* p, V v) {
+    __builtin_memcpy(p, &v, sizeof v);
+}
+
+// A value of type R from a scalar or an R (x - 0 is x exactly, so the compiler drops it).
+template <typename R, typename S>
+__attribute__((always_inline)) inline R fg_as(S x) {
+    return x - R{};
+}
+
+// A pointer the optimiser must re-read at every use: per block of rays, so that a piece's
+// coefficients are broadcast where the body uses them, not hoisted out of the loop over
+// blocks into thousands of bytes of spilled vectors (measured: that doubles the cost of a
+// block when pieces change every few blocks).
+template <typename T>
+__attribute__((always_inline)) inline const T* fg_opaque(const T* p) {
+    asm volatile("" : "+r"(p));
+    return p;
 }
 
 #endif  // FLAREGEN_KERNEL_IMPL_H

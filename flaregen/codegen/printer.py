@@ -32,11 +32,15 @@ def format_literal(value: float, dtype: str) -> str:
 class CppPrinter:
     """Prints IR expressions and statements for one dtype."""
 
-    def __init__(self, dtype: str):
+    def __init__(self, dtype: str, value_type: str | None = None):
+        """``value_type``: the C++ type of the values (default the dtype's scalar type), e.g.
+        a template parameter that may be a vector; then every assigned expression is printed
+        as ``fg_as<R>(...)`` so that scalar-valued ones (constants) become values too."""
         if dtype not in CTYPES:
             raise ValueError(f"unknown dtype {dtype!r}; accepted: {', '.join(CTYPES)}")
         self.dtype = dtype
-        self.ctype = CTYPES[dtype]
+        self.ctype = value_type or CTYPES[dtype]
+        self._value = (lambda text: f"fg_as<{value_type}>({text})") if value_type else str
 
     # expressions -----------------------------------------------------------------------
     @singledispatchmethod
@@ -103,11 +107,12 @@ class CppPrinter:
 
     @statement.register
     def _(self, node: ir.Let, indent: int = 1) -> list[str]:
-        return [f"{'    ' * indent}const {self.ctype} {node.name} = {self.expr(node.expr)};"]
+        return [f"{'    ' * indent}const {self.ctype} {node.name} = "
+                f"{self._value(self.expr(node.expr))};"]
 
     @statement.register
     def _(self, node: ir.Acc, indent: int = 1) -> list[str]:
-        return [f"{'    ' * indent}{self.ctype} {node.name} = {self.expr(node.expr)};"]
+        return [f"{'    ' * indent}{self.ctype} {node.name} = {self._value(self.expr(node.expr))};"]
 
     @statement.register
     def _(self, node: ir.AddTo, indent: int = 1) -> list[str]:
@@ -115,7 +120,7 @@ class CppPrinter:
 
     @statement.register
     def _(self, node: ir.Out, indent: int = 1) -> list[str]:
-        return [f"{'    ' * indent}out[{node.index}] = {self.expr(node.expr)};"]
+        return [f"{'    ' * indent}out[{node.index}] = {self._value(self.expr(node.expr))};"]
 
     @statement.register
     def _(self, node: ir.Array, indent: int = 1) -> list[str]:
@@ -124,7 +129,7 @@ class CppPrinter:
     @statement.register
     def _(self, node: ir.SetAt, indent: int = 1) -> list[str]:
         return [f"{'    ' * indent}{node.array}[{self.expr(node.index)}] = "
-                f"{self.expr(node.expr)};"]
+                f"{self._value(self.expr(node.expr))};"]
 
     @statement.register
     def _(self, node: ir.For, indent: int = 1) -> list[str]:
