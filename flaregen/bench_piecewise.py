@@ -5,8 +5,9 @@ candidates (:mod:`flaregen.costmodel`), picks the cheapest within the target, an
 one build and one run, the chosen kernel of every path next to the path's best single
 polynomial over the whole domain (the refit of the highest degree tried) on the path's
 held-out rays at the light's direction: Horner batch kernels, float32, one thread, median of
-repeats. A piecewise kernel is its compiled piecewise unit (grid lookup and runs of one
-piece) on the rays in a pupil grid's scan order, as the renderer calls it.
+repeats. A piecewise kernel is its compiled piecewise unit (grid lookup, then blocks of one
+piece in place and the other rays grouped by piece) on the rays in a pupil grid's scan
+order, as the renderer calls it.
 
 Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
 [--target-px X] [--json FILE]``; prints a Markdown table.
@@ -113,7 +114,8 @@ def _scan_order(x: np.ndarray, cells: int = 256) -> np.ndarray:
 def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
                piece_degrees=(5, 7)) -> list[dict]:
     """Per path, in one build and run: the compiled per-light piecewise kernels (one
-    piecewise unit each, rays in the pupil grid's scan order and in random order), the
+    piecewise unit each, rays in the pupil grid's scan order and in random order, and one
+    of its pieces alone as a plain kernel on the same rays in scan order), the
     per-light single polynomial of the lowest degree within the target, and the refit single
     polynomials over the whole domain; ns/ray next to held-out max and p99.9."""
     from .errormap import error_stats, sensor_errors_px
@@ -146,6 +148,7 @@ def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
         named[f"k{i}"], inputs[f"k{i}"] = system, _scan_order(x)
         if getattr(system, "pieces", None) is not None:
             named[f"k{i}_random"], inputs[f"k{i}_random"] = system, x
+            named[f"k{i}_piece"], inputs[f"k{i}_piece"] = system.pieces[0], _scan_order(x)
     ns = time_kernels(named, inputs)
     rows = []
     for i, (path, label, system) in enumerate(entries):
@@ -154,6 +157,7 @@ def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
                      "pieces": getattr(system, "n_pieces", 1),
                      "terms": getattr(system, "terms_per_piece", None) or system.terms,
                      "ns": ns[f"k{i}"], "ns_random": ns.get(f"k{i}_random"),
+                     "ns_piece": ns.get(f"k{i}_piece"),
                      "max_px": stats.max_px, "p999_px": stats.p999_px})
     return rows
 
@@ -197,11 +201,12 @@ def main(argv=None) -> int:
             with open(args.json, "w") as f:
                 json.dump(rows, f, indent=1)
         print("| path | kernel | pieces | terms | ns/ray (scan order) | ns/ray (random) | "
-              "max px | p99.9 px |\n|---|---|---|---|---|---|---|---|")
+              "ns/ray (one piece alone) | max px | p99.9 px |\n"
+              "|---|---|---|---|---|---|---|---|---|")
         for r in rows:
-            rnd = "" if r["ns_random"] is None else f"{r['ns_random']:.2f}"
+            rnd, one = ("" if r[k] is None else f"{r[k]:.2f}" for k in ("ns_random", "ns_piece"))
             print(f"| {r['path']} | {r['kernel']} | {r['pieces']} | {r['terms']} | "
-                  f"{r['ns']:.2f} | {rnd} | {r['max_px']:.3g} | {r['p999_px']:.3g} |")
+                  f"{r['ns']:.2f} | {rnd} | {one} | {r['max_px']:.3g} | {r['p999_px']:.3g} |")
         return 0
     rows = path_rows(lens, light, paths, args.target_px,
                      progress=lambda t: print(t, file=sys.stderr, flush=True))

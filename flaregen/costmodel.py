@@ -9,8 +9,9 @@ floating-point operations per ray among those within the target (build seconds b
 Operations per ray are the Horner lowering's count (:meth:`flaregen.codegen.ir.Cost.flops`,
 an FMA counted as two) plus, for pieces, the piece selection
 (:attr:`~flaregen.poly.piecewise.PiecewiseSystem.select_ops`) and the run overhead of a
-piecewise unit (:data:`PIECE_RUN_FLOPS`: the lookup pass and the short runs of one piece that
-rays in a pupil grid's scan order make, in operation equivalents; measured, see the README).
+piecewise unit (:data:`PIECE_RUN_FLOPS`: the lookup pass, and the grouping by piece of the
+rays that do not come in blocks of one piece, on rays in a pupil grid's scan order, in
+operation equivalents; measured, see the README).
 Every candidate has the same outputs (x, y, dx, dy), so the counts compare.
 """
 
@@ -29,10 +30,13 @@ from .poly.transfer import ghost_system
 
 __all__ = ["PIECE_RUN_FLOPS", "Candidate", "candidates", "cheapest", "flops_per_ray"]
 
-# A piecewise unit on rays in scan order took 4.9-5.7 ns/ray where its pieces alone take
-# 1.0-1.8 ns and single polynomials take about 160 operations per ns (bench_piecewise --hard):
-# about 600 operations' worth per ray.
-PIECE_RUN_FLOPS = 600
+# What a piecewise unit costs beyond one of its pieces alone, on rays in scan order, in
+# operations of that piece: (ns of the unit - ns of the piece) / ns of the piece x the
+# piece's operations (bench_piecewise --hard, (9, 7) and (10, 8) at 6,3 deg, d5 and d7
+# pieces, one run on a 2-core AVX2 machine): 111-135 (114 and 111 on (9, 7)). In random
+# order 240-320. The former unit (runs of one piece, scalar tails) measured 171-211 in scan
+# order in the same session there, and 600 on the machine of the README's path table.
+PIECE_RUN_FLOPS = 120
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import pytest
 from flaregen.build import build
 from flaregen.cli import main
 from flaregen.codegen import generate
+from flaregen.codegen.emit import PIECE_CHUNK
 from flaregen.domain import on_sensor
 from flaregen.errormap import error_stats, seam_steps_px, sensor_errors_px
 from flaregen.errors import OptionError
@@ -105,6 +106,34 @@ def test_compiled_piecewise_kernel_matches_the_pieces(double_gauss, per_light_fi
         expected = np.array([system.pieces[p].evaluate(r) for p, r in
                              zip(system.piece_of(rays), rays, strict=True)])
         np.testing.assert_allclose(module.evaluate("pw", rays), expected, rtol=0, atol=1e-9)
+
+
+def test_compiled_piecewise_kernel_in_random_order_over_several_chunks(per_light_fits):
+    """Rays in random order over the whole grid (every piece, several chunks of the unit's
+    counting sort, a tail that fills no block): the compiled unit against each ray's piece
+    found by box containment and evaluated in NumPy, float64; batch and scalar entry points,
+    and batches shorter than a block."""
+    system, _ = per_light_fits[(10, 8)]
+    module = build(generate({"pw": system}, dtype="float64"))
+    rng = np.random.default_rng(11)
+    n = 3 * PIECE_CHUNK + 37
+    lo, hi = system.boxes[:, :2, 0].min(axis=0), system.boxes[:, :2, 1].max(axis=0)
+    x = np.column_stack([rng.uniform(lo, hi, size=(n, 2)),
+                         np.broadcast_to(system.boxes[0, 2:, 0], (n, 2))])
+    inside = np.all((x[:, None, :2] >= system.boxes[None, :, :2, 0])
+                    & (x[:, None, :2] < system.boxes[None, :, :2, 1]), axis=2)
+    assert np.all(inside.sum(axis=1) == 1)
+    which = inside.argmax(axis=1)
+    assert set(which.tolist()) == set(range(system.n_pieces))
+    expected = np.empty((n, system.n_outputs))
+    for p, piece in enumerate(system.pieces):
+        expected[which == p] = piece.evaluate(x[which == p])
+    np.testing.assert_allclose(module.evaluate("pw", x), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(module.evaluate_scalar("pw", x[:500]), expected[:500], rtol=0,
+                               atol=1e-9)
+    for m in (1, 3, 5):
+        np.testing.assert_allclose(module.evaluate("pw", x[:m]), expected[:m], rtol=0,
+                                   atol=1e-9)
 
 
 @pytest.fixture(scope="session")
