@@ -5,9 +5,9 @@ candidates (:mod:`flaregen.costmodel`), picks the cheapest within the target, an
 one build and one run, the chosen kernel of every path next to the path's best single
 polynomial over the whole domain (the refit of the highest degree tried) on the path's
 held-out rays at the light's direction: Horner batch kernels, float32, one thread, median of
-repeats. A piecewise kernel is its compiled piecewise unit (grid lookup, then blocks of one
-piece in place and the other rays grouped by piece) on the rays in a pupil grid's scan
-order, as the renderer calls it.
+repeats taken in turn. A piecewise kernel is its compiled piecewise unit (grid lookup, then
+blocks of one piece in place and the other rays grouped by piece) on the rays in a pupil
+grid's scan order, as the renderer calls it.
 
 Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
 [--target-px X] [--json FILE]``; prints a Markdown table.
@@ -34,18 +34,22 @@ __all__ = ["main", "path_rows", "time_kernels"]
 RAYS = 1 << 15
 
 
-def time_kernels(named: dict, inputs: dict, repeats: int = 9) -> dict[str, float]:
+def time_kernels(named: dict, inputs: dict, repeats: int = 15) -> dict[str, float]:
     """ns/ray (median of ``repeats``) of every system in ``named`` on its ``inputs`` (N, 4),
-    compiled into one module (Horner, float32)."""
+    compiled into one module (Horner, float32). The repeats go round the kernels in turn, so
+    that a change of load on a shared machine reaches every kernel alike."""
     module = build(generate(named, form="horner", dtype="float32"))
-    out = {}
+    runs = {}
     for name, system in named.items():
         x = inputs[name]
         soa = np.ascontiguousarray(np.resize(x, (max(len(x), 1024), 4)).T, dtype=np.float32)
         res = np.empty((system.n_outputs, soa.shape[1]), dtype=np.float32)
-        index = module.kernel(name).index
-        out[name] = statistics.median(module.native.time_batch(index, soa, res, repeats, 1))
-    return out
+        runs[name] = (module.kernel(name).index, soa, res)
+    times = {name: [] for name in named}
+    for _ in range(repeats):
+        for name, (index, soa, res) in runs.items():
+            times[name].extend(module.native.time_batch(index, soa, res, 1, 1))
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def _timed_entries(label: str, cand: Candidate, data) -> tuple[dict, dict]:

@@ -4,6 +4,7 @@ every form and dtype against PolySystem.evaluate."""
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,9 +12,11 @@ import pytest
 import flaregen as fg
 from flaregen.build import build
 from flaregen.codegen import FORMS, generate, lower
+from flaregen.codegen.emit import MAX_PIECES, PIECE_CHUNK
 from flaregen.codegen.printer import CppPrinter, format_literal
 from flaregen.errors import OptionError
 from flaregen.poly import PolySystem, ghost_system
+from flaregen.poly.piecewise import PiecewiseSystem
 
 TINY = PolySystem.from_terms(("a", "b"), {
     "f": [(2.0, (0, 0)), (0.5, (1, 0)), (-1.25, (1, 1))],
@@ -43,6 +46,15 @@ def test_golden_horner_body_of_a_tiny_system():
         "    out[1] = t3;",
     ]
     np.testing.assert_array_equal(lowered.coefficients, [-1.25, 0.5, 2.0, 3.0])
+
+
+def test_golden_body_for_a_value_type():
+    """Piecewise units print the body for a type R (one ray or a vector of rays): every
+    assigned value, constants too, goes through fg_as<R>."""
+    lines = CppPrinter("float32", "R").statements(lower(TINY, "horner").statements)
+    assert lines[:3] == ["    const R u0 = fg_as<R>(in[0]);", "    const R u1 = fg_as<R>(in[1]);",
+                         "    const R t0 = fg_as<R>(u1 * C[0] + C[1]);"]
+    assert lines[4] == "    out[0] = fg_as<R>(t1);"
 
 
 def test_golden_shared_body_of_a_tiny_system():
@@ -218,6 +230,50 @@ def test_compiled_kernels_match_evaluate_in_batch_and_per_ray(compiled, dtype, e
             assert batch.dtype == np.dtype(dtype)
             assert np.all(np.abs(batch - want) <= tol), (kname, np.abs(batch - want).max())
             assert np.all(np.abs(scalar - want) <= tol), (kname, np.abs(scalar - want).max())
+
+
+def _tiny_pieces() -> PiecewiseSystem:
+    """TINY's structure on a 2 x 2 grid over [-1, 1]^2 (pieces 0..3, row-major), each piece
+    with its own coefficients and normalisation (its box to [-1, 1])."""
+    pieces, boxes = [], []
+    for p, (ia, ib) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        lo = np.array([-1.0 + ia, -1.0 + ib])
+        terms = {"f": [(2.0 + p, (0, 0)), (0.5 - p, (1, 0)), (-1.25 * (p + 1), (1, 1))],
+                 "g": [(3.0 - 2 * p, (0, 2))]}
+        pieces.append(PolySystem.from_terms(("a", "b"), terms, input_offset=lo + 0.5,
+                                            input_scale=(0.5, 0.5)))
+        boxes.append(np.column_stack([lo, lo + 1.0]))
+    return PiecewiseSystem(tuple(pieces), (-1.0, -1.0), (1.0, 1.0), (2, 2),
+                           np.arange(4).reshape(2, 2), np.array(boxes))
+
+
+@pytest.mark.parametrize("form", sorted(FORMS))
+def test_compiled_piecewise_units_of_every_form(form):
+    """A piecewise unit in every form (its body printed for vectors of rays) against each
+    ray's piece, found by box containment, evaluated in NumPy: rays in random order over two
+    chunks, and short batches."""
+    system = _tiny_pieces()
+    module = build(generate({"pw": system}, form=form, dtype="float64"))
+    x = np.random.default_rng(5).uniform(-1.0, 1.0, size=(PIECE_CHUNK + 300, 2))
+    inside = np.all((x[:, None, :] >= system.boxes[None, :, :, 0])
+                    & (x[:, None, :] < system.boxes[None, :, :, 1]), axis=2)
+    which = inside.argmax(axis=1)
+    expected = np.empty((len(x), 2))
+    for p, piece in enumerate(system.pieces):
+        expected[which == p] = piece.evaluate(x[which == p])
+    for rays in (slice(None), slice(0, 3)):
+        np.testing.assert_allclose(module.evaluate("pw", x[rays]), expected[rays], rtol=0,
+                                   atol=1e-12)
+    np.testing.assert_allclose(module.evaluate_scalar("pw", x[:50]), expected[:50], rtol=0,
+                               atol=1e-12)
+
+
+def test_a_piecewise_kernel_has_at_most_max_pieces():
+    system = _tiny_pieces()
+    many = replace(system, pieces=system.pieces * (MAX_PIECES // 4 + 1),
+                   table=np.zeros((2, 2), dtype=int))
+    with pytest.raises(OptionError, match=f"at most {MAX_PIECES} pieces"):
+        generate({"pw": many})
 
 
 def test_registry_describes_the_kernels(compiled):
