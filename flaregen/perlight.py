@@ -18,8 +18,9 @@ cache and the renderer take them as they are:
   with the error its pieces reach.
 
 Pieces are :class:`~flaregen.poly.piecewise.PiecewiseSystem` s, compiled as piecewise units
-(a grid lookup per ray, then straight-line runs of one piece). The other wavelengths refit
-the same degree or the same partition, so a path's kernels share one compiled unit. Outputs
+(a grid lookup per ray, then straight-line vector blocks: blocks of one piece in place, the
+other rays grouped by piece). The other wavelengths refit the same degree or the same
+partition, so a path's kernels share one compiled unit. Outputs
 are the renderer's: sensor ray, stop crossings, the rims that vignette the path, the
 incidence cosines with ``incidence``, the Jacobian by differentiation (per piece).
 """
