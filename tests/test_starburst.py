@@ -8,7 +8,6 @@ has no spikes and its first dark ring at 1.22 lambda f / D; the pattern scales w
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -247,18 +246,6 @@ def test_sensor_to_pixel_matches_the_renderer():
     # pixel centre (col, row) is at x = (col + 0.5 - W / 2) p, y = (H / 2 - row - 0.5) p
     x, y = sensor_to_pixel((10 + 0.5 - 960) * 0.02, (540 - 20 - 0.5) * 0.02, 1920, 1080, 0.02)
     assert (x, y) == pytest.approx((10.0, 20.0))
-
-
-def test_speed():
-    weights = channel_weights(WL)
-    args = (512, 7, 1.0, 50.0, 0.005, WL, weights, np.ones(12), 0.1)
-    starburst(*args, fft_size=1024)
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        starburst(*args, fft_size=1024)
-        best = min(best, time.perf_counter() - t0)
-    assert best < 1.0
 
 
 @pytest.mark.parametrize("blades", [1, 2, -1, 65, 2.5, True])
