@@ -104,10 +104,11 @@ def _box_samples(lens, ghost, wl, lo, hi, direction, count, seed, margin, max_dr
         result = trace(lens, u * scales, wl, ghost=ghost, clip=margin is None,
                        return_hits=True)
         ok = _lands(lens, result, margin)
-        for part, arr in zip(parts, (u * scales, result.rays, result.stop_points,
-                                     np.stack([h[:, :2] for h in result.hits], axis=1),
-                                     np.stack(result.cosines, axis=1)), strict=True):
-            part.append(arr[ok])
+        for part, arr in zip(parts, (u[ok] * scales, result.rays[ok], result.stop_points[ok],
+                                     np.stack([h[ok, :2] for h in result.hits], axis=1),
+                                     np.stack([c[ok] for c in result.cosines], axis=1)),
+                             strict=True):
+            part.append(arr)
         have += int(ok.sum())
         # the next batch aims at what is missing, at the landing fraction seen so far
         n = int(np.clip(1.3 * (count - have) * drawn / max(have, 1), 1000, batch))
