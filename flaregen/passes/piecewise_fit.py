@@ -51,6 +51,7 @@ __all__ = ["FitLog", "fit_per_light", "fit_piecewise", "full_basis", "refit_part
 
 INPUTS = ("x", "y", "dx", "dy")
 GENERAL_LAWSON = 2  # Lawson rounds per piece over positions and directions (0 per-light)
+GENERAL_SAFETY = 0.5  # a 4-input piece is done below this fraction of the target (0.7 per-light)
 PLAIN = tuple(OutputSpec(r) for r in (Role.X, Role.Y, Role.DX, Role.DY))
 
 
@@ -323,7 +324,7 @@ def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int =
                   target_px: float = 0.1, direction=None, outputs=PLAIN,
                   max_pieces: int = 64, max_depth: int | None = None, overlap: float = 0.1,
                   margin: float = 0.03, fit_factor: int = 8, validate: int = 10_000,
-                  safety: float = 0.7, seed: int = 0, lawson: int | None = None,
+                  safety: float | None = None, seed: int = 0, lawson: int | None = None,
                   force_split: bool | None = None, shared_rays: bool | None = None
                   ) -> tuple[PiecewiseSystem, FitLog]:
     """Split and fit until every piece is within ``target_px`` (see the module docstring).
@@ -338,7 +339,9 @@ def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int =
         margin: fit rays reach this fraction beyond every rim and the stop.
         fit_factor: fit rays per basis term; validate: validation rays per piece.
         safety: a piece is done when its validation max is below ``safety * target_px``
-            (the max over a piece's few thousand rays underestimates the max over more).
+            (the max over a piece's few thousand rays underestimates the max over more;
+            default 0.7 per-light, 0.5 over positions and directions, where 0.7 left (10, 6)
+            at degree 7 at 0.125 px on the held-out rays and 0.5 at 0.044 px).
         lawson: rounds of Lawson reweighting per piece (toward the minimax fit; default 2
             over positions and directions, 0 per-light).
         force_split: split a piece that no midpoint split improves by 5 % anyway (default
@@ -350,6 +353,7 @@ def fit_piecewise(lens: Lens, ghost, wavelength_nm: float = 550.0, degree: int =
             solve by SVD, as before).
     """
     general = direction is None
+    safety = (GENERAL_SAFETY if general else 0.7) if safety is None else float(safety)
     lawson = _lawson(lawson, general)
     force_split = general if force_split is None else bool(force_split)
     shared_rays = general if shared_rays is None else bool(shared_rays)
