@@ -45,7 +45,8 @@ from .poly.system import PolySystem
 from .vignetting import clipping_events
 
 __all__ = ["DEGREES", "GENERAL_DEGREES", "GENERAL_MAX_PIECES", "PIECE_DEGREE",
-           "fitted_recipe", "per_light_kernels", "per_light_system", "piecewise_kernels"]
+           "check_fitted_options", "fitted_recipe", "per_light_kernels", "per_light_system",
+           "piecewise_kernels"]
 
 DEGREES = (5, 7, 9, 11, 13, 15)
 PIECE_DEGREE = 7
@@ -60,6 +61,23 @@ def _outputs(lens: Lens, path, incidence: bool = False):
     n_stop = sum(1 for ev in path_events(lens, path) if ev.surface == lens.stop_index)
     cosines = reflection_events(lens, path) if incidence else ()
     return render_outputs(n_stop, clipping_events(lens, path), incidence=cosines)
+
+
+def _as_kernel(system: PiecewiseSystem):
+    """What a fitted partition compiles as: its one polynomial, or the pieces."""
+    return system if system.n_pieces > 1 else system.pieces[0]
+
+
+def check_fitted_options(flag: str, layout: str, prune, refit: bool) -> None:
+    """Fitted kernels are fitted per wavelength, neither pruned nor refitted: refuse the
+    options that say otherwise, naming ``flag``."""
+    from .errors import OptionError
+
+    if layout != "baked":
+        raise OptionError(f"{flag} kernels are fitted per wavelength; drop --layout {layout}")
+    if prune or refit:
+        raise OptionError(f"{flag} kernels are fitted, not pruned or refitted; drop "
+                          "--prune/--refit")
 
 
 def per_light_system(lens: Lens, path, direction_raw, wavelength_nm: float, degree: int,
@@ -100,7 +118,7 @@ def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: fl
                                 direction=d, outputs=outputs)
     if log.max_error_px <= target_px or not options:
         options.append(pieces)
-    return min(options, key=lambda o: flops_per_ray(o if o.n_pieces > 1 else o.pieces[0]))
+    return min(options, key=lambda o: flops_per_ray(_as_kernel(o)))
 
 
 def _pupil_error_px(system, lens: Lens, path, wavelength_nm: float, direction) -> float:
@@ -138,7 +156,7 @@ def _per_light_path(lens: Lens, path, direction_raw, wls: np.ndarray, target_px:
             systems.append(system)
         higher = [g for g in DEGREES if g > degree]
         if not missed or chosen.n_pieces > 1 or not higher:
-            return [s if s.n_pieces > 1 else s.pieces[0] for s in systems]
+            return [_as_kernel(s) for s in systems]
         lowest = higher[0]
 
 
@@ -202,7 +220,7 @@ def _pieces_job(job) -> tuple[list, str | None]:
                 f"--target-px {target_px:g} ({why})")
     systems = [chosen if wl == middle else refit_partition(chosen, lens, path, wl, None,
                                                            outputs) for wl in wls]
-    return [s if s.n_pieces > 1 else s.pieces[0] for s in systems], note
+    return [_as_kernel(s) for s in systems], note
 
 
 def _general_choice(lens: Lens, path, wavelength_nm: float, target_px: float, outputs,
@@ -221,8 +239,7 @@ def _general_choice(lens: Lens, path, wavelength_nm: float, target_px: float, ou
             break
     within = [f for f in found if f[1] <= target_px]
     if within:
-        return min(within, key=lambda f: flops_per_ray(
-            f[0] if f[0].n_pieces > 1 else f[0].pieces[0]))
+        return min(within, key=lambda f: flops_per_ray(_as_kernel(f[0])))
     return min(found, key=lambda f: f[1])
 
 
@@ -269,12 +286,7 @@ def fitted_recipe(settings, emitters) -> dict:
     if route is None:
         return {}
     flag = "--per-light" if settings.per_light else "--piecewise"
-    if settings.layout != "baked":
-        raise OptionError(f"{flag} kernels are fitted per wavelength; drop --layout "
-                          f"{settings.layout}")
-    if settings.prune or settings.refit:
-        raise OptionError(f"{flag} kernels are fitted, not pruned or refitted; drop "
-                          "--prune/--refit")
+    check_fitted_options(flag, settings.layout, settings.prune, settings.refit)
     if route == "pieces":
         return {"pieces": [float(settings.target_px), list(GENERAL_DEGREES),
                            GENERAL_MAX_PIECES, METHOD_VERSION]}

@@ -37,12 +37,10 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
 def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: bool) -> dict:
     from ..fitdata import light_direction
     from ..kernels import lens_paths, render_wavelengths
-    from ..perlight import per_light_kernels, piecewise_kernels
+    from ..perlight import check_fitted_options, per_light_kernels, piecewise_kernels
 
-    flag = "--per-light" if per_light is not None else "--piecewise"
-    if values["layout"] != "baked" or values["prune"] or values["refit"]:
-        raise OptionError(f"{flag} kernels are fitted per wavelength: drop --layout "
-                          "spectral, --prune and --refit")
+    check_fitted_options("--per-light" if per_light is not None else "--piecewise",
+                         values["layout"], values["prune"], values["refit"])
     paths = lens_paths(lens, True, values["bounces"])
     wls = render_wavelengths(values["wavelengths"])
     with Progress(len(paths), "fit", enabled=progress) as bar:
