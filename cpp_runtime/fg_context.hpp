@@ -19,11 +19,13 @@ namespace flaregen_render {
 using EvaluatorFactory = std::function<std::unique_ptr<Evaluator>(const Job&)>;
 
 // Kept cells of the pre-pass for one (path, emitter group): fine cells (ix, iy) of a G x G
-// grid over the entrance disc's bounding square, with G = coarse * fine.
+// grid over the square where the group's rays can pass (lower-left corner x0, y0), with
+// G = coarse * fine; cell (ix, iy) spans x0 + ix * cell .. x0 + (ix + 1) * cell.
 struct Mask {
     std::vector<int> cells;
-    double cell = 0.0;  // fine cell size (mm)
-    int grid = 0;       // G
+    double x0 = 0.0, y0 = 0.0;  // the grid's lower-left corner (mm)
+    double cell = 0.0;          // fine cell size (mm)
+    int grid = 0;               // G
     long count() const { return long(cells.size() / 2); }
 };
 
@@ -86,8 +88,9 @@ struct Context {
     }
     const double* colour(const Job& job) const { return &plan.rgb[size_t(job.lambda_index) * 3]; }
 
-    // Entrance-plane power weight of an emitter at a job's wavelength (per unit of entrance
-    // disc area fraction): cos(theta_in) * transmission * spectrum.
+    // Power of an emitter at a job's wavelength through the plan's aperture area (a region of
+    // the entrance plane carries its area / aperture_area of it): cos(theta_in) *
+    // transmission * spectrum.
     double emitter_weight(const Job& job, size_t e) const {
         const Emitter& m = plan.emitters[e];
         return m.cos_in * job.transmission * plan.spectra[e * plan.n_lambda + job.lambda_index];

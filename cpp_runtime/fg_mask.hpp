@@ -1,9 +1,10 @@
 // Which rays pass: the sensor bounds, the N-blade iris at every stop crossing (or at the
-// entrance disc when the lens has no stop) and the rims that vignette the path. Plain C++.
+// entrance disc when the lens has no stop), the rims that vignette the path and the domain
+// disc the rays are drawn from. Plain C++.
 //
 // Two views of one geometry: `pass_mask` gives a branch-free 0/1 per ray of a packet (the
 // splat method and the pre-pass); `Aperture::constraints` gives signed constraint values per
-// ray, positive outside, whose zero sets are the iris blades, stop circle, rims and entrance
+// ray, positive outside, whose zero sets are the iris blades, stop circle, rims and domain
 // disc (the raster method interpolates them per pixel for anti-aliased edges).
 //
 // An iris texture (dust, scratches: a transmission in [0, 1]) covers the square around the
@@ -25,7 +26,7 @@ namespace flaregen_render {
 class Aperture {
 public:
     explicit Aperture(const Plan& p)
-        : grid_(p.grid), iris_(p.iris), entrance_(p.entrance_radius),
+        : grid_(p.grid), iris_(p.iris), domain_(p.domain_radius),
           texture_(p.texture.empty() ? nullptr : p.texture.data()), tw_(p.texture_w),
           th_(p.texture_h) {
         const double pi = 3.14159265358979323846;
@@ -42,7 +43,7 @@ public:
     int count(const Job& job) const {
         const int per_iris = normals_.empty() ? 1 : int(normals_.size());
         const int irises = iris_.has_stop ? job.n_stops : (normals_.empty() ? 0 : 1);
-        return irises * per_iris + job.n_rims + 1;  // + the entrance disc
+        return irises * per_iris + job.n_rims + 1;  // + the domain disc
     }
 
     // Constraint values of ray r (outputs `out` of the job's kernel, inputs `in`), in mm for
@@ -62,11 +63,11 @@ public:
                 iris(out[job.stop_cols[2 * s]][r], out[job.stop_cols[2 * s + 1]][r],
                      iris_.stop_radius);
         } else if (!normals_.empty()) {
-            iris(in[0][r], in[1][r], entrance_);
+            iris(in[0][r], in[1][r], iris_.stop_radius);
         }
         for (int m = 0; m < job.n_rims; ++m) c[k++] = out[job.rim_cols[m]][r] - job.rim_r2[m];
         const double x = in[0][r], y = in[1][r];
-        c[k++] = x * x + y * y - entrance_ * entrance_;
+        c[k++] = x * x + y * y - domain_ * domain_;
     }
 
     // pass[r] = 1 for a ray that lands on the sensor (bounds widened by margin, mm), passes
@@ -99,7 +100,7 @@ public:
                 iris(pk.out[job.stop_cols[2 * s]], pk.out[job.stop_cols[2 * s + 1]],
                      iris_.stop_radius);
         } else if (!normals_.empty()) {
-            iris(pk.in[0], pk.in[1], entrance_);
+            iris(pk.in[0], pk.in[1], iris_.stop_radius);
         }
         for (int m = 0; m < job.n_rims; ++m) {
             const float* __restrict r2 = pk.out[job.rim_cols[m]];
@@ -129,7 +130,7 @@ public:
     // The texture's transmission at iris point (x, y) in mm (1 without a texture).
     double transmission(double x, double y) const {
         if (!texture_) return 1.0;
-        const double radius = iris_.has_stop ? iris_.stop_radius : entrance_;
+        const double radius = iris_.stop_radius;
         if (!(std::isfinite(x) && std::isfinite(y))) return 0.0;  // a failed ray
         const double col = std::clamp((x / radius + 1.0) * 0.5 * tw_ - 0.5, 0.0, tw_ - 1.0);
         const double row = std::clamp((1.0 - y / radius) * 0.5 * th_ - 0.5, 0.0, th_ - 1.0);
@@ -160,7 +161,7 @@ public:
 private:
     SensorGrid grid_;
     Iris iris_;
-    double entrance_;
+    double domain_;
     std::vector<std::array<double, 2>> normals_;
     double apothem_ = 1.0;
     const float* texture_;

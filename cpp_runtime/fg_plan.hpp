@@ -30,14 +30,15 @@ struct SensorGrid {
 struct Iris {
     int blades = 0;
     double rotation = 0.0;      // radians
-    double stop_radius = 0.0;   // mm
+    double stop_radius = 0.0;   // mm: the stop's semi-aperture, or the entrance disc's radius
     bool has_stop = false;
 };
 
 struct PrepassConfig {
-    int coarse = 32, fine = 8;            // coarse grid over the entrance square, refinement
+    int coarse = 32, fine = 8;            // coarse grid over the passing square, refinement
     double coarse_margin_mm = 0.0, fine_margin_mm = 0.0;
     bool restrict_pupil = true;
+    int scan = 128;                       // grid over the domain square that finds that square
 };
 
 struct RasterConfig {
@@ -47,6 +48,7 @@ struct RasterConfig {
     double max_density = 0.004;     // refine where the density leaves linear by this fraction
     double edge_cell_px = 3.0;      // refine cells crossed by an edge down to this size
     double splat_area_px = 1.0;     // triangles smaller than this are splatted at the centroid
+    double splat_cell_px = 0.75;    // cells of splatted triangles are split down to this size
 };
 
 enum class Method : int { Splat = 0, Raster = 1 };
@@ -92,7 +94,8 @@ struct Probe {
 struct Plan {
     SensorGrid grid;
     Iris iris;
-    double entrance_radius = 0.0;
+    double domain_radius = 0.0;  // mm: rays enter from this disc on z = 0
+    double aperture_area = 0.0;  // mm^2: a light's power (intensity x cos) enters this area
     PrepassConfig prepass;
     RasterConfig raster;
     bool lambert = true;
@@ -149,19 +152,21 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     require(p.iris.blades == 0 || (p.iris.blades >= 3 && p.iris.blades <= 64),
             "iris.blades must be 0 or 3..64");
     require(finite(p.iris.rotation), "iris.rotation must be finite");
-    require(!p.iris.has_stop || (p.iris.stop_radius > 0 && finite(p.iris.stop_radius)),
-            "iris.stop_radius must be > 0");
-    require(p.entrance_radius > 0 && finite(p.entrance_radius), "entrance_radius must be > 0");
+    require(p.iris.stop_radius > 0 && finite(p.iris.stop_radius), "iris.stop_radius must be > 0");
+    require(p.domain_radius > 0 && finite(p.domain_radius), "domain_radius must be > 0");
+    require(p.aperture_area > 0 && finite(p.aperture_area), "aperture_area must be > 0");
     require(p.prepass.coarse >= 1 && p.prepass.coarse <= 128 && p.prepass.fine >= 1 &&
                 p.prepass.fine <= 32 && p.prepass.coarse * p.prepass.fine <= 2048,
             "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048");
+    require(p.prepass.scan >= 2 && p.prepass.scan <= 1024, "prepass.scan must be 2..1024");
     require(p.prepass.coarse_margin_mm >= 0 && p.prepass.fine_margin_mm >= 0 &&
                 finite(p.prepass.coarse_margin_mm) && finite(p.prepass.fine_margin_mm),
             "prepass margins must be >= 0");
     const RasterConfig& r = p.raster;
     require(r.max_depth >= 0 && r.max_depth <= 8, "raster.max_depth must be 0..8");
     require(r.max_cell_px > 0 && r.max_bend_px > 0 && r.max_density > 0 && r.edge_cell_px > 0 &&
-                r.splat_area_px >= 0 && finite(r.max_cell_px) && finite(r.splat_area_px),
+                r.splat_area_px >= 0 && finite(r.max_cell_px) && finite(r.splat_area_px) &&
+                r.splat_cell_px > 0 && finite(r.splat_cell_px),
             "raster thresholds must be positive");
     require(p.threads >= 1 && p.threads <= 1024, "threads must be 1..1024");
     require(p.packet >= 1 && p.packet <= (1 << 20), "packet must be 1..2^20");

@@ -1,8 +1,11 @@
-// The pupil pre-pass: which part of the entrance disc can reach the sensor, per (path,
-// emitter group). Plain C++.
+// The pupil pre-pass: which part of the domain disc (every ray that can enter the lens) can
+// reach the sensor through the stop, per (path, emitter group). Plain C++.
 //
-// The path's probe kernels (a few of its wavelengths) are evaluated at the corners of a
-// coarse grid over the entrance disc's square, for each probe direction of the group. A
+// Two levels. A scan evaluates the path's probe kernels (a few of its wavelengths) at the
+// corners of a grid over the whole domain square, for each probe direction of the group,
+// and keeps the smallest square holding every scan cell with a corner that lands near the
+// sensor and near the stop (the square where the group's rays can pass: off axis and
+// stopped down, a few per cent of the domain). A coarse grid over that square follows: a
 // coarse cell whose corners all land on the sensor and pass the stop is kept whole; a cell
 // near the sensor is refined on a fine grid and its fine cells with a landing corner are
 // kept; the kept cells are dilated by one fine cell and clipped to the disc. Rays from
@@ -58,23 +61,68 @@ inline void corner_flags(Context& cx, ThreadState& st, int path, int group,
 
 }  // namespace detail
 
+namespace detail {
+
+struct Square {
+    double x0 = 0.0, y0 = 0.0, side = 0.0;  // side 0: nothing passes
+};
+
+// The square (inside the domain's) holding every scan cell with a corner that lands near the
+// sensor and near the stop, dilated by one scan cell.
+inline Square passing_square(Context& cx, ThreadState& st, int path, int group) {
+    const Plan& p = cx.plan;
+    const double R = p.domain_radius;
+    const int S = p.prepass.scan, n = S + 1;
+    const double h = 2.0 * R / S;
+    std::vector<std::array<double, 2>> pts;
+    for (int iy = 0; iy < n; ++iy)
+        for (int ix = 0; ix < n; ++ix) pts.push_back({-R + ix * h, -R + iy * h});
+    std::vector<char> near;
+    corner_flags(cx, st, path, group, pts, p.prepass.coarse_margin_mm, 1.5, near, nullptr);
+    int lo_x = S, lo_y = S, hi_x = -1, hi_y = -1;
+    for (int iy = 0; iy < n; ++iy)
+        for (int ix = 0; ix < n; ++ix) {
+            if (!near[size_t(iy) * n + ix]) continue;
+            lo_x = std::min(lo_x, ix - 2);  // the cells around the corner, and one more
+            lo_y = std::min(lo_y, iy - 2);
+            hi_x = std::max(hi_x, ix + 1);
+            hi_y = std::max(hi_y, iy + 1);
+        }
+    if (hi_x < 0) return {};
+    lo_x = std::max(lo_x, 0);
+    lo_y = std::max(lo_y, 0);
+    hi_x = std::min(hi_x, S - 1);
+    hi_y = std::min(hi_y, S - 1);
+    const int side = std::max(hi_x - lo_x, hi_y - lo_y) + 1;  // in scan cells
+    const int x = std::min(lo_x, S - side), y = std::min(lo_y, S - side);
+    return {-R + x * h, -R + y * h, side * h};
+}
+
+}  // namespace detail
+
 inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     const Plan& p = cx.plan;
     Mask& m = cx.mask(path, group);
     const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
-    const double R = p.entrance_radius;
-    m.cell = 2.0 * R / G;
-    m.grid = G;
+    const double R = p.domain_radius;
     m.cells.clear();
+    m.grid = G;
     std::vector<char> keep(size_t(G) * G, 0);
-    if (!p.prepass.restrict_pupil || cx.probe_jobs[path].empty()) {
+    const bool restricted = p.prepass.restrict_pupil && !cx.probe_jobs[path].empty();
+    const detail::Square sq = restricted ? detail::passing_square(cx, st, path, group)
+                                         : detail::Square{-R, -R, 2.0 * R};
+    if (!(sq.side > 0.0)) return;
+    m.x0 = sq.x0;
+    m.y0 = sq.y0;
+    m.cell = sq.side / G;
+    if (!restricted) {
         std::fill(keep.begin(), keep.end(), 1);
     } else {
         const int nc = G0 + 1;
-        const double hc = 2.0 * R / G0;
+        const double hc = sq.side / G0;
         std::vector<std::array<double, 2>> pts;
         for (int iy = 0; iy < nc; ++iy)
-            for (int ix = 0; ix < nc; ++ix) pts.push_back({-R + ix * hc, -R + iy * hc});
+            for (int ix = 0; ix < nc; ++ix) pts.push_back({m.x0 + ix * hc, m.y0 + iy * hc});
         std::vector<char> near, pass;
         std::vector<std::vector<char>> pass_each;
         detail::corner_flags(cx, st, path, group, pts, p.prepass.coarse_margin_mm, 1.5, near,
@@ -112,7 +160,8 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                 pts.clear();
                 for (int iy = 0; iy < nf; ++iy)
                     for (int ix = 0; ix < nf; ++ix)
-                        pts.push_back({-R + (cxi * G1 + ix) * m.cell, -R + (cy * G1 + iy) * m.cell});
+                        pts.push_back({m.x0 + (cxi * G1 + ix) * m.cell,
+                                       m.y0 + (cy * G1 + iy) * m.cell});
                 detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
                                      fine_pass, nullptr);
                 for (int iy = 0; iy < G1; ++iy)
@@ -122,7 +171,7 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                             keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
             }
     }
-    // dilate by one fine cell and keep the cells that meet the entrance disc
+    // dilate by one fine cell and keep the cells that meet the domain disc
     for (int iy = 0; iy < G; ++iy)
         for (int ix = 0; ix < G; ++ix) {
             bool any = false;
@@ -132,7 +181,7 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                     any = x >= 0 && y >= 0 && x < G && y < G && keep[size_t(y) * G + x];
                 }
             if (!any) continue;
-            const double x0 = -R + ix * m.cell, y0 = -R + iy * m.cell;
+            const double x0 = m.x0 + ix * m.cell, y0 = m.y0 + iy * m.cell;
             const double nx = std::clamp(0.0, x0, x0 + m.cell), ny = std::clamp(0.0, y0, y0 + m.cell);
             if (nx * nx + ny * ny <= R * R) m.cells.insert(m.cells.end(), {ix, iy});
         }

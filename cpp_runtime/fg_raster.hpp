@@ -4,7 +4,7 @@
 // which a quadtree refines where a cell's sensor image is large, bent (its centre leaves the
 // corners' mean by more than a fraction of a pixel), where the irradiance is not linear
 // across it, or where an edge crosses it (a blade of the iris at some stop crossing, a
-// vignetting rim, the entrance disc, a fold of the map, a ray that fails). Each cell's
+// vignetting rim, the domain disc, a fold of the map, a ray that fails). Each cell's
 // corners and centre are one kernel evaluation each. The quadtree is balanced 2:1 and each
 // leaf is cut into a fan of triangles from its centre through its corners and the midpoints
 // its finer neighbours created, so the triangulation has no cracks.
@@ -14,7 +14,8 @@
 // kernel's Jacobian outputs), scaled so that the triangle deposits exactly its power over
 // its sensor area (without Jacobian outputs: flat, power / area). Folded cells (caustics)
 // add in both orientations, and the scaling keeps a degenerate triangle's energy finite: a
-// triangle smaller than `splat_area_px` is splatted at its centroid instead. Every edge
+// triangle smaller than `splat_area_px` is splatted at its centroid instead (its cell split
+// until its image spans under `splat_cell_px`, so pixels gather several splats). Every edge
 // constraint is interpolated per pixel inside a triangle and turned into a signed distance
 // in pixels, so the iris and the rims are anti-aliased at pixel level, not at grid level:
 // coverage = clamp(0.5 - max_i d_i, 0, 1). Pixels are sampled at their centres with a
@@ -160,7 +161,7 @@ private:
     std::vector<int> pending_;
     detail::LatticeMap map_;
     int n_out_ = 0, n_cons_ = 0, levels_ = 0, n_iris_ = 0;
-    double step_mm_ = 0.0, origin_mm_ = 0.0;
+    double step_mm_ = 0.0, origin_x_ = 0.0, origin_y_ = 0.0;
     Packet pk_;
 
     int vertex(int ix, int iy) {
@@ -199,8 +200,8 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
     for (size_t s = base; s < total; s += size_t(pk_.capacity)) {
         pk_.size = long(std::min(total - s, size_t(pk_.capacity)));
         for (long r = 0; r < pk_.size; ++r) {
-            pk_.in[0][r] = float(origin_mm_ + lx_[s + r] * step_mm_);
-            pk_.in[1][r] = float(origin_mm_ + ly_[s + r] * step_mm_);
+            pk_.in[0][r] = float(origin_x_ + lx_[s + r] * step_mm_);
+            pk_.in[1][r] = float(origin_y_ + ly_[s + r] * step_mm_);
             pk_.in[2][r] = float(em.dx);
             pk_.in[3][r] = float(em.dy);
             if (job.n_inputs > 4) pk_.in[4][r] = float(job.wavelength_nm);
@@ -309,6 +310,10 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
     const bool crossing = bent_edge || (n_in == 0) || (n_in < 5 && extent > 4 * rc.edge_cell_px);
     if (deepest) return false;
     if (extent > rc.max_cell_px) return true;
+    // a cell whose triangles would be splatted (image area under splat_area_px) is split until
+    // its image spans at most splat_cell_px, so that every pixel gathers several splats and
+    // the lattice of centroids leaves no moire on a small ghost
+    if (extent > rc.splat_cell_px && extent * extent < 4.0 * rc.splat_area_px) return true;
     const double mx = 0.25 * (fx_[v[0]] + fx_[v[1]] + fx_[v[2]] + fx_[v[3]]);
     const double my = 0.25 * (fy_[v[0]] + fy_[v[1]] + fy_[v[2]] + fy_[v[3]]);
     if (len(fx_[v[4]] - mx, fy_[v[4]] - my) > rc.max_bend_px) return true;
@@ -331,8 +336,9 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     const int fine = p.prepass.fine, coarse = m.grid / fine;
     levels_ = p.raster.max_depth;
     const int unit = 1 << (levels_ + 1);  // lattice steps per coarse cell
-    step_mm_ = 2.0 * p.entrance_radius / (double(coarse) * unit);
-    origin_mm_ = -p.entrance_radius;
+    step_mm_ = m.cell * fine / double(unit);
+    origin_x_ = m.x0;
+    origin_y_ = m.y0;
     n_out_ = job.n_outputs;
     n_cons_ = cx.aperture.count(job);
     n_iris_ = cx.aperture.textured() ? (p.iris.has_stop ? job.n_stops : 1) : 0;
@@ -450,14 +456,13 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     if (!ok_[a] || !ok_[b] || !ok_[c]) return;
     const Plan& p = cx.plan;
     JobCounters& count = st.counters[j];
-    const double pi = 3.14159265358979323846, R = p.entrance_radius;
     // power through the pupil triangle (exact: lattice coordinates)
     const double ux = (lx_[b] - lx_[a]) * step_mm_, uy = (ly_[b] - ly_[a]) * step_mm_;
     const double vx = (lx_[c] - lx_[a]) * step_mm_, vy = (ly_[c] - ly_[a]) * step_mm_;
     const double pupil_area = 0.5 * std::fabs(ux * vy - uy * vx);
     double ra = rho_[a], rb = rho_[b], rc = rho_[c];
     const int jac = p.jobs[j].jac;
-    const double energy = weight * pupil_area / (pi * R * R) * (cos_[a] + cos_[b] + cos_[c]) / 3.0;
+    const double energy = weight * pupil_area / p.aperture_area * (cos_[a] + cos_[b] + cos_[c]) / 3.0;
     // image triangle, oriented counter-clockwise in image coordinates
     double ax = fx_[a], ay = fy_[a], bx = fx_[b], by = fy_[b], cxv = fx_[c], cy = fy_[c];
     double area2 = (bx - ax) * (cy - ay) - (by - ay) * (cxv - ax);

@@ -36,7 +36,7 @@ inline void push(const Plan& p, Packet& pk, const Job& job, const Emitter& e, do
     pk.in[3][r] = float(e.dy + 2.0 * tent(q[3]) * e.jy);
     if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
     pk.weight[r] = w;
-    const double R = p.entrance_radius;
+    const double R = p.domain_radius;
     pk.size += long(x * x + y * y <= R * R);
 }
 
@@ -83,8 +83,7 @@ inline void splat_cells(Context& cx, ThreadState& st, int j, int group, long c0,
     const Mask& m = cx.mask(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
-    const double R = p.entrance_radius, pi = 3.14159265358979323846;
-    const double cell_fraction = m.cell * m.cell / (pi * R * R);
+    const double cell_fraction = m.cell * m.cell / p.aperture_area;
     auto ev = cx.make_evaluator(job);
     Packet pk;
     pk.reset(job.n_inputs, job.n_outputs, p.packet);
@@ -99,7 +98,7 @@ inline void splat_cells(Context& cx, ThreadState& st, int j, int group, long c0,
     }
     if (dense.empty()) return;
     for (long c = c0; c < c1 && !cx.cancelled(); ++c) {
-        const double x0 = -R + m.cells[2 * c] * m.cell, y0 = -R + m.cells[2 * c + 1] * m.cell;
+        const double x0 = m.x0 + m.cells[2 * c] * m.cell, y0 = m.y0 + m.cells[2 * c + 1] * m.cell;
         for (size_t k : dense) {
             const size_t e_index = members[k];
             const Emitter& e = p.emitters[e_index];
@@ -128,8 +127,7 @@ inline void splat_sparse(Context& cx, ThreadState& st, int j, int group) {
     const Mask& m = cx.mask(job.path_id, group);
     const long K = m.count();
     if (K == 0) return;
-    const double R = p.entrance_radius, pi = 3.14159265358979323846;
-    const double cell_fraction = m.cell * m.cell / (pi * R * R);
+    const double cell_fraction = m.cell * m.cell / p.aperture_area;
     struct Pick {
         long cell;
         uint32_t member, index;
@@ -164,8 +162,8 @@ inline void splat_sparse(Context& cx, ThreadState& st, int j, int group) {
         if (cx.cancelled()) break;
         const Emitter& e = p.emitters[members[s.member]];
         seqs[s.member].at(s.index, q);
-        detail::push(p, pk, job, e, -R + (m.cells[2 * s.cell] + q[0]) * m.cell,
-                     -R + (m.cells[2 * s.cell + 1] + q[1]) * m.cell, q, weights[s.member]);
+        detail::push(p, pk, job, e, m.x0 + (m.cells[2 * s.cell] + q[0]) * m.cell,
+                     m.y0 + (m.cells[2 * s.cell + 1] + q[1]) * m.cell, q, weights[s.member]);
         if (pk.size == pk.capacity) detail::flush(cx, st, j, *ev, pk);
     }
     detail::flush(cx, st, j, *ev, pk);

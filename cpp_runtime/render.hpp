@@ -1,7 +1,8 @@
 // Python face of the renderer core (fg_render.hpp): reads the driver's typed plan
 // (flaregen/render/plan.py: a dict of scalars and numpy structured arrays whose fields are
-// defined there once), wraps the exact tracer as an Evaluator, polls for Ctrl-C and
-// progress while the core runs with the GIL released, and returns the layer images.
+// defined there once) and, for exact renders, the lens and paths of the native exact tracer
+// (fg_exact.hpp; flaregen/render/exact.py builds them), polls for Ctrl-C and progress while
+// the core runs with the GIL released, and returns the layer images.
 #pragma once
 
 #include <pybind11/numpy.h>
@@ -13,39 +14,11 @@
 #include <string>
 #include <vector>
 
+#include "fg_exact.hpp"
 #include "fg_render.hpp"
 
 namespace flaregen_render {
 namespace py = pybind11;
-
-// f(inputs (n_in, n) float64, job index) -> (n_out, n) float64 with NaN rows for rays that
-// fail; takes the GIL for each packet.
-class PythonEvaluator : public Evaluator {
-public:
-    PythonEvaluator(py::object fn, int n_in, int n_out, int job)
-        : fn_(std::move(fn)), n_in_(n_in), n_out_(n_out), job_(job) {}
-    ~PythonEvaluator() override {
-        py::gil_scoped_acquire gil;
-        fn_ = py::object();
-    }
-    void eval(float* const* in, float* const* out, long n) override {
-        py::gil_scoped_acquire gil;
-        py::array_t<double> a({long(n_in_), n});
-        auto av = a.mutable_unchecked<2>();
-        for (int i = 0; i < n_in_; ++i)
-            for (long r = 0; r < n; ++r) av(i, r) = in[i][r];
-        py::array_t<double, py::array::c_style | py::array::forcecast> res = fn_(a, job_);
-        if (res.ndim() != 2 || res.shape(0) != n_out_ || res.shape(1) != n)
-            throw std::runtime_error("the exact evaluator returned the wrong shape");
-        auto rv = res.unchecked<2>();
-        for (int o = 0; o < n_out_; ++o)
-            for (long r = 0; r < n; ++r) out[o][r] = float(rv(o, r));
-    }
-
-private:
-    py::object fn_;
-    int n_in_, n_out_, job_;
-};
 
 namespace bind {
 
@@ -102,13 +75,15 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     p.grid = {scalar<int>(c, "width"), scalar<int>(c, "height"), scalar<double>(c, "pixel_mm")};
     p.iris = {scalar<int>(c, "blades"), scalar<double>(c, "iris_rotation"),
               scalar<double>(c, "stop_radius"), scalar<bool>(c, "has_stop")};
-    p.entrance_radius = scalar<double>(c, "entrance_radius");
+    p.domain_radius = scalar<double>(c, "domain_radius");
+    p.aperture_area = scalar<double>(c, "aperture_area");
     p.prepass = {scalar<int>(c, "coarse"), scalar<int>(c, "fine"),
                  scalar<double>(c, "coarse_margin_mm"), scalar<double>(c, "fine_margin_mm"),
-                 scalar<bool>(c, "restrict_pupil")};
+                 scalar<bool>(c, "restrict_pupil"), scalar<int>(c, "scan")};
     p.raster = {scalar<int>(c, "max_depth"), scalar<double>(c, "max_cell_px"),
                 scalar<double>(c, "max_bend_px"), scalar<double>(c, "max_density"),
-                scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px")};
+                scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px"),
+                scalar<double>(c, "splat_cell_px")};
     p.lambert = scalar<bool>(c, "lambert");
     p.seed = scalar<uint64_t>(c, "seed");
     p.threads = scalar<int>(c, "threads");
@@ -182,6 +157,53 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     return p;
 }
 
+// The exact tracer's lens and per-job paths: {"surfaces": (S, 2) curvature and vertex z,
+// "sensor_z", "offsets": (jobs + 1) rows of "events" per job, "events": (E, 5) int surface,
+// reflect, stop_col, rim_col, cos_col, "eta": (E) n_in / n_out}.
+inline ExactLens read_exact(const py::dict& d, const Plan& plan) {
+    using Ints = py::array_t<int, py::array::c_style | py::array::forcecast>;
+    using Reals = py::array_t<double, py::array::c_style | py::array::forcecast>;
+    auto array = [&](const char* key, auto kind) {
+        if (!d.contains(key)) throw PlanError(std::string("exact tracer: missing ") + key);
+        auto a = decltype(kind)::ensure(d[key]);
+        if (!a) throw PlanError(std::string("exact tracer: ") + key + " has the wrong type");
+        return a;
+    };
+    auto surfaces = array("surfaces", Reals()), eta = array("eta", Reals());
+    auto offsets = array("offsets", Ints()), events = array("events", Ints());
+    const long ns = surfaces.ndim() == 2 && surfaces.shape(1) == 2 ? long(surfaces.shape(0)) : -1;
+    const long ne = events.ndim() == 2 && events.shape(1) == 5 ? long(events.shape(0)) : -1;
+    if (ns < 1 || ne < 0 || eta.size() != ne || offsets.size() != long(plan.jobs.size()) + 1)
+        throw PlanError("exact tracer: surfaces, events, eta and offsets disagree in shape");
+    ExactLens lens;
+    lens.sensor_z = scalar<double>(d, "sensor_z");
+    for (long i = 0; i < ns; ++i) lens.surfaces.push_back({surfaces.at(i, 0), surfaces.at(i, 1)});
+    for (size_t j = 0; j < plan.jobs.size(); ++j) {
+        const Job& job = plan.jobs[j];
+        ExactPath path;
+        path.n_outputs = job.n_outputs;
+        path.jac_col = job.jac;
+        const long lo = offsets.at(j), hi = offsets.at(j + 1);
+        if (lo < 0 || hi < lo || hi > ne) throw PlanError("exact tracer: bad event offsets");
+        for (long e = lo; e < hi; ++e) {
+            ExactEvent ev{events.at(e, 0), events.at(e, 1) != 0, eta.at(e), events.at(e, 2),
+                          events.at(e, 3), events.at(e, 4)};
+            const bool stop_ok = ev.stop_col < 0 || ev.stop_col + 1 < job.n_outputs;
+            if (ev.surface < 0 || ev.surface >= ns || !std::isfinite(ev.eta) || ev.eta <= 0 ||
+                !stop_ok || ev.rim_col >= job.n_outputs || ev.cos_col >= job.n_outputs)
+                throw PlanError("exact tracer: event " + std::to_string(e) + " of job " +
+                                std::to_string(j) + " is out of range");
+            path.events.push_back(ev);
+        }
+        if (job.kernel < 0 && (job.out_x != 0 || job.out_y != 1 || job.out_dx != 2 ||
+                               job.out_dy != 3 || job.n_inputs != 4))
+            throw PlanError("exact tracer: job " + std::to_string(j) +
+                            " must take (x, y, dx, dy) and give x, y, dx, dy first");
+        lens.jobs.push_back(std::move(path));
+    }
+    return lens;
+}
+
 }  // namespace bind
 
 // render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress,
@@ -199,13 +221,12 @@ inline py::tuple render_py(py::dict config, py::array jobs, py::array emitters, 
         shapes.push_back({registry[i].unit->n_inputs, registry[i].unit->n_outputs});
     for (const Job& j : plan.jobs)
         if (j.kernel < 0 && exact.is_none())
-            throw PlanError("render plan: a job needs the exact evaluator, but none was given");
+            throw PlanError("render plan: a job needs the exact tracer, but none was given");
+    const ExactLens exact_lens = exact.is_none() ? ExactLens{}
+                                                 : bind::read_exact(exact.cast<py::dict>(), plan);
     EvaluatorFactory make = [&](const Job& job) -> std::unique_ptr<Evaluator> {
-        if (job.kernel < 0) {
-            py::gil_scoped_acquire gil;
-            const int index = int(&job - plan.jobs.data());
-            return std::make_unique<PythonEvaluator>(exact, job.n_inputs, job.n_outputs, index);
-        }
+        if (job.kernel < 0)
+            return std::make_unique<ExactEvaluator>(exact_lens, int(&job - plan.jobs.data()));
         return std::make_unique<KernelEvaluator>(&registry[job.kernel]);
     };
     std::unique_ptr<py::error_already_set> failure;

@@ -3,7 +3,7 @@
 Takes any evaluator of raw inputs (a PolySystem, a PiecewiseSystem, a compiled kernel) and a
 held-out set (:func:`flaregen.fitdata.heldout`); returns the max with p99.9 and RMS beside it
 (:class:`ErrorStats`, in sensor pixels), and :func:`error_map`: the max error per bin of the
-entrance radius (r / R) against the field (|d| / sin(field)), the sensor radius of the worst
+domain radius (r / R) against the field (|d| / sin(field)), the sensor radius of the worst
 rays, and how close they pass to a rim (the largest ratio of hit radius to semi-aperture
 along the path), so a report can say which pupil and direction region holds the error.
 """
@@ -51,7 +51,7 @@ def error_stats(err_px: np.ndarray) -> ErrorStats:
 
 @dataclass(frozen=True)
 class ErrorMap:
-    """Max error (px) per (entrance radius bin, field bin); the worst rays' whereabouts."""
+    """Max error (px) per (domain radius bin, field bin); the worst rays' whereabouts."""
 
     pupil_edges: np.ndarray
     field_edges: np.ndarray
@@ -59,7 +59,7 @@ class ErrorMap:
     worst: np.ndarray  # rows: error px, r/R, azimuth deg, |d|/sin f, sensor r mm, rim ratio
 
     def lines(self) -> list[str]:
-        out = ["max px by entrance radius r/R (rows) and field |d|/sin(field) (columns):",
+        out = ["max px by domain radius r/R (rows) and field |d|/sin(field) (columns):",
                "   r/R  " + " ".join(f"{a:.1f}-{b:.1f}".rjust(8) for a, b in zip(
                    self.field_edges[:-1], self.field_edges[1:], strict=True))]
         for i, (a, b) in enumerate(zip(self.pupil_edges[:-1], self.pupil_edges[1:],
@@ -74,7 +74,7 @@ class ErrorMap:
 def error_map(lens: Lens, ghost, data, err_px: np.ndarray, bins: int = 5,
               worst: int = 8) -> ErrorMap:
     """The :class:`ErrorMap` of errors ``err_px`` on held-out ``data`` (with hits)."""
-    r = np.hypot(data.inputs[:, 0], data.inputs[:, 1]) / lens.entrance_radius
+    r = np.hypot(data.inputs[:, 0], data.inputs[:, 1]) / lens.domain_radius
     f = np.hypot(data.inputs[:, 2], data.inputs[:, 3]) / lens.field_sine
     edges = np.linspace(0.0, 1.0, bins + 1)
     pi = np.clip(np.digitize(r, edges) - 1, 0, bins - 1)

@@ -1,7 +1,7 @@
 """Exact-traced rays for piecewise and per-light fits, and the fixed held-out test sets.
 
 Takes a lens, a path, a wavelength and a box of *normalised* inputs (u = x / R, y / R,
-dx / sin(field), dy / sin(field), R the entrance radius) or a fixed light direction; returns
+dx / sin(field), dy / sin(field), R the domain radius) or a fixed light direction; returns
 :class:`~flaregen.domain.LandingSamples` of domain rays inside the box that the exact tracer
 carries onto the sensor. Two kinds of landing:
 
@@ -36,7 +36,7 @@ HELDOUT_SEED = 2_000_029
 
 def raw_scales(lens: Lens) -> np.ndarray:
     """Raw units of one normalised unit per input (x, y, dx, dy)."""
-    r, s = lens.entrance_radius, lens.field_sine
+    r, s = lens.domain_radius, lens.field_sine
     return np.array([r, r, s, s])
 
 

@@ -2,7 +2,60 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+import flaregen as fg
+
+
+def light_direction(theta_x_deg: float, theta_y_deg: float) -> np.ndarray:
+    """The unit direction (tan theta_x, tan theta_y, 1) / norm of a light at field angles."""
+    d = np.array([math.tan(math.radians(theta_x_deg)), math.tan(math.radians(theta_y_deg)), 1.0])
+    return d / np.linalg.norm(d)
+
+
+def front_aperture_extent(lens, direction) -> float:
+    """Radius of a disc on z = 0 holding every ray of unit ``direction`` that crosses the
+    front surface inside its semi-aperture.
+
+    Derived here from the front surface alone (no flaregen domain code): a ray meets the
+    sphere at most |sag| of the rim from z = 0, so within the semi-aperture plus
+    |sag| tan(theta) of the axis; one more millimetre of margin."""
+    front = lens.surfaces[0]
+    rim, radius = front.semi_aperture, front.radius
+    sag = 0.0 if math.isinf(radius) else abs(radius) - math.sqrt(radius**2 - rim**2)
+    return rim + sag * math.hypot(direction[0], direction[1]) / direction[2] + 1.0
+
+
+def front_aperture_rays(lens, direction, n: int, rng) -> tuple[np.ndarray, float]:
+    """``n`` rays of one unit ``direction`` on z = 0, uniform over the disc of
+    :func:`front_aperture_extent`, and that disc's area (mm^2)."""
+    extent = front_aperture_extent(lens, direction)
+    r = extent * np.sqrt(rng.uniform(size=n))
+    phi = rng.uniform(0.0, 2.0 * np.pi, n)
+    rays = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(n, direction[0]),
+                            np.full(n, direction[1])])
+    return rays, math.pi * extent**2
+
+
+def landing_area(lens, ghost, direction, wavelength_nm: float, half_width: float,
+                 half_height: float, side: int = 700, seed: int = 0) -> float:
+    """Brute force: the area (mm^2) of the entrance plane whose rays of unit ``direction``
+    the exact tracer carries through every rim and the stop onto the image rectangle
+    |x| <= half_width, |y| <= half_height, by a jittered ``side`` x ``side`` grid over the
+    square around the whole front aperture (stratified: error far below plain Monte Carlo)."""
+    extent = front_aperture_extent(lens, direction)
+    h = 2.0 * extent / side
+    rng = np.random.default_rng(seed)
+    centres = (np.arange(side) + 0.5) * h - extent
+    x, y = (g.ravel() + rng.uniform(-h / 2, h / 2, side * side)
+            for g in np.meshgrid(centres, centres))
+    rays = np.column_stack([x, y, np.full(x.size, direction[0]), np.full(x.size, direction[1])])
+    res = fg.trace(lens, rays, wavelength_nm, ghost=ghost)
+    lands = res.valid & (np.abs(res.rays[:, 0]) <= half_width) & (
+        np.abs(res.rays[:, 1]) <= half_height)
+    return float(lands.sum()) * h * h
 
 
 def _path(lens, ghost):

@@ -19,7 +19,7 @@ from flaregen.render import PointLight, render_scene
 from flaregen.render.reflectance import SAMPLES, reflectance_tables
 from flaregen.render.spectrum import channel_weights, rgb_to_spectra
 
-from .reference import macleod
+from .reference import front_aperture_rays, macleod
 
 driver = importlib.import_module("flaregen.render.driver")
 
@@ -91,15 +91,13 @@ def test_kernel_incidence_cosines_match_the_exact_tracer(double_gauss, ghost):
         assert err < max(1e-4, 10 * position_err / abs(double_gauss.efl))
 
 
-def _ghost_energy_reference(lens, ghost, wl, light, width, height, n=400_000):
-    """Exact-tracer Monte Carlo of a ghost's power in the image: rays over the entrance disc,
-    each weighted by its refractions at normal incidence and its reflections at its own angle
-    (s and p products averaged)."""
-    rng = np.random.default_rng(5)
-    r = lens.entrance_radius * np.sqrt(rng.uniform(size=n))
-    phi = rng.uniform(0, 2 * np.pi, n)
+def _ghost_energy_reference(lens, ghost, wl, light, width, height, n=1_000_000):
+    """Exact-tracer Monte Carlo of a ghost's power in the image, as a fraction of the power
+    through the full aperture: rays over the whole front aperture, each weighted by its
+    refractions at normal incidence and its reflections at its own angle (s and p products
+    averaged)."""
     d = light.direction()
-    rays = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(n, d[0]), np.full(n, d[1])])
+    rays, area = front_aperture_rays(lens, d, n, np.random.default_rng(5))
     res = fg.trace(lens, rays, wl, ghost=ghost, return_hits=True)
     pixel = lens.sensor.width_mm / width
     lands = res.valid & (np.abs(res.rays[:, 0]) <= width / 2 * pixel) & (
@@ -117,7 +115,8 @@ def _ghost_energy_reference(lens, ghost, wl, light, width, height, n=400_000):
             refract *= 1.0 - float(normal_reflectance(ev.medium_in.index(wl),
                                                       ev.medium_out.index(wl),
                                                       lens.surfaces[ev.surface].coating, wl))
-    return refract * 0.5 * (ts + tp).sum() / n, d[2]
+    full = np.pi * lens.entrance_radius**2  # the lens file's aperture (with_fstop keeps it)
+    return refract * 0.5 * (ts + tp).sum() / n * area / full, d[2]
 
 
 @pytest.mark.parametrize("method", ["raster", "splat"])
@@ -134,9 +133,7 @@ def test_rendered_ghost_energy_weights_each_ray_by_its_angle(coated, method):
     power, cos_in = _ghost_energy_reference(lens, ghost, wl, light, 320, 180)
     weights = channel_weights([wl])
     spectrum = rgb_to_spectra([[light.intensity] * 3], weights)[0, 0]
-    # the renderer's power convention: the light's power enters the full aperture
-    stopped = (lens.entrance_radius / coated.entrance_radius) ** 2
-    expected = spectrum * weights[0].sum() * cos_in * power * stopped
+    expected = spectrum * weights[0].sum() * cos_in * power
     assert image == pytest.approx(expected, rel=0.01)
     # and it differs measurably from normal incidence at this angle
     assert abs(image / normal - 1.0) > 0.05

@@ -18,6 +18,8 @@ from flaregen.render import PointLight, render_scene
 from flaregen.render.images import write_exr
 from flaregen.render.texture import iris_texture, read_texture
 
+from .reference import front_aperture_rays
+
 LIGHT = PointLight(6.0, 3.0, 3.0)
 
 
@@ -115,14 +117,10 @@ def _ramp(size: int = 512) -> np.ndarray:
     return np.broadcast_to(0.5 + 0.4 * x[None, :], (size, size)).astype(np.float32)
 
 
-def _textured_fraction(lens, ghost, width, height, n=400_000):
-    """Exact-tracer Monte Carlo: mean over the entrance disc of [lands in the image] times the
-    ramp at every stop crossing, and the same without the ramp."""
-    rng = np.random.default_rng(9)
-    r = lens.entrance_radius * np.sqrt(rng.uniform(size=n))
-    phi = rng.uniform(0, 2 * np.pi, n)
-    d = LIGHT.direction()
-    rays = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(n, d[0]), np.full(n, d[1])])
+def _textured_fraction(lens, ghost, width, height, n=1_000_000):
+    """Exact-tracer Monte Carlo: mean over the whole front aperture of [lands in the image]
+    times the ramp at every stop crossing, and the same without the ramp."""
+    rays, _ = front_aperture_rays(lens, LIGHT.direction(), n, np.random.default_rng(9))
     res = fg.trace(lens, rays, 550.0, ghost=ghost)
     pixel = lens.sensor.width_mm / width
     lands = res.valid & (np.abs(res.rays[:, 0]) <= width / 2 * pixel) & (

@@ -48,9 +48,12 @@ BAD = [
     ("iris.blades", lambda p: dataclasses.replace(p, iris=dataclasses.replace(p.iris, blades=2))),
     ("iris.rotation", lambda p: dataclasses.replace(p, iris=dataclasses.replace(
         p.iris, rotation_rad=float("inf")))),
-    ("entrance_radius", lambda p: dataclasses.replace(p, entrance_radius=-1.0)),
+    ("domain_radius", lambda p: dataclasses.replace(p, domain_radius=-1.0)),
+    ("aperture_area", lambda p: dataclasses.replace(p, aperture_area=0.0)),
     ("prepass grid", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
         p.prepass, coarse=0))),
+    ("prepass.scan", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
+        p.prepass, scan=1))),
     ("prepass margins", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
         p.prepass, fine_margin_mm=-1.0))),
     ("raster.max_depth", lambda p: dataclasses.replace(p, raster=dataclasses.replace(

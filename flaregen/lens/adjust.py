@@ -2,9 +2,10 @@
 
 Takes a Lens; returns a new Lens (frozen dataclasses: nothing is changed in place).
 :func:`with_fstop` scales the aperture stop so that the paraxial f-number EFL / (2 r_EP) is
-the one asked for, and sets the entrance radius (the input domain) to the new paraxial
-entrance pupil radius, so the polynomials are fitted over the light that really enters. A
-lens without a stop (the seed's doublet) has its entrance disc scaled instead.
+the one asked for, and changes nothing else: the light still enters through the whole front
+aperture (``Lens.domain_radius``) and the smaller stop clips it, as in a camera. A lens
+without a stop (the seed's doublet) has its aperture at the entrance disc, which is scaled
+instead.
 :func:`with_focus` focuses on an object at a distance: the object plane moves there and the
 sensor to the paraxial image of its axial point at 550 nm.
 """
@@ -18,7 +19,7 @@ from ..errors import OptionError
 from . import paraxial
 from .model import Lens
 
-__all__ = ["adjusted", "f_number", "with_focus", "with_fstop"]
+__all__ = ["adjusted", "f_number", "pupil_radius", "with_focus", "with_fstop"]
 
 DESIGN_WAVELENGTH_NM = 550.0
 
@@ -30,12 +31,17 @@ def _pupil(lens: Lens, stop_radius: float) -> float:
                                           lens.stop_index, stop_radius, lens.object_distance)
 
 
-def f_number(lens: Lens) -> float:
-    """EFL / (2 r), r the paraxial entrance pupil radius (the stop's image; the entrance
-    radius when the lens has no stop)."""
+def pupil_radius(lens: Lens) -> float:
+    """The paraxial entrance pupil radius (the stop's image; the entrance radius when the
+    lens has no stop)."""
     if lens.stop_index is None:
-        return abs(lens.efl) / (2.0 * lens.entrance_radius)
-    return abs(lens.efl) / (2.0 * _pupil(lens, lens.surfaces[lens.stop_index].semi_aperture))
+        return lens.entrance_radius
+    return _pupil(lens, lens.surfaces[lens.stop_index].semi_aperture)
+
+
+def f_number(lens: Lens) -> float:
+    """EFL / (2 r), r the paraxial entrance pupil radius (:func:`pupil_radius`)."""
+    return abs(lens.efl) / (2.0 * pupil_radius(lens))
 
 
 def with_fstop(lens: Lens, fstop: float) -> Lens:
@@ -52,9 +58,7 @@ def with_fstop(lens: Lens, fstop: float) -> Lens:
     radius = lens.surfaces[stop].semi_aperture * own / fstop
     surfaces = list(lens.surfaces)
     surfaces[stop] = replace(surfaces[stop], semi_aperture=radius)
-    stopped = replace(lens, surfaces=tuple(surfaces))
-    entrance = _pupil(stopped, radius)
-    return replace(stopped, entrance_radius=min(entrance, lens.surfaces[0].semi_aperture))
+    return replace(lens, surfaces=tuple(surfaces))
 
 
 def with_focus(lens: Lens, distance_mm: float) -> Lens:

@@ -70,7 +70,9 @@ class Lens:
         surfaces: the interfaces from the object side to the sensor.
         sensor: sensor size and resolution.
         sensor_z: z of the sensor plane (mm behind the first vertex).
-        entrance_radius: radius of the entrance disc on the plane z = 0 that rays are drawn from.
+        entrance_radius: the full aperture's entrance radius on the plane z = 0 as the lens file
+            gives it: a light's power through that disc is its intensity times cos(theta)
+            (the power convention), and a lens without a stop has its aperture there.
         field_angle_deg: half-diagonal field angle used as the direction domain.
         object_distance: distance of the object plane in front of the first vertex (inf allowed).
         efl: effective focal length at 550 nm (mm).
@@ -119,6 +121,22 @@ class Lens:
     @property
     def reflecting_surfaces(self) -> tuple[int, ...]:
         return tuple(i for i in range(len(self.surfaces)) if self.reflects(i))
+
+    @property
+    def domain_radius(self) -> float:
+        """Radius of the disc on z = 0 that holds every ray that can enter the lens.
+
+        With a stop: a ray with |(dx, dy)| <= sin(field) that crosses the front surface
+        inside its clear aperture meets z = 0 within the semi-aperture plus the rim's sag
+        times tan(field) of the axis (the sag is the largest |z| of the surface inside its
+        aperture). The stop and the rims then decide which of those rays pass. Without a
+        stop the entrance disc is the aperture, so it is the domain."""
+        if self.stop_index is None:
+            return self.entrance_radius
+        front = self.surfaces[0]
+        sag = 0.0 if math.isinf(front.radius) else abs(front.radius) - math.sqrt(
+            max(front.radius**2 - front.semi_aperture**2, 0.0))
+        return front.semi_aperture + sag * math.tan(math.radians(self.field_angle_deg))
 
     @property
     def field_sine(self) -> float:

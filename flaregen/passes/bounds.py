@@ -2,8 +2,9 @@
 
 Takes a system and its lens (or explicit per-input bounds); returns, per term, an upper bound
 of |c * prod u^e| over the domain. Inputs are recognised by name: ``x, y`` range over the
-entrance disc, ``dx, dy`` over the direction disc |(dx, dy)| <= sin(field), ``lambda`` over
-440-660 nm; the bounds apply to the normalised variables u = (X - offset) / scale.
+domain disc (``Lens.domain_radius``), ``dx, dy`` over the direction disc
+|(dx, dy)| <= sin(field), ``lambda`` over 440-660 nm; the bounds apply to the normalised
+variables u = (X - offset) / scale.
 
 Two bounds: the ``box`` bound prod(max|u_i|^e_i) (the seed's), and the ``disc`` bound that
 uses max over x^2 + y^2 <= r^2 of |x|^p |y|^q = r^(p+q) sqrt(p^p q^q / (p+q)^(p+q)) for the
@@ -50,7 +51,7 @@ def input_domain(system: PolySystem, lens=None,
     maxima = []
     for i, name in enumerate(names):
         if name in ("x", "y"):
-            maxima.append((lens.entrance_radius + abs(offs[i])) / scales[i])
+            maxima.append((lens.domain_radius + abs(offs[i])) / scales[i])
         elif name in ("dx", "dy"):
             maxima.append((lens.field_sine + abs(offs[i])) / scales[i])
         elif name == "lambda":

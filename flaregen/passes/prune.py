@@ -58,7 +58,7 @@ def _bound(system: PolySystem, threshold: float, lens=None, input_bounds=None) -
 def _output_budgets(system: PolySystem, budget_mm: float, lens) -> list[float]:
     """Per output, the share of the budget in its own unit: mm for positions, the angle whose
     lever arm over the EFL is that distance for directions (and incidence cosines), 2 R x mm
-    for a rim's squared radius (R its semi-aperture, mm^2), mm over the entrance radius for
+    for a rim's squared radius (R its semi-aperture, mm^2), mm over the domain radius for
     the Jacobian."""
     efl = abs(getattr(lens, "efl", math.nan)) if lens is not None else math.nan
     share = budget_mm / math.sqrt(2.0)
@@ -77,7 +77,7 @@ def _output_budgets(system: PolySystem, budget_mm: float, lens) -> list[float]:
         elif role is Role.JACOBIAN:
             if lens is None:
                 raise OptionError("budget pruning of Jacobian outputs needs the lens")
-            budgets.append(share / lens.entrance_radius)
+            budgets.append(share / lens.domain_radius)
         else:
             budgets.append(share)
     return budgets

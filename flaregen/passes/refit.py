@@ -4,7 +4,7 @@ Takes a PolySystem and its lens (path and wavelength default to the system's own
 same terms with new coefficients that minimise the squared error to exact-tracer samples of
 the same path over the domain: rays that pass every aperture and the stop and land on the
 sensor, drawn until there are ``samples`` of them. The inputs are normalised to the domain
-(x, y by the entrance radius, dx, dy by sin(field); lambda keeps its 550 / 110 nm scaling), so
+(x, y by the domain radius, dx, dy by sin(field); lambda keeps its 550 / 110 nm scaling), so
 the monomial columns are of order one and the problem is well conditioned; the result keeps
 that normalisation (``input_offset`` / ``input_scale``) and the kernels apply it.
 
@@ -58,7 +58,7 @@ def _normalisation(system: PolySystem, lens) -> tuple[tuple[float, ...], tuple[f
     offsets, scales = list(system.input_offset), list(system.input_scale)
     for i, name in enumerate(system.inputs):
         if name in ("x", "y"):
-            offsets[i], scales[i] = 0.0, lens.entrance_radius
+            offsets[i], scales[i] = 0.0, lens.domain_radius
         elif name in ("dx", "dy"):
             offsets[i], scales[i] = 0.0, lens.field_sine
     return tuple(offsets), tuple(scales)

@@ -5,15 +5,17 @@ the lens's optical content), emitters (:mod:`.scene`), the typed render plan
 (:mod:`.plan`: one job per path and wavelength with its kernel's output columns, Fresnel
 transmission and layer), the native renderer (``cpp_runtime/fg_render.hpp``: pupil
 pre-pass, then the raster or splat method, both cores), then the seed's gamut fix per layer.
-With ``exact=True`` the same renderer calls the exact tracer instead of the kernels (slow;
-for validation).
+With ``exact=True`` the same renderer runs the exact tracer natively instead of the kernels
+(for validation; no kernel is built).
 
 Image frame: columns along sensor +x, rows downwards along sensor -y; the image spans the
 sensor's width (``width`` pixels) and ``height`` pixels of the same pitch. Pixel values are
 the light's power deposited per pixel (times the Lambert cosine of the arriving ray, the
 seed's term, unless ``lambert=False``), with a light's power entering the lens's full
 aperture (its entrance disc as the lens file gives it) equal to its intensity (RGB) times
-cos(theta_in); stopping down (``fstop``) lets in (r / r_full)^2 of it.
+cos(theta_in): rays are drawn from the whole domain disc (``Lens.domain_radius``, every ray
+that can cross the front element) at that power per unit area, and the stop and rims clip
+them, so stopping down (``fstop``) only makes the stop smaller.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from ..errors import OptionError
 from ..ghosts import path_transmission
 from ..kernels import kernel_name, lens_kernels, lens_paths, render_wavelengths
 from ..lens import load_lens
-from ..lens.adjust import adjusted
+from ..lens.adjust import adjusted, pupil_radius
 from ..lens.coating import coating_from_text, mixed_coatings
 from ..lens.identity import optical_key
 from ..lens.model import Lens
@@ -41,7 +43,7 @@ from ..perlight import fitted_route
 from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
-from .exact import exact_evaluator, exact_outputs
+from .exact import exact_outputs, exact_spec
 from .plan import (
     EMITTER_DTYPE,
     METHODS,
@@ -388,7 +390,7 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
         if not np.all(np.isfinite(chief[:2])):
             continue
-        burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * lens.entrance_radius,
+        burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens),
                           abs(lens.efl), g.pixel_mm, wls, plan.rgb,
                           plan.spectra[e] * emitters.cos_in[e], settings.starburst,
                           rotation_deg=settings.iris_rotation_deg, texture=plan.texture)
@@ -407,7 +409,8 @@ def _settings(settings: RenderSettings | None, options: dict) -> RenderSettings:
 
 
 def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.ndarray,
-          wls: np.ndarray, n_paths: int, n_layers: int, method: str) -> RenderPlan:
+          wls: np.ndarray, n_paths: int, n_layers: int, method: str,
+          full_aperture: float) -> RenderPlan:
     width = settings.width or lens.sensor.width_px
     height = settings.height or round(width * lens.sensor.height_px / lens.sensor.width_px)
     pixel_mm = lens.sensor.width_mm / width
@@ -423,22 +426,21 @@ def _plan(lens: Lens, settings: RenderSettings, emitters: Emitters, jobs: np.nda
         records["role"], extra["role"] = 1, 2
         records = np.concatenate([records, extra])
         spectra = np.vstack([spectra, rgb_to_spectra(blocks.rgb, weights)])
-    exact = settings.exact
     return RenderPlan(
         grid=SensorGrid(width, height, pixel_mm),
         iris=IrisSpec(settings.blades, math.radians(settings.iris_rotation_deg),
-                      lens.surfaces[stop].semi_aperture if stop is not None else 0.0,
-                      stop is not None),
-        entrance_radius=lens.entrance_radius, jobs=jobs, emitters=records, probes=probes,
+                      lens.surfaces[stop].semi_aperture if stop is not None
+                      else lens.entrance_radius, stop is not None),
+        domain_radius=lens.domain_radius, aperture_area=math.pi * full_aperture**2,
+        jobs=jobs, emitters=records, probes=probes,
         spectra=np.ascontiguousarray(spectra),
         rgb=np.ascontiguousarray(weights), n_paths=n_paths, method=method,
         prepass=PrepassSpec(coarse_margin_mm=0.5 * width * pixel_mm,
                             fine_margin_mm=4.0 * pixel_mm,
                             restrict_pupil=settings.restrict_pupil),
         raster=settings.raster, lambert=settings.lambert, seed=settings.seed,
-        # the exact tracer runs in Python: one thread, large packets
-        threads=1 if exact else settings.threads or os.cpu_count() or 1,
-        packet=max(settings.packet, 8192) if exact else settings.packet, n_layers=n_layers)
+        threads=settings.threads or os.cpu_count() or 1, packet=settings.packet,
+        n_layers=n_layers)
 
 
 @dataclass(frozen=True, eq=False)
@@ -488,11 +490,10 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
     method = methods[0] if len(set(methods)) == 1 else "mixed"
-    plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method)
+    plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method,
+                 full_aperture)
     plan = replace(plan, reflectance=None if tables is None else tables.table,
                    texture=iris_texture(settings.iris_texture, settings.dust, settings.seed))
-    # a light's power enters the lens's full aperture; stopping down lets in less of it
-    plan = replace(plan, spectra=plan.spectra * (lens.entrance_radius / full_aperture) ** 2)
     plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
     return PreparedRender(lens, settings, module, plan, paths, names, emitters, source,
                           source_text)
@@ -503,7 +504,7 @@ def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
     """The native render of ``plan`` (default: the prepared one): its layers and raw stats."""
     p = prepared
     plan = plan or p.plan
-    exact = (exact_evaluator(p.lens, p.paths, plan.jobs, p.settings.fresnel == "angle")
+    exact = (exact_spec(p.lens, p.paths, plan.jobs, p.settings.fresnel == "angle")
              if p.settings.exact else None)
     with Progress(1, "render", enabled=progress) as bar:
         def report(done, total):

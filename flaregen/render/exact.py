@@ -1,11 +1,13 @@
-"""The exact tracer as a render evaluator: the same output layout as a render kernel.
+"""The exact tracer as a render evaluator: the lens and paths the native tracer runs.
 
-``--exact`` renders call this instead of the kernels, through the same renderer. Its outputs
-follow :func:`flaregen.outputs.render_outputs`: the sensor ray, every stop crossing, the
-squared hit radius at every other event of the path (so it clips at every rim, as the
-tracer does), the incidence cosine at each reflection when asked, and the Jacobian by
-central differences (for the raster method). Rays that miss a surface or are totally
-internally reflected give NaN rows.
+``--exact`` renders trace every ray through the lens in the renderer's core
+(``cpp_runtime/fg_exact.hpp``, on every thread) instead of calling kernels. Its outputs follow
+:func:`flaregen.outputs.render_outputs`: the sensor ray, every stop crossing, the squared hit
+radius at every other event of the path (so the renderer clips at every rim, as the tracer
+does), the incidence cosine at each reflection when asked, and the Jacobian (exact
+derivatives by the entrance position). Rays that miss a surface or are totally internally
+reflected give NaN rows. :func:`exact_spec` describes the lens and each job's path as the
+core reads them.
 """
 
 from __future__ import annotations
@@ -15,15 +17,12 @@ import warnings
 import numpy as np
 
 from ..lens.model import Lens
-from ..outputs import OutputSpec, render_outputs
+from ..outputs import OutputSpec, Role, render_outputs
 from ..path import path_events, reflection_events
-from ..trace import trace
 from ..vignetting import clipping_events
 from .plan import MAX_RIMS
 
-__all__ = ["JACOBIAN_STEP_MM", "exact_evaluator", "exact_outputs"]
-
-JACOBIAN_STEP_MM = 1e-4
+__all__ = ["exact_outputs", "exact_spec"]
 
 
 def exact_outputs(lens: Lens, path, incidence: bool = False
@@ -42,38 +41,41 @@ def exact_outputs(lens: Lens, path, incidence: bool = False
     return render_outputs(n_stop, rims, jacobian=True, incidence=cosines), rims
 
 
-def _rows(lens: Lens, rays: np.ndarray, wavelength_nm: float, path, rims,
-          cosines=()) -> np.ndarray:
-    result = trace(lens, rays, wavelength_nm, ghost=path, clip=False, return_hits=True)
-    stops = result.stop_points.reshape(len(rays), -1)
-    r2 = [h[:, 0] ** 2 + h[:, 1] ** 2 for k, h in enumerate(result.hits) if k in rims]
-    cos = [result.cosines[k] for k in cosines]
-    out = np.column_stack([result.rays, stops, *r2, *cos])
-    out[~result.valid] = np.nan
-    return out
+def _path_rows(lens: Lens, path, wavelength_nm: float, incidence: bool) -> tuple[list, list]:
+    """The events of ``path`` as the core's rows (surface, reflect, stop, rim and cosine
+    columns) and their n_in / n_out at ``wavelength_nm``."""
+    outputs, _ = exact_outputs(lens, path, incidence)
+    column = {(o.role, o.index): i for i, o in enumerate(outputs)}
+    rows, eta, crossings = [], [], 0
+    for e, ev in enumerate(path_events(lens, path)):
+        stop_col = -1
+        if ev.surface == lens.stop_index:
+            stop_col = column[(Role.STOP_X, crossings)]
+            crossings += 1
+        rows.append([ev.surface, int(ev.reflect), stop_col,
+                     column.get((Role.RIM_R2, e), -1), column.get((Role.COS_I, e), -1)])
+        eta.append(1.0 if ev.reflect else float(ev.medium_in.index(wavelength_nm)
+                                                / ev.medium_out.index(wavelength_nm)))
+    return rows, eta
 
 
-def exact_evaluator(lens: Lens, paths: list, jobs: np.ndarray, incidence: bool = False):
-    """``evaluate(inputs (n_in, n), job) -> (n_out, n)`` for the native renderer."""
-    rim_sets = [set(exact_outputs(lens, p)[1]) for p in paths]
-    cosine_events = [reflection_events(lens, p) if incidence else () for p in paths]
-
-    def evaluate(inputs: np.ndarray, job: int) -> np.ndarray:
-        b = jobs[job]
-        path_id = int(b["path_id"])
-        path, rims, wl = paths[path_id], rim_sets[path_id], float(b["wavelength_nm"])
-        rays = np.ascontiguousarray(inputs[:4].T)
-        out = _rows(lens, rays, wl, path, rims, cosine_events[path_id])
-        columns = [out]
-        h = JACOBIAN_STEP_MM
-        for v in (0, 1):  # d(x, y)_out / d(x or y)_in by central differences
-            plus, minus = rays.copy(), rays.copy()
-            plus[:, v] += h
-            minus[:, v] -= h
-            columns.append((_rows(lens, plus, wl, path, rims)[:, :2]
-                            - _rows(lens, minus, wl, path, rims)[:, :2]) / (2 * h))
-        d_x, d_y = columns[1], columns[2]
-        jac = np.column_stack([d_x[:, 0], d_y[:, 0], d_x[:, 1], d_y[:, 1]])
-        return np.ascontiguousarray(np.hstack([out, jac]).T)
-
-    return evaluate
+def exact_spec(lens: Lens, paths: list, jobs: np.ndarray, incidence: bool = False) -> dict:
+    """The lens and every job's path for the native exact tracer (see
+    ``cpp_runtime/render.hpp:read_exact``)."""
+    rows: list = []
+    eta: list = []
+    offsets = [0]
+    cache: dict = {}
+    for b in jobs:
+        key = (int(b["path_id"]), float(b["wavelength_nm"]))
+        if key not in cache:
+            cache[key] = _path_rows(lens, paths[key[0]], key[1], incidence)
+        rows += cache[key][0]
+        eta += cache[key][1]
+        offsets.append(len(rows))
+    surfaces = np.array([[s.curvature, z] for s, z in zip(lens.surfaces, lens.vertex_z,
+                                                          strict=True)], dtype=np.float64)
+    return {"surfaces": surfaces, "sensor_z": float(lens.sensor_z),
+            "offsets": np.array(offsets, dtype=np.int32),
+            "events": np.array(rows, dtype=np.int32).reshape(-1, 5),
+            "eta": np.array(eta, dtype=np.float64)}

@@ -71,7 +71,8 @@ class SensorGrid:
 
 @dataclass(frozen=True)
 class IrisSpec:
-    """A polygonal iris of ``blades`` (0: round) at the stop (or the entrance disc)."""
+    """A polygonal iris of ``blades`` (0: round) at the stop, or at the entrance disc when the
+    lens has no stop; ``stop_radius`` is the stop's semi-aperture (or that disc's radius)."""
 
     blades: int = 0
     rotation_rad: float = 0.0
@@ -81,11 +82,15 @@ class IrisSpec:
 
 @dataclass(frozen=True)
 class PrepassSpec:
+    """The pupil pre-pass (``cpp_runtime/fg_prepass.hpp``): a ``scan`` grid over the domain
+    finds the square where rays can pass, a ``coarse`` x ``fine`` grid over it the cells."""
+
     coarse: int = 32
     fine: int = 8
     coarse_margin_mm: float = 0.0
     fine_margin_mm: float = 0.0
     restrict_pupil: bool = True
+    scan: int = 128
 
 
 @dataclass(frozen=True)
@@ -98,6 +103,7 @@ class RasterSpec:
     max_density: float = 0.004
     edge_cell_px: float = 3.0
     splat_area_px: float = 1.0
+    splat_cell_px: float = 0.75
 
 
 def _require(ok: bool, what: str) -> None:
@@ -115,7 +121,8 @@ class RenderPlan:
 
     grid: SensorGrid
     iris: IrisSpec
-    entrance_radius: float
+    domain_radius: float    # mm: rays enter from the disc of this radius on z = 0
+    aperture_area: float    # mm^2: a light's power (intensity x cos theta) enters this area
     jobs: np.ndarray
     emitters: np.ndarray
     probes: np.ndarray
@@ -147,7 +154,8 @@ class RenderPlan:
         return {"width": g.width, "height": g.height, "pixel_mm": g.pixel_mm,
                 "blades": i.blades, "iris_rotation": i.rotation_rad,
                 "stop_radius": i.stop_radius, "has_stop": i.has_stop,
-                "entrance_radius": self.entrance_radius, **asdict(p), **asdict(r),
+                "domain_radius": self.domain_radius, "aperture_area": self.aperture_area,
+                **asdict(p), **asdict(r),
                 "lambert": self.lambert,
                 "seed": self.seed, "threads": self.threads, "packet": self.packet,
                 "cells_per_unit": self.cells_per_unit, "n_layers": self.n_layers,
@@ -164,14 +172,16 @@ class RenderPlan:
         _require(_is_int(i.blades) and (i.blades == 0 or 3 <= i.blades <= 64),
                  "iris.blades must be 0 or 3..64")
         _require(math.isfinite(i.rotation_rad), "iris.rotation_rad must be finite")
-        _require(not i.has_stop or (math.isfinite(i.stop_radius) and i.stop_radius > 0),
+        _require(math.isfinite(i.stop_radius) and i.stop_radius > 0,
                  "iris.stop_radius must be > 0")
-        _require(math.isfinite(self.entrance_radius) and self.entrance_radius > 0,
-                 "entrance_radius must be > 0")
+        for name in ("domain_radius", "aperture_area"):
+            value = getattr(self, name)
+            _require(math.isfinite(value) and value > 0, f"{name} must be > 0")
         p = self.prepass
         _require(_is_int(p.coarse) and 1 <= p.coarse <= 128 and _is_int(p.fine)
                  and 1 <= p.fine <= 32 and p.coarse * p.fine <= 2048,
                  "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048")
+        _require(_is_int(p.scan) and 2 <= p.scan <= 1024, "prepass.scan must be 2..1024")
         _require(all(math.isfinite(v) and v >= 0 for v in (p.coarse_margin_mm,
                                                            p.fine_margin_mm)),
                  "prepass margins must be >= 0")
@@ -179,7 +189,8 @@ class RenderPlan:
         _require(_is_int(r.max_depth) and 0 <= r.max_depth <= 8,
                  "raster.max_depth must be 0..8")
         _require(all(math.isfinite(v) and v > 0 for v in (r.max_cell_px, r.max_bend_px,
-                                                          r.max_density, r.edge_cell_px))
+                                                          r.max_density, r.edge_cell_px,
+                                                          r.splat_cell_px))
                  and math.isfinite(r.splat_area_px) and r.splat_area_px >= 0,
                  "raster thresholds must be positive and finite")
         _require(self.method in (*METHODS, "mixed"),

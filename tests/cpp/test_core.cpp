@@ -52,7 +52,8 @@ static Plan scene(Method method, int blades) {
     Plan p;
     p.grid = {160, 90, 0.1};
     p.iris = {blades, 0.3, 5.0, true};
-    p.entrance_radius = 6.0;
+    p.domain_radius = 6.0;
+    p.aperture_area = 3.14159265358979323846 * 36.0;  // power enters the domain disc
     p.lambert = false;
     p.threads = 2;
     p.n_paths = 1;
@@ -93,7 +94,7 @@ static RenderOutput run(const Plan& p) {
 }
 
 static void test_energy_both_methods() {
-    // the stop (radius 5) inside the entrance disc (radius 6): (5/6)^2 of the power passes,
+    // the stop (radius 5) inside the domain disc (radius 6): (5/6)^2 of the power passes,
     // and the defocused disc (radius 5 * 0.04 mm = 0.2 mm = 2 px) lies inside the image
     const double expected = 25.0 / 36.0;
     for (Method m : {Method::Raster, Method::Splat}) {
