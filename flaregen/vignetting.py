@@ -2,7 +2,8 @@
 
 Takes a lens, a path and a wavelength; returns indices of the path's events (other than its
 meetings with the aperture stop, which every system outputs) whose rims clip the rays that
-would otherwise land on the sensor, found by one exact trace of domain rays without clipping.
+would otherwise pass the stop and land on the sensor, found by an exact trace of domain rays
+that clips at the stop only (:func:`flaregen.domain.landing_samples` with ``rims=False``).
 Rims clip overlapping sets of rays, so the events are chosen greedily (the rim that clips
 most of the rays not yet clipped, then the next) until what is left unclipped is below
 ``min_fraction`` of the landing rays. The renderer asks the polynomial systems for the squared
@@ -16,41 +17,43 @@ import functools
 
 import numpy as np
 
-from .domain import on_sensor, sample_domain
+from .domain import landing_samples
 from .lens.model import Lens
-from .path import reflections_of
-from .trace import trace
+from .path import path_events, reflections_of
 
 __all__ = ["clipping_events"]
 
+MAX_DRAWS = 100_000  # rays traced per path at most: a path that lands so rarely is faint
 
-def clipping_events(lens: Lens, ghost, wavelength_nm: float = 550.0, samples: int = 30_000,
+
+def clipping_events(lens: Lens, ghost, wavelength_nm: float = 550.0, samples: int = 8000,
                     min_fraction: float = 1e-3) -> tuple[int, ...]:
     """The rims (event indices, in path order) that together clip all but ``min_fraction`` of
-    the rays that land on the sensor and should be clipped (``samples`` domain rays, fixed
-    seed)."""
+    ``samples`` rays that pass the stop and land on the sensor when no rim clips (fixed
+    seed, drawn over the whole domain by :func:`flaregen.domain.landing_samples`)."""
     return _clipping_events(lens, reflections_of(ghost), float(wavelength_nm), int(samples),
                             float(min_fraction))
 
 
 @functools.lru_cache(maxsize=256)
 def _clipping_events(lens, refl, wavelength_nm, samples, min_fraction) -> tuple[int, ...]:
-    rays = sample_domain(lens, samples, np.random.default_rng(17))
-    result = trace(lens, rays, wavelength_nm, ghost=refl, clip=False, return_hits=True)
-    lands = result.valid & on_sensor(lens, result.rays[:, :2])
-    if not lands.any():
+    data = landing_samples(lens, refl, wavelength_nm, samples, seed=17, max_draws=MAX_DRAWS,
+                           rims=False)
+    if not data.count:
         return ()
+    events = path_events(lens, refl)
     clips = {}
-    for k, (event, hit) in enumerate(zip(result.events, result.hits, strict=True)):
+    for k, event in enumerate(events):
         if event.surface == lens.stop_index:
             continue
         radius = lens.surfaces[event.surface].semi_aperture
-        outside = hit[lands, 0] ** 2 + hit[lands, 1] ** 2 > radius**2
+        hit = data.hits[:, k]
+        outside = hit[:, 0] ** 2 + hit[:, 1] ** 2 > radius**2
         if outside.any():
             clips[k] = outside
     remaining = np.any(list(clips.values()), axis=0) if clips else np.zeros(0, bool)
     chosen: list[int] = []
-    limit = min_fraction * int(lands.sum())
+    limit = min_fraction * data.count
     while remaining.sum() > limit:
         best = max(clips, key=lambda k: int((clips[k] & remaining).sum()))
         chosen.append(best)

@@ -126,7 +126,7 @@ def test_refit_after_budget_recovers_accuracy(doublet):
 def test_refit_refuses_with_too_few_landing_rays(double_gauss):
     system = ghost_system(double_gauss, (9, 3), 5)
     with pytest.raises(FitError, match=r"only \d+ of \d+ drawn rays"):
-        refit(system, samples=5000, max_draws=50_000)
+        refit(system, samples=5000, max_draws=20_000)
     with pytest.raises(FitError, match="needs samples >="):
         refit(system, samples=50)
 
