@@ -182,7 +182,7 @@ def _bounces(text: str) -> tuple[int, ...]:
 
 
 _TABLE = [
-    Option("degree", "--degree", 3, "polynomial degree of every kernel (default 3)",
+    Option("degree", "--degree", 5, "polynomial degree of every kernel (default 5)",
            check=_checked_int("degree", 1, MAX_DEGREE)),
     Option("form", "--form", "horner", "code form: " + ", ".join(FORM_CHOICES),
            str, FORM_CHOICES),

@@ -27,7 +27,7 @@ DEFAULT_LIGHT = PointLight(5.0, 2.5, 1.0)
 # of this lens spreads over the whole frame), lit by DEFAULT_LIGHT. Options given on the
 # command line override these; naming a lens (--lens) renders that lens as its file says.
 DEFAULT_SCENE = {"lens": "double-gauss", "fstop": 11.0, "blades": 6, "coating": "mixed",
-                 "starburst": 1e-3, "degree": 3}
+                 "starburst": 1e-3, "degree": 5}
 
 __all__ = ["DEFAULT_LIGHT", "DEFAULT_SCENE", "DEFAULT_SOURCE_WIDTH", "default_scene_source",
            "default_source", "make_default_source"]
