@@ -3,10 +3,8 @@ rendered power of a ghost through a textured iris against an exact-tracer Monte 
 
 from __future__ import annotations
 
-import struct
 import subprocess
 import sys
-import zlib
 
 import numpy as np
 import pytest
@@ -18,41 +16,14 @@ from flaregen.render import PointLight, render_scene
 from flaregen.render.images import write_exr
 from flaregen.render.texture import iris_texture, read_texture
 
+from .pngfile import png_bytes
+
 LIGHT = PointLight(6.0, 3.0, 3.0)
 
 
-def _paeth(a, b, c):
-    p = a + b - c
-    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-    return a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-
-
 def _png(pixels: np.ndarray, colour: int, depth: int) -> bytes:
-    """A PNG written here from the specification (filter type = row index mod 5)."""
-    h, w = pixels.shape[:2]
-    data = pixels.astype(">u2" if depth == 16 else np.uint8).tobytes()
-    stride = len(data) // h
-    bpp = stride // w
-    raw, prev = b"", bytes(stride)
-    for y in range(h):
-        line = data[y * stride:(y + 1) * stride]
-        kind = y % 5
-        out = bytearray()
-        for x in range(stride):
-            a = line[x - bpp] if x >= bpp else 0
-            b = prev[x]
-            c = prev[x - bpp] if x >= bpp else 0
-            pred = (0, a, b, (a + b) // 2, _paeth(a, b, c))[kind]
-            out.append((line[x] - pred) & 0xFF)
-        raw += bytes([kind]) + bytes(out)
-        prev = line
-
-    def chunk(kind, body):
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(
-            ">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, colour,
-                                                               0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+    """A PNG written from the specification (filter type = row index mod 5)."""
+    return png_bytes(pixels, colour, depth)
 
 
 @pytest.mark.parametrize(("colour", "depth", "channels"),
@@ -80,15 +51,13 @@ def test_exr_texture_is_its_clipped_luminance(tmp_path):
     (None, "no such file"),
     (b"hello", "not a PNG or OpenEXR"),
     (b"\x89PNG\r\n\x1a\n" + b"\x00\x00\x00\x0dIHDR", "truncated"),
-    ("palette", "colour type 3"),
+    ("palette", "needs a PLTE chunk"),
     ("black", "black everywhere"),
 ])
 def test_bad_texture_files_are_refused_with_their_name(tmp_path, content, message):
     path = tmp_path / "bad.png"
     if content == "palette":
-        data = bytearray(_png(np.zeros((4, 4, 1)), 0, 8))
-        data[25] = 3  # colour type byte of IHDR
-        path.write_bytes(bytes(data))
+        path.write_bytes(png_bytes(np.zeros((4, 4, 1)), 3, 8))  # no PLTE chunk
     elif content == "black":
         path.write_bytes(_png(np.zeros((4, 4, 1)), 0, 8))
     elif content is not None:

@@ -6,107 +6,30 @@ covers the square around the iris circle (row 0 at the top, +y), or None for a c
 The renderer multiplies each ray's power by it at every stop crossing (ghosts show the
 specks where they image the stop sharply) and the starburst diffracts through it.
 
-PNG: 8- or 16-bit greyscale, grey+alpha, RGB or RGBA, non-interlaced (the PNG specification,
-W3C Recommendation 2003, sections 7-9: zlib stream of filtered scanlines; the five filter
-types are undone here). Palette and interlaced images are refused with a clear error.
+PNG: every colour type and bit depth, not interlaced (:mod:`flaregen.render.png`); the
+luminance is the mean of R, G and B (alpha is not used).
 """
 
 from __future__ import annotations
 
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ImageError, OptionError
+from .png import PNG_MAGIC, decode_png
 from .starburst import dust_texture
 
 __all__ = ["MAX_TEXTURE", "iris_texture", "read_texture"]
 
-MAX_TEXTURE = 2048  # ample for a bilinear lookup; bounds the PNG decoder's per-byte filters
-MAX_FILE_BYTES = 256 * 1024 * 1024
+MAX_TEXTURE = 2048  # ample for a bilinear lookup; bounds the decoders' memory and time
+MAX_FILE_BYTES = 64 * 1024 * 1024  # a 2048 x 2048 16-bit RGBA image is 32 MiB uncompressed
 DUST_SIZE = 1024
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-_CHANNELS = {0: 1, 2: 3, 4: 2, 6: 4}  # colour type -> samples per pixel
 
 
-def _chunks(data: bytes, name: Path):
-    pos = len(_PNG_MAGIC)
-    while pos + 8 <= len(data):
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + length]
-        if len(body) != length:
-            raise ImageError(f"{name}: truncated PNG chunk {kind!r}")
-        yield kind, body
-        pos += 12 + length
-        if kind == b"IEND":
-            return
-    raise ImageError(f"{name}: PNG ends without an IEND chunk (truncated file)")
-
-
-def _unfilter(raw: bytes, height: int, stride: int, bpp: int, name: Path) -> np.ndarray:
-    if len(raw) != height * (stride + 1):
-        raise ImageError(f"{name}: PNG image data has {len(raw)} bytes, expected "
-                         f"{height * (stride + 1)}")
-    rows = np.frombuffer(raw, dtype=np.uint8).reshape(height, stride + 1)
-    out = np.zeros((height, stride), dtype=np.uint8)
-    prev = np.zeros(stride, dtype=np.int32)
-    for y in range(height):
-        kind, line = rows[y, 0], rows[y, 1:].astype(np.int32)
-        if kind == 0:
-            cur = line
-        elif kind == 2:
-            cur = (line + prev) & 0xFF
-        elif kind in (1, 3, 4):  # these depend on the reconstructed left neighbour
-            cur = np.zeros(stride, dtype=np.int32)
-            for x in range(stride):
-                a = cur[x - bpp] if x >= bpp else 0
-                b = prev[x]
-                if kind == 1:
-                    pred = a
-                elif kind == 3:
-                    pred = (a + b) >> 1
-                else:
-                    c = prev[x - bpp] if x >= bpp else 0
-                    p = a + b - c
-                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                    pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-                cur[x] = (line[x] + pred) & 0xFF
-        else:
-            raise ImageError(f"{name}: PNG row {y} has unknown filter type {kind}")
-        out[y] = cur
-        prev = cur
-    return out
-
-
-def _read_png(path: Path, data: bytes) -> np.ndarray:
-    header, idat = None, []
-    for kind, body in _chunks(data, path):
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-    if header is None:
-        raise ImageError(f"{path}: PNG has no IHDR header")
-    width, height, depth, colour, _, _, interlace = header
-    if colour not in _CHANNELS or depth not in (8, 16) or interlace != 0:
-        raise ImageError(f"{path}: PNG colour type {colour}, bit depth {depth}, interlace "
-                         f"{interlace} not supported; accepted: 8- or 16-bit grey, grey+alpha, "
-                         "RGB or RGBA, not interlaced")
-    if not (2 <= width <= MAX_TEXTURE and 2 <= height <= MAX_TEXTURE):
-        raise ImageError(f"{path}: a {width}x{height} texture; accepted 2..{MAX_TEXTURE} "
-                         "pixels each way")
-    channels, size = _CHANNELS[colour], depth // 8
-    try:
-        raw = zlib.decompress(b"".join(idat))
-    except zlib.error as exc:
-        raise ImageError(f"{path}: damaged PNG image data ({exc})") from None
-    rows = _unfilter(raw, height, width * channels * size, channels * size, path)
-    values = (rows.view(">u2") if size == 2 else rows).reshape(height, width, channels)
-    values = values.astype(np.float64) / (65535.0 if size == 2 else 255.0)
-    colour_part = values[..., :3] if channels >= 3 else values[..., :1]
-    return colour_part.mean(axis=-1) if channels >= 3 else colour_part[..., 0]
+def _png_luminance(path: Path, data: bytes) -> np.ndarray:
+    samples = decode_png(data, path, MAX_TEXTURE)
+    return samples[..., :3].mean(axis=-1) if samples.shape[2] >= 3 else samples[..., 0]
 
 
 def read_texture(path) -> np.ndarray:
@@ -119,8 +42,8 @@ def read_texture(path) -> np.ndarray:
     if p.stat().st_size > MAX_FILE_BYTES:
         raise ImageError(f"iris texture {p}: larger than {MAX_FILE_BYTES >> 20} MiB")
     data = p.read_bytes()
-    if data.startswith(_PNG_MAGIC):
-        tex = _read_png(p, data)
+    if data.startswith(PNG_MAGIC):
+        tex = _png_luminance(p, data)
     elif data.startswith(b"\x76\x2f\x31\x01"):
         rgb = read_exr(p)
         if not (min(rgb.shape[:2]) >= 2 and max(rgb.shape[:2]) <= MAX_TEXTURE):
