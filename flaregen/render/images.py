@@ -8,8 +8,12 @@ PNG writer is a few lines of zlib: 8-bit sRGB, one filter byte per row.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import struct
+import sys
+import tempfile
+import threading
 import zlib
 from pathlib import Path
 
@@ -85,18 +89,61 @@ def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
     return out
 
 
-def read_exr_layers(path: str | Path) -> dict[str, np.ndarray]:
-    """Every RGB layer of an EXR by name (``""`` for the unnamed main image), float32."""
-    with _open(path) as f:
-        out = {}
-        for name, channel in f.channels().items():
-            if name == "RGB" or name.endswith(".RGB"):
-                out[name[:-4].rstrip(".")] = np.array(channel.pixels, dtype=np.float32,
-                                                      copy=True)
-    return out
+MAX_EXR_PIXELS = 1 << 26  # 64 Mpixel (an 8K frame is 35): bounds what a header can claim
+_READ_ERRORS = (RuntimeError, OSError, ValueError, TypeError, KeyError, IndexError,
+                MemoryError, SystemError)  # what the binding raises on a malformed file
 
 
-def _open(path: str | Path):
+class _Captured:
+    """Holds what the binding prints while active: the C library's error handler writes to
+    file descriptor 2, the binding's warnings to ``sys.stdout``; :meth:`reason` puts their
+    last line into the ImageError instead. One at a time (a lock), since file descriptor 2
+    belongs to the whole process."""
+
+    _lock = threading.Lock()
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __enter__(self):
+        self._lock.acquire()
+        sys.stderr.flush()
+        self._file = tempfile.TemporaryFile()
+        self._saved = os.dup(2)
+        os.dup2(self._file.fileno(), 2)
+        self._stdout = contextlib.redirect_stdout(io.StringIO())
+        self._printed = self._stdout.__enter__()
+        return self
+
+    def reason(self, exc: BaseException) -> str:
+        sys.stderr.flush()
+        self._file.seek(0)
+        text = self._printed.getvalue() + self._file.read(4096).decode("utf-8", "replace")
+        lines = [line.strip() for line in text.splitlines() if line.strip()]
+        if not lines:
+            return str(exc)
+        last = lines[-1].rsplit(" - ", 1)[-1]  # the binding's "Warning: ... - reason"
+        return last.split(": ", 1)[1] if last.startswith(self.name + ": ") else last
+
+    def __exit__(self, *exc):
+        self._stdout.__exit__(*exc)
+        sys.stderr.flush()
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._file.close()
+        self._lock.release()
+        return False
+
+
+def _size(header: dict) -> tuple[int, int]:
+    lo, hi = header["dataWindow"]
+    return int(hi[0]) - int(lo[0]) + 1, int(hi[1]) - int(lo[1]) + 1
+
+
+def _load(path: str | Path, max_size: int | None = None):
+    """(header, {channel name: array}) of an EXR's first part; ImageError naming the file
+    for anything the binding cannot read, and for a data window above ``max_size`` pixels
+    each way or :data:`MAX_EXR_PIXELS` in all (checked before any pixel is read)."""
     import OpenEXR
 
     p = Path(path)
@@ -105,29 +152,56 @@ def _open(path: str | Path):
     with open(p, "rb") as handle:
         if handle.read(4) != b"\x76\x2f\x31\x01":  # the OpenEXR magic number
             raise ImageError(f"{p}: not a readable OpenEXR image (no OpenEXR header)")
-    try:
-        return OpenEXR.File(str(p))
-    except (RuntimeError, OSError) as exc:
-        raise ImageError(f"{p}: not a readable OpenEXR image ({exc})") from None
+    with _Captured(str(p)) as said:
+        try:
+            with OpenEXR.File(str(p), header_only=True) as f:
+                header = dict(f.header())
+            width, height = _size(header)
+        except _READ_ERRORS as exc:
+            raise ImageError(f"{p}: not a readable OpenEXR image: {said.reason(exc)}") \
+                from None
+        limit = max_size or MAX_EXR_PIXELS
+        if not (1 <= width <= limit and 1 <= height <= limit
+                and width * height <= MAX_EXR_PIXELS):
+            each = f"{limit} pixels each way and " if max_size else ""
+            raise ImageError(f"{p}: a {width}x{height} EXR image; accepted up to {each}"
+                             f"{MAX_EXR_PIXELS} pixels in all")
+        try:
+            with OpenEXR.File(str(p)) as f:
+                channels = {name: np.array(ch.pixels, dtype=np.float32, copy=True)
+                            for name, ch in f.channels().items()}
+        except _READ_ERRORS as exc:
+            raise ImageError(f"{p}: not a readable OpenEXR image: {said.reason(exc)}") \
+                from None
+    for name, array in channels.items():
+        if array.shape[:2] != (height, width):
+            raise ImageError(f"{p}: EXR channel {name!r} has shape {array.shape}, not the data "
+                             f"window's {height}x{width}")
+    return header, channels
 
 
-def read_exr(path: str | Path) -> np.ndarray:
-    """Read an EXR as an (H, W, 3) float32 array (RGB, RGBA or single-channel Y)."""
-    with _open(path) as f:
-        channels = f.channels()
-        names = set(channels)
-        if "RGB" in names:
-            pixels = np.array(channels["RGB"].pixels, dtype=np.float32, copy=True)
-        elif "RGBA" in names:
-            pixels = np.array(channels["RGBA"].pixels[..., :3], dtype=np.float32, copy=True)
-        elif {"R", "G", "B"} <= names:
-            pixels = np.stack([np.array(channels[c].pixels, dtype=np.float32)
-                               for c in "RGB"], axis=-1)
-        elif "Y" in names:
-            y = np.array(channels["Y"].pixels, dtype=np.float32)
-            pixels = np.repeat(y[..., None], 3, axis=-1)
-        else:
-            raise ImageError(f"{path}: EXR has channels {sorted(names)}; need RGB, RGBA or Y")
+def read_exr_layers(path: str | Path) -> dict[str, np.ndarray]:
+    """Every RGB layer of an EXR by name (``""`` for the unnamed main image), float32."""
+    _, channels = _load(path)
+    return {name[:-4].rstrip("."): array for name, array in channels.items()
+            if name == "RGB" or name.endswith(".RGB")}
+
+
+def read_exr(path: str | Path, max_size: int | None = None) -> np.ndarray:
+    """Read an EXR as an (H, W, 3) float32 array (RGB, RGBA or single-channel Y); at most
+    ``max_size`` pixels each way if given."""
+    _, channels = _load(path, max_size=max_size)
+    names = set(channels)
+    if "RGB" in names:
+        pixels = channels["RGB"]
+    elif "RGBA" in names:
+        pixels = np.ascontiguousarray(channels["RGBA"][..., :3])
+    elif {"R", "G", "B"} <= names:
+        pixels = np.stack([channels[c] for c in "RGB"], axis=-1)
+    elif "Y" in names:
+        pixels = np.repeat(channels["Y"][..., None], 3, axis=-1)
+    else:
+        raise ImageError(f"{path}: EXR has channels {sorted(names)}; need RGB, RGBA or Y")
     if pixels.ndim != 3 or pixels.shape[2] != 3:
         raise ImageError(f"{path}: unexpected pixel array shape {pixels.shape}")
     return pixels
@@ -135,8 +209,7 @@ def read_exr(path: str | Path) -> np.ndarray:
 
 def read_exr_header(path: str | Path) -> dict:
     """The EXR header; flaregen's own attributes are under keys ``flaregen_*``."""
-    with _open(path) as f:
-        return dict(f.header())
+    return _load(path)[0]  # the pixels too: a frame whose data is damaged is not done
 
 
 def filmic(x: np.ndarray) -> np.ndarray:

@@ -45,8 +45,8 @@ def read_texture(path) -> np.ndarray:
     if data.startswith(PNG_MAGIC):
         tex = _png_luminance(p, data)
     elif data.startswith(b"\x76\x2f\x31\x01"):
-        rgb = read_exr(p)
-        if not (min(rgb.shape[:2]) >= 2 and max(rgb.shape[:2]) <= MAX_TEXTURE):
+        rgb = read_exr(p, max_size=MAX_TEXTURE)
+        if min(rgb.shape[:2]) < 2:
             raise ImageError(f"iris texture {p}: {rgb.shape[1]}x{rgb.shape[0]} pixels; "
                              f"accepted 2..{MAX_TEXTURE} each way")
         if not np.isfinite(rgb).all():
