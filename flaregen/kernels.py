@@ -75,11 +75,12 @@ def select_ghosts(lens: Lens, ghosts: list, select: str) -> list:
         number = float(value)
     except ValueError:
         number = math.nan
-    if word not in ("top", "min") or not math.isfinite(number) or number < 0 or (
-            word == "top" and number != int(number)):
+    if word not in ("top", "min") or not (
+            (word == "top" and 1 <= number < math.inf and number == int(number))
+            or (word == "min" and 0 < number <= 1)):
         raise OptionError(f"ghost selection {select!r}: accepted are all, top:N (the N "
-                          "brightest ghosts) and min:X (ghosts at least X times as bright "
-                          "as the brightest)")
+                          "brightest ghosts, N >= 1) and min:X (ghosts at least X times as "
+                          "bright as the brightest, 0 < X <= 1)")
     brightness = {g: float(path_transmission(lens, g, 550.0)) for g in ghosts}
     if word == "top":
         kept = set(sorted(ghosts, key=lambda g: -brightness[g])[:int(number)])

@@ -5,19 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-__all__ = ["parse_float_list", "parse_ghost_selection", "parse_int_list", "positive_int",
-           "unit_fraction"]
-
-
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
+__all__ = ["parse_float_list", "parse_ghost_selection", "parse_int_list", "unit_fraction"]
 
 
 def unit_fraction(text: str) -> float:
@@ -36,14 +24,16 @@ def _split(text: str) -> list[str]:
 
 
 def parse_int_list(text: str, option: str, allowed: Callable[[int], bool] = lambda v: True,
-                   accepted: str = "integers") -> list[int]:
-    """``"2,4"`` -> ``[2, 4]``; raises ``argparse.ArgumentTypeError`` naming the option."""
+                   accepted: str = "integers", unique: bool = False) -> list[int]:
+    """``"2,4"`` -> ``[2, 4]`` (with ``unique``, no value twice); raises
+    ``argparse.ArgumentTypeError`` naming the option."""
     try:
         values = [int(t) for t in _split(text)]
     except ValueError:
         message = f"{option}: {text!r} is not a list of {accepted}"
         raise argparse.ArgumentTypeError(message) from None
-    if not values or not all(allowed(v) for v in values):
+    if not values or not all(allowed(v) for v in values) or (
+            unique and len(set(values)) != len(values)):
         raise argparse.ArgumentTypeError(f"{option}: {text!r}; accepted: {accepted}")
     return values
 

@@ -17,6 +17,7 @@ from .codegen.forms import FORMS
 from .codegen.printer import CTYPES
 from .errors import OptionError
 from .kernels import LAYOUTS
+from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import parse_int_list
 from .poly.transfer import MAX_DEGREE
 
@@ -32,7 +33,8 @@ LAYOUT_CHOICES = LAYOUTS
 @dataclass(frozen=True)
 class Option:
     """One option: API keyword ``name``, CLI ``flag``, ``default``, ``help``; ``parse`` turns
-    the CLI text into the value (None: a boolean switch; ``append``: repeatable)."""
+    the CLI text into the value (None: a boolean switch; ``append``: repeatable); ``check``
+    bounds the value (the same limits for the CLI and the API)."""
 
     name: str
     flag: str
@@ -43,6 +45,7 @@ class Option:
     append: bool = False
     metavar: str | None = None
     check: Callable[[object], object] | None = None
+    dest: str | None = None  # the argparse attribute, where it differs from ``name``
 
     def cli_type(self):
         """The argparse type: the parser, then the check."""
@@ -54,6 +57,10 @@ class Option:
 MAX_SAMPLES = 1_000_000_000
 MAX_WAVELENGTHS = 64
 MAX_LAYERS = 64
+MAX_SEED = 2**63 - 1
+MAX_LANDING = 1_000_000  # landing rays of one accuracy measurement or refit
+MAX_BENCH_RAYS = 1 << 24
+MAX_SIZE = 16384  # image width or height in pixels
 
 
 def _checked_int(name: str, lo: int, hi: int, accept: str | None = None):
@@ -99,8 +106,8 @@ def _check_threshold(value):
 
 
 def _check_bounces(value):
-    if not value or not set(value) <= {2, 4}:
-        raise OptionError(f"bounces must be 2 and/or 4, got {value!r}")
+    if not value or not set(value) <= {2, 4} or len(set(value)) != len(value):
+        raise OptionError(f"bounces must be 2 and/or 4, each once, got {value!r}")
     return tuple(value)
 
 
@@ -109,6 +116,41 @@ def _check_threads(value):
         return value
     cores = os.cpu_count() or 1
     return _checked_int("threads", 1, 4 * cores)(value)
+
+
+def _check_thread_list(value):
+    if not isinstance(value, list | tuple) or not value:
+        raise OptionError(f"threads must be a list of thread counts, got {value!r}")
+    for count in value:
+        _check_threads(count)
+    return value
+
+
+def _thread_list(text: str) -> list[int]:
+    """``1,all`` -> ``[1, cores]`` (sorted, each once)."""
+    out = []
+    for token in text.split(","):
+        token = token.strip().lower()
+        if token == "all":
+            out.append(os.cpu_count() or 1)
+        elif token:
+            out.extend(parse_int_list(token, "--threads", accepted="thread counts or 'all', "
+                                      "e.g. 1,all"))
+    return sorted(set(out))
+
+
+def _check_wavelength(value):
+    lo, hi = WAVELENGTH_RANGE_NM
+    if isinstance(value, bool) or not isinstance(value, int | float) or not lo <= value <= hi:
+        raise OptionError(f"wavelength must be a number of nm in {lo:g}..{hi:g}, got {value!r}")
+    return value
+
+
+def _check_days(value):
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                              or not 0 <= value <= 1e6):
+        raise OptionError(f"older-than must be a number of days in 0..1e6, got {value!r}")
+    return value
 
 
 def _check_optional_size(name: str):
@@ -162,13 +204,17 @@ def _check_texture(value):
     return value
 
 
+_KINDS = {int: "an integer", float: "a number"}
+
+
 def _cli(check, convert=int):
     """An argparse type from a check: converts the text, then checks the value."""
     def parse(text: str):
         try:
             value = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a {convert.__name__}") from None
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {_KINDS.get(convert, convert.__name__)}") from None
         try:
             return check(value)
         except OptionError as exc:
@@ -178,7 +224,7 @@ def _cli(check, convert=int):
 
 def _bounces(text: str) -> tuple[int, ...]:
     return tuple(parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4),
-                                accepted="2 and/or 4, e.g. 2 or 2,4"))
+                                accepted="2 and/or 4, each once, e.g. 2 or 2,4", unique=True))
 
 
 _TABLE = [
@@ -214,7 +260,7 @@ _TABLE = [
            None),
     Option("exact", "--exact", False, "trace every sample exactly instead of calling the "
            "kernels (slow; for validation)", None),
-    Option("seed", "--seed", 0, "sampling seed", check=_checked_int("seed", 0, 2**63 - 1)),
+    Option("seed", "--seed", 0, "sampling seed", check=_checked_int("seed", 0, MAX_SEED)),
     Option("threads", "--threads", None, "worker threads (default: all cores)",
            check=_check_threads),
     Option("threshold", "--threshold", 1e-3, "source pixels emit above this fraction of the "
@@ -261,7 +307,53 @@ _TABLE = [
            "target in sensor pixels (default 0.1)", float,
            check=_check_positive("target-px")),
 ]
-OPTIONS: dict[str, Option] = {o.name: o for o in _TABLE}
+# options of single commands (benchmarks, accuracy, reports, sequences, the cache): the
+# parser keeps their defaults (``add_options(..., defaults=True)``)
+_COMMAND_TABLE = [
+    Option("rays", "--rays", 1 << 16, f"rays per timed batch (at most {MAX_BENCH_RAYS})",
+           check=_checked_int("rays", 1, MAX_BENCH_RAYS)),
+    Option("repeats", "--repeats", 7, "timed repeats, the median reported (1..100)",
+           check=_checked_int("repeats", 1, 100)),
+    Option("repeats_cold", "--cold-repeats", 3, "--build: cold and warm runs per scene "
+           "(default 3; at most 20)", check=_checked_int("cold-repeats", 1, 20)),
+    Option("bench_threads", "--threads", [1, os.cpu_count() or 1], "thread counts, e.g. "
+           "1,all (default; each 1..4 x the cores)", _thread_list, check=_check_thread_list,
+           dest="threads"),
+    Option("bench_width", "--width", 1920, f"--render: image width (default 1920; at most "
+           f"{MAX_SIZE})", check=_checked_int("width", 16, MAX_SIZE), dest="width"),
+    Option("paths", "--paths", 4, "--refit: how many paths (default 4; at most 64)",
+           check=_checked_int("paths", 1, 64)),
+    Option("accuracy_samples", "--samples", 20000, f"landing rays per row (default 20000; "
+           f"at most {MAX_LANDING})", check=_checked_int("samples", 1, MAX_LANDING),
+           dest="samples"),
+    Option("report_samples", "--samples", 5000, f"landing rays per measurement (default "
+           f"5000; at most {MAX_LANDING})", check=_checked_int("samples", 1, MAX_LANDING),
+           dest="samples"),
+    Option("refit_samples", "--refit-samples", 20000, f"landing rays per refit (default "
+           f"20000; at most {MAX_LANDING})", check=_checked_int("refit-samples", 1,
+                                                               MAX_LANDING), metavar="N"),
+    Option("accuracy_seed", "--seed", 1_000_003, f"sampling seed (0..{MAX_SEED})",
+           check=_checked_int("seed", 0, MAX_SEED), dest="seed"),
+    Option("wavelength", "--wavelength", 550.0, "wavelength in nm (default 550; "
+           f"{WAVELENGTH_RANGE_NM[0]:g}..{WAVELENGTH_RANGE_NM[1]:g})", float,
+           check=_check_wavelength),
+    Option("max_pieces", "--max-pieces", 64, "at most N pieces per path (default 64; "
+           "1..4096)", check=_checked_int("max-pieces", 1, 4096), metavar="N"),
+    Option("workers", "--workers", 2, "worker processes (default 2; 1..256)",
+           check=_checked_int("workers", 1, 256)),
+    Option("frames", "--frames", 24, "frames (default 24; 1..10000)",
+           check=_checked_int("frames", 1, 10000)),
+    Option("sequence_repeats", "--repeats", 3, "runs of each (default 3; 1..100)",
+           check=_checked_int("repeats", 1, 100), dest="repeats"),
+    Option("sequence_width", "--width", 640, f"image width (default 640; 16..{MAX_SIZE})",
+           check=_checked_int("width", 16, MAX_SIZE), dest="width"),
+    Option("sequence_wavelengths", "--wavelengths", 12, f"wavelengths (default 12; "
+           f"1..{MAX_WAVELENGTHS})", check=_checked_int("wavelengths", 1, MAX_WAVELENGTHS),
+           dest="wavelengths"),
+    Option("older_than", "--older-than", None, "only entries last written more than DAYS "
+           "days ago (0..1e6)", float, check=_check_days, metavar="DAYS"),
+]
+OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_COMMAND_TABLE)}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit", "fstop", "focus")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
@@ -282,18 +374,21 @@ def check_values(values: dict) -> dict:
     return values
 
 
-def add_options(parser: argparse.ArgumentParser, names: Iterable[str]) -> None:
-    """Add the CLI flags of the named options."""
+def add_options(parser, names: Iterable[str], defaults: bool = False) -> None:
+    """Add the CLI flags of the named options (to a parser or an argument group); with
+    ``defaults``, an option not given takes the table's default (else None)."""
     for name in names:
         o = OPTIONS[name]
+        dest = o.dest or o.name
         if o.parse is None:
-            parser.add_argument(o.flag, dest=o.name, action="store_true", help=o.help)
+            parser.add_argument(o.flag, dest=dest, action="store_true", help=o.help)
         elif o.append:
-            parser.add_argument(o.flag, dest=o.name, action="append", type=o.cli_type(),
+            parser.add_argument(o.flag, dest=dest, action="append", type=o.cli_type(),
                                 metavar=o.metavar, help=o.help)
         else:
-            parser.add_argument(o.flag, dest=o.name, type=o.cli_type(), choices=o.choices,
-                                default=None, metavar=o.metavar, help=o.help)
+            parser.add_argument(o.flag, dest=dest, type=o.cli_type(), choices=o.choices,
+                                default=o.default if defaults else None, metavar=o.metavar,
+                                help=o.help)
 
 
 def given_options(args: argparse.Namespace, names: Iterable[str]) -> set[str]:

@@ -4,6 +4,7 @@ output file is left half written."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -63,6 +64,18 @@ CASES = [
     (lambda p: ["build", "doublet", "--cache", str(p["file"]), "--quiet"], "not a folder"),
     (lambda p: ["bench", "--json", str(p["dir"] / "missing" / "b.json")], "does not exist"),
     (lambda p: ["info", str(p["dir"] / "nope.toml")], "no such file"),
+    (lambda p: ["accuracy", "doublet", "--seed", "-1"], "seed must be an integer in 0.."),
+    (lambda p: ["accuracy", "doublet", "--samples", "9" * 20], "samples must be an integer"),
+    (lambda p: ["bench", "--rays", "1" + "0" * 20], "rays must be an integer in 1.."),
+    (lambda p: ["bench", "--rays", "1e20"], "'1e20' is not an integer"),
+    (lambda p: ["bench", "--threads", "9" * 20], "threads must be an integer in 1.."),
+    (lambda p: ["bench", "--repeats", "9" * 20], "repeats must be an integer in 1..100"),
+    (lambda p: ["render", *FAST, "--lens", ""], "the lens name is empty"),
+    (lambda p: ["render", *FAST, "--ghosts", "top:0"], "N >= 1"),
+    (lambda p: ["render", *FAST, "--ghosts", "min:2"], "0 < X <= 1"),
+    (lambda p: ["render", *FAST, "--bounces", "4,4,4"], "each once"),
+    (lambda p: ["ghosts", "doublet", "--wavelength", "nan"], "wavelength must be a number"),
+    (lambda p: ["cache", "clean", "--older-than", "-1"], "older-than must be a number"),
 ]
 
 
@@ -73,6 +86,19 @@ def test_bad_cli_input_is_one_line(make, fragment, places, capsys):
     assert code == 2, err
     assert fragment in err and "Traceback" not in err
     assert lines[-1].startswith(("flaregen: error:", "usage:", "flaregen")), err
+
+
+def test_bounded_options_keep_their_defaults_and_accept_them():
+    from flaregen.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["bench-sequence", "--width", "640"])
+    assert (args.width, args.frames, args.repeats, args.wavelengths) == (640, 24, 3, 12)
+    args = parser.parse_args(["accuracy", "doublet"])
+    assert (args.samples, args.seed, args.refit_samples, args.max_pieces) == (20000, 1_000_003,
+                                                                              20000, 64)
+    args = parser.parse_args(["bench", "--threads", "1,all,1"])
+    assert args.threads == sorted({1, os.cpu_count() or 1}) and args.rays == 65536
 
 
 def test_negative_light_angles_are_accepted(tmp_path, capsys):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -11,7 +10,7 @@ from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
-from ..options import parse_int_list, positive_int
+from ..options import parse_int_list
 from ..passes import apply_passes
 from ..path import validate_reflections
 from ..poly.transfer import MAX_DEGREE, ghost_system
@@ -27,18 +26,6 @@ def _forms(text: str) -> list[str]:
         import argparse
         raise argparse.ArgumentTypeError(f"--forms: {text!r}; accepted: {', '.join(FORMS)}")
     return forms
-
-
-def _threads(text: str) -> list[int]:
-    out = []
-    for token in text.split(","):
-        token = token.strip().lower()
-        if token == "all":
-            out.append(os.cpu_count() or 1)
-        elif token:
-            out.extend(parse_int_list(token, "--threads", allowed=lambda v: v >= 1,
-                                      accepted="thread counts or 'all', e.g. 1,all"))
-    return sorted(set(out))
 
 
 def _fmt(value, spec: str) -> str:
@@ -283,15 +270,12 @@ def register(sub) -> None:
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     p.add_argument("--prune", action="append", metavar="SPEC",
                    help="passes applied to every benchmarked system, e.g. budget:0.25px")
-    p.add_argument("--threads", type=_threads, default=[1, os.cpu_count() or 1],
-                   help="thread counts, e.g. 1,all (default)")
+    add_options(p, ("bench_threads",), defaults=True)
     p.add_argument("--ghost", default=None,
                    type=lambda t: tuple(parse_int_list(t, "--ghost", accepted="surface indices, "
                                                        "e.g. 2,0")),
                    help="ghost to time, e.g. 2,0 (default: the brightest 2-bounce ghost)")
-    p.add_argument("--rays", type=positive_int, default=1 << 16, help="rays per timed batch")
-    p.add_argument("--repeats", type=positive_int, default=7,
-                   help="timed repeats (median reported)")
+    add_options(p, ("rays", "repeats"), defaults=True)
     p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
     p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
     p.add_argument("--json", default=None, help="write the report as JSON")
@@ -301,17 +285,14 @@ def register(sub) -> None:
     p.add_argument("--render", action="store_true",
                    help="instead: the default scene rendered by the raster and the splat "
                         "method, times at equal noise")
-    p.add_argument("--width", type=positive_int, default=1920,
-                   help="--render: image width (default 1920)")
+    add_options(p, ("bench_width",), defaults=True)
     p.add_argument("--build", action="store_true",
                    help="instead: kernel speed of the coefficient layouts (data: a unit per "
                         "structure, now; inline: a unit per kernel, before) side by side, "
                         "then cold and warm renders of four scenes with compiler CPU-s")
-    p.add_argument("--cold-repeats", dest="repeats_cold", type=positive_int, default=3,
-                   help="--build: cold and warm runs per scene (default 3)")
+    add_options(p, ("repeats_cold",), defaults=True)
     p.add_argument("--refit", action="store_true",
                    help="instead: refit accuracy and cost, one refit per wavelength "
                         "(before) against one joint refit per path (now)")
-    p.add_argument("--paths", type=positive_int, default=4,
-                   help="--refit: how many paths (default 4)")
+    add_options(p, ("paths",), defaults=True)
     p.set_defaults(run=_bench)

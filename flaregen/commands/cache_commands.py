@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 
 from ..build.cache import Cache
-from ..errors import OptionError
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -46,8 +46,6 @@ def _info(args) -> int:
 
 
 def _clean(args) -> int:
-    if args.older_than is not None and not args.older_than >= 0:
-        raise OptionError(f"--older-than must be a number of days >= 0; got {args.older_than}")
     cache = _existing(args.cache)
     if cache is None:
         print(f"nothing to clean: {Cache(args.cache, create=False).root} does not exist")
@@ -72,5 +70,4 @@ def register(sub) -> None:
                                                      "or ~/.cache/flaregen)")
         q.set_defaults(run=run)
         if name == "clean":
-            q.add_argument("--older-than", type=float, default=None, metavar="DAYS",
-                           help="only entries last written more than DAYS days ago")
+            add_options(q, ("older_than",), defaults=True)

@@ -9,6 +9,7 @@ from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens import bundled_lenses, load_lens
 from ..lens.adjust import f_number
 from ..lens.paraxial import efl_and_bfl
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -98,7 +99,7 @@ def _ghosts(args) -> int:
 def _bounce_list(text: str) -> list[int]:
     from ..options import parse_int_list
     return parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4, 6),
-                          accepted="2, 4 or 6, e.g. 2 or 2,4")
+                          accepted="2, 4 or 6, each once, e.g. 2 or 2,4", unique=True)
 
 
 def register(sub) -> None:
@@ -120,7 +121,6 @@ def register(sub) -> None:
     p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
     p.add_argument("--bounces", type=_bounce_list, default=[2],
                    help="numbers of reflections, comma separated (default 2)")
-    p.add_argument("--wavelength", type=float, default=550.0,
-                   help="wavelength in nm for the Fresnel estimate (default 550)")
+    add_options(p, ("wavelength",), defaults=True)
     p.add_argument("--sort", action="store_true", help="sort by intensity, brightest first")
     p.set_defaults(run=_ghosts)

@@ -18,7 +18,7 @@ from ..options import parse_float_list
 from ..passes.piecewise_fit import fit_piecewise
 from ..path import path_label
 from ..progress import Progress
-from ..settings import OPTIONS
+from ..settings import OPTIONS, add_options
 
 __all__ = ["add_arguments", "run_piecewise"]
 
@@ -36,16 +36,6 @@ def target_option(text: str) -> float:
     return OPTIONS["target_px"].cli_type()(text)
 
 
-def _pieces(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--max-pieces: {text!r} is not an integer") from None
-    if not 1 <= value <= 4096:
-        raise argparse.ArgumentTypeError(f"--max-pieces: accepted 1..4096, got {value}")
-    return value
-
-
 def add_arguments(p) -> None:
     """The piecewise options of ``flaregen accuracy``."""
     g = p.add_argument_group("piecewise and per-light fits")
@@ -55,8 +45,7 @@ def add_arguments(p) -> None:
                    help="fit the pupil only, for a point light at these field angles (deg)")
     g.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
                    help="split pieces until each is within X sensor pixels (default 0.1)")
-    g.add_argument("--max-pieces", type=_pieces, default=64, metavar="N",
-                   help="at most N pieces per path (default 64)")
+    add_options(g, ("max_pieces",), defaults=True)
     g.add_argument("--map", action="store_true", help="show where each fit's error sits")
 
 

@@ -6,7 +6,7 @@ from ..accuracy import measure_accuracy
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
-from ..options import parse_ghost_selection, parse_int_list, positive_int
+from ..options import parse_ghost_selection, parse_int_list
 from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
@@ -75,13 +75,9 @@ def register(sub) -> None:
     p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
                    help="paths: 'all' (primary and every 2-bounce ghost, the default), "
                         "'primary', 'bounces:4', or reflections such as 2,0")
-    p.add_argument("--wavelength", type=float, default=550.0, help="nm (default 550)")
-    p.add_argument("--samples", type=positive_int, default=20000,
-                   help="landing rays per row (default 20000)")
-    p.add_argument("--seed", type=int, default=1_000_003, help="sampling seed")
+    add_options(p, ("wavelength", "accuracy_samples", "accuracy_seed"), defaults=True)
     add_options(p, ("prune", "refit", "fstop", "focus"))
-    p.add_argument("--refit-samples", type=positive_int, default=20000, metavar="N",
-                   help="landing rays per refit (default 20000)")
+    add_options(p, ("refit_samples",), defaults=True)
     p.add_argument("--quiet", action="store_true", help="no progress display")
     piecewise_arguments(p)
     p.set_defaults(run=_accuracy)

@@ -77,7 +77,7 @@ def _render(args) -> int:
     out, png = _outputs(args)
     scene = DEFAULT_SCENE if args.lens is None else {}
     values = values_from_args(args, RENDER_OPTIONS, defaults=scene)
-    lens = args.lens or scene["lens"]
+    lens = scene["lens"] if args.lens is None else args.lens
     source = args.light if args.light else args.source
     result = render_scene(lens, source, progress=not args.quiet, lenient=args.lenient,
                           **values)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import sys
 
 from ..lens import load_lens
-from ..options import parse_ghost_selection, parse_int_list, positive_int, unit_fraction
+from ..options import parse_ghost_selection, parse_int_list, unit_fraction
 from ..poly.transfer import MAX_DEGREE
 from ..reports import pruning_rows, refit_rows
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -91,8 +92,7 @@ def register(sub) -> None:
                    help="paths as in flaregen accuracy (default: primary and 2-bounce ghosts)")
     p.add_argument("--keep", type=unit_fraction, default=0.6,
                    help="pruning target: this fraction of the terms (default 0.6)")
-    p.add_argument("--samples", type=positive_int, default=5000,
-                   help="landing rays per measurement")
+    add_options(p, ("report_samples",), defaults=True)
     p.add_argument("--png", default=None, help="coating: write the side-by-side images here")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(run=_report)

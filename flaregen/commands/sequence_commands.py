@@ -3,23 +3,11 @@
 
 from __future__ import annotations
 
-import argparse
-
 from ..errors import FlaregenError
 from ..sequence import Shot, render_sequence
+from ..settings import add_options
 
 __all__ = ["register"]
-
-
-def _workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 1 <= value <= 256:
-        raise argparse.ArgumentTypeError(f"--workers: expected an integer in 1..256, "
-                                         f"got {text!r}")
-    return value
 
 
 def _sequence(args) -> int:
@@ -77,8 +65,7 @@ def register(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
                         "(default: start a local cluster)")
-    p.add_argument("--workers", type=_workers, default=2,
-                   help="worker processes of the local cluster (default 2)")
+    add_options(p, ("workers",), defaults=True)
     p.add_argument("--modules", choices=("ship", "cache"), default="ship",
                    help="ship: send the kernel modules built here to the workers (default); "
                         "cache: workers use their build cache (FLAREGEN_CACHE shared with "
@@ -89,12 +76,8 @@ def register(sub) -> None:
 
     p = sub.add_parser("bench-sequence", help="a shot on the local Dask cluster against a "
                                               "sequential loop, side by side")
-    p.add_argument("--frames", type=_workers, default=24, help="frames (default 24)")
-    p.add_argument("--repeats", type=_workers, default=3, help="runs of each (default 3)")
-    p.add_argument("--workers", type=_workers, default=2, help="worker processes (default 2)")
-    p.add_argument("--width", type=_workers, default=640, help="image width (default 640)")
-    p.add_argument("--wavelengths", type=_workers, default=12,
-                   help="wavelengths (default 12)")
+    add_options(p, ("frames", "sequence_repeats", "workers", "sequence_width",
+                    "sequence_wavelengths"), defaults=True)
     p.add_argument("--cold", action="store_true",
                    help="start from an empty build cache (the first run builds everything)")
     p.set_defaults(run=_bench)

@@ -370,6 +370,9 @@ def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens
     if isinstance(name_or_path, Lens):
         return name_or_path
     text_name = str(name_or_path)
+    if not text_name.strip():
+        raise LensSpecError("the lens name is empty; accepted: a bundled lens name (flaregen "
+                            "lenses), a .toml, .fx or .zmx file, or DATABASE.json#NAME")
     bundled = _bundled(text_name)
     if bundled is not None:
         return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
