@@ -85,7 +85,7 @@ def test_console_script_help_and_error_without_traceback(tmp_path):
     (["render", "--prune", "bake:x=0", "--quiet"], "bake is not a render pass"),
     (["render", "--iris-rotation", "nan", "--quiet"], "iris rotation"),
     (["render", "--threads", "100000", "--quiet"], "threads"),
-    (["accuracy", "doublet", "--wavelength", "100", "--quiet"], "wavelength must be a number of nm in 200..2500"),
+    (["accuracy", "doublet", "--wavelength", "100", "--quiet"], "nm in 200..2500"),
     (["ghosts", "doublet", "--wavelength", "-5"], "wavelength must be a number of nm"),
     (["accuracy", "doublet", "--samples", "0"], "samples must be an integer in 1..1000000"),
     (["ghosts", "doublet", "--bounces", "8"], "--bounces"),

@@ -7,6 +7,7 @@ import math
 
 import pytest
 
+from flaregen.cli import main
 from flaregen.errors import LensSpecError
 from flaregen.lens.glass import CauchyGlass, catalogue
 from flaregen.lens.lensdb import LensDbEntry, LensDbWarning, read_lensdb
@@ -80,8 +81,32 @@ def test_a_file_that_is_no_database_raises(text):
 
 
 def test_missing_file_raises(tmp_path):
-    with pytest.raises(LensSpecError, match="cannot read"):
+    with pytest.raises(LensSpecError, match=r"none\.json: no such file"):
         read_lensdb(tmp_path / "none.json")
+
+
+def test_a_byte_order_mark_is_dropped(tmp_path, capsys):
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + DB.read_bytes())
+    assert [e.name for e in read_lensdb(path)] == [e.name for e in read_lensdb(DB)]
+    assert main(["lenses", "--db", str(path)]) == 0
+    assert "2 of 3 lenses load" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("[" * 100_000 + "]" * 100_000, "not valid JSON: arrays or objects nested too deeply"),
+    ('{"1": ' + "9" * 100_000 + "}", "not valid JSON: an integer of more than 4300 digits"),
+    ("\ufeff{\"1\": nul}", "not valid JSON: Expecting value"),
+])
+def test_hostile_json_is_one_short_line(tmp_path, capsys, text, message):
+    path = tmp_path / "db.json"
+    path.write_text(text, "utf-8")
+    with pytest.raises(LensSpecError, match=message):
+        read_lensdb(path)
+    assert main(["lenses", "--db", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"flaregen: error: {path}: ") and err.count("\n") == 1
+    assert len(err) < 200
 
 
 def test_repeated_names_get_the_id():

@@ -202,6 +202,9 @@ keys = [{ frame = 1, x = 1.0, y = 0.5 }, { frame = 4, x = 2.0, y = 1.0 }]
     (lambda t: t.replace("x = 2.0", "x = 40.0"), "frame 2: the light at 14.01 deg lies outside"),
     (lambda t: t + "[render]\nper_light = true\n", "[render] per_light: kernels fitted to each"),
     (lambda t: t + "[render]\npiecewise = true\n", "[render] piecewise: kernels fitted to each"),
+    (lambda t: "deep = " + "[" * 5000 + "]" * 5000 + "\n" + t, "nested too deeply"),
+    (lambda t: t + '[contact]\npath = "shot.toml/sheet.png"\n',
+     "[contact] path: cannot write in"),
 ])
 def test_bad_shot_files_give_one_line_errors(tmp_path, capsys, edit, fragment):
     shot = _write(tmp_path / "shot.toml", edit(GOOD))
@@ -209,6 +212,20 @@ def test_bad_shot_files_give_one_line_errors(tmp_path, capsys, edit, fragment):
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"flaregen: error: {shot}: ") and "\n" not in err, err
     assert fragment in err, err
+    assert not list(tmp_path.glob("f.*.exr"))  # refused before any frame was rendered
+
+
+def test_a_contact_sheet_that_is_a_folder_is_refused_before_any_frame(tmp_path):
+    (tmp_path / "sheet.png").mkdir()
+    shot = _write(tmp_path / "shot.toml", GOOD + '[contact]\npath = "sheet.png"\n')
+    with pytest.raises(ShotError, match=r"cannot write .*sheet\.png"):
+        render_sequence(shot, progress=False)
+    assert not list(tmp_path.glob("f.*.exr"))
+
+
+def test_a_shot_file_with_a_byte_order_mark_loads(tmp_path):
+    shot = _write(tmp_path / "shot.toml", "\ufeff" + GOOD)
+    assert [f.number for f in Shot.load(shot).frames()] == [1, 2, 3, 4]
 
 
 def test_good_shot_interpolates_lights_and_hashes_settings(tmp_path):

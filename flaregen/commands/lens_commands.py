@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from ..errors import OptionError
 from ..ghosts import enumerate_ghosts, path_transmission
@@ -21,7 +22,7 @@ def _lenses(args) -> int:
         return 0
     from ..lens.lensdb import read_lensdb
 
-    entries = read_lensdb(load_text(args.db))
+    entries = read_lensdb(Path(args.db))
     for e in entries:
         state = "ok" if e.error is None else f"refused: {e.error}"
         print(f"{e.name:48s} {state}")
@@ -30,17 +31,7 @@ def _lenses(args) -> int:
     return 0
 
 
-def load_text(path: str) -> str:
-    """The text of a lens database file (regular files only, size-capped)."""
-    from pathlib import Path
-
-    from ..lens.spec import _read_file
-    return _read_file(Path(path))
-
-
 def _convert(args) -> int:
-    from pathlib import Path
-
     from ..lens.spec import _read_bytes
     from ..lens.writer import zmx_to_toml
     from .render_commands import check_output_path

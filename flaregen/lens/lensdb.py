@@ -33,13 +33,13 @@ Assumed variants (not seen in the file, accepted for other exports): ``housing_r
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from ..errors import GlassError, LensSpecError
+from ..parsing import parse_json
 from .glass import ConstantMedium
 from .spec import lens_from_dict
 from .vendor import match_glass
@@ -177,23 +177,21 @@ def _spec(key: str, lens: Any, source: str, focal_length: float | None) -> dict:
 
 
 def _load(path_or_text: str | Path) -> tuple[Any, str]:
-    if isinstance(path_or_text, Path) or not str(path_or_text).lstrip().startswith(("{", "[")):
+    from .spec import _read_file
+
+    text = str(path_or_text)
+    if isinstance(path_or_text, Path) or not text.lstrip("\ufeff \t\r\n").startswith(("{", "[")):
         path = Path(path_or_text)
-        try:
-            return json.loads(path.read_text("utf-8")), str(path)
-        except OSError as exc:
-            raise LensSpecError(f"{path}: cannot read: {exc}") from None
-        except json.JSONDecodeError as exc:
-            raise LensSpecError(f"{path}: not valid JSON: {exc}") from None
-    try:
-        return json.loads(str(path_or_text)), "<lensdb>"
-    except json.JSONDecodeError as exc:
-        raise LensSpecError(f"<lensdb>: not valid JSON: {exc}") from None
+        text, source = _read_file(path), str(path)
+    else:
+        source = "<lensdb>"
+    return parse_json(text, source, LensSpecError), source
 
 
 def read_lensdb(path_or_text: str | Path, *, focal_length: float | None = None
                 ) -> list[LensDbEntry]:
-    """Read a lens database: a path, or JSON text (a str starting with ``{`` or ``[``).
+    """Read a lens database: a path (a regular file of at most 10 MiB of UTF-8), or JSON text
+    (a str starting with ``{`` or ``[``).
 
     Returns one entry per lens in the file's order, named ``year-company-product-name`` (the
     id is appended to a repeated name); ``focal_length`` (mm) scales every lens to that focal

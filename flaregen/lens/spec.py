@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GlassError, LensSpecError
+from ..parsing import parse_toml
 from . import paraxial, validate
 from .coating import parse_coating
 from .glass import resolve_medium, show_value
@@ -289,14 +290,7 @@ def bundled_lenses() -> dict[str, str]:
 
 
 def _read_toml(text: str, source: str, lenient: bool = False) -> Lens:
-    try:
-        data = tomllib.loads(text)
-    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
-        raise LensSpecError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise LensSpecError(f"{source}: not valid TOML: arrays or tables nested too deeply "
-                            "for the parser") from None
-    return lens_from_dict(data, source, lenient=lenient)
+    return lens_from_dict(parse_toml(text, source, LensSpecError), source, lenient=lenient)
 
 
 def _read_regular(fd: int, path: Path) -> bytes:
@@ -342,7 +336,7 @@ def _read_file(path: Path) -> str:
     """The UTF-8 text of a lens file (see :func:`_read_bytes`); LensSpecError otherwise."""
     raw = _read_bytes(path)
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a leading byte-order mark is dropped
     except UnicodeDecodeError as exc:
         raise LensSpecError(f"{path}: not UTF-8 text: {exc}") from None
 
@@ -399,7 +393,7 @@ def _from_database(path: Path, entry: str, lenient: bool) -> Lens:
     of a lens database (see :mod:`flaregen.lens.lensdb`)."""
     from .lensdb import read_lensdb
 
-    entries = read_lensdb(_read_file(path))
+    entries = read_lensdb(path)
     names = [e.name for e in entries]
     if not entry:
         if len(entries) != 1:

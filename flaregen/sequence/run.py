@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import statistics
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,6 +200,7 @@ def render_sequence(shot, *, scheduler: str | None = None, client=None, workers:
     start = time.perf_counter()
     shot = load_shot(shot)
     frames = shot.frames()
+    _check_outputs(shot, frames)
     reports, todo = [], []
     for f in frames:
         header = None if force else read_done(f.path, f.settings_hash)
@@ -218,8 +221,6 @@ def render_sequence(shot, *, scheduler: str | None = None, client=None, workers:
     failures: dict[int, str] = {}
     t_frames = t_dask
     if todo:
-        for parent in {f.path.parent for f in todo}:
-            parent.mkdir(parents=True, exist_ok=True)
         with _dask(client, scheduler, workers) as c:
             t_frames = time.perf_counter()
             refs, plugin = _ship(c, built) if modules == "ship" else ({}, None)
@@ -254,6 +255,28 @@ def _ship(c, built: dict):
     plugin = ModulePlugin(cargo)
     c.register_plugin(plugin, name=plugin.name)
     return {ref.kernel_key: ref for ref, _, _ in cargo}, plugin
+
+
+def _writable_folder(folder: Path, what: str, shot: Shot) -> None:
+    """Create ``folder`` if needed and write a scratch file in it; ShotError if it fails."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as exc:
+        raise ShotError(f"{shot.source}: {what}: cannot write in {folder} "
+                        f"({exc.strerror or exc})") from None
+
+
+def _check_outputs(shot: Shot, frames: list[Frame]) -> None:
+    """The frames' folders and the contact sheet can be written: checked before any work."""
+    for folder in sorted({f.path.parent for f in frames}):
+        _writable_folder(folder, "output", shot)
+    if shot.contact is not None:
+        path = shot.contact.path
+        if path.is_dir() or (path.exists() and not os.access(path, os.W_OK)):
+            raise ShotError(f"{shot.source}: [contact] path: cannot write {path} (a folder "
+                            "or read-only)")
+        _writable_folder(path.parent, "[contact] path", shot)
 
 
 def _contact(shot: Shot, reports: list[FrameReport]) -> Path | None:

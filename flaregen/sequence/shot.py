@@ -44,7 +44,6 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -54,6 +53,7 @@ from ..lens import load_lens
 from ..lens.adjust import adjusted
 from ..lens.identity import optical_key
 from ..lens.model import Lens
+from ..parsing import parse_toml
 from ..render.driver import RenderSettings
 from ..render.scene import PointLight, emitters_from_lights
 from ..settings import RENDER_OPTIONS
@@ -124,14 +124,11 @@ class Shot:
         """Read and validate a shot file."""
         path = Path(path)
         try:
-            text = path.read_text("utf-8")
+            text = path.read_text("utf-8-sig")
         except (OSError, UnicodeDecodeError) as exc:
             raise ShotError(f"{path}: cannot read the shot file "
                             f"({getattr(exc, 'strerror', None) or exc})") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ShotError(f"{path}: not valid TOML ({exc})") from None
+        data = parse_toml(text, str(path), ShotError)
         return cls.from_dict(data, base=path.parent, source=str(path))
 
     @classmethod
