@@ -277,6 +277,22 @@ def test_encodings_give_the_same_lens():
     assert decode_zmx("\ufeffVERS 1") == "VERS 1"
 
 
+@pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le"])
+def test_utf16_of_an_odd_length_is_refused_naming_the_file(encoding):
+    data = (ZMX / "doublet-pickup.zmx").read_text("utf-8").encode(encoding) + b"\x0a"
+    with pytest.raises(LensSpecError, match=r"odd\.zmx: not valid UTF-16 text \(truncated data"):
+        parse_zmx(data, "odd.zmx")
+
+
+def test_more_than_one_stop_is_refused():
+    text = decode_zmx((ZMX / "cooke-triplet-utf16.zmx").read_bytes())
+    text = text.replace("SURF 5\r\n", "SURF 5\r\n  STOP\r\n").replace("SURF 2\r\n",
+                                                                  "SURF 2\r\n  STOP\r\n")
+    with pytest.raises(LensSpecError, match=r"three\.zmx: surface 3 STOP: surfaces 2, 3, 5 are "
+                                            "all marked STOP; a lens has one aperture stop"):
+        parse_zmx(text, "three.zmx")
+
+
 @pytest.mark.parametrize(("unit", "factor"), [("CM", 10.0), ("IN", 25.4), ("METER", 1000.0)])
 def test_lens_units_are_converted_to_mm(unit, factor):
     text = (ZMX / "doublet-pickup.zmx").read_text("utf-8")

@@ -90,19 +90,29 @@ class _System:
     surfaces: list[_Surf] = field(default_factory=list)
 
 
-def decode_zmx(data: bytes | str) -> str:
-    """The text of a .zmx file: UTF-16 (LE/BE, with or without BOM), UTF-8 or latin-1."""
+def _utf16(data: bytes, codec: str, source: str) -> str:
+    try:
+        return data.decode(codec)
+    except UnicodeDecodeError as exc:
+        raise LensSpecError(f"{source}: not valid UTF-16 text ({exc.reason} at byte "
+                            f"{exc.start} of {len(data)}); accepted: a .zmx file in UTF-16, "
+                            "UTF-8 or latin-1") from None
+
+
+def decode_zmx(data: bytes | str, source: str = "<zmx>") -> str:
+    """The text of a .zmx file: UTF-16 (LE/BE, with or without BOM; LensSpecError naming
+    ``source`` if it does not decode, e.g. an odd number of bytes), UTF-8 or latin-1."""
     if isinstance(data, str):
         return data.lstrip("\ufeff").replace("\x00", "")
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
-        return data.decode("utf-16").lstrip("\ufeff")
+        return _utf16(data, "utf-16", source).lstrip("\ufeff")
     if data.startswith(b"\xef\xbb\xbf"):
         return data[3:].decode("utf-8", errors="replace")
     head = data[:200]
     if head and head.count(b"\x00") > len(head) // 4:
         odd_nuls = head[1::2].count(b"\x00")
-        return data.decode("utf-16-le" if odd_nuls >= head[0::2].count(b"\x00") else "utf-16-be",
-                           errors="replace")
+        return _utf16(data, "utf-16-le" if odd_nuls >= head[0::2].count(b"\x00")
+                      else "utf-16-be", source)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:
@@ -395,7 +405,7 @@ def parse_zmx(data: bytes | str, source: str = "<zmx>", *, sensor_from_file: boo
     flaregen's default paraxial focus at 550 nm.
     """
     r = _Reader(source)
-    sys_ = _read(decode_zmx(data), source)
+    sys_ = _read(decode_zmx(data, source), source)
     _to_mm(sys_)
     obj, lens_surfs = sys_.surfaces[0], sys_.surfaces[1:-1]
     if obj.glass is not None and obj.glass[0].upper() != "AIR":
@@ -411,6 +421,9 @@ def parse_zmx(data: bytes | str, source: str = "<zmx>", *, sensor_from_file: boo
     stops = [s.number for s in lens_surfs if s.stop]
     if sys_.surfaces[-1].stop:
         raise r.error(sys_.surfaces[-1].number, "STOP", "the image surface cannot be the stop")
+    if len(stops) > 1:
+        raise r.error(stops[1], "STOP", f"surfaces {', '.join(map(str, stops))} are all marked "
+                      "STOP; a lens has one aperture stop")
     stop = stops[0] - 1 if stops else None
 
     curv = [s.curv for s in lens_surfs]
