@@ -15,7 +15,7 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
     refits/<key>.json        refitted coefficients (content-addressed data, see
                              :meth:`Cache.load_blob`), with ``<key>.sha256`` beside each
     quarantine/              damaged entries, moved aside for inspection
-    tmp/                     staging; entries older than a day are swept
+    tmp/                     staging, a folder per process (cleared once it is gone)
 
 A module directory counts only with a valid manifest (written last, naming the key and the
 extension's size and sha256) whose extension matches it; an object counts only when its
@@ -43,6 +43,8 @@ from pathlib import Path
 
 from ..errors import CacheError, CacheWarning
 from .compiler import env_seconds
+from .scratch import scratch_dir
+from .scratch import sweep as sweep_scratch
 
 __all__ = ["MANIFEST", "Cache", "Usage", "default_cache_dir", "file_sha256", "lock_timeout"]
 
@@ -215,16 +217,20 @@ class Cache:
     def staging(self, prefix: str) -> Iterator[Path]:
         """A fresh directory under ``tmp/``, removed afterwards unless it was published."""
         with self.writing("create a staging folder"):
-            path = Path(tempfile.mkdtemp(prefix=f"{prefix}-", dir=self.root / "tmp"))
+            path = Path(tempfile.mkdtemp(prefix=f"{prefix}-", dir=self.scratch()))
         try:
             yield path
         finally:
             shutil.rmtree(path, ignore_errors=True)
 
+    def scratch(self) -> Path:
+        """This process's folder under ``tmp/`` (see :mod:`flaregen.build.scratch`)."""
+        return scratch_dir(self.root / "tmp")
+
     def sweep(self, max_age: float = _STALE_SECONDS) -> None:
-        """Remove staging entries older than ``max_age`` seconds (left by killed builds) and
-        quarantined entries older than a week."""
-        _remove_older(self.root / "tmp", time.time() - max_age)
+        """Remove what processes that died left in ``tmp/`` (killed builds), other staging
+        entries older than ``max_age`` seconds, and quarantined entries older than a week."""
+        sweep_scratch(self.root / "tmp", time.time() - max_age)
         _remove_older(self.root / "quarantine", time.time() - _QUARANTINE_SECONDS)
 
     # --- objects and sources -----------------------------------------------------------
@@ -238,7 +244,7 @@ class Cache:
                 target = folder / name
                 if target.is_file() and target.read_text() == text:
                     continue
-                fd, tmp = tempfile.mkstemp(prefix=f"{name}.", dir=self.root / "tmp")
+                fd, tmp = tempfile.mkstemp(prefix=f"{name}.", dir=self.scratch())
                 with os.fdopen(fd, "w") as handle:
                     handle.write(text)
                 os.replace(tmp, target)
@@ -248,7 +254,7 @@ class Cache:
         """A unique temporary path for compiling ``key`` (then :meth:`store_object`)."""
         with self.writing("create a temporary object file"):
             fd, tmp = tempfile.mkstemp(prefix=f"{key[:16]}-", suffix=".o",
-                                       dir=self.root / "tmp")
+                                       dir=self.scratch())
         os.close(fd)
         return Path(tmp)
 
@@ -323,7 +329,7 @@ class Cache:
         try:
             for path, payload in ((target.with_suffix(".sha256"),
                                    hashlib.sha256(data).hexdigest().encode()), (target, data)):
-                fd, tmp = tempfile.mkstemp(prefix=f"{key[:16]}-", dir=self.root / "tmp")
+                fd, tmp = tempfile.mkstemp(prefix=f"{key[:16]}-", dir=self.scratch())
                 with os.fdopen(fd, "wb") as handle:
                     handle.write(payload)
                 os.replace(tmp, path)
@@ -463,7 +469,7 @@ class Cache:
 
     def _discard(self, path: Path) -> None:
         """Move ``path`` out of the way atomically, then delete it."""
-        grave = Path(tempfile.mkdtemp(prefix="discard-", dir=self.root / "tmp"))
+        grave = Path(tempfile.mkdtemp(prefix="discard-", dir=self.scratch()))
         os.rename(path, grave / path.name)
         shutil.rmtree(grave, ignore_errors=True)
 
@@ -531,7 +537,7 @@ class Cache:
                     path.with_suffix(".sha256").unlink(missing_ok=True)
                     done[kind] += 1
             done["quarantine"] = _remove_older(self.root / "quarantine", limit)
-            _remove_older(self.root / "tmp", min(limit, time.time() - 3600))
+            sweep_scratch(self.root / "tmp", min(limit, time.time() - 3600))
             for lock in sorted((self.root / "locks").glob("*.lock")):
                 with self.try_lock(lock.stem):
                     pass  # removes the lock files of keys left without entries

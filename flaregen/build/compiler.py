@@ -9,7 +9,11 @@ output to a log file and raises :class:`~flaregen.errors.CompilationError`.
 Each compiler process runs in its own process group, dies with the thread that started it
 (Linux: ``PR_SET_PDEATHSIG``), is killed with its group when the caller is interrupted, and is
 stopped after ``FLAREGEN_COMPILE_TIMEOUT`` seconds (default 600). A :class:`Processes` set
-lets a parallel build kill the compilers its other threads are waiting on.
+lets a parallel build kill the compilers its other threads are waiting on. However flaregen
+dies (SIGKILL included), a watchdog process kills the process groups of its running compilers,
+so the driver's own children (``cc1plus``, ``as``, ``ld``) die too: each compiler registers its
+group with the watchdog before it executes, and the watchdog ends every registered group
+when its pipe from flaregen closes.
 """
 
 from __future__ import annotations
@@ -61,6 +65,30 @@ _INSTALL_HINT = ("install a C++17 compiler (e.g. `apt-get install g++`) or set F
 _ERROR_LINES = 20
 _COMPILE_TIMEOUT = 600.0
 _PR_SET_PDEATHSIG = 1
+# the watchdog: reads "+PGID" / "-PGID" lines; at end of input (flaregen is gone, however it
+# died) it kills every group still registered. It ignores the signals a terminal or a
+# process-group kill sends, and runs in a session of its own.
+_WATCHDOG = r"""
+import os, signal
+for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGPIPE):
+    signal.signal(s, signal.SIG_IGN)
+groups, buf = set(), b""
+while True:
+    data = os.read(0, 65536)
+    if not data:
+        break
+    *lines, buf = (buf + data).split(b"\n")
+    for line in lines:
+        if line[:1] == b"+":
+            groups.add(int(line[1:]))
+        elif line[:1] == b"-":
+            groups.discard(int(line[1:]))
+for group in groups:
+    try:
+        os.killpg(group, signal.SIGKILL)
+    except OSError:
+        pass
+"""
 
 _memo_lock = threading.Lock()
 _versions: dict[tuple[str, ...], str] = {}
@@ -248,13 +276,15 @@ class Processes:
             proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, errors="replace",
                                     process_group=0,
-                                    preexec_fn=_die_with_parent(os.getpid()))
+                                    preexec_fn=_die_with_parent(os.getpid(),
+                                                                _watchdog.fd()))
             self._running.add(proc)
             return proc
 
     def forget(self, proc: subprocess.Popen) -> None:
         with self._lock:
             self._running.discard(proc)
+        _watchdog.release(proc.pid)
 
     @property
     def killed(self) -> bool:
@@ -290,15 +320,75 @@ def _load_prctl():
 _PRCTL = _load_prctl()
 
 
-def _die_with_parent(parent: int):
-    """A preexec_fn making the child get SIGKILL when the thread that started it dies
-    (Linux only; None elsewhere)."""
-    if _PRCTL is None:
+class _Watchdog:
+    """The watchdog process of this flaregen process (started on first use, again after a
+    fork or if it died); :meth:`fd` is the write end of its pipe."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._proc: subprocess.Popen | None = None
+        self._fd: int | None = None
+        self._pid = 0
+
+    def fd(self) -> int | None:
+        """The pipe to write "+PGID" to (None where the watchdog cannot run)."""
+        if not hasattr(os, "killpg"):
+            return None
+        with self._lock:
+            if self._fd is None or self._pid != os.getpid() or self._proc.poll() is not None:
+                self._start()
+            return self._fd
+
+    def _start(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+        self._proc = self._fd = None
+        read, write = os.pipe()  # neither end is inherited by the compilers
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-I", "-S", "-c", _WATCHDOG], stdin=read,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        except OSError:
+            os.close(write)
+        else:
+            self._fd, self._pid = write, os.getpid()
+        finally:
+            os.close(read)
+
+    def release(self, group: int) -> None:
+        """The group ``group`` has finished: the watchdog forgets it."""
+        with self._lock:
+            if self._fd is not None and self._pid == os.getpid():
+                with contextlib.suppress(OSError):
+                    os.write(self._fd, f"-{group}\n".encode())
+
+    def forget_after_fork(self) -> None:
+        """In a forked child (a compiler before its exec too): the parent's watchdog is not
+        this process's; it starts its own on first use. The inherited pipe stays open for
+        the compiler's preexec_fn and closes at exec (it is close-on-exec)."""
+        if self._proc is not None:
+            _parents_watchdogs.append(self._proc)  # the parent's to reap, never the child's
+        self._proc, self._fd, self._lock = None, None, threading.Lock()
+
+
+_parents_watchdogs: list = []
+_watchdog = _Watchdog()
+os.register_at_fork(after_in_child=_watchdog.forget_after_fork)
+
+
+def _die_with_parent(parent: int, watchdog: int | None):
+    """A preexec_fn: the child registers its process group (its own pid) with the watchdog,
+    and gets SIGKILL when the thread that started it dies (Linux)."""
+    if _PRCTL is None and watchdog is None:
         return None
 
     def preexec() -> None:
-        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        if os.getppid() != parent:  # the parent died before prctl took effect
+        if watchdog is not None:
+            os.write(watchdog, f"+{os.getpid()}\n".encode())
+        if _PRCTL is not None:
+            _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before this took effect
             os._exit(1)
 
     return preexec
