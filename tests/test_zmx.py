@@ -325,6 +325,9 @@ def test_mirror_is_refused():
     ("UNIT MM", "UNIT FURLONG", r"UNIT: lens unit 'FURLONG' is not supported; accepted"),
     ("  DISZ 9.6", "  DISZ INFINITY", r"surface 1 DISZ: INFINITY is accepted only"),
     ("ENPD 3.9E+1", "FLOA", r"aperture: the system aperture floats"),
+    ("SURF 1\n", "SURF 1e999\n", r"SURF: '1e999' is not a whole number"),
+    ("SURF 1\n", "SURF 2\n", r"SURF: surfaces must be numbered 0, 1, 2, ...; expected 1"),
+    ("SURF 1\n", "SURF 1.5\n", r"SURF: '1.5' is not a whole number"),
 ])
 def test_bad_files_are_refused_with_the_place(old, new, message):
     text = (ZMX / "doublet-pickup.zmx").read_text("utf-8")

@@ -141,6 +141,15 @@ class _Reader:
         except ValueError:
             raise self.error(surface, tokens[0], f"{tokens[i]!r} is not a number") from None
 
+    def integer(self, tokens: list[str], i: int, surface: int | None, *,
+                default: int | None = None) -> int:
+        """Field ``i`` as a whole number (e.g. a surface number or a solve type)."""
+        value = self.number(tokens, i, surface, default=None if default is None
+                            else float(default))
+        if not (math.isfinite(value) and value == int(value) and abs(value) < 2**31):
+            raise self.error(surface, tokens[0], f"{tokens[i]!r} is not a whole number")
+        return int(value)
+
 
 def _read_system_line(r: _Reader, sys_: _System, tokens: list[str]) -> None:
     op = tokens[0]
@@ -160,9 +169,9 @@ def _read_system_line(r: _Reader, sys_: _System, tokens: list[str]) -> None:
         value = 0.0 if op == "FLOA" else r.number(tokens, 1, None)
         sys_.aperture = (op, value)
     elif op == "FTYP":
-        sys_.field_type = int(r.number(tokens, 1, None, default=0.0))
+        sys_.field_type = r.integer(tokens, 1, None, default=0)
         if len(tokens) > 3:
-            sys_.field_count = int(r.number(tokens, 3, None))
+            sys_.field_count = r.integer(tokens, 3, None)
     elif op in ("XFLN", "YFLN", "XFLD", "YFLD"):
         sys_.fields[op[0]] = [r.number(tokens, i, None) for i in range(1, len(tokens))]
 
@@ -219,10 +228,10 @@ def _read(text: str, source: str) -> _System:
             continue
         current = None
         if tokens[0] == "SURF":
-            number = int(r.number(tokens, 1, None))
+            number = r.integer(tokens, 1, None)
             if number != len(sys_.surfaces):
-                raise r.error(number, "SURF", f"surfaces must be numbered 0, 1, 2, ...; "
-                                              f"expected {len(sys_.surfaces)}")
+                raise r.error(None, "SURF", f"surfaces must be numbered 0, 1, 2, ...; "
+                                            f"expected {len(sys_.surfaces)}, got {tokens[1]!r}")
             current = _Surf(number)
             sys_.surfaces.append(current)
         else:
@@ -251,11 +260,11 @@ def _medium(r: _Reader, s: _Surf, media: dict[int, object], makers: tuple[str, .
     if s.glass is None:
         return "air"
     name, n = s.glass[0], s.number
-    solve = int(r.number(s.glass, 1, n, default=0.0))
+    solve = r.integer(s.glass, 1, n, default=0)
     nd = r.number(s.glass, 3, n, default=0.0)
     vd = r.number(s.glass, 4, n, default=0.0)
     if solve == 2:
-        source = int(r.number(s.glass, 2, n))
+        source = r.integer(s.glass, 2, n)
         if source not in media:
             raise r.error(n, "GLAS", f"pickup from surface {source}, which is not an earlier "
                                      "lens surface")
