@@ -24,6 +24,7 @@ from flaregen.lens import paraxial
 from flaregen.lens.glass import show_value
 
 from .conftest import DATA
+from .fuzz.mutate import line_op, replace_match
 
 SEED = 20261215
 MUTANTS = 3000
@@ -54,41 +55,21 @@ def _seeds() -> list[tuple[str, bytes]]:
     return seeds
 
 
-def _lines_op(rng: random.Random, lines: list[bytes]) -> list[bytes]:
-    i, j = rng.randrange(len(lines)), rng.randrange(len(lines))
-    op = rng.randrange(3)
-    if op == 0:
-        del lines[i]
-    elif op == 1:
-        lines.insert(i, lines[j])
-    else:
-        lines[i], lines[j] = lines[j], lines[i]
-    return lines or [b""]
-
-
-def _replace(rng: random.Random, text: bytes, pattern: re.Pattern, values: list[str]) -> bytes:
-    matches = list(pattern.finditer(text))
-    if not matches:
-        return text
-    m = rng.choice(matches)
-    return text[:m.start()] + rng.choice(values).encode() + text[m.end():]
-
-
 def _nest(rng: random.Random, text: bytes, fx: bool) -> bytes:
     depth = rng.choice([10, 100, 1000, 3000])
     value = (b"[" * depth + b"1" + b"]" * depth) if not fx else b"(" * depth
-    return _replace(rng, text, _NUMBER, [value.decode()])
+    return replace_match(rng, text, _NUMBER, [value.decode()])
 
 
 def _mutate(rng: random.Random, text: bytes, fx: bool) -> bytes:
     """One random mutation of ``text`` (see the module docstring for the kinds)."""
     kind = rng.randrange(9)
     if kind == 0:
-        return b"\n".join(_lines_op(rng, text.split(b"\n")))
+        return line_op(rng, text)
     if kind in (1, 2, 3):
-        return _replace(rng, text, _NUMBER, FX_EXTREMES if fx else EXTREMES)
+        return replace_match(rng, text, _NUMBER, FX_EXTREMES if fx else EXTREMES)
     if kind == 4:
-        return _replace(rng, text, _STRING if not fx else re.compile(rb"[A-Za-z][\w-]*"),
+        return replace_match(rng, text, _STRING if not fx else re.compile(rb"[A-Za-z][\w-]*"),
                         EXTREMES if not fx else FX_EXTREMES)
     if kind == 5:
         return text[:rng.randrange(len(text) + 1)]
@@ -99,7 +80,7 @@ def _mutate(rng: random.Random, text: bytes, fx: bool) -> bytes:
         return _nest(rng, text, fx)
     # swap a value's type: quote a number, or unquote a string
     if rng.random() < 0.5:
-        return _replace(rng, text, _NUMBER, ['"12.5"'])
+        return replace_match(rng, text, _NUMBER, ['"12.5"'])
     return text.replace(b'"', b"", 2)
 
 

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from ..errors import CacheError, CacheWarning
 from .compiler import env_seconds
-from .scratch import scratch_dir
+from .scratch import remove_entry, scratch_dir
 from .scratch import sweep as sweep_scratch
 
 __all__ = ["MANIFEST", "Cache", "Usage", "default_cache_dir", "file_sha256", "lock_timeout"]
@@ -595,10 +595,7 @@ def _remove_older(folder: Path, limit: float) -> int:
     removed = 0
     for entry in _old(folder, "*", limit):
         with contextlib.suppress(OSError):
-            if entry.is_dir() and not entry.is_symlink():
-                shutil.rmtree(entry)
-            else:
-                entry.unlink()
+            remove_entry(entry)
             removed += 1
     return removed
 

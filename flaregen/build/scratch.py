@@ -19,7 +19,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["scratch_dir", "sweep"]
+__all__ = ["remove_entry", "scratch_dir", "sweep"]
 
 OWNER = ".owner"
 _held: dict[str, tuple[Path, int]] = {}
@@ -56,6 +56,14 @@ def _owner_gone(folder: Path) -> bool:
     return True
 
 
+def remove_entry(entry: Path) -> None:
+    """Remove a file, link or folder tree."""
+    if entry.is_dir() and not entry.is_symlink():
+        shutil.rmtree(entry)
+    else:
+        entry.unlink()
+
+
 def sweep(tmp: Path, limit: float) -> int:
     """Remove the scratch folders of processes that are gone, and the other entries of
     ``tmp`` last modified before the time ``limit``; returns how many were removed."""
@@ -68,10 +76,7 @@ def sweep(tmp: Path, limit: float) -> int:
                 if mine or not (_owner_gone(entry) if scratch
                                 else entry.lstat().st_mtime < limit):
                     continue
-                if entry.is_dir() and not entry.is_symlink():
-                    shutil.rmtree(entry)
-                else:
-                    entry.unlink()
+                remove_entry(entry)
                 removed += 1
     return removed
 

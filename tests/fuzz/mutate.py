@@ -16,7 +16,9 @@ _NUMBER = re.compile(rb"(?<![\w.])[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
 _TOKEN = re.compile(rb'"[^"\n]*"|[A-Za-z_][\w-]*')
 
 
-def _replace(rng: random.Random, data: bytes, pattern: re.Pattern, values: list[str]) -> bytes:
+def replace_match(rng: random.Random, data: bytes, pattern: re.Pattern,
+                  values: list[str]) -> bytes:
+    """``data`` with one match of ``pattern`` replaced by one of ``values``."""
     matches = list(pattern.finditer(data))
     if not matches:
         return data
@@ -24,7 +26,8 @@ def _replace(rng: random.Random, data: bytes, pattern: re.Pattern, values: list[
     return data[:m.start()] + rng.choice(values).encode() + data[m.end():]
 
 
-def _lines(rng: random.Random, data: bytes) -> bytes:
+def line_op(rng: random.Random, data: bytes) -> bytes:
+    """Delete, repeat or swap lines."""
     lines = data.split(b"\n")
     i, j = rng.randrange(len(lines)), rng.randrange(len(lines))
     op = rng.randrange(3)
@@ -40,7 +43,7 @@ def _lines(rng: random.Random, data: bytes) -> bytes:
 def _nest(rng: random.Random, data: bytes) -> bytes:
     depth = rng.choice([50, 1000, 5000, 100_000])
     opener, closer = rng.choice([(b"[", b"]"), (b"{\"a\": ", b"}"), (b"(", b")")])
-    return _replace(rng, data, _NUMBER, [(opener * depth + b"1" + closer * depth).decode()])
+    return replace_match(rng, data, _NUMBER, [(opener * depth + b"1" + closer * depth).decode()])
 
 
 def mutate_bytes(rng: random.Random, data: bytes) -> bytes:
@@ -68,11 +71,11 @@ def mutate_text(rng: random.Random, data: bytes) -> bytes:
     """One text-level mutation (lines, numbers, words, nesting, encodings) or a byte one."""
     kind = rng.randrange(9)
     if kind == 0:
-        return _lines(rng, data)
+        return line_op(rng, data)
     if kind in (1, 2):
-        return _replace(rng, data, _NUMBER, NUMBERS)
+        return replace_match(rng, data, _NUMBER, NUMBERS)
     if kind == 3:
-        return _replace(rng, data, _TOKEN, WORDS + NUMBERS[:6])
+        return replace_match(rng, data, _TOKEN, WORDS + NUMBERS[:6])
     if kind == 4:
         return _nest(rng, data)
     if kind == 5:
