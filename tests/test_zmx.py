@@ -328,6 +328,7 @@ def test_mirror_is_refused():
     ("SURF 1\n", "SURF 1e999\n", r"SURF: '1e999' is not a whole number"),
     ("SURF 1\n", "SURF 2\n", r"SURF: surfaces must be numbered 0, 1, 2, ...; expected 1"),
     ("SURF 1\n", "SURF 1.5\n", r"SURF: '1.5' is not a whole number"),
+    ("  DISZ 4.2", "  DISZ", r"surface 2 DISZ: expected a value in field 1"),
 ])
 def test_bad_files_are_refused_with_the_place(old, new, message):
     text = (ZMX / "doublet-pickup.zmx").read_text("utf-8")

@@ -192,7 +192,8 @@ def _read_surface_line(r: _Reader, s: _Surf, tokens: list[str]) -> None:
             raise r.error(n, op, f"{what} = {value:g}: aspheric and other non-spherical "
                                  "surfaces are not supported (accepted: 0)")
     elif op == "DISZ":
-        s.disz = math.inf if tokens[1].upper().startswith("INF") else r.number(tokens, 1, n)
+        infinite = len(tokens) > 1 and tokens[1].upper().startswith("INF")
+        s.disz = math.inf if infinite else r.number(tokens, 1, n)
     elif op == "GLAS":
         if len(tokens) < 2:
             raise r.error(n, "GLAS", "missing glass name")
