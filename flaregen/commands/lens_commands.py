@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from ..errors import OptionError
 from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens import bundled_lenses, load_lens
 from ..lens.adjust import f_number
 from ..lens.paraxial import efl_and_bfl
+from ..settings import add_options
 
 __all__ = ["register"]
 
@@ -20,7 +22,7 @@ def _lenses(args) -> int:
         return 0
     from ..lens.lensdb import read_lensdb
 
-    entries = read_lensdb(load_text(args.db))
+    entries = read_lensdb(Path(args.db))
     for e in entries:
         state = "ok" if e.error is None else f"refused: {e.error}"
         print(f"{e.name:48s} {state}")
@@ -29,17 +31,7 @@ def _lenses(args) -> int:
     return 0
 
 
-def load_text(path: str) -> str:
-    """The text of a lens database file (regular files only, size-capped)."""
-    from pathlib import Path
-
-    from ..lens.spec import _read_file
-    return _read_file(Path(path))
-
-
 def _convert(args) -> int:
-    from pathlib import Path
-
     from ..lens.spec import _read_bytes
     from ..lens.writer import zmx_to_toml
     from .render_commands import check_output_path
@@ -98,7 +90,7 @@ def _ghosts(args) -> int:
 def _bounce_list(text: str) -> list[int]:
     from ..options import parse_int_list
     return parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4, 6),
-                          accepted="2, 4 or 6, e.g. 2 or 2,4")
+                          accepted="2, 4 or 6, each once, e.g. 2 or 2,4", unique=True)
 
 
 def register(sub) -> None:
@@ -120,7 +112,6 @@ def register(sub) -> None:
     p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
     p.add_argument("--bounces", type=_bounce_list, default=[2],
                    help="numbers of reflections, comma separated (default 2)")
-    p.add_argument("--wavelength", type=float, default=550.0,
-                   help="wavelength in nm for the Fresnel estimate (default 550)")
+    add_options(p, ("wavelength",), defaults=True)
     p.add_argument("--sort", action="store_true", help="sort by intensity, brightest first")
     p.set_defaults(run=_ghosts)

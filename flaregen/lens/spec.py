@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GlassError, LensSpecError
+from ..parsing import parse_toml
 from . import paraxial, validate
 from .coating import parse_coating
 from .glass import resolve_medium, show_value
@@ -289,14 +290,7 @@ def bundled_lenses() -> dict[str, str]:
 
 
 def _read_toml(text: str, source: str, lenient: bool = False) -> Lens:
-    try:
-        data = tomllib.loads(text)
-    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
-        raise LensSpecError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise LensSpecError(f"{source}: not valid TOML: arrays or tables nested too deeply "
-                            "for the parser") from None
-    return lens_from_dict(data, source, lenient=lenient)
+    return lens_from_dict(parse_toml(text, source, LensSpecError), source, lenient=lenient)
 
 
 def _read_regular(fd: int, path: Path) -> bytes:
@@ -342,7 +336,7 @@ def _read_file(path: Path) -> str:
     """The UTF-8 text of a lens file (see :func:`_read_bytes`); LensSpecError otherwise."""
     raw = _read_bytes(path)
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a leading byte-order mark is dropped
     except UnicodeDecodeError as exc:
         raise LensSpecError(f"{path}: not UTF-8 text: {exc}") from None
 
@@ -370,6 +364,9 @@ def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens
     if isinstance(name_or_path, Lens):
         return name_or_path
     text_name = str(name_or_path)
+    if not text_name.strip():
+        raise LensSpecError("the lens name is empty; accepted: a bundled lens name (flaregen "
+                            "lenses), a .toml, .fx or .zmx file, or DATABASE.json#NAME")
     bundled = _bundled(text_name)
     if bundled is not None:
         return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
@@ -396,7 +393,7 @@ def _from_database(path: Path, entry: str, lenient: bool) -> Lens:
     of a lens database (see :mod:`flaregen.lens.lensdb`)."""
     from .lensdb import read_lensdb
 
-    entries = read_lensdb(_read_file(path))
+    entries = read_lensdb(path)
     names = [e.name for e in entries]
     if not entry:
         if len(entries) != 1:

@@ -90,19 +90,29 @@ class _System:
     surfaces: list[_Surf] = field(default_factory=list)
 
 
-def decode_zmx(data: bytes | str) -> str:
-    """The text of a .zmx file: UTF-16 (LE/BE, with or without BOM), UTF-8 or latin-1."""
+def _utf16(data: bytes, codec: str, source: str) -> str:
+    try:
+        return data.decode(codec)
+    except UnicodeDecodeError as exc:
+        raise LensSpecError(f"{source}: not valid UTF-16 text ({exc.reason} at byte "
+                            f"{exc.start} of {len(data)}); accepted: a .zmx file in UTF-16, "
+                            "UTF-8 or latin-1") from None
+
+
+def decode_zmx(data: bytes | str, source: str = "<zmx>") -> str:
+    """The text of a .zmx file: UTF-16 (LE/BE, with or without BOM; LensSpecError naming
+    ``source`` if it does not decode, e.g. an odd number of bytes), UTF-8 or latin-1."""
     if isinstance(data, str):
         return data.lstrip("\ufeff").replace("\x00", "")
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
-        return data.decode("utf-16").lstrip("\ufeff")
+        return _utf16(data, "utf-16", source).lstrip("\ufeff")
     if data.startswith(b"\xef\xbb\xbf"):
         return data[3:].decode("utf-8", errors="replace")
     head = data[:200]
     if head and head.count(b"\x00") > len(head) // 4:
         odd_nuls = head[1::2].count(b"\x00")
-        return data.decode("utf-16-le" if odd_nuls >= head[0::2].count(b"\x00") else "utf-16-be",
-                           errors="replace")
+        return _utf16(data, "utf-16-le" if odd_nuls >= head[0::2].count(b"\x00")
+                      else "utf-16-be", source)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:
@@ -131,6 +141,15 @@ class _Reader:
         except ValueError:
             raise self.error(surface, tokens[0], f"{tokens[i]!r} is not a number") from None
 
+    def integer(self, tokens: list[str], i: int, surface: int | None, *,
+                default: int | None = None) -> int:
+        """Field ``i`` as a whole number (e.g. a surface number or a solve type)."""
+        value = self.number(tokens, i, surface, default=None if default is None
+                            else float(default))
+        if not (math.isfinite(value) and value == int(value) and abs(value) < 2**31):
+            raise self.error(surface, tokens[0], f"{tokens[i]!r} is not a whole number")
+        return int(value)
+
 
 def _read_system_line(r: _Reader, sys_: _System, tokens: list[str]) -> None:
     op = tokens[0]
@@ -150,9 +169,9 @@ def _read_system_line(r: _Reader, sys_: _System, tokens: list[str]) -> None:
         value = 0.0 if op == "FLOA" else r.number(tokens, 1, None)
         sys_.aperture = (op, value)
     elif op == "FTYP":
-        sys_.field_type = int(r.number(tokens, 1, None, default=0.0))
+        sys_.field_type = r.integer(tokens, 1, None, default=0)
         if len(tokens) > 3:
-            sys_.field_count = int(r.number(tokens, 3, None))
+            sys_.field_count = r.integer(tokens, 3, None)
     elif op in ("XFLN", "YFLN", "XFLD", "YFLD"):
         sys_.fields[op[0]] = [r.number(tokens, i, None) for i in range(1, len(tokens))]
 
@@ -173,7 +192,8 @@ def _read_surface_line(r: _Reader, s: _Surf, tokens: list[str]) -> None:
             raise r.error(n, op, f"{what} = {value:g}: aspheric and other non-spherical "
                                  "surfaces are not supported (accepted: 0)")
     elif op == "DISZ":
-        s.disz = math.inf if tokens[1].upper().startswith("INF") else r.number(tokens, 1, n)
+        infinite = len(tokens) > 1 and tokens[1].upper().startswith("INF")
+        s.disz = math.inf if infinite else r.number(tokens, 1, n)
     elif op == "GLAS":
         if len(tokens) < 2:
             raise r.error(n, "GLAS", "missing glass name")
@@ -209,10 +229,10 @@ def _read(text: str, source: str) -> _System:
             continue
         current = None
         if tokens[0] == "SURF":
-            number = int(r.number(tokens, 1, None))
+            number = r.integer(tokens, 1, None)
             if number != len(sys_.surfaces):
-                raise r.error(number, "SURF", f"surfaces must be numbered 0, 1, 2, ...; "
-                                              f"expected {len(sys_.surfaces)}")
+                raise r.error(None, "SURF", f"surfaces must be numbered 0, 1, 2, ...; "
+                                            f"expected {len(sys_.surfaces)}, got {tokens[1]!r}")
             current = _Surf(number)
             sys_.surfaces.append(current)
         else:
@@ -241,11 +261,11 @@ def _medium(r: _Reader, s: _Surf, media: dict[int, object], makers: tuple[str, .
     if s.glass is None:
         return "air"
     name, n = s.glass[0], s.number
-    solve = int(r.number(s.glass, 1, n, default=0.0))
+    solve = r.integer(s.glass, 1, n, default=0)
     nd = r.number(s.glass, 3, n, default=0.0)
     vd = r.number(s.glass, 4, n, default=0.0)
     if solve == 2:
-        source = int(r.number(s.glass, 2, n))
+        source = r.integer(s.glass, 2, n)
         if source not in media:
             raise r.error(n, "GLAS", f"pickup from surface {source}, which is not an earlier "
                                      "lens surface")
@@ -395,7 +415,7 @@ def parse_zmx(data: bytes | str, source: str = "<zmx>", *, sensor_from_file: boo
     flaregen's default paraxial focus at 550 nm.
     """
     r = _Reader(source)
-    sys_ = _read(decode_zmx(data), source)
+    sys_ = _read(decode_zmx(data, source), source)
     _to_mm(sys_)
     obj, lens_surfs = sys_.surfaces[0], sys_.surfaces[1:-1]
     if obj.glass is not None and obj.glass[0].upper() != "AIR":
@@ -411,6 +431,9 @@ def parse_zmx(data: bytes | str, source: str = "<zmx>", *, sensor_from_file: boo
     stops = [s.number for s in lens_surfs if s.stop]
     if sys_.surfaces[-1].stop:
         raise r.error(sys_.surfaces[-1].number, "STOP", "the image surface cannot be the stop")
+    if len(stops) > 1:
+        raise r.error(stops[1], "STOP", f"surfaces {', '.join(map(str, stops))} are all marked "
+                      "STOP; a lens has one aperture stop")
     stop = stops[0] - 1 if stops else None
 
     curv = [s.curv for s in lens_surfs]
