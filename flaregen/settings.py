@@ -355,11 +355,11 @@ _COMMAND_TABLE = [
 ]
 OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_COMMAND_TABLE)}
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
-                  "refit", "fstop", "focus")
-RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",
-                  "ghosts_only", "exact", "seed", "threads", "threshold", "method", "layers",
-                  "select", "starburst", "coating", "fresnel", "iris_texture", "dust",
-                  "per_light", "piecewise", "target_px")
+                  "refit", "focus")  # not the f-number: kernels serve every stop (kernel_lens)
+RENDER_OPTIONS = (*KERNEL_OPTIONS, "fstop", "samples", "width", "height", "blades",
+                  "iris_rotation_deg", "ghosts_only", "exact", "seed", "threads",
+                  "threshold", "method", "layers", "select", "starburst", "coating",
+                  "fresnel", "iris_texture", "dust", "per_light", "piecewise", "target_px")
 
 
 def check_values(values: dict) -> dict:

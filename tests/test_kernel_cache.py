@@ -49,6 +49,21 @@ def test_renamed_or_recoated_lens_derives_and_compiles_nothing(doublet, monkeypa
     assert recoated.ghost_image.sum() < first.ghost_image.sum()
 
 
+def test_other_fstops_derive_and_compile_nothing(double_gauss, monkeypatch):
+    """Stopping down changes only the stop: one kernel set serves every f-number (the
+    renderer clips the kernels' stop outputs with the stop it renders)."""
+    options = {"width": 96, "height": 54, "wavelengths": 1, "ghosts": ((4, 2),)}
+    wide = render_scene(double_gauss, PointLight(5, 2.5), fstop=8.0, **options)
+    driver = importlib.import_module("flaregen.render.driver")
+
+    def no_derivation(*args, **kwargs):
+        raise AssertionError("the kernels were derived again")
+
+    monkeypatch.setattr(driver, "lens_kernels", no_derivation)
+    narrow = render_scene(double_gauss, PointLight(5, 2.5), fstop=16.0, **options)
+    assert 0 < narrow.image.sum() < wide.image.sum()
+
+
 def test_ghost_selection_keeps_the_brightest(double_gauss):
     every = lens_paths(double_gauss, primary=False, bounces=(4,))
     top = lens_paths(double_gauss, primary=False, bounces=(4,), select="top:50")

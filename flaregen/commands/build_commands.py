@@ -10,7 +10,7 @@ from ..codegen import GeneratedSources, generate
 from ..errors import OptionError
 from ..kernels import lens_kernels
 from ..lens import load_lens
-from ..lens.adjust import adjusted
+from ..lens.adjust import kernel_lens
 from ..progress import Progress
 from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_args
 
@@ -24,7 +24,7 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
     with ``per_light`` (field angles in degrees) the per-light kernels of that light, with
     ``piecewise`` pieces over positions and directions (:mod:`flaregen.perlight`), both
     fitted to ``target_px``."""
-    lens = adjusted(load_lens(lens_name), values["fstop"], values["focus"])
+    lens = kernel_lens(load_lens(lens_name), values["focus"])
     if per_light is not None or piecewise:
         systems = _fitted_systems(lens, values, per_light, target_px, progress)
     else:

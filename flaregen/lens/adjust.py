@@ -19,7 +19,7 @@ from ..errors import OptionError
 from . import paraxial
 from .model import Lens
 
-__all__ = ["adjusted", "f_number", "pupil_radius", "with_focus", "with_fstop"]
+__all__ = ["adjusted", "f_number", "kernel_lens", "pupil_radius", "with_focus", "with_fstop"]
 
 DESIGN_WAVELENGTH_NM = 550.0
 
@@ -76,6 +76,13 @@ def with_focus(lens: Lens, distance_mm: float) -> Lens:
                           f"(paraxial image at {image:.4g} mm); focus farther away")
     return replace(lens, object_distance=float(distance_mm),
                    sensor_z=float(sum(thick[:-1]) + image))
+
+
+def kernel_lens(lens: Lens, focus: float | None = None) -> Lens:
+    """The lens a render's kernels are built for: focused at ``focus`` mm, at its own full
+    aperture. Stopping down changes only the stop, and the renderer clips the kernels' stop
+    outputs with the stop it renders, so one kernel set serves every f-number."""
+    return adjusted(lens, None, focus)
 
 
 def adjusted(lens: Lens, fstop: float | None = None, focus: float | None = None) -> Lens:

@@ -33,7 +33,7 @@ from ..errors import OptionError
 from ..ghosts import path_transmission
 from ..kernels import kernel_name, lens_kernels, lens_paths, render_wavelengths
 from ..lens import load_lens
-from ..lens.adjust import adjusted, pupil_radius
+from ..lens.adjust import kernel_lens, pupil_radius, with_fstop
 from ..lens.coating import coating_from_text, mixed_coatings
 from ..lens.identity import optical_key
 from ..lens.model import Lens
@@ -468,7 +468,8 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     settings = _settings(settings, options)
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
     full_aperture = lens.entrance_radius
-    lens = adjusted(lens, settings.fstop, settings.focus)
+    optics = kernel_lens(lens, settings.focus)  # the kernels serve every f-number
+    lens = optics if settings.fstop is None else with_fstop(optics, settings.fstop)
     wls = render_wavelengths(settings.wavelengths)
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
                        settings.select)
@@ -477,7 +478,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     emitters, source_text = _emitters(lens, source, settings)
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
-    module = module if module is not None else _module(lens, settings, paths, jacobian,
+    module = module if module is not None else _module(optics, settings, paths, jacobian,
                                                        progress, emitters)
     # layers are named from every path, so that the lights of a per-light render share them
     names, layer_of = _layer_names(paths, lens, settings.layers)

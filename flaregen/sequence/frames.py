@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..build import build_counts
 from ..errors import FlaregenError, ImageError
-from ..lens.adjust import adjusted
+from ..lens.adjust import kernel_lens
 from ..lens.identity import optical_key
 from ..render.driver import render_scene
 from ..render.exposure import auto_exposure_ev
@@ -100,7 +100,7 @@ def render_frame(frame: Frame, module=None, local_directory: str | None = None,
         from distributed import get_worker
 
         from .ship import load_shipped
-        own = optical_key(adjusted(frame.lens, frame.settings.fstop, frame.settings.focus))
+        own = optical_key(kernel_lens(frame.lens, frame.settings.focus))
         if own != module.kernel_key or own != frame.kernel_key:
             raise FlaregenError(f"frame {frame.number}: the shipped module was built for "
                                 "other optics than this frame's")

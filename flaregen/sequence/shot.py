@@ -50,7 +50,7 @@ from pathlib import Path
 from .._version import __version__
 from ..errors import FlaregenError, ShotError
 from ..lens import load_lens
-from ..lens.adjust import adjusted
+from ..lens.adjust import adjusted, kernel_lens
 from ..lens.identity import optical_key
 from ..lens.model import Lens
 from ..parsing import parse_toml
@@ -166,7 +166,7 @@ class Shot:
             settings = settings.validated()
             lens = adjusted(self.lens, settings.fstop, settings.focus)
             emitters_from_lights(lens, list(lights))  # each light inside the field
-            kernel_key = optical_key(lens)
+            kernel_key = optical_key(kernel_lens(self.lens, settings.focus))
         except FlaregenError as exc:
             raise ShotError(f"{self.source}: frame {number}: {exc}") from None
         return Frame(number, self.frame_path(number), self.lens, lights, settings,
