@@ -1,4 +1,5 @@
-"""Render benchmark: the raster method against the splat method at equal noise, in one run.
+"""Render benchmark: the raster method against the splat method at equal noise, and the
+kernels against the native exact tracer (``--exact``), in one run.
 
 Takes a scene (lens, light and render options; default: the default scene at a given size);
 renders it with the raster method (median of ``repeats`` runs, warm kernels) and with the
@@ -9,7 +10,9 @@ a plane, over the raster image's mean there; the ghosts' own edges and gradients
 the difference). The raster image's own noise is bounded by ``target_noise`` (0.005, the
 bound the tests check on single ghosts); the bench extrapolates the splat samples (noise ~
 1 / sqrt(N)) and time (linear in N above its fixed cost) needed to reach it. Reports the native time
-split (grid evaluation in the kernels, rasterisation, accumulation) and ns per covered pixel.
+split (grid evaluation in the kernels, rasterisation, accumulation) and ns per covered pixel,
+and the exact render of the same scene: its time over the raster render's (median of
+``repeats`` each) and the two images' cosine and energy ratio.
 """
 
 from __future__ import annotations
@@ -76,6 +79,11 @@ class RenderBench:
     splat_samples_at_target: float
     splat_seconds_at_target: float
     speedup_at_equal_noise: float
+    exact_seconds: float
+    exact_native_seconds: float
+    exact_over_poly: float      # exact render time / raster render time (wall, medians)
+    exact_cosine: float         # image cosine, kernels against the exact tracer
+    exact_energy_ratio: float   # image energy, kernels over the exact tracer
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -84,7 +92,7 @@ class RenderBench:
 def run_render_bench(lens, light, options: dict, samples: int = 400_000, repeats: int = 3,
                      target_noise: float = 0.005, progress=None) -> RenderBench:
     """Raster and splat on one scene, timed in this run (see the module docstring)."""
-    from .render import render_scene
+    from .render import compare_images, render_scene
 
     say = progress or (lambda text: None)
     render_scene(lens, light, method="raster", **options)  # warm: kernels built
@@ -110,6 +118,15 @@ def run_render_bench(lens, light, options: dict, samples: int = 400_000, repeats
     target = target_noise
     needed = samples * (splat_noise / target) ** 2
     at_target = fixed + (splat_seconds - fixed) * needed / samples
+    say("exact")
+    exact_runs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        exact = render_scene(lens, light, method="raster", exact=True, **options)
+        exact_runs.append((time.perf_counter() - t, exact))
+    exact_wall = statistics.median(r[0] for r in exact_runs)
+    exact = exact_runs[-1][1]
+    metrics = compare_images(raster.image, exact.image)
     s = raster.stats
     return RenderBench(
         width=raster.image.shape[1], height=raster.image.shape[0],
@@ -121,4 +138,7 @@ def run_render_bench(lens, light, options: dict, samples: int = 400_000, repeats
         raster_ns_per_pixel=1e9 * s["raster_seconds"] / max(s["pixels"], 1),
         raster_noise=target_noise, splat_samples=samples, splat_seconds=splat_seconds,
         splat_noise=splat_noise, target_noise=target, splat_samples_at_target=needed,
-        splat_seconds_at_target=at_target, speedup_at_equal_noise=at_target / wall)
+        splat_seconds_at_target=at_target, speedup_at_equal_noise=at_target / wall,
+        exact_seconds=exact_wall, exact_native_seconds=exact.stats["native_seconds"],
+        exact_over_poly=exact_wall / wall, exact_cosine=metrics.cosine,
+        exact_energy_ratio=float(raster.image.sum() / exact.image.sum()))

@@ -135,6 +135,9 @@ def _render_bench(args) -> int:
           f"{r.splat_noise:.4f}; to reach noise {r.target_noise:.4f} it needs about "
           f"{r.splat_samples_at_target:.3g} samples and {r.splat_seconds_at_target:.1f} s "
           f"(extrapolated): raster is {r.speedup_at_equal_noise:.0f}x faster at equal noise")
+    print(f"exact: {r.exact_seconds:.2f} s (native {r.exact_native_seconds:.2f} s), "
+          f"{r.exact_over_poly:.1f}x the raster render; kernels against it: cosine "
+          f"{r.exact_cosine:.6f}, energy {r.exact_energy_ratio:.5f}")
     if args.json:
         Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
         print(f"wrote {args.json}")
