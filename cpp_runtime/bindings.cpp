@@ -1,10 +1,10 @@
-// flaregen native module: pybind11 bindings over the kernel registry (fg_registry), the
-// benchmark timers and the renderer. This unit does not depend on any generated kernel, so
-// it is compiled once per (pybind11, Python, compiler, flags) and cached; each module links
-// it with its own kernel and registry objects.
+// flaregen._core: the prebuilt renderer core (pip install builds it with CMake; see
+// CMakeLists.txt). pybind11 bindings over kernel libraries (fg_library.hpp: the generated
+// units and registry that flaregen compiles at run time and this core loads by path), the
+// benchmark timers and the renderer. Nothing here depends on a lens.
 //
-// Only module-level functions are bound (no classes), so that several flaregen modules can be
-// imported into one process side by side.
+// A KernelLibrary object holds its library open; every call goes through its own registry
+// table, so several libraries are used side by side in one process.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -19,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "fg_library.hpp"
 #include "flaregen_kernel.h"
 #include "render.hpp"
 
@@ -26,23 +27,13 @@ namespace py = pybind11;
 
 namespace {
 
+using flaregen_render::KernelLibrary;
 using flaregen_render::now_ns;
 
-const fg_kernel_info& kernel_at(int index) {
-    int count = 0;
-    const fg_kernel_info* table = fg_registry(&count);
-    if (index < 0 || index >= count)
-        throw std::out_of_range("kernel index " + std::to_string(index) + " outside 0.." +
-                                std::to_string(count - 1));
-    return table[index];
-}
-
-py::list registry() {
-    int count = 0;
-    const fg_kernel_info* table = fg_registry(&count);
+py::list registry(const KernelLibrary& lib) {
     py::list out;
-    for (int i = 0; i < count; ++i) {
-        const fg_kernel_info& k = table[i];
+    for (int i = 0; i < lib.count(); ++i) {
+        const fg_kernel_info& k = lib.at(i);
         const fg_unit_info& u = *k.unit;
         py::dict d;
         d["name"] = k.name;
@@ -66,11 +57,7 @@ py::list registry() {
     return out;
 }
 
-int unit_count() {
-    int count = 0;
-    fg_units(&count);
-    return count;
-}
+int unit_count(const KernelLibrary& lib) { return lib.unit_count(); }
 
 // A (rows, n) C-contiguous array of T, checked; returns row pointers. Inputs may be
 // read-only; outputs must be writeable.
@@ -135,8 +122,9 @@ void evaluate_t(const fg_kernel_info& k, py::array& inputs, py::array& outputs, 
     run_batch<T>(k, in, out, n, threads);
 }
 
-void evaluate(int index, py::array inputs, py::array outputs, int threads) {
-    const fg_kernel_info& k = kernel_at(index);
+void evaluate(const KernelLibrary& lib, int index, py::array inputs, py::array outputs,
+              int threads) {
+    const fg_kernel_info& k = lib.at(index);
     if (k.unit->batch_f32)
         evaluate_t<float>(k, inputs, outputs, threads);
     else
@@ -160,8 +148,9 @@ void evaluate_scalar_t(const fg_kernel_info& k, py::array& inputs, py::array& ou
     for (long r = 0; r < n; ++r) call_scalar<T>(k, in + r * k.unit->n_inputs, out + r * k.unit->n_outputs);
 }
 
-void evaluate_scalar(int index, py::array inputs, py::array outputs) {
-    const fg_kernel_info& k = kernel_at(index);
+void evaluate_scalar(const KernelLibrary& lib, int index, py::array inputs,
+                     py::array outputs) {
+    const fg_kernel_info& k = lib.at(index);
     if (k.unit->scalar_f32)
         evaluate_scalar_t<float>(k, inputs, outputs);
     else
@@ -219,9 +208,9 @@ std::vector<double> timed_runs(const fg_kernel_info& k, const std::vector<T*>& i
     return times;
 }
 
-std::vector<double> time_batch(int index, py::array inputs, py::array outputs, int repeats,
-                               int threads) {
-    const fg_kernel_info& k = kernel_at(index);
+std::vector<double> time_batch(const KernelLibrary& lib, int index, py::array inputs,
+                               py::array outputs, int repeats, int threads) {
+    const fg_kernel_info& k = lib.at(index);
     std::vector<double> times;
     auto body = [&](auto tag) {
         using T = decltype(tag);
@@ -236,13 +225,14 @@ std::vector<double> time_batch(int index, py::array inputs, py::array outputs, i
 }
 
 // Nanoseconds per ray of per-ray (scalar) calls over AoS data.
-std::vector<double> time_scalar(int index, py::array inputs, py::array outputs, int repeats) {
+std::vector<double> time_scalar(const KernelLibrary& lib, int index, py::array inputs,
+                                py::array outputs, int repeats) {
     std::vector<double> times;
-    evaluate_scalar(index, inputs, outputs);  // warm-up and argument check
+    evaluate_scalar(lib, index, inputs, outputs);  // warm-up and argument check
     long n = inputs.shape(0);
     for (int r = 0; r < repeats; ++r) {
         double t0 = now_ns();
-        evaluate_scalar(index, inputs, outputs);
+        evaluate_scalar(lib, index, inputs, outputs);
         times.push_back((now_ns() - t0) / double(n));
     }
     return times;
@@ -317,20 +307,35 @@ std::vector<double> fma_peak(int repeats, long iterations) {
 
 }  // namespace
 
-PYBIND11_MODULE(_flaregen_native, m) {
-    m.doc() = "flaregen generated kernels, benchmark timers and renderer";
-    m.def("registry", &registry, "metadata of every kernel in this module");
-    m.def("unit_count", &unit_count, "number of compiled units (structures) in this module");
-    m.def("evaluate", &evaluate, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
-          py::arg("threads") = 1,
-          "batch evaluation: inputs (n_inputs, N), outputs (n_outputs, N), in place");
-    m.def("evaluate_scalar", &evaluate_scalar, py::arg("index"), py::arg("inputs"),
-          py::arg("outputs"), "per-ray calls: inputs (N, n_inputs), outputs (N, n_outputs)");
-    m.def("time_batch", &time_batch, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
-          py::arg("repeats"), py::arg("threads") = 1, "ns per ray of repeated batch runs");
-    m.def("time_scalar", &time_scalar, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
-          py::arg("repeats"), "ns per ray of repeated per-ray calls");
-    m.def("fma_peak", &fma_peak, py::arg("repeats") = 5, py::arg("iterations") = 20000000,
-          "measured float32 FMA throughput of one core (G FMA/s) per repeat");
-    flaregen_render::bind_module(m);
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "flaregen's prebuilt core: kernel libraries, benchmark timers and the renderer";
+    m.attr("ABI_VERSION") = FG_ABI_VERSION;
+    m.attr("ABI_DIGEST") = FG_CORE_ABI_DIGEST;
+    m.attr("SOURCE_DIGEST") = FG_CORE_SOURCE_DIGEST;
+    auto& library_error = py::register_exception<flaregen_render::LibraryError>(
+        m, "KernelLibraryError", PyExc_ImportError);
+    py::register_exception<flaregen_render::AbiError>(m, "KernelAbiError", library_error.ptr());
+    py::class_<KernelLibrary> lib(m, "KernelLibrary", py::dynamic_attr(),
+                                  "a kernel library opened by path (no path: no kernels)");
+    lib.def(py::init<>());
+    lib.def(py::init([](const std::string& path) {
+                return std::make_unique<KernelLibrary>(path, FG_CORE_ABI_DIGEST);
+            }),
+            py::arg("path"));
+    lib.def_property_readonly("path", &KernelLibrary::path);
+    lib.def("registry", &registry, "metadata of every kernel in this library");
+    lib.def("unit_count", &unit_count, "number of compiled units (structures) in this library");
+    lib.def("evaluate", &evaluate, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
+            py::arg("threads") = 1,
+            "batch evaluation: inputs (n_inputs, N), outputs (n_outputs, N), in place");
+    lib.def("evaluate_scalar", &evaluate_scalar, py::arg("index"), py::arg("inputs"),
+            py::arg("outputs"), "per-ray calls: inputs (N, n_inputs), outputs (N, n_outputs)");
+    lib.def("time_batch", &time_batch, py::arg("index"), py::arg("inputs"), py::arg("outputs"),
+            py::arg("repeats"), py::arg("threads") = 1, "ns per ray of repeated batch runs");
+    lib.def("time_scalar", &time_scalar, py::arg("index"), py::arg("inputs"),
+            py::arg("outputs"), py::arg("repeats"), "ns per ray of repeated per-ray calls");
+    lib.def_static("fma_peak", &fma_peak, py::arg("repeats") = 5,
+                   py::arg("iterations") = 20000000,
+                   "measured float32 FMA throughput of one core (G FMA/s) per repeat");
+    flaregen_render::bind_module(m, lib);
 }

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "fg_library.hpp"
 #include "fg_render.hpp"
 
 namespace flaregen_render {
@@ -184,16 +185,16 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
 
 }  // namespace bind
 
-// render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress,
-//        reflectance (rows, 2, samples), texture (h, w))
-//   -> (list of layer images (H, W, 3) float32, stats)
-inline py::tuple render_py(py::dict config, py::array jobs, py::array emitters, py::array probes,
+// library.render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress,
+//                reflectance (rows, 2, samples), texture (h, w))
+//   -> (list of layer images (H, W, 3) float32, stats); jobs name kernels of `library`.
+inline py::tuple render_py(const KernelLibrary& library, py::dict config, py::array jobs, py::array emitters, py::array probes,
                            py::array spectra, py::array rgb, py::object exact,
                            py::object progress, py::object reflectance, py::object texture) {
     Plan plan = bind::read_plan(config, jobs, emitters, probes, spectra, rgb);
     bind::read_tables(plan, reflectance, texture);
-    int count = 0;
-    const fg_kernel_info* registry = fg_registry(&count);
+    const int count = library.count();
+    const fg_kernel_info* registry = library.kernels();
     std::vector<KernelShape> shapes;
     for (int i = 0; i < count; ++i)
         shapes.push_back({registry[i].unit->n_inputs, registry[i].unit->n_outputs});
@@ -266,10 +267,10 @@ inline py::tuple render_py(py::dict config, py::array jobs, py::array emitters, 
     return py::make_tuple(layers, stats);
 }
 
-inline void bind_module(py::module_& m) {
+inline void bind_module(py::module_& m, py::class_<KernelLibrary>& library) {
     py::register_exception<PlanError>(m, "PlanError", PyExc_ValueError);
     py::register_exception<Cancelled>(m, "Cancelled", PyExc_RuntimeError);
-    m.def("render", &render_py, py::arg("config"), py::arg("jobs"), py::arg("emitters"),
+    library.def("render", &render_py, py::arg("config"), py::arg("jobs"), py::arg("emitters"),
           py::arg("probes"), py::arg("spectra"), py::arg("rgb"), py::arg("exact") = py::none(),
           py::arg("progress") = py::none(), py::arg("reflectance") = py::none(),
           py::arg("texture") = py::none(),

@@ -15,6 +15,7 @@ single-line message and exit status 2. Errors about user input also derive from
     ├── FitError(ValueError)            a refit that cannot be done (too few valid samples)
     ├── CompilerNotFoundError           no C++ compiler
     ├── CompilationError                the compiler failed; carries the command and log path
+    ├── CoreError                       the prebuilt renderer core is missing or stale
     └── CacheError                      the build cache cannot be used (unwritable, not a
                                         folder, a lock not obtained in time)
 
@@ -28,6 +29,7 @@ __all__ = [
     "CacheWarning",
     "CompilationError",
     "CompilerNotFoundError",
+    "CoreError",
     "FitError",
     "FlaregenError",
     "GhostError",
@@ -97,6 +99,11 @@ class CompilationError(FlaregenError):
         super().__init__(f"{message}\n  command: {' '.join(cmd)}\n  compiler log: {log_path}")
         self.cmd = cmd
         self.log_path = log_path
+
+
+class CoreError(FlaregenError):
+    """The renderer core extension ``flaregen._core`` is not built, or was built from other
+    C++ sources than those installed; the message says what to run."""
 
 
 class CacheError(FlaregenError):

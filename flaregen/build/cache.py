@@ -424,12 +424,16 @@ class Cache:
             return None
         return json.loads((self.module_dir(key) / MANIFEST).read_text())
 
-    def unpublish(self, key: str, so: Path) -> None:
+    def unpublish(self, key: str, so: Path, reason: str | None = None) -> None:
         """Remove the published module ``key`` if it is still the one at ``so`` (takes the
-        key's lock: do not call while holding it)."""
+        key's lock: do not call while holding it); with a ``reason``, quarantine it with a
+        warning that gives the reason instead."""
         with self.lock(key):
             if self.published(key) == so:
-                self._discard(self.module_dir(key))
+                if reason is None:
+                    self._discard(self.module_dir(key))
+                else:
+                    self._quarantine([self.module_dir(key)], reason)
 
     def publish(self, stage: Path, key: str, so_name: str, manifest: dict) -> Path:
         """Write the manifest into ``stage`` (last), then rename ``stage`` to ``modules/<key>``.

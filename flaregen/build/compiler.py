@@ -22,7 +22,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import sysconfig
 import threading
 import warnings
 from dataclasses import dataclass
@@ -41,7 +40,6 @@ __all__ = [
     "compile_timeout",
     "env_seconds",
     "find_compiler",
-    "include_dirs",
     "link_flags",
     "link_shared",
     "portable_flags",
@@ -175,16 +173,6 @@ def portable_flags(compiler: Compiler, flags: tuple[str, ...]) -> tuple[str, ...
     return tuple(f for f in flags if f not in dropped)
 
 
-def include_dirs(runtime_dir: Path, bindings: bool) -> tuple[Path, ...]:
-    """Include directories of a unit: the runtime headers, plus pybind11 and Python headers
-    for the bindings unit (kernel units must not depend on them)."""
-    if not bindings:
-        return (runtime_dir,)
-    import pybind11
-
-    return (runtime_dir, Path(pybind11.get_include()), Path(sysconfig.get_paths()["include"]))
-
-
 def compile_object(compiler: Compiler, source: Path, output: Path, flags: tuple[str, ...],
                    includes: tuple[Path, ...], log_path: Path, label: str,
                    processes: Processes | None = None) -> None:
@@ -206,7 +194,7 @@ def link_shared(compiler: Compiler, objects: list[Path], output: Path,
 
 
 def link_flags(flags: tuple[str, ...]) -> tuple[str, ...]:
-    """The link command's flags: the compile flags plus what makes a Python extension."""
+    """The link command's flags: the compile flags plus what makes a shared library."""
     extra = ("-shared", "-undefined", "dynamic_lookup") if sys.platform == "darwin" else (
         "-shared",)
     return (*flags, *extra)

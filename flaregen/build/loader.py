@@ -1,41 +1,37 @@
-"""Import a built extension from its explicit path.
+"""Open a kernel library from its explicit path, through the prebuilt core.
 
-Takes the path of a ``_flaregen_native`` shared library and its cache key; returns the module
-object. It uses importlib's extension loader directly: no chdir, no ``sys.path`` edit, and
-nothing is left in ``sys.modules``.
-
-Every module defines ``PyInit__flaregen_native``, so the import name must end in
-``._flaregen_native``; it is prefixed with a per-key package name
-(``flaregen_native_<key>._flaregen_native``) because pybind11 3 caches modules by import name:
-under one shared name, importing a second module would re-run its init on the first one's
-module object and silently replace the first module's functions.
+Takes the path of a linked kernel library; returns the core's ``KernelLibrary`` over it,
+which holds the library open (``dlopen`` with ``RTLD_LOCAL``, so that the libraries of several
+modules live side by side in one process) for as long as it lives. The core checks the
+library's ABI stamp before it calls anything in it: a library stamped for another ABI version
+or kernel header raises :class:`AbiRefused`; one that does not load at all (e.g. an undefined
+symbol) raises ImportError.
 """
 
 from __future__ import annotations
 
-import importlib.machinery
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
-__all__ = ["MODULE_NAME", "import_name", "load_extension"]
+from .core import core
 
-MODULE_NAME = "_flaregen_native"
+__all__ = ["LIBRARY_NAME", "AbiRefused", "empty_library", "load_library"]
 
-
-def import_name(key: str) -> str:
-    """The import name of the module with cache key ``key``."""
-    return f"flaregen_native_{key[:32]}.{MODULE_NAME}"
+LIBRARY_NAME = "flaregen_kernels.so"
 
 
-def load_extension(path: Path, key: str) -> ModuleType:
-    """Import the extension module in the file ``path`` under :func:`import_name`."""
-    name = import_name(key)
-    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
-    module = importlib.util.module_from_spec(spec)
-    loader.exec_module(module)
-    if sys.modules.get(name) is module:  # single-phase-init extensions register themselves
-        del sys.modules[name]
-    return module
+class AbiRefused(Exception):
+    """A kernel library built for another ABI or core: refused, never called."""
+
+
+def load_library(path: Path):
+    """The core's ``KernelLibrary`` over the kernel library in the file ``path``."""
+    native = core()
+    try:
+        return native.KernelLibrary(str(path))
+    except native.KernelAbiError as exc:
+        raise AbiRefused(str(exc)) from None
+
+
+def empty_library():
+    """A ``KernelLibrary`` without kernels (for renders whose jobs run the exact tracer)."""
+    return core().KernelLibrary()

@@ -1,8 +1,9 @@
-"""The Python face of a built native module: kernel metadata and checked evaluation.
+"""The Python face of a built kernel library: kernel metadata and checked evaluation.
 
-Takes the imported extension (its ``registry()``, ``evaluate`` and ``evaluate_scalar``) and
-build facts; gives :class:`Module`, whose ``kernels`` are frozen :class:`KernelInfo` records
-and whose ``evaluate*`` methods check shapes and dtypes before calling into C++:
+Takes the core's ``KernelLibrary`` over the library (its ``registry()``, ``evaluate`` and
+``evaluate_scalar``; also ``render`` and the benchmark timers) and build facts; gives
+:class:`Module`, whose ``kernels`` are frozen :class:`KernelInfo` records and whose
+``evaluate*`` methods check shapes and dtypes before calling into C++:
 
 - ``evaluate(name, X)``: rays as rows, ``X`` of shape (N, n_inputs), any real dtype; returns
   (N, n_outputs) in the kernel's dtype (converted and transposed around the batch kernel).
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
@@ -54,13 +54,14 @@ class KernelInfo(KernelSpec):
 
 @dataclass(frozen=True, eq=False)
 class Module:
-    """A built, imported module: ``native`` the extension, ``path`` its file, ``key`` the
+    """A built, loaded module: ``native`` the core's ``KernelLibrary`` over it (it holds the
+    library open), ``path`` the library's file (None without kernels), ``key`` the
     cache key, ``from_cache`` True when this build compiled nothing, ``build_seconds`` the
     time the build call took, ``kernels`` the registry (each names the compiled unit of its
     structure: kernels with equal structure share one)."""
 
-    native: ModuleType
-    path: Path
+    native: object
+    path: Path | None
     key: str
     from_cache: bool
     build_seconds: float
@@ -71,7 +72,7 @@ class Module:
         object.__setattr__(self, "_by_name", {k.name: k for k in self.kernels})
 
     @classmethod
-    def wrap(cls, native: ModuleType, path: Path, key: str, from_cache: bool,
+    def wrap(cls, native, path: Path, key: str, from_cache: bool,
              build_seconds: float) -> Module:
         """A Module over ``native``, reading its registry."""
         kernels = tuple(KernelInfo.from_registry(i, entry)

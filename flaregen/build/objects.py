@@ -3,10 +3,9 @@
 Takes a :class:`~flaregen.build.signature.BuildPlan`, the compiler, the cache, a job count
 and an optional progress callback; returns the object file of every unit (in plan order).
 Units already in ``objects/`` are not compiled. Each compilation holds the lock of its object
-key and re-checks, so processes sharing a cache compile a unit (notably the slow bindings)
-once. The bindings unit, the slowest, is submitted first. A cached object that does not match
-its recorded sha256 is quarantined (with a warning, from the calling thread) and compiled
-again. If the build fails or is interrupted, the compilers still running are killed.
+key and re-checks, so processes sharing a cache compile a unit once. A cached object that
+does not match its recorded sha256 is quarantined (with a warning, from the calling thread)
+and compiled again. If the build fails or is interrupted, the compilers still running are killed.
 """
 
 from __future__ import annotations
@@ -57,7 +56,6 @@ def compile_units(plan: BuildPlan, compiler: Compiler, cache: Cache, jobs: int,
 
 def _compile_all(units: list[Unit], compiler: Compiler, flags: tuple[str, ...], cache: Cache,
                  jobs: int, report: Callable[[str], None]) -> None:
-    units.sort(key=lambda u: not u.bindings)
     processes = Processes()
     with cf.ThreadPoolExecutor(max_workers=max(1, min(jobs, len(units)))) as pool:
         futures = {pool.submit(_compile_one, u, compiler, flags, cache, processes): u

@@ -1,7 +1,7 @@
 """Compile while deriving: a cold build's compilations start before its sources are done.
 
 :class:`Pipeline` takes the cache, compiler and flags of a build; on entry it starts
-compiling the runtime's bindings unit (it depends on no lens) in a background thread, and
+compiling the kernel library's ABI stamp (it depends on no lens) in a background thread, and
 :meth:`Pipeline.kernels_ready` takes a path's finished kernels as soon as they exist and
 starts compiling the unit of every structure not seen before, while the caller goes on
 deriving the next paths. Each unit is compiled into the object cache under the key the final
@@ -51,9 +51,9 @@ class Pipeline:
         self.started: list[str] = []
 
     def __enter__(self) -> Pipeline:
-        bindings = plan_build((("pipeline_probe.cpp", ""),), self.compiler, self.flags,
-                              self.runtime).units[0]
-        self._submit(bindings)
+        stamp = plan_build((("pipeline_probe.cpp", ""),), self.compiler, self.flags,
+                           self.runtime).units[0]  # the runtime's unit: the ABI stamp
+        self._submit(stamp)
         return self
 
     def __exit__(self, exc_type, *exc) -> None:

@@ -1,17 +1,17 @@
 """Cache keys: a content hash of everything that reaches the compiler, computed without it.
 
 Takes generated sources, the compiler, the flags and the runtime directory; returns a
-:class:`BuildPlan`: one :class:`Unit` per translation unit (each ``.cpp`` of the sources, and
-the runtime's ``bindings.cpp``) with its object key, and the module key over them.
+:class:`BuildPlan`: one :class:`Unit` per translation unit of a kernel library (each ``.cpp``
+of the sources, and the library's ABI stamp ``fg_abi.cpp``) with its object key, and the
+library's key over them.
 
-An object key hashes the unit's text, the runtime headers it can include (every ``*.h`` and
-``*.hpp`` for the bindings unit; the kernel ABI headers ``flaregen_kernel*.h`` for generated
-units, so a renderer change recompiles only the bindings), the generated non-``.cpp`` files
-(for generated units), the flags, the compiler's version line,
-the host CPU (when a flag says ``native``), flaregen's version and, for the bindings unit,
-pybind11's and Python's versions and the extension suffix. The module key hashes the object
-keys (by file name) and the link flags. Include directories' paths are left out: their
-contents are covered by the texts and versions.
+An object key hashes the unit's text, the kernel ABI headers it can include
+(``flaregen_kernel*.h``; the renderer's headers are the prebuilt core's, so a renderer change
+recompiles nothing here), the ABI stamp (``FG_ABI_VERSION`` and the kernel header's
+sha256), the generated non-``.cpp`` files (for generated units), the flags, the compiler's
+version line, the host CPU (when a flag says ``native``) and flaregen's version. The library
+key hashes the object keys (by file name) and the link flags. Include directories' paths are
+left out: their contents are covered by the texts and versions.
 """
 
 from __future__ import annotations
@@ -19,73 +19,69 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-import sys
-import sysconfig
 from dataclasses import dataclass
 from pathlib import Path, PurePath
 
 from .._version import __version__
 from ..errors import InputError
-from .compiler import Compiler, include_dirs, link_flags
+from .compiler import Compiler, link_flags
+from .core import KERNEL_HEADER, abi_stamp
 
-__all__ = ["BINDINGS", "BuildPlan", "Unit", "plan_build"]
+__all__ = ["STAMP", "BuildPlan", "Unit", "plan_build"]
 
-BINDINGS = "bindings.cpp"
+STAMP = "fg_abi.cpp"  # the ABI stamp unit every kernel library is linked with
 KERNEL_HEADERS = "flaregen_kernel"  # flaregen_kernel.h, flaregen_kernel_impl.h
-_HEADER_SUFFIXES = (".h", ".hpp")
 
 
 @dataclass(frozen=True)
 class Unit:
     """One translation unit: ``name`` its file name, ``key`` its object key, ``side_files``
-    the generated files it may include (written beside it), ``bindings`` True for the
-    runtime's bindings unit."""
+    the generated files it may include (written beside it), ``runtime`` True for the ABI
+    stamp (a unit of the runtime, not of the sources)."""
 
     name: str
     text: str
     key: str
     includes: tuple[Path, ...]
     side_files: tuple[tuple[str, str], ...] = ()
-    bindings: bool = False
+    runtime: bool = False
 
 
 @dataclass(frozen=True)
 class BuildPlan:
-    """What one module build compiles (``units``, bindings first) and links, and its key."""
+    """What one kernel library build compiles (``units``, the ABI stamp first) and links,
+    its key, and the ABI stamp (version, kernel header digest) it is built for."""
 
     units: tuple[Unit, ...]
     flags: tuple[str, ...]
     link_flags: tuple[str, ...]
     key: str
+    abi: tuple[int, str] = (0, "")
 
 
 def plan_build(files: tuple[tuple[str, str], ...], compiler: Compiler, flags: tuple[str, ...],
                runtime_dir: Path) -> BuildPlan:
-    """Keys of every unit and of the module for ``files`` ((name, text) pairs)."""
+    """Keys of every unit and of the library for ``files`` ((name, text) pairs)."""
+    from ..codegen.emit import abi_stamp_text
+
     sources, side = _split(files)
-    headers = _headers_digest(runtime_dir)
+    headers = _kernel_headers(runtime_dir)
+    version, digest = abi_stamp(runtime_dir)
     common = {"flags": list(flags), "compiler": compiler.version, "flaregen": __version__,
-              "host": _host(flags)}
-    # kernel units include only the kernel ABI headers; the bindings unit includes them all
-    kernel_headers = [h for h in headers if PurePath(h[0]).name.startswith(KERNEL_HEADERS)]
-    bindings_path = runtime_dir / BINDINGS
-    if not bindings_path.is_file():
-        raise InputError(f"runtime directory {runtime_dir} has no {BINDINGS}")
-    bindings_text = bindings_path.read_text()
-    units = [Unit(BINDINGS, bindings_text,
-                  _digest({**common, "headers": headers, "source": _sha(bindings_text),
-                           **_python_versions()}),
-                  include_dirs(runtime_dir, True), bindings=True)]
+              "host": _host(flags), "headers": headers, "abi": [version, digest]}
+    includes = (runtime_dir,)
+    stamp = abi_stamp_text(digest)
+    units = [Unit(STAMP, stamp, _digest({**common, "source": _sha(stamp)}), includes,
+                  runtime=True)]
     side_digest = [[name, _sha(text)] for name, text in side]
     for name, text in sources:
-        key = _digest({**common, "headers": kernel_headers, "source": _sha(text),
-                       "side_files": side_digest})
-        units.append(Unit(name, text, key, include_dirs(runtime_dir, False), side))
+        key = _digest({**common, "source": _sha(text), "side_files": side_digest})
+        units.append(Unit(name, text, key, includes, side))
     linked = link_flags(flags)
-    # The bindings unit is named apart from the generated ones, which may also be bindings.cpp.
-    entries = sorted([("runtime/" + u.name if u.bindings else u.name), u.key] for u in units)
+    # The stamp is named apart from the generated units, which may also be fg_abi.cpp.
+    entries = sorted([("runtime/" + u.name if u.runtime else u.name), u.key] for u in units)
     key = _digest({"objects": entries, "link_flags": list(linked)})
-    return BuildPlan(tuple(units), flags, linked, key)
+    return BuildPlan(tuple(units), flags, linked, key, (version, digest))
 
 
 def _split(files) -> tuple[list[tuple[str, str]], tuple[tuple[str, str], ...]]:
@@ -107,20 +103,11 @@ def _split(files) -> tuple[list[tuple[str, str]], tuple[tuple[str, str], ...]]:
     return sorted(sources), tuple(sorted(side))
 
 
-def _headers_digest(runtime_dir: Path) -> list[list[str]]:
-    if not runtime_dir.is_dir():
-        raise InputError(f"runtime directory {runtime_dir} does not exist")
-    paths = sorted(p for p in runtime_dir.rglob("*") if p.suffix in _HEADER_SUFFIXES
-                   and p.is_file())
-    return [[p.relative_to(runtime_dir).as_posix(), _sha(p.read_bytes())] for p in paths]
-
-
-def _python_versions() -> dict[str, str]:
-    import pybind11
-
-    return {"pybind11": pybind11.__version__, "python": sys.version,
-            "ext_suffix": str(sysconfig.get_config_var("EXT_SUFFIX")),
-            "soabi": str(sysconfig.get_config_var("SOABI"))}
+def _kernel_headers(runtime_dir: Path) -> list[list[str]]:
+    if not (runtime_dir / KERNEL_HEADER).is_file():
+        raise InputError(f"runtime directory {runtime_dir} has no {KERNEL_HEADER}")
+    paths = sorted(p for p in runtime_dir.glob(KERNEL_HEADERS + "*.h") if p.is_file())
+    return [[p.name, _sha(p.read_bytes())] for p in paths]
 
 
 def _host(flags: tuple[str, ...]) -> str:

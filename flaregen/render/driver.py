@@ -164,8 +164,12 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
     """The kernel module of this render, looked up by the lens's optical content (a renamed,
     re-described or re-coated lens hits the cache) and the kernel choices (angle-dependent
     coatings add the incidence cosines of the ghosts' reflections; with ``per_light``, the
-    light's direction: :mod:`flaregen.perlight`)."""
-    from ..build import build_recipe
+    light's direction: :mod:`flaregen.perlight`). An exact render gets a module without
+    kernels: the exact tracer serves every job, so nothing is derived or compiled."""
+    from ..build import build_recipe, no_kernels
+
+    if settings.exact:
+        return no_kernels()
     from ..codegen import generate
     from ..perlight import fitted_recipe
 
