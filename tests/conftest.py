@@ -1,4 +1,5 @@
-"""Shared fixtures: the session build cache and bundled lenses (loaded once per session)."""
+"""Shared fixtures: the session build cache, the C++ compiler (tests that compile kernels skip
+without one) and bundled lenses (loaded once per session)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.fixture(scope="session")
 def cache_root(tmp_path_factory) -> Path:
-    """One build cache for the whole session: the pybind11 bindings compile once."""
+    """One build cache for the whole session: each kernel unit compiles once."""
     return tmp_path_factory.mktemp("flaregen-cache")
 
 
@@ -33,3 +34,15 @@ def doublet():
 @pytest.fixture(scope="session")
 def double_gauss():
     return fg.load_lens("double-gauss")
+
+
+@pytest.fixture(scope="session")
+def compiler():
+    """The C++ compiler that kernel libraries are built with; skips the test without one."""
+    from flaregen.build.compiler import find_compiler
+    from flaregen.errors import CompilerNotFoundError
+
+    try:
+        return find_compiler()
+    except CompilerNotFoundError as exc:
+        pytest.skip(f"no C++ compiler: {exc}")

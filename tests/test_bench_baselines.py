@@ -197,7 +197,7 @@ def test_sweep_times_the_rendered_kernels_compiled_once(monkeypatch):
 
     def counting(*args, **kwargs):
         label = kwargs.get("label", args[6] if len(args) > 6 else "")
-        if not any(word in str(label) for word in ("bindings", "registry")):
+        if not any(word in str(label) for word in ("fg_abi", "registry")):
             compiled.append(str(label))
         return real(*args, **kwargs)
 

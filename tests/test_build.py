@@ -1,12 +1,13 @@
-"""Build stage: compile, cache, lock and import hand-written kernels (tests/data/build/).
+"""Build stage: compile, cache, lock and load hand-written kernels (tests/data/build/).
 
-One session-wide cache directory is shared so that the slow bindings unit compiles once;
-every other build compiles one small unit at most. Tests that need a new module add a unique
-comment to a unit. Skipped when no C++ compiler is found.
+Kernel libraries compile at run time (the renderer core is the prebuilt flaregen._core); one
+session-wide cache directory is shared, and every build compiles one small unit at most. Tests
+that need a new module add a unique comment to a unit. Skipped when no C++ compiler is found.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import shutil
@@ -83,7 +84,8 @@ def _no_user_flags():
 
 @pytest.fixture(scope="session")
 def first_build(cache_root):
-    """The session's first build (compiles bindings.cpp); returns (module, progress calls)."""
+    """The session's first build (its ABI stamp may be cached); returns (module, progress
+    calls)."""
     calls = []
     module = build(GeneratedSources(BASE_FILES), cache_dir=cache_root,
                    progress=lambda *args: calls.append(args))
@@ -132,9 +134,9 @@ def test_first_build_compiles_and_reports_progress(first_build, cache_root):
     module, calls = first_build
     assert not module.from_cache
     assert module.path.is_file() and module.path.parent == Cache(cache_root).module_dir(module.key)
-    # bindings.cpp may come from the session cache when another test file built first
+    # fg_abi.cpp (the ABI stamp) may come from the session cache when another file built first
     labels = {label.split(" (")[0] for _, _, label in calls}
-    assert {"bindings.cpp", "registry.cpp", "link"} <= labels
+    assert {"fg_abi.cpp", "affine_f32.cpp", "product_f64.cpp", "registry.cpp", "link"} == labels
     assert [done for done, _, _ in calls] == list(range(1, len(calls) + 1))
     assert calls[-1][0] == calls[-1][1] == 5
     manifest = json.loads((module.path.parent / MANIFEST).read_text())
@@ -260,8 +262,8 @@ def test_runtime_header_change_changes_the_keys(base, cache_root, tmp_path):
 
 
 def test_renderer_header_change_keeps_the_kernel_objects(tmp_path):
-    """Kernel units include only the kernel ABI headers: editing the renderer recompiles the
-    bindings alone."""
+    """Kernel libraries include only the kernel ABI headers: editing the renderer (part of
+    the prebuilt core) changes no key, so nothing compiles at run time."""
     runtime = tmp_path / "runtime"
     shutil.copytree(runtime_dir(), runtime)
     sources = GeneratedSources(BASE_FILES)
@@ -269,8 +271,7 @@ def test_renderer_header_change_keeps_the_kernel_objects(tmp_path):
     with open(runtime / "fg_renderer.hpp", "a") as header:
         header.write("// a renderer change\n")
     after = plan_build(sources.files, COMPILER, requested_flags(None).flags, runtime)
-    changed = {u.name for u, v in zip(before.units, after.units, strict=True) if u.key != v.key}
-    assert changed == {"bindings.cpp"} and after.key != before.key
+    assert after == before
 
 
 def test_generated_header_is_part_of_the_key():
@@ -279,7 +280,7 @@ def test_generated_header_is_part_of_the_key():
     keys = plan_build(sources.files, COMPILER, requested_flags(None).flags, runtime_dir())
     other = plan_build(changed.files, COMPILER, requested_flags(None).flags, runtime_dir())
     assert keys.key != other.key
-    assert keys.units[0].key == other.units[0].key  # bindings.cpp does not see it
+    assert keys.units[0].key == other.units[0].key  # the ABI stamp does not see it
 
 
 def test_two_modules_side_by_side(base, cache_root):
@@ -293,8 +294,10 @@ def test_two_modules_side_by_side(base, cache_root):
     np.testing.assert_allclose(base.evaluate("affine_f32", RAYS), affine(RAYS, 2.0), rtol=1e-6)
     np.testing.assert_allclose(other.evaluate_scalar("affine_f32", RAYS), affine(RAYS, 3.0),
                                rtol=1e-6)
-    assert not [name for name in sys.modules if "_flaregen_native" in name]
-    assert base.native.__name__ != other.native.__name__
+    assert other.native.path == str(other.path) != base.native.path
+    # each library is opened RTLD_LOCAL: its registry never enters the global namespace
+    with pytest.raises(AttributeError):
+        ctypes.CDLL(None).fg_registry  # noqa: B018
 
 
 def test_concurrent_builds_of_one_module(base, cache_root, wrapper_env, tmp_path):

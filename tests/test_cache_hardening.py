@@ -117,7 +117,7 @@ def with_extra_unit(sources: GeneratedSources) -> GeneratedSources:
 
 @pytest.fixture(scope="session")
 def warm(cache_root):
-    """A module built in this process: the session's bindings object is then cached."""
+    """A module built in this process: the session's ABI stamp object is then cached."""
     return flaregen.compile({"k": system(2.0)}, cache_dir=cache_root)
 
 

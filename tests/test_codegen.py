@@ -177,8 +177,7 @@ def _systems():
 
 
 @pytest.fixture(scope="session")
-def compiled(tmp_path_factory):
-    pytest.importorskip("pybind11")
+def compiled(tmp_path_factory, compiler):
     systems = _systems()
     modules = {}
     for dtype in ("float32", "float64"):

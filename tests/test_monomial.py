@@ -98,8 +98,7 @@ def _systems():
 
 
 @pytest.fixture(scope="module")
-def monomial_modules():
-    pytest.importorskip("pybind11")
+def monomial_modules(compiler):
     systems = _systems()
     named = {f"{name}_monomial": s for name, s in systems.items()}
     return systems, {dtype: build(generate(named, form="monomial", dtype=dtype))

@@ -24,11 +24,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from .._version import __version__
-from ..errors import CacheError, CompilationError, InputError, OptionError
+from ..errors import CacheError, CompilationError, CoreError, InputError, OptionError
 from ..resources import runtime_dir as default_runtime_dir
 from .cache import Cache
 from .compiler import Compiler, find_compiler, link_shared, portable_flags, requested_flags
-from .core import abi_stamp
+from .core import abi_stamp, core
 from .loader import LIBRARY_NAME, AbiRefused, empty_library, load_library
 from .module import KernelInfo, Module
 from .objects import ProgressFn, compile_units
@@ -71,6 +71,7 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
     not obtained in time), or InputError/OptionError for bad input.
     """
     start = time.perf_counter()
+    core()  # a missing or stale core is said before any work
     files = _files_of(sources)
     jobs = _jobs(jobs)
     runtime = Path(runtime_dir) if runtime_dir is not None else default_runtime_dir()
@@ -98,7 +99,11 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
             from_cache = False
             found = _build_module(plan, compiler, cache, jobs, progress)
             _count("compiled")
-    return _import(plan.key, found, from_cache, start, cache)
+    try:
+        return _import(plan.key, found, from_cache, start, cache)
+    except AbiRefused as exc:
+        raise CoreError(f"{exc}; the kernel headers in {runtime} are not those the core was "
+                        "built with (build with the installed runtime folder)") from None
 
 
 def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None,
@@ -115,6 +120,7 @@ def build_recipe(recipe: dict, make_sources, *, cache_dir=None, progress=None,
     they are derived (``pipeline.kernels_ready``), so their units compile meanwhile;
     ``stage(name, detail)`` hears of every step (derive, refit, generate, compile, link).
     """
+    core()
     compiler = find_compiler()
     choice = requested_flags(None)
     runtime = default_runtime_dir()
