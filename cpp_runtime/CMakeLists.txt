@@ -31,7 +31,12 @@ pybind11_add_module(_core MODULE bindings.cpp)
 target_compile_features(_core PRIVATE cxx_std_17)
 target_compile_definitions(_core PRIVATE FG_CORE_SOURCE_DIGEST="${fg_source_digest}"
                                          FG_CORE_ABI_DIGEST="${fg_abi_digest}")
+# The flags the run-time build gives kernels (flaregen/build/compiler.py), where accepted.
 target_compile_options(_core PRIVATE -O3 -ffp-contract=fast -fno-math-errno)
+check_cxx_compiler_flag("--param=loop-max-datarefs-for-datadeps=100000" fg_has_gcc_param)
+if(fg_has_gcc_param)
+  target_compile_options(_core PRIVATE --param=loop-max-datarefs-for-datadeps=100000)
+endif()
 if(FLAREGEN_NATIVE)
   check_cxx_compiler_flag("-march=native -mprefer-vector-width=512" fg_has_native)
   if(fg_has_native)

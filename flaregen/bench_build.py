@@ -7,8 +7,8 @@
   count and compile seconds.
 - :func:`render_runs`: wall time of cold (a fresh ``FLAREGEN_CACHE`` per run) and warm
   ``flaregen render`` commands, and the CPU-seconds of every compiler run of the cold ones
-  (the compiler is run under GNU ``time``), split into kernel units, registry, bindings and
-  link.
+  (the compiler is run under GNU ``time``), split into kernel units, registry, ABI stamp
+  (``stamp``; the pybind11 core is built at install, not here) and link.
 - :func:`refit_table`: per path, the max sensor error on held-out rays and the rays traced
   of one refit per wavelength (before) and of the joint refit per path (now).
 """
@@ -101,7 +101,7 @@ def layout_speed(lens, ghost, degrees=(3, 5), forms=("horner", "shared", "monomi
 @dataclass(frozen=True)
 class RenderRun:
     """One render command: wall seconds of its cold and warm runs, and the compiler
-    CPU-seconds of each cold run per kind (``units``, ``registry``, ``bindings``,
+    CPU-seconds of each cold run per kind (``units``, ``registry``, ``stamp``,
     ``link``, ``other``)."""
 
     label: str
@@ -119,8 +119,8 @@ def _compiler_kind(command: str) -> str:
     words = command.split()
     if " -shared" in command:
         return "link"
-    if "bindings.cpp" in words:
-        return "bindings"
+    if "fg_abi.cpp" in words:
+        return "stamp"
     if "registry.cpp" in words:
         return "registry"
     if any(w.startswith("u_") and w.endswith(".cpp") for w in words):
@@ -129,7 +129,7 @@ def _compiler_kind(command: str) -> str:
 
 
 def _compile_cpu(log: Path) -> dict:
-    totals = dict.fromkeys(("units", "registry", "bindings", "link", "other"), 0.0)
+    totals = dict.fromkeys(("units", "registry", "stamp", "link", "other"), 0.0)
     if not log.is_file():
         return totals
     for line in log.read_text(errors="replace").splitlines():

@@ -47,20 +47,20 @@ def _import_checked() -> ModuleType:
         from .. import _core
     except ImportError as exc:
         raise CoreError(f"the renderer core flaregen._core is not built ({exc}); "
-                        f"{_rebuild_hint()}") from None
+                        f"{_rebuild_hint('build')}") from None
     runtime = default_runtime_dir()
     if getattr(_core, "SOURCE_DIGEST", None) != source_digest(runtime):
-        raise CoreError(f"the renderer core {Path(_core.__file__).name} was built from other "
-                        f"C++ sources than those in {runtime} (changed since it was "
-                        f"installed); {_rebuild_hint()}")
+        raise CoreError(f"the renderer core {_core.__file__} was built from other C++ "
+                        f"sources than those in {runtime} (changed since it was installed); "
+                        f"{_rebuild_hint('rebuild')}")
     return _core
 
 
-def _rebuild_hint() -> str:
+def _rebuild_hint(verb: str) -> str:
     checkout = Path(__file__).resolve().parents[2]
     if (checkout / "pyproject.toml").is_file() and (checkout / "cpp_runtime").is_dir():
-        return f"run `pip install -e {checkout}` to build it (needs a C++ compiler)"
-    return "reinstall flaregen with pip to build it (needs a C++ compiler)"
+        return f"run `pip install -e {checkout}` to {verb} it (needs a C++ compiler)"
+    return f"reinstall flaregen with pip to {verb} it (needs a C++ compiler)"
 
 
 def source_digest(runtime: Path) -> str:
@@ -78,8 +78,8 @@ def abi_stamp(runtime: Path) -> tuple[int, str]:
     header = runtime / KERNEL_HEADER
     found = _VERSION.search(header.read_text())
     if found is None:
-        raise CoreError(f"{header} defines no FG_ABI_VERSION; the runtime folder is damaged, "
-                        f"{_rebuild_hint()}")
+        raise CoreError(f"{header} defines no FG_ABI_VERSION; the runtime folder is damaged: "
+                        f"{_rebuild_hint('reinstall')}")
     return int(found.group(1)), _sha(header)
 
 

@@ -69,7 +69,8 @@ class KernelSpec:
 class GeneratedSources:
     """Emitted translation units: ``files`` is a tuple of (file name, text); every ``.cpp``
     is compiled on its own (one per unit, plus ``registry.cpp`` with the kernels'
-    coefficients) against the runtime headers and linked with the cached bindings object."""
+    coefficients) against the kernel ABI headers and linked, with an ABI stamp, into a kernel
+    library that the prebuilt core loads."""
 
     files: tuple[tuple[str, str], ...]
     kernels: tuple[KernelSpec, ...] = ()

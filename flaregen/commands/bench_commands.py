@@ -183,17 +183,17 @@ def _build_bench(args, say) -> int:
     for layout, f in facts.items():
         print(f"{layout} layout: {f['units']} units, {f['compile_s']:.1f} s of unit compiles")
     runs = render_runs(RENDER_CASES, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
-    print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, bindings "
+    print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, ABI stamp "
           "included; compiler CPU-s of the cold runs, median)")
     print(f"{'case':>30} {'cold':>7} {'(runs)':>22} {'warm':>6} {'units':>6} {'registry':>8} "
-          f"{'bindings':>8} {'link':>5} {'all':>6}")
+          f"{'stamp':>8} {'link':>5} {'all':>6}")
     for run in runs:
         cpu = {k: run.median([c[k] for c in run.compile_cpu]) or 0.0
-               for k in ("units", "registry", "bindings", "link", "other")}
+               for k in ("units", "registry", "stamp", "link", "other")}
         total = run.median([sum(c.values()) for c in run.compile_cpu]) or 0.0
         print(f"{run.label:>30} {run.median(run.cold_s):7.1f} "
               f"{' '.join(f'{t:.1f}' for t in run.cold_s):>22} {run.median(run.warm_s):6.2f} "
-              f"{cpu['units']:6.1f} {cpu['registry']:8.1f} {cpu['bindings']:8.1f} "
+              f"{cpu['units']:6.1f} {cpu['registry']:8.1f} {cpu['stamp']:8.1f} "
               f"{cpu['link']:5.1f} {total:6.1f}")
     return 0
 

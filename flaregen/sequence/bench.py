@@ -52,7 +52,7 @@ def _loop(shot: Shot, threads: int | None) -> tuple[float, float]:
 def bench_sequence(frames: int = 24, repeats: int = 3, workers: int = 2, width: int = 640,
                    wavelengths: int = 12, cold: bool = False) -> dict:
     """Run the comparison (see the module docstring); returns the measured numbers.
-    ``cold``: in a new, empty build cache (the first run then builds the bindings too)."""
+    ``cold``: in a new, empty build cache (the first run then compiles the kernels too)."""
     if cold:
         with tempfile.TemporaryDirectory(prefix="flaregen-bench-cache-") as cache:
             previous = os.environ.get("FLAREGEN_CACHE")
