@@ -188,7 +188,8 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
 // library.render(config, jobs, emitters, probes, spectra (E, L), rgb (L, 3), exact, progress,
 //                reflectance (rows, 2, samples), texture (h, w))
 //   -> (list of layer images (H, W, 3) float32, stats); jobs name kernels of `library`.
-inline py::tuple render_py(const KernelLibrary& library, py::dict config, py::array jobs, py::array emitters, py::array probes,
+inline py::tuple render_py(const KernelLibrary& library,
+                           py::dict config, py::array jobs, py::array emitters, py::array probes,
                            py::array spectra, py::array rgb, py::object exact,
                            py::object progress, py::object reflectance, py::object texture) {
     Plan plan = bind::read_plan(config, jobs, emitters, probes, spectra, rgb);

@@ -7,7 +7,7 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
     objects/<key>.json       the object's sha256, size and compile time (written first)
     sources/<key>/<name>     the text each object was compiled from (compiler messages and
                              logged commands refer to it)
-    modules/<key>/           a published module: the extension plus manifest.json
+    modules/<key>/           a published module: its kernel library plus manifest.json
     locks/<key>.lock         fcntl.flock locks, one per module or object key; each holds
                              the pid of its last holder
     logs/                    full compiler output of failed runs
@@ -18,7 +18,7 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
     tmp/                     staging; entries older than a day are swept
 
 A module directory counts only with a valid manifest (written last, naming the key and the
-extension's size and sha256) whose extension matches it; an object counts only when its
+library's size and sha256) whose library matches it; an object counts only when its
 sha256 matches its ``.json``; a recipe only when it names its own hash. Anything else left
 by an older flaregen or a killed process is treated as absent; a damaged entry is moved to
 ``quarantine/`` with a :class:`~flaregen.errors.CacheWarning` and rebuilt. Digests are
@@ -387,7 +387,7 @@ class Cache:
     # --- modules -----------------------------------------------------------------------
 
     def published(self, key: str, heal: bool = False) -> Path | None:
-        """The extension file of the published module ``key``, or None if there is no valid
+        """The kernel library file of the published module ``key``, or None if there is no valid
         one (no directory, no or unreadable manifest, wrong key, missing file, or a size or
         sha256 that differs from the manifest's). With ``heal`` (only with the key's lock
         held), a damaged module is quarantined with a warning."""
@@ -439,7 +439,7 @@ class Cache:
         """Write the manifest into ``stage`` (last), then rename ``stage`` to ``modules/<key>``.
 
         An invalid directory already there is replaced; a valid one wins and ``stage`` is
-        left for the caller to discard. Returns the published extension file.
+        left for the caller to discard. Returns the published library file.
         """
         so = stage / so_name
         digest = _sha256(so)
