@@ -184,6 +184,19 @@ keys = [{ frame = 1, x = 1.0, y = 0.5 }, { frame = 4, x = 2.0, y = 1.0 }]
 """
 
 
+def test_exact_shot_builds_and_ships_no_kernels(dask_client, tmp_path):
+    """Exact frames run the exact tracer inside the prebuilt core: no kernel set anywhere."""
+    render = {"width": 48, "height": 27, "wavelengths": 1, "exact": True, "samples": 3000,
+              "ghosts_only": True, "method": "splat"}
+    result = render_sequence(_shot(tmp_path, render=render), client=dask_client,
+                             progress=False)
+    assert result.kernel_sets == 0
+    assert result.client_builds == {"derived": 0, "compiled": 0}
+    assert result.worker_builds == {"derived": 0, "compiled": 0}
+    for k in (0, 3):
+        assert _power(tmp_path / f"flare.{k:04d}.exr").max() > 0
+
+
 @pytest.mark.parametrize(("edit", "fragment"), [
     (lambda t: t.replace('output = "f.####.exr"\n', ""), "missing key 'output'"),
     (lambda t: t.replace("[1, 4]", "[4, 1]"), "frames: the range [4, 1] is reversed"),

@@ -98,10 +98,10 @@ class _Progress:
 
 def _kernel_sets(frames: list[Frame], source: str) -> dict[str, object]:
     """Each distinct kernel set of ``frames`` built (or found) once here: kernel key ->
-    Module (from the first frame that needs it)."""
+    Module (from the first frame that needs it; exact frames need none)."""
     modules: dict[str, object] = {}
     for f in frames:
-        if f.kernel_key in modules:
+        if f.kernel_key in modules or f.settings.exact:
             continue
         try:
             modules[f.kernel_key] = prepare_render(f.lens, list(f.lights), f.settings).module
