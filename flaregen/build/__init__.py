@@ -68,7 +68,8 @@ def build(sources, *, cache_dir=None, flags=None, jobs=None, progress: ProgressF
         runtime_dir: the kernel ABI headers (default: the installed ones).
 
     Raises CompilerNotFoundError, CompilationError, CacheError (unusable cache folder, lock
-    not obtained in time), or InputError/OptionError for bad input.
+    not obtained in time), CoreError (the prebuilt core missing or stale, or ``runtime_dir``
+    headers that are not the core's), or InputError/OptionError for bad input.
     """
     start = time.perf_counter()
     core()  # a missing or stale core is said before any work
