@@ -21,7 +21,7 @@ from .errors import OptionError
 from .ghosts import enumerate_ghosts
 from .lens.model import Lens
 from .passes import apply_passes
-from .path import path_name, reflection_events, reflections_of
+from .path import path_events, path_name, reflection_events, reflections_of
 from .poly.jacobian import with_jacobian
 from .poly.system import PolySystem
 from .poly.transfer import ghost_system, ghost_systems
@@ -116,8 +116,9 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
         layout: ``baked`` (a kernel per path and wavelength) or ``spectral`` (lambda input).
         primary: include the primary path (the light's own image).
         ghosts: explicit reflection tuples instead of ``bounces``.
-        rims: add the squared hit radius at the rims that vignette each path
-            (:func:`flaregen.vignetting.clipping_events`), so renders clip there too.
+        rims: add the squared hit radius at the rims that vignette each path, as many for
+            every path of a stop-crossing count (:func:`shared_rim_counts`), so renders clip
+            there too.
         jacobian: add the Jacobian outputs (:func:`flaregen.poly.jacobian.with_jacobian`),
             which the raster renderer needs.
         incidence: add the incidence cosine at each reflection of a ghost (``cos{e}``),
@@ -155,10 +156,12 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
     systems: dict[str, PolySystem] = {}
     pending = []
     runner = RefitRunner(refit_cache, refit_workers) if refits else contextlib.nullcontext()
+    paths = lens_paths(lens, primary, bounces, ghosts)
+    rim_sets = shared_rim_counts(lens, paths) if rims else {path: () for path in paths}
     with runner:
-        for path in lens_paths(lens, primary, bounces, ghosts):
+        for path in paths:
             note("derive", path_name(path))
-            clipped = clipping_events(lens, path) if rims else ()
+            clipped = rim_sets[path]
             cosines = reflection_events(lens, path) if incidence else ()
             if layout == "spectral":
                 per_path = {kernel_name(path, None): ghost_system(lens, path, degree, None,
@@ -176,6 +179,18 @@ def lens_kernels(lens: Lens, degree: int = 3, bounces: Sequence[int] = (2,),
             note("refit", path_name(job.job.systems[0].info.ghost))
             systems.update(finish(dict(zip(job.job.names, job.result(), strict=True))))
     return systems
+
+
+def shared_rim_counts(lens: Lens, paths: list) -> dict:
+    """Each path's rims (:func:`flaregen.vignetting.clipping_events`), as many for every path
+    that crosses the stop as often: the paths of one class have outputs of one shape, so
+    their kernels share a compiled unit (a few units instead of one per rim count)."""
+    stop = lens.stop_index
+    crossings = {p: sum(1 for ev in path_events(lens, p) if ev.surface == stop) for p in paths}
+    counts: dict[int, int] = {}
+    for p in paths:
+        counts[crossings[p]] = max(counts.get(crossings[p], 0), len(clipping_events(lens, p)))
+    return {p: clipping_events(lens, p, count=counts[crossings[p]]) for p in paths}
 
 
 def _split_refits(specs: list) -> tuple[list, list]:

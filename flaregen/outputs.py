@@ -71,6 +71,16 @@ class OutputSpec:
     def is_y_like(self) -> bool:
         return self.role in (Role.Y, Role.DY, Role.STOP_Y)
 
+    @property
+    def parity(self) -> tuple[bool, bool]:
+        """Whether the output is odd in (x, dx) and whether in (y, dy), for a rotationally
+        symmetric lens (mirror symmetry in x and in y): x-like outputs odd in x, y-like odd
+        in y, squared radii and cosines even in both, and the Jacobian's entries as the
+        derivatives of x and y by x and y are (d x / d y odd in both)."""
+        if self.role is Role.JACOBIAN:
+            return (self.index in (1, 2),) * 2
+        return self.is_x_like, self.is_y_like
+
 
 def render_outputs(n_stops: int, rims=(), jacobian: bool = False,
                    incidence=()) -> tuple[OutputSpec, ...]:

@@ -7,6 +7,977 @@ void u_5844036af4bceda53900_batch(const float* coef, const float* const* in, flo
 void u_5844036af4bceda53900_scalar(const float* coef, const float* in, float* out);
 }
 
+// Every kernel's coefficient block as the bits of its values (float32), each block
+// starting on 64 bytes: assembler data, which compiles in a tenth of the time of as many C++
+// literals (the values read back exactly, bit for bit).
+__asm__(".pushsection .rodata\n"
+        ".balign 64\n"
+        ".globl fg_coefficients\n"
+        ".hidden fg_coefficients\n"
+        "fg_coefficients:\n"
+        ".long 0x32cc21b9,0xb680706c,0x334c21b9,0xb64b5c4a,0xb831b5d8,0xb87c1203,0xb5b35a04,0xb69b32b2\n"
+        ".long 0x384f847d,0xbaeb73de,0xbb15667a,0xbbe13cab,0x32cc21b9,0xb64b5c4a,0xb89b6f16,0xb7edd360\n"
+        ".long 0xb5b35a04,0x3be6c951,0x3bc71cc7,0xbb963332,0xc0227289,0xc04ff301,0xbfe927d2,0xbf3601dd\n"
+        ".long 0xbf5484f3,0x3a34cc0d,0xb5561235,0xb76b30a1,0xbc08e802,0xbc00fcdf,0xbb1612f3,0xbfe9e424\n"
+        ".long 0xbfe9e424,0xbf7dcab0,0x422ea9e6,0x42aea9e6,0x42691f47,0x422ea9e6,0x42691f47,0x42f00ab8\n"
+        ".long 0x32cc21b9,0xb64b5c4a,0x334c21b9,0xb69b32b2,0xb7edd360,0xb89b6f16,0xb5b35a04,0xb64b5c4a\n"
+        ".long 0x384f847d,0x3bc71cc7,0x3be6c951,0xbb963332,0x32cc21b9,0xb680706c,0xb87c1203,0xb831b5d8\n"
+        ".long 0xb5b35a04,0xbb15667a,0xbaeb73de,0xbbe13cab,0xbf3601dd,0xc04ff301,0xbf5484f3,0xc0227289\n"
+        ".long 0xbfe927d2,0x3a34cc0d,0xb5561235,0xb76b30a1,0xbc00fcdf,0xbc08e802,0xbb1612f3,0xbfe9e424\n"
+        ".long 0xbfe9e424,0xbf7dcab0,0x422ea9e6,0x42aea9e6,0x42691f47,0x422ea9e6,0x42691f47,0x42f00ab8\n"
+        ".long 0x2f1bb338,0xb320bb70,0x2f9bb338,0xb2e74aac,0xb63eed25,0xb50d2a32,0xb43715db,0xb34dd18a\n"
+        ".long 0xb6425afe,0xb8d048c0,0xb8d87021,0xb940fe9b,0x2f1bb338,0xb2e74aac,0xb61834bf,0xb59405e5\n"
+        ".long 0xb43715db,0xb8218137,0xb8421ebc,0xb8e0e2ee,0xbad25323,0xbb4d11d9,0xbb4eb608,0xbac7d08f\n"
+        ".long 0xbb3f8345,0xbc086a2a,0xb2345869,0xb5e9d465,0xb86ec187,0xb85e72c4,0xb8a11a47,0xb8a8293f\n"
+        ".long 0xb8a8293f,0xb9732c27,0xb9620b18,0xb9e20b18,0x3a8c20fa,0xb9620b18,0x3a8c20fa,0x3f80e60a\n"
+        ".long 0x2f1bb338,0xb2e74aac,0x2f9bb338,0xb34dd18a,0xb59405e5,0xb61834bf,0xb43715db,0xb2e74aac\n"
+        ".long 0xb6425afe,0xb8421ebc,0xb8218137,0xb8e0e2ee,0x2f1bb338,0xb320bb70,0xb50d2a32,0xb63eed25\n"
+        ".long 0xb43715db,0xb8d87021,0xb8d048c0,0xb940fe9b,0xbac7d08f,0xbb4d11d9,0xbb3f8345,0xbad25323\n"
+        ".long 0xbb4eb608,0xbc086a2a,0xb2345869,0xb5e9d465,0xb85e72c4,0xb86ec187,0xb8a11a47,0xb8a8293f\n"
+        ".long 0xb8a8293f,0xb9732c27,0xb9620b18,0xb9e20b18,0x3a8c20fa,0xb9620b18,0x3a8c20fa,0x3f80e60a\n"
+        ".long 0x32c2d98d,0xb67beeab,0x3342d98d,0xb647ca84,0xb84a93df,0xb881775c,0xb665b5c0,0xb6980969\n"
+        ".long 0x3836ea85,0xbad1e212,0xbb0d53e1,0xbbdce644,0x32c2d98d,0xb647ca84,0xb8a491c5,0xb8045f0d\n"
+        ".long 0xb665b5c0,0x3bed0783,0x3bc8a4ac,0xbb9345f4,0xc02232d6,0xc04fa4e8,0xbfe9028e,0xbf35c84a\n"
+        ".long 0xbf546569,0x38ef3c80,0xb550909c,0xb78c69a5,0xbc07a74e,0xbbfd1d31,0xbb13409f,0xbfe98187\n"
+        ".long 0xbfe98187,0xbf7d9fb3,0x422e5ea0,0x42ae5ea0,0x4268edfd,0x422e5ea0,0x4268edfd,0x42f0038e\n"
+        ".long 0x32c2d98d,0xb647ca84,0x3342d98d,0xb6980969,0xb8045f0d,0xb8a491c5,0xb665b5c0,0xb647ca84\n"
+        ".long 0x3836ea85,0x3bc8a4ac,0x3bed0783,0xbb9345f4,0x32c2d98d,0xb67beeab,0xb881775c,0xb84a93df\n"
+        ".long 0xb665b5c0,0xbb0d53e1,0xbad1e212,0xbbdce644,0xbf35c84a,0xc04fa4e8,0xbf546569,0xc02232d6\n"
+        ".long 0xbfe9028e,0x38ef3c80,0xb550909c,0xb78c69a5,0xbbfd1d31,0xbc07a74e,0xbb13409f,0xbfe98187\n"
+        ".long 0xbfe98187,0xbf7d9fb3,0x422e5ea0,0x42ae5ea0,0x4268edfd,0x422e5ea0,0x4268edfd,0x42f0038e\n"
+        ".long 0x2f147ef8,0xb31ff270,0x2f947ef8,0xb2e61b49,0xb63eff2e,0xb50e0d3a,0xb446697b,0xb34cd73c\n"
+        ".long 0xb64256fd,0xb8d00b44,0xb8d801b8,0xb93fd411,0x2f147ef8,0xb2e61b49,0xb6182410,0xb594bcd9\n"
+        ".long 0xb446697b,0xb821d862,0xb841b233,0xb8df51ef,0xbad19504,0xbb4c8474,0xbb4deab5,0xbac773e5\n"
+        ".long 0xbb3f2b75,0xbc08827f,0xb2339330,0xb5e94184,0xb86e513e,0xb85e6456,0xb8a05633,0xb8a211eb\n"
+        ".long 0xb8a211eb,0xb96bf3f9,0xb974e278,0xb9f4e278,0x3a82ac97,0xb974e278,0x3a82ac97,0x3f80dc3f\n"
+        ".long 0x2f147ef8,0xb2e61b49,0x2f947ef8,0xb34cd73c,0xb594bcd9,0xb6182410,0xb446697b,0xb2e61b49\n"
+        ".long 0xb64256fd,0xb841b233,0xb821d862,0xb8df51ef,0x2f147ef8,0xb31ff270,0xb50e0d3a,0xb63eff2e\n"
+        ".long 0xb446697b,0xb8d801b8,0xb8d00b44,0xb93fd411,0xbac773e5,0xbb4c8474,0xbb3f2b75,0xbad19504\n"
+        ".long 0xbb4deab5,0xbc08827f,0xb2339330,0xb5e94184,0xb85e6456,0xb86e513e,0xb8a05633,0xb8a211eb\n"
+        ".long 0xb8a211eb,0xb96bf3f9,0xb974e278,0xb9f4e278,0x3a82ac97,0xb974e278,0x3a82ac97,0x3f80dc3f\n"
+        ".long 0x32bb27f1,0xb677cc1d,0x333b27f1,0xb644ccf4,0xb85f0b2b,0xb88440db,0xb6ac3165,0xb69565a3\n"
+        ".long 0x38228bf6,0xbabdfe6e,0xbb070a57,0xbbd9615c,0x32bb27f1,0xb644ccf4,0xb8ac104b,0xb80f6c4c\n"
+        ".long 0xb6ac3165,0x3bf1c360,0x3bc9b840,0xbb90e8fa,0xc021f727,0xc04f5baa,0xbfe8d924,0xbf35920d\n"
+        ".long 0xbf5442ad,0xb92eccfe,0xb54bfca4,0xb79f3dbe,0xbc069eb6,0xbbf937db,0xbb10f0c4,0xbfe92548\n"
+        ".long 0xbfe92548,0xbf7d6f9b,0x422e2085,0x42ae2085,0x4268c592,0x422e2085,0x4268c592,0x42effdf2\n"
+        ".long 0x32bb27f1,0xb644ccf4,0x333b27f1,0xb69565a3,0xb80f6c4c,0xb8ac104b,0xb6ac3165,0xb644ccf4\n"
+        ".long 0x38228bf6,0x3bc9b840,0x3bf1c360,0xbb90e8fa,0x32bb27f1,0xb677cc1d,0xb88440db,0xb85f0b2b\n"
+        ".long 0xb6ac3165,0xbb070a57,0xbabdfe6e,0xbbd9615c,0xbf35920d,0xc04f5baa,0xbf5442ad,0xc021f727\n"
+        ".long 0xbfe8d924,0xb92eccfe,0xb54bfca4,0xb79f3dbe,0xbbf937db,0xbc069eb6,0xbb10f0c4,0xbfe92548\n"
+        ".long 0xbfe92548,0xbf7d6f9b,0x422e2085,0x42ae2085,0x4268c592,0x422e2085,0x4268c592,0x42effdf2\n"
+        ".long 0x2f0e8230,0xb31f46d9,0x2f8e8230,0xb2e518ef,0xb63f08eb,0xb50ec740,0xb4530d58,0xb34c013a\n"
+        ".long 0xb6424f1e,0xb8cfd2f1,0xb8d7a0ad,0xb93ed62b,0x2f0e8230,0xb2e518ef,0xb61810e7,0xb59553a7\n"
+        ".long 0xb4530d58,0xb8222002,0xb84156ef,0xb8ddff97,0xbad0f401,0xbb4c0be8,0xbb4d3caf,0xbac723ce\n"
+        ".long 0xbb3edd4e,0xbc088f91,0xb232e985,0xb5e8be2f,0xb86dea6b,0xb85e4ef4,0xb89facbf,0xb89d032f\n"
+        ".long 0xb89d032f,0xb965f615,0xb9824fee,0xba024fee,0x3a75a387,0xb9824fee,0x3a75a387,0x3f80d423\n"
+        ".long 0x2f0e8230,0xb2e518ef,0x2f8e8230,0xb34c013a,0xb59553a7,0xb61810e7,0xb4530d58,0xb2e518ef\n"
+        ".long 0xb6424f1e,0xb84156ef,0xb8222002,0xb8ddff97,0x2f0e8230,0xb31f46d9,0xb50ec740,0xb63f08eb\n"
+        ".long 0xb4530d58,0xb8d7a0ad,0xb8cfd2f1,0xb93ed62b,0xbac723ce,0xbb4c0be8,0xbb3edd4e,0xbad0f401\n"
+        ".long 0xbb4d3caf,0xbc088f91,0xb232e985,0xb5e8be2f,0xb85e4ef4,0xb86dea6b,0xb89facbf,0xb89d032f\n"
+        ".long 0xb89d032f,0xb965f615,0xb9824fee,0xba024fee,0x3a75a387,0xb9824fee,0x3a75a387,0x3f80d423\n"
+        ".long 0x32b4b044,0xb6744bcf,0x3334b044,0xb6424391,0xb87022c2,0xb8868da9,0xb6dbdffa,0xb6932a07\n"
+        ".long 0x381171b7,0xbaae40da,0xbb020ef9,0xbbd67a95,0x32b4b044,0xb6424391,0xb8b24df4,0xb818a22c\n"
+        ".long 0xb6dbdffa,0x3bf56950,0x3bca7ac4,0xbb8ef86e,0xc021bfc4,0xc04f17a4,0xbfe8ae5b,0xbf355f81\n"
+        ".long 0xbf541ef5,0xb985480d,0xb54820f8,0xb7af012d,0xbc05c120,0xbbf60afa,0xbb0f044d,0xbfe8cfc8\n"
+        ".long 0xbfe8cfc8,0xbf7d3dc1,0x422dec83,0x42adec83,0x4268a3eb,0x422dec83,0x4268a3eb,0x42eff97b\n"
+        ".long 0x32b4b044,0xb6424391,0x3334b044,0xb6932a07,0xb818a22c,0xb8b24df4,0xb6dbdffa,0xb6424391\n"
+        ".long 0x381171b7,0x3bca7ac4,0x3bf56950,0xbb8ef86e,0x32b4b044,0xb6744bcf,0xb8868da9,0xb87022c2\n"
+        ".long 0xb6dbdffa,0xbb020ef9,0xbaae40da,0xbbd67a95,0xbf355f81,0xc04f17a4,0xbf541ef5,0xc021bfc4\n"
+        ".long 0xbfe8ae5b,0xb985480d,0xb54820f8,0xb7af012d,0xbbf60afa,0xbc05c120,0xbb0f044d,0xbfe8cfc8\n"
+        ".long 0xbfe8cfc8,0xbf7d3dc1,0x422dec83,0x42adec83,0x4268a3eb,0x422dec83,0x4268a3eb,0x42eff97b\n"
+        ".long 0x2f097662,0xb31eb2d8,0x2f897662,0xb2e43a9f,0xb63f0d1d,0xb50f61f9,0xb45da1c4,0xb34b4861\n"
+        ".long 0xb64244ff,0xb8cf9f85,0xb8d74ae4,0xb93dfbca,0x2f097662,0xb2e43a9f,0xb617fcbd,0xb595d1bd\n"
+        ".long 0xb45da1c4,0xb8225bbf,0xb8410939,0xb8dcde93,0xbad06a03,0xbb4ba3fa,0xbb4ca62b,0xbac6ddf2\n"
+        ".long 0xbb3e977c,0xbc08952f,0xb2325624,0xb5e8487d,0xb86d8c8f,0xb85e35d2,0xb89f1900,0xb898c110\n"
+        ".long 0xb898c110,0xb960eae3,0xb988f95a,0xba08f95a,0x3a686765,0xb988f95a,0x3a686765,0x3f80cd53\n"
+        ".long 0x2f097662,0xb2e43a9f,0x2f897662,0xb34b4861,0xb595d1bd,0xb617fcbd,0xb45da1c4,0xb2e43a9f\n"
+        ".long 0xb64244ff,0xb8410939,0xb8225bbf,0xb8dcde93,0x2f097662,0xb31eb2d8,0xb50f61f9,0xb63f0d1d\n"
+        ".long 0xb45da1c4,0xb8d74ae4,0xb8cf9f85,0xb93dfbca,0xbac6ddf2,0xbb4ba3fa,0xbb3e977c,0xbad06a03\n"
+        ".long 0xbb4ca62b,0xbc08952f,0xb2325624,0xb5e8487d,0xb85e35d2,0xb86d8c8f,0xb89f1900,0xb898c110\n"
+        ".long 0xb898c110,0xb960eae3,0xb988f95a,0xba08f95a,0x3a686765,0xb988f95a,0x3a686765,0x3f80cd53\n"
+        ".long 0x32af2fd2,0xb6714c95,0x332f2fd2,0xb64016d6,0xb87e9689,0xb8887a0e,0xb702057e,0xb691412a\n"
+        ".long 0x3802e9cd,0xbaa19e19,0xbafc1be1,0xbbd40ddf,0x32af2fd2,0xb64016d6,0xb8b79161,0xb82067e2\n"
+        ".long 0xb702057e,0x3bf8425e,0x3bcb037a,0xbb8d5b43,0xc0218c98,0xc04ed8c1,0xbfe883c2,0xbf3530a6\n"
+        ".long 0xbf53fb7d,0xb95fb3c1,0xb544d6fa,0xb7bc5d4e,0xbc050539,0xbbf36b00,0xbb0d6539,0xbfe880dd\n"
+        ".long 0xbfe880dd,0xbf7d0c08,0x422dc06a,0x42adc06a,0x42688789,0x422dc06a,0x42688789,0x42eff5df\n"
+        ".long 0x32af2fd2,0xb64016d6,0x332f2fd2,0xb691412a,0xb82067e2,0xb8b79161,0xb702057e,0xb64016d6\n"
+        ".long 0x3802e9cd,0x3bcb037a,0x3bf8425e,0xbb8d5b43,0x32af2fd2,0xb6714c95,0xb8887a0e,0xb87e9689\n"
+        ".long 0xb702057e,0xbafc1be1,0xbaa19e19,0xbbd40ddf,0xbf3530a6,0xc04ed8c1,0xbf53fb7d,0xc0218c98\n"
+        ".long 0xbfe883c2,0xb95fb3c1,0xb544d6fa,0xb7bc5d4e,0xbbf36b00,0xbc050539,0xbb0d6539,0xbfe880dd\n"
+        ".long 0xbfe880dd,0xbf7d0c08,0x422dc06a,0x42adc06a,0x42688789,0x422dc06a,0x42688789,0x42eff5df\n"
+        ".long 0x2f0528ba,0xb31e320e,0x2f8528ba,0xb2e37995,0xb63f0d8d,0xb50fe449,0xb4669929,0xb34aa751\n"
+        ".long 0xb64239a0,0xb8cf709b,0xb8d6fea4,0xb93d3e23,0x2f0528ba,0xb2e37995,0xb617e869,0xb5963c6e\n"
+        ".long 0xb4669929,0xb8228e35,0xb840c65a,0xb8dbe51a,0xbacff289,0xbb4b4985,0xbb4c22c9,0xbac6a082\n"
+        ".long 0xbb3e58da,0xbc0895cc,0xb231d50c,0xb5e7dead,0xb86d36ee,0xb85e1adb,0xb89e972d,0xb895206c\n"
+        ".long 0xb895206c,0xb95c9ef7,0xb98ead10,0xba0ead10,0x3a5d1f4f,0xb98ead10,0x3a5d1f4f,0x3f80c789\n"
+        ".long 0x2f0528ba,0xb2e37995,0x2f8528ba,0xb34aa751,0xb5963c6e,0xb617e869,0xb4669929,0xb2e37995\n"
+        ".long 0xb64239a0,0xb840c65a,0xb8228e35,0xb8dbe51a,0x2f0528ba,0xb31e320e,0xb50fe449,0xb63f0d8d\n"
+        ".long 0xb4669929,0xb8d6fea4,0xb8cf709b,0xb93d3e23,0xbac6a082,0xbb4b4985,0xbb3e58da,0xbacff289\n"
+        ".long 0xbb4c22c9,0xbc0895cc,0xb231d50c,0xb5e7dead,0xb85e1adb,0xb86d36ee,0xb89e972d,0xb895206c\n"
+        ".long 0xb895206c,0xb95c9ef7,0xb98ead10,0xba0ead10,0x3a5d1f4f,0xb98ead10,0x3a5d1f4f,0x3f80c789\n"
+        ".long 0x32aa755c,0xb66eb59b,0x332a755c,0xb63e351a,0xb8857818,0xb88a1a7d,0xb71320c5,0xb68f9b0e\n"
+        ".long 0x37ece1b6,0xba975ad5,0xbaf598de,0xbbd2013b,0x32aa755c,0xb63e351a,0xb8bc0e1f,0xb82708eb\n"
+        ".long 0xb71320c5,0x3bfa8125,0x3bcb6221,0xbb8bff7a,0xc0215d62,0xc04e9eb6,0xbfe85a38,0xbf35054d\n"
+        ".long 0xbf53d8f4,0xb8b556d3,0xb5420204,0xb7c7ce88,0xbc04642c,0xbbf138d7,0xbb0c0383,0xbfe8381f\n"
+        ".long 0xbfe8381f,0xbf7cdb7b,0x422d9aa0,0x42ad9aa0,0x42686f54,0x422d9aa0,0x42686f54,0x42eff2ed\n"
+        ".long 0x32aa755c,0xb63e351a,0x332a755c,0xb68f9b0e,0xb82708eb,0xb8bc0e1f,0xb71320c5,0xb63e351a\n"
+        ".long 0x37ece1b6,0x3bcb6221,0x3bfa8125,0xbb8bff7a,0x32aa755c,0xb66eb59b,0xb88a1a7d,0xb8857818\n"
+        ".long 0xb71320c5,0xbaf598de,0xba975ad5,0xbbd2013b,0xbf35054d,0xc04e9eb6,0xbf53d8f4,0xc0215d62\n"
+        ".long 0xbfe85a38,0xb8b556d3,0xb5420204,0xb7c7ce88,0xbbf138d7,0xbc04642c,0xbb0c0383,0xbfe8381f\n"
+        ".long 0xbfe8381f,0xbf7cdb7b,0x422d9aa0,0x42ad9aa0,0x42686f54,0x422d9aa0,0x42686f54,0x42eff2ed\n"
+        ".long 0x2f0173a2,0xb31dc118,0x2f8173a2,0xb2e2d0a0,0xb63f0b6a,0xb5105337,0xb46e475f,0xb34a19e1\n"
+        ".long 0xb6422d9f,0xb8cf45c2,0xb8d6ba82,0xb93c980a,0x2f0173a2,0xb2e2d0a0,0xb617d466,0xb59697a3\n"
+        ".long 0xb46e475f,0xb822b94b,0xb8408c4a,0xb8db0bcb,0xbacf8a2d,0xbb4afa22,0xbb4baf2f,0xbac66a16\n"
+        ".long 0xbb3e2069,0xbc089303,0xb2316322,0xb5e77f31,0xb86ce8ba,0xb85dff3a,0xb89e244a,0xb892016e\n"
+        ".long 0xb892016e,0xb958ec6a,0xb9939a4f,0xba139a4f,0x3a5368bc,0xb9939a4f,0x3a5368bc,0x3f80c28f\n"
+        ".long 0x2f0173a2,0xb2e2d0a0,0x2f8173a2,0xb34a19e1,0xb59697a3,0xb617d466,0xb46e475f,0xb2e2d0a0\n"
+        ".long 0xb6422d9f,0xb8408c4a,0xb822b94b,0xb8db0bcb,0x2f0173a2,0xb31dc118,0xb5105337,0xb63f0b6a\n"
+        ".long 0xb46e475f,0xb8d6ba82,0xb8cf45c2,0xb93c980a,0xbac66a16,0xbb4afa22,0xbb3e2069,0xbacf8a2d\n"
+        ".long 0xbb4baf2f,0xbc089303,0xb2316322,0xb5e77f31,0xb85dff3a,0xb86ce8ba,0xb89e244a,0xb892016e\n"
+        ".long 0xb892016e,0xb958ec6a,0xb9939a4f,0xba139a4f,0x3a5368bc,0xb9939a4f,0x3a5368bc,0x3f80c28f\n"
+        ".long 0x32a65bbf,0xb66c73f4,0x33265bbf,0xb63c90db,0xb88acb6c,0xb88b7e1a,0xb721d66a,0xb68e2b87\n"
+        ".long 0x37d747ac,0xba8ef080,0xbaf04059,0xbbd04172,0x32a65bbf,0xb63c90db,0xb8bfeaa9,0xb82cbdbc\n"
+        ".long 0xb721d66a,0x3bfc4992,0x3bcba1a5,0xbb8ad7d3,0xc02131d2,0xc04e691f,0xbfe8322e,0xbf34dd34\n"
+        ".long 0xbf53b7b3,0x38cdefb8,0xb53f8c64,0xb7d1b23a,0xbc03d8de,0xbbef5dc5,0xbb0ad33f,0xbfe7f50a\n"
+        ".long 0xbfe7f50a,0xbf7caca8,0x422d79f1,0x42ad79f1,0x42685a7f,0x422d79f1,0x42685a7f,0x42eff07e\n"
+        ".long 0x32a65bbf,0xb63c90db,0x33265bbf,0xb68e2b87,0xb82cbdbc,0xb8bfeaa9,0xb721d66a,0xb63c90db\n"
+        ".long 0x37d747ac,0x3bcba1a5,0x3bfc4992,0xbb8ad7d3,0x32a65bbf,0xb66c73f4,0xb88b7e1a,0xb88acb6c\n"
+        ".long 0xb721d66a,0xbaf04059,0xba8ef080,0xbbd04172,0xbf34dd34,0xc04e691f,0xbf53b7b3,0xc02131d2\n"
+        ".long 0xbfe8322e,0x38cdefb8,0xb53f8c64,0xb7d1b23a,0xbbef5dc5,0xbc03d8de,0xbb0ad33f,0xbfe7f50a\n"
+        ".long 0xbfe7f50a,0xbf7caca8,0x422d79f1,0x42ad79f1,0x42685a7f,0x422d79f1,0x42685a7f,0x42eff07e\n"
+        ".long 0x2efc7570,0xb31d5d56,0x2f7c7570,0xb2e23bb3,0xb63f077d,0xb510b286,0xb474eb3a,0xb3499cd2\n"
+        ".long 0xb6422160,0xb8cf1e8e,0xb8d67d51,0xb93c057a,0x2efc7570,0xb2e23bb3,0xb617c0f9,0xb596e64b\n"
+        ".long 0xb474eb3a,0xb822de6d,0xb840597b,0xb8da4cff,0xbacf2e51,0xbb4ab3f1,0xbb4b48bd,0xbac63990\n"
+        ".long 0xbb3ded52,0xbc088de7,0xb230fdf1,0xb5e728ae,0xb86ca128,0xb85de3a1,0xb89dbdf6,0xb88f4c0e\n"
+        ".long 0xb88f4c0e,0xb955b6a5,0xb997e4fc,0xba17e4fc,0x3a4af94a,0xb997e4fc,0x3a4af94a,0x3f80be3e\n"
+        ".long 0x2efc7570,0xb2e23bb3,0x2f7c7570,0xb3499cd2,0xb596e64b,0xb617c0f9,0xb474eb3a,0xb2e23bb3\n"
+        ".long 0xb6422160,0xb840597b,0xb822de6d,0xb8da4cff,0x2efc7570,0xb31d5d56,0xb510b286,0xb63f077d\n"
+        ".long 0xb474eb3a,0xb8d67d51,0xb8cf1e8e,0xb93c057a,0xbac63990,0xbb4ab3f1,0xbb3ded52,0xbacf2e51\n"
+        ".long 0xbb4b48bd,0xbc088de7,0xb230fdf1,0xb5e728ae,0xb85de3a1,0xb86ca128,0xb89dbdf6,0xb88f4c0e\n"
+        ".long 0xb88f4c0e,0xb955b6a5,0xb997e4fc,0xba17e4fc,0x3a4af94a,0xb997e4fc,0x3a4af94a,0x3f80be3e\n"
+        ".long 0x32a2c672,0xb66a78f2,0x3322c672,0xb63b1f9a,0xb88f6c9f,0xb88cb052,0xb72e9746,0xb68ce925\n"
+        ".long 0x37c46d6c,0xba87fc63,0xbaebd441,0xbbcec00b,0x32a2c672,0xb63b1f9a,0xb8c34447,0xb831b155\n"
+        ".long 0xb72e9746,0x3bfdb5a9,0x3bcbc9bb,0xbb89da5d,0xc0210990,0xc04e3794,0xbfe80bd9,0xbf34b812\n"
+        ".long 0xbf5397e2,0x39a8a26e,0xb53d6560,0xb7da4fd3,0xbc035f65,0xbbedc8d3,0xbb09cb5e,0xbfe7b717\n"
+        ".long 0xbfe7b717,0xbf7c7fcf,0x422d5d72,0x42ad5d72,0x4268486a,0x422d5d72,0x4268486a,0x42efee79\n"
+        ".long 0x32a2c672,0xb63b1f9a,0x3322c672,0xb68ce925,0xb831b155,0xb8c34447,0xb72e9746,0xb63b1f9a\n"
+        ".long 0x37c46d6c,0x3bcbc9bb,0x3bfdb5a9,0xbb89da5d,0x32a2c672,0xb66a78f2,0xb88cb052,0xb88f6c9f\n"
+        ".long 0xb72e9746,0xbaebd441,0xba87fc63,0xbbcec00b,0xbf34b812,0xc04e3794,0xbf5397e2,0xc0210990\n"
+        ".long 0xbfe80bd9,0x39a8a26e,0xb53d6560,0xb7da4fd3,0xbbedc8d3,0xbc035f65,0xbb09cb5e,0xbfe7b717\n"
+        ".long 0xbfe7b717,0xbf7c7fcf,0x422d5d72,0x42ad5d72,0x4268486a,0x422d5d72,0x4268486a,0x42efee79\n"
+        ".long 0x2ef6d041,0xb31d04ad,0x2f76d041,0xb2e1b79a,0xb63f0252,0xb511050e,0xb47ab4ba,0xb3492d8e\n"
+        ".long 0xb642151e,0xb8cefa98,0xb8d64619,0xb93b8349,0x2ef6d041,0xb2e1b79a,0xb617ae42,0xb5972aa7\n"
+        ".long 0xb47ab4ba,0xb822feb1,0xb8402cb6,0xb8d9a448,0xbacedce7,0xbb4a7579,0xbb4aed5b,0xbac60e0a\n"
+        ".long 0xbb3dbee0,0xbc088733,0xb230a381,0xb5e6d9fc,0xb86c5f7c,0xb85dc87a,0xb89d6249,0xb88cedd4\n"
+        ".long 0xb88cedd4,0xb952e7b4,0xb99ba8dd,0xba1ba8dd,0x3a4397c2,0xb99ba8dd,0x3a4397c2,0x3f80ba79\n"
+        ".long 0x2ef6d041,0xb2e1b79a,0x2f76d041,0xb3492d8e,0xb5972aa7,0xb617ae42,0xb47ab4ba,0xb2e1b79a\n"
+        ".long 0xb642151e,0xb8402cb6,0xb822feb1,0xb8d9a448,0x2ef6d041,0xb31d04ad,0xb511050e,0xb63f0252\n"
+        ".long 0xb47ab4ba,0xb8d64619,0xb8cefa98,0xb93b8349,0xbac60e0a,0xbb4a7579,0xbb3dbee0,0xbacedce7\n"
+        ".long 0xbb4aed5b,0xbc088733,0xb230a381,0xb5e6d9fc,0xb85dc87a,0xb86c5f7c,0xb89d6249,0xb88cedd4\n"
+        ".long 0xb88cedd4,0xb952e7b4,0xb99ba8dd,0xba1ba8dd,0x3a4397c2,0xb99ba8dd,0x3a4397c2,0x3f80ba79\n"
+        ".long 0x329f9f31,0xb668b906,0x331f9f31,0xb639d90e,0xb8937a3d,0xb88db9ec,0xb739ba84,0xb68bcc80\n"
+        ".long 0x37b3dc59,0xba8234bd,0xbae82629,0xbbcd71ec,0x329f9f31,0xb639d90e,0xb8c631a3,0xb836050b\n"
+        ".long 0xb739ba84,0x3bfed8a2,0x3bcbdfec,0xbb88ff7c,0xc020e448,0xc04e09af,0xbfe7e748,0xbf34959d\n"
+        ".long 0xbf53798c,0x3a15a91a,0xb53b7fe2,0xb7e1dedc,0xbc02f4bb,0xbbec6d1c,0xbb08e4e0,0xbfe77dc1\n"
+        ".long 0xbfe77dc1,0xbf7c5505,0x422d446f,0x42ad446f,0x4268389d,0x422d446f,0x4268389d,0x42efecc8\n"
+        ".long 0x329f9f31,0xb639d90e,0x331f9f31,0xb68bcc80,0xb836050b,0xb8c631a3,0xb739ba84,0xb639d90e\n"
+        ".long 0x37b3dc59,0x3bcbdfec,0x3bfed8a2,0xbb88ff7c,0x329f9f31,0xb668b906,0xb88db9ec,0xb8937a3d\n"
+        ".long 0xb739ba84,0xbae82629,0xba8234bd,0xbbcd71ec,0xbf34959d,0xc04e09af,0xbf53798c,0xc020e448\n"
+        ".long 0xbfe7e748,0x3a15a91a,0xb53b7fe2,0xb7e1dedc,0xbbec6d1c,0xbc02f4bb,0xbb08e4e0,0xbfe77dc1\n"
+        ".long 0xbfe77dc1,0xbf7c5505,0x422d446f,0x42ad446f,0x4268389d,0x422d446f,0x4268389d,0x42efecc8\n"
+        ".long 0x2ef1d58c,0xb31cb570,0x2f71d58c,0xb2e141c3,0xb63efc48,0xb5114d07,0xb47fc92a,0xb348c9ff\n"
+        ".long 0xb6420900,0xb8ced983,0xb8d61409,0xb93b0eed,0x2ef1d58c,0xb2e141c3,0xb6179c4f,0xb5976676\n"
+        ".long 0xb47fc92a,0xb8231aee,0xb8400505,0xb8d90e27,0xbace944d,0xbb4a3d8a,0xbb4a9b5e,0xbac5e6c8\n"
+        ".long 0xbb3d9477,0xbc087f66,0xb230523c,0xb5e6921a,0xb86c230d,0xb85dae01,0xb89d0fb3,0xb88ad84e\n"
+        ".long 0xb88ad84e,0xb9506e70,0xb99efbcb,0xba1efbcb,0x3a3d1767,0xb99efbcb,0x3a3d1767,0x3f80b727\n"
+        ".long 0x2ef1d58c,0xb2e141c3,0x2f71d58c,0xb348c9ff,0xb5976676,0xb6179c4f,0xb47fc92a,0xb2e141c3\n"
+        ".long 0xb6420900,0xb8400505,0xb8231aee,0xb8d90e27,0x2ef1d58c,0xb31cb570,0xb5114d07,0xb63efc48\n"
+        ".long 0xb47fc92a,0xb8d61409,0xb8ced983,0xb93b0eed,0xbac5e6c8,0xbb4a3d8a,0xbb3d9477,0xbace944d\n"
+        ".long 0xbb4a9b5e,0xbc087f66,0xb230523c,0xb5e6921a,0xb85dae01,0xb86c230d,0xb89d0fb3,0xb88ad84e\n"
+        ".long 0xb88ad84e,0xb9506e70,0xb99efbcb,0xba1efbcb,0x3a3d1767,0xb99efbcb,0x3a3d1767,0x3f80b727\n"
+        ".long 0x329cd45b,0xb6672af8,0x331cd45b,0xb638b697,0xb8970c53,0xb88ea1c1,0xb7438484,0xb68acfad\n"
+        ".long 0x37a53699,0xba7ac30c,0xbae512c7,0xbbcc4e6c,0x329cd45b,0xb638b697,0xb8c8c48b,0xb839d311\n"
+        ".long 0xb7438484,0x3bffc0e6,0x3bcbe845,0xbb884148,0xc020c1ab,0xc04ddf0f,0xbfe7c475,0xbf347592\n"
+        ".long 0xbf535ca8,0x3a5b70be,0xb539d185,0xb7e88b28,0xbc02967c,0xbbeb40a7,0xbb081a48,0xbfe7488d\n"
+        ".long 0xbfe7488d,0xbf7c2c43,0x422d2e55,0x42ad2e55,0x42682ab6,0x422d2e55,0x42682ab6,0x42efeb5b\n"
+        ".long 0x329cd45b,0xb638b697,0x331cd45b,0xb68acfad,0xb839d311,0xb8c8c48b,0xb7438484,0xb638b697\n"
+        ".long 0x37a53699,0x3bcbe845,0x3bffc0e6,0xbb884148,0x329cd45b,0xb6672af8,0xb88ea1c1,0xb8970c53\n"
+        ".long 0xb7438484,0xbae512c7,0xba7ac30c,0xbbcc4e6c,0xbf347592,0xc04ddf0f,0xbf535ca8,0xc020c1ab\n"
+        ".long 0xbfe7c475,0x3a5b70be,0xb539d185,0xb7e88b28,0xbbeb40a7,0xbc02967c,0xbb081a48,0xbfe7488d\n"
+        ".long 0xbfe7488d,0xbf7c2c43,0x422d2e55,0x42ad2e55,0x42682ab6,0x422d2e55,0x42682ab6,0x42efeb5b\n"
+        ".long 0x2eed6a35,0xb31c6e40,0x2f6d6a35,0xb2e0d817,0xb63ef5a3,0xb5118c2b,0xb48222f8,0xb3487075\n"
+        ".long 0xb641fd1a,0xb8cebafd,0xb8d5e673,0xb93aa65b,0x2eed6a35,0xb2e0d817,0xb6178b21,0xb5979b19\n"
+        ".long 0xb48222f8,0xb82333cd,0xb83fe1a5,0xb8d887c9,0xbace5330,0xbb4a0b30,0xbb4a5166,0xbac5c330\n"
+        ".long 0xbb3d6d92,0xbc0876da,0xb23008d3,0xb5e6502d,0xb86beb41,0xb85d9455,0xb89cc4ed,0xb8890006\n"
+        ".long 0xb8890006,0xb94e3d42,0xb9a1ef2e,0xba21ef2e,0x3a3754ba,0xb9a1ef2e,0x3a3754ba,0x3f80b437\n"
+        ".long 0x2eed6a35,0xb2e0d817,0x2f6d6a35,0xb3487075,0xb5979b19,0xb6178b21,0xb48222f8,0xb2e0d817\n"
+        ".long 0xb641fd1a,0xb83fe1a5,0xb82333cd,0xb8d887c9,0x2eed6a35,0xb31c6e40,0xb5118c2b,0xb63ef5a3\n"
+        ".long 0xb48222f8,0xb8d5e673,0xb8cebafd,0xb93aa65b,0xbac5c330,0xbb4a0b30,0xbb3d6d92,0xbace5330\n"
+        ".long 0xbb4a5166,0xbc0876da,0xb23008d3,0xb5e6502d,0xb85d9455,0xb86beb41,0xb89cc4ed,0xb8890006\n"
+        ".long 0xb8890006,0xb94e3d42,0xb9a1ef2e,0xba21ef2e,0x3a3754ba,0xb9a1ef2e,0x3a3754ba,0x3f80b437\n"
+        ".long 0x329a57ce,0xb665c758,0x331a57ce,0xb637b2dc,0xb89a3611,0xb88f6d39,0xb74c2b9b,0xb689edea\n"
+        ".long 0x37983100,0xba72af18,0xbae27ee0,0xbbcb4eb6,0x329a57ce,0xb637b2dc,0xb8cb0b28,0xb83d3045\n"
+        ".long 0xb74c2b9b,0x3c003cb6,0x3bcbe5c2,0xbb879b1a,0xc020a171,0xc04db75d,0xbfe7a34c,0xbf3457af\n"
+        ".long 0xbf534125,0x3a920697,0xb53851ef,0xb7ee77b9,0xbc0242bd,0xbbea3ba5,0xbb076738,0xbfe7170b\n"
+        ".long 0xbfe7170b,0xbf7c0573,0x422d1ab3,0x42ad1ab3,0x42681e6a,0x422d1ab3,0x42681e6a,0x42efea28\n"
+        ".long 0x329a57ce,0xb637b2dc,0x331a57ce,0xb689edea,0xb83d3045,0xb8cb0b28,0xb74c2b9b,0xb637b2dc\n"
+        ".long 0x37983100,0x3bcbe5c2,0x3c003cb6,0xbb879b1a,0x329a57ce,0xb665c758,0xb88f6d39,0xb89a3611\n"
+        ".long 0xb74c2b9b,0xbae27ee0,0xba72af18,0xbbcb4eb6,0xbf3457af,0xc04db75d,0xbf534125,0xc020a171\n"
+        ".long 0xbfe7a34c,0x3a920697,0xb53851ef,0xb7ee77b9,0xbbea3ba5,0xbc0242bd,0xbb076738,0xbfe7170b\n"
+        ".long 0xbfe7170b,0xbf7c0573,0x422d1ab3,0x42ad1ab3,0x42681e6a,0x422d1ab3,0x42681e6a,0x42efea28\n"
+        ".long 0x2ee97877,0xb31c2dfd,0x2f697877,0xb2e078e1,0xb63eee92,0xb511c3dd,0xb4842142,0xb3481f8a\n"
+        ".long 0xb641f178,0xb8ce9ebc,0xb8d5bcc4,0xb93a47e5,0x2ee97877,0xb2e078e1,0xb6177ab4,0xb597c9aa\n"
+        ".long 0xb4842142,0xb82349d6,0xb83fc1f6,0xb8d80ee4,0xbace187f,0xbb49dda1,0xbb4a0e56,0xbac5a2c2\n"
+        ".long 0xbb3d49c2,0xbc086dcd,0xb22fc632,0xb5e61379,0xb86bb792,0xb85d7b81,0xb89c80e5,0xb8875bca\n"
+        ".long 0xb8875bca,0xb94c4942,0xb9a49115,0xba249115,0x3a323338,0xb9a49115,0x3a323338,0x3f80b19a\n"
+        ".long 0x2ee97877,0xb2e078e1,0x2f697877,0xb3481f8a,0xb597c9aa,0xb6177ab4,0xb4842142,0xb2e078e1\n"
+        ".long 0xb641f178,0xb83fc1f6,0xb82349d6,0xb8d80ee4,0x2ee97877,0xb31c2dfd,0xb511c3dd,0xb63eee92\n"
+        ".long 0xb4842142,0xb8d5bcc4,0xb8ce9ebc,0xb93a47e5,0xbac5a2c2,0xbb49dda1,0xbb3d49c2,0xbace187f\n"
+        ".long 0xbb4a0e56,0xbc086dcd,0xb22fc632,0xb5e61379,0xb85d7b81,0xb86bb792,0xb89c80e5,0xb8875bca\n"
+        ".long 0xb8875bca,0xb94c4942,0xb9a49115,0xba249115,0x3a323338,0xb9a49115,0x3a323338,0x3f80b19a\n"
+        ".long 0x32981e16,0xb6648814,0x33181e16,0xb636c97e,0xb89d06f2,0xb89020ac,0xb753db7c,0xb6892355\n"
+        ".long 0x378c8ea9,0xba6bea26,0xbae0552d,0xbbca6d53,0x32981e16,0xb636c97e,0xb8cd10e2,0xb8402d76\n"
+        ".long 0xb753db7c,0x3c008555,0x3bcbda9d,0xbb87093d,0xc0208359,0xc04d9247,0xbfe783b4,0xbf343bba\n"
+        ".long 0xbf5326ef,0x3ab731cf,0xb536fa57,0xb7f3c0da,0xbc01f7f4,0xbbe957e2,0xbb06c82b,0xbfe6e8d4\n"
+        ".long 0xbfe6e8d4,0xbf7be079,0x422d092c,0x42ad092c,0x4268137c,0x422d092c,0x4268137c,0x42efe924\n"
+        ".long 0x32981e16,0xb636c97e,0x33181e16,0xb6892355,0xb8402d76,0xb8cd10e2,0xb753db7c,0xb636c97e\n"
+        ".long 0x378c8ea9,0x3bcbda9d,0x3c008555,0xbb87093d,0x32981e16,0xb6648814,0xb89020ac,0xb89d06f2\n"
+        ".long 0xb753db7c,0xbae0552d,0xba6bea26,0xbbca6d53,0xbf343bba,0xc04d9247,0xbf5326ef,0xc0208359\n"
+        ".long 0xbfe783b4,0x3ab731cf,0xb536fa57,0xb7f3c0da,0xbbe957e2,0xbc01f7f4,0xbb06c82b,0xbfe6e8d4\n"
+        ".long 0xbfe6e8d4,0xbf7be079,0x422d092c,0x42ad092c,0x4268137c,0x422d092c,0x4268137c,0x42efe924\n"
+        ".long 0x2ee5eea7,0xb31bf3b9,0x2f65eea7,0xb2e022b8,0xb63ee734,0xb511f538,0xb485e8ef,0xb347d617\n"
+        ".long 0xb641e620,0xb8ce847e,0xb8d5967f,0xb939f229,0x2ee5eea7,0xb2e022b8,0xb6176afb,0xb597f30e\n"
+        ".long 0xb485e8ef,0xb8235d74,0xb83fa575,0xb8d7a199,0xbacde356,0xbb49b435,0xbb49d13d,0xbac58514\n"
+        ".long 0xbb3d28a4,0xbc086469,0xb22f8975,0xb5e5db5b,0xb86b8788,0xb85d6388,0xb89c42ba,0xb885e420\n"
+        ".long 0xb885e420,0xb94a8995,0xb9a6ecf6,0xba26ecf6,0x3a2d9bb6,0xb9a6ecf6,0x3a2d9bb6,0x3f80af42\n"
+        ".long 0x2ee5eea7,0xb2e022b8,0x2f65eea7,0xb347d617,0xb597f30e,0xb6176afb,0xb485e8ef,0xb2e022b8\n"
+        ".long 0xb641e620,0xb83fa575,0xb8235d74,0xb8d7a199,0x2ee5eea7,0xb31bf3b9,0xb511f538,0xb63ee734\n"
+        ".long 0xb485e8ef,0xb8d5967f,0xb8ce847e,0xb939f229,0xbac58514,0xbb49b435,0xbb3d28a4,0xbacde356\n"
+        ".long 0xbb49d13d,0xbc086469,0xb22f8975,0xb5e5db5b,0xb85d6388,0xb86b8788,0xb89c42ba,0xb885e420\n"
+        ".long 0xb885e420,0xb94a8995,0xb9a6ecf6,0xba26ecf6,0x3a2d9bb6,0xb9a6ecf6,0x3a2d9bb6,0x3f80af42\n"
+        ".long 0xb94f6753,0x3ae26d01,0xb9cf6753,0x3a6802d4,0x3b81c01b,0x3b6849b6,0xbd161189,0x3b286c4c\n"
+        ".long 0x3b9bbb1e,0xbdf481d8,0xbdbc2a05,0x3e5a24e5,0xb94f6753,0x3a6802d4,0xb9c5fc23,0x3c01225c\n"
+        ".long 0xbd161189,0xbddd039f,0xbd58a7f4,0x3d03c2d1,0x3ec3472e,0x3ee0b16c,0x3eeb78ec,0x3d6b51f0\n"
+        ".long 0x3f08e509,0xc11ffe57,0x3a5cd72e,0xbb80849d,0xbd1fac16,0xbd882dde,0x3e393431,0x3ea5dcf0\n"
+        ".long 0x3ea5dcf0,0xbd994499,0xbf7c09f0,0xbffc09f0,0xc0117760,0xbf7c09f0,0xc0117760,0x420ae300\n"
+        ".long 0xb94f6753,0x3a6802d4,0xb9cf6753,0x3b286c4c,0x3c01225c,0xb9c5fc23,0xbd161189,0x3a6802d4\n"
+        ".long 0x3b9bbb1e,0xbd58a7f4,0xbddd039f,0x3d03c2d1,0xb94f6753,0x3ae26d01,0x3b6849b6,0x3b81c01b\n"
+        ".long 0xbd161189,0xbdbc2a05,0xbdf481d8,0x3e5a24e5,0x3d6b51f0,0x3ee0b16c,0x3f08e509,0x3ec3472e\n"
+        ".long 0x3eeb78ec,0xc11ffe57,0x3a5cd72e,0xbb80849d,0xbd882dde,0xbd1fac16,0x3e393431,0x3ea5dcf0\n"
+        ".long 0x3ea5dcf0,0xbd994499,0xbf7c09f0,0xbffc09f0,0xc0117760,0xbf7c09f0,0xc0117760,0x420ae300\n"
+        ".long 0x3228b1e7,0x34484557,0x32a8b1e7,0x33acc037,0xb787f541,0xb63cd734,0x37ce30e4,0x349d1549\n"
+        ".long 0xb7aa3bbe,0xb9a81a41,0xb94d5206,0xba2bba44,0x3228b1e7,0x33acc037,0xb71c27bc,0xb722f894\n"
+        ".long 0x37ce30e4,0xb971970e,0x37a16f5e,0xbab92de0,0x3ac92711,0x3ac0acd5,0x3c30ffeb,0xb887a3bb\n"
+        ".long 0x3bc10f2a,0xbdb5f6eb,0x33e3ca76,0xb6d9e3dd,0xb9617ff1,0xb9b23137,0x3a46a17c,0x3ad1a14c\n"
+        ".long 0x3ad1a14c,0x3ba0f0ab,0xbbf7da2c,0xbc77da2c,0xbcf1b03d,0xbbf7da2c,0xbcf1b03d,0x3e5583ad\n"
+        ".long 0x3228b1e7,0x33acc037,0x32a8b1e7,0x349d1549,0xb722f894,0xb71c27bc,0x37ce30e4,0x33acc037\n"
+        ".long 0xb7aa3bbe,0x37a16f5e,0xb971970e,0xbab92de0,0x3228b1e7,0x34484557,0xb63cd734,0xb787f541\n"
+        ".long 0x37ce30e4,0xb94d5206,0xb9a81a41,0xba2bba44,0xb887a3bb,0x3ac0acd5,0x3bc10f2a,0x3ac92711\n"
+        ".long 0x3c30ffeb,0xbdb5f6eb,0x33e3ca76,0xb6d9e3dd,0xb9b23137,0xb9617ff1,0x3a46a17c,0x3ad1a14c\n"
+        ".long 0x3ad1a14c,0x3ba0f0ab,0xbbf7da2c,0xbc77da2c,0xbcf1b03d,0xbbf7da2c,0xbcf1b03d,0x3e5583ad\n"
+        ".long 0xb94d5e47,0x3adf74ba,0xb9cd5e47,0x3a63b60e,0x3b84b999,0x3b692442,0xbd153662,0x3b268736\n"
+        ".long 0x3b9f1a93,0xbdf491df,0xbdbc0578,0x3e587013,0xb94d5e47,0x3a63b60e,0xb9a3981d,0x3c01c29e\n"
+        ".long 0xbd153662,0xbddd692d,0xbd58a0c0,0x3cfe1308,0x3ec3e012,0x3ee16c81,0x3eeefcca,0x3d6c6376\n"
+        ".long 0x3f0992ab,0xc11fb48c,0x3a5b3366,0xbb7d9746,0xbd1f6a30,0xbd88417f,0x3e38adb2,0x3ea653a3\n"
+        ".long 0x3ea653a3,0xbd90a22c,0xbf7da8fe,0xbffda8fe,0xc012817c,0xbf7da8fe,0xc012817c,0x420ab6d2\n"
+        ".long 0xb94d5e47,0x3a63b60e,0xb9cd5e47,0x3b268736,0x3c01c29e,0xb9a3981d,0xbd153662,0x3a63b60e\n"
+        ".long 0x3b9f1a93,0xbd58a0c0,0xbddd692d,0x3cfe1308,0xb94d5e47,0x3adf74ba,0x3b692442,0x3b84b999\n"
+        ".long 0xbd153662,0xbdbc0578,0xbdf491df,0x3e587013,0x3d6c6376,0x3ee16c81,0x3f0992ab,0x3ec3e012\n"
+        ".long 0x3eeefcca,0xc11fb48c,0x3a5b3366,0xbb7d9746,0xbd88417f,0xbd1f6a30,0x3e38adb2,0x3ea653a3\n"
+        ".long 0x3ea653a3,0xbd90a22c,0xbf7da8fe,0xbffda8fe,0xc012817c,0xbf7da8fe,0xc012817c,0x420ab6d2\n"
+        ".long 0x3228d3ef,0x3444ae6d,0x32a8d3ef,0x33a8dc10,0xb787fa63,0xb63cc973,0x37cde197,0x349a7769\n"
+        ".long 0xb7aa5eeb,0xb9a759c5,0xb94b8106,0xba2b9049,0x3228d3ef,0x33a8dc10,0xb71bf95b,0xb7232dc9\n"
+        ".long 0x37cde197,0xb971a2f9,0x37a6106c,0xbab92b4e,0x3aca4adf,0x3ac1fc76,0x3c3157e6,0xb884e682\n"
+        ".long 0x3bc13ecc,0xbdb5a145,0x33e080ca,0xb6d98dfc,0xb9604314,0xb9b1bacc,0x3a46c654,0x3ad29947\n"
+        ".long 0x3ad29947,0x3ba170ff,0xbbf9d556,0xbc79d556,0xbcf2c166,0xbbf9d556,0xbcf2c166,0x3e54ecdf\n"
+        ".long 0x3228d3ef,0x33a8dc10,0x32a8d3ef,0x349a7769,0xb7232dc9,0xb71bf95b,0x37cde197,0x33a8dc10\n"
+        ".long 0xb7aa5eeb,0x37a6106c,0xb971a2f9,0xbab92b4e,0x3228d3ef,0x3444ae6d,0xb63cc973,0xb787fa63\n"
+        ".long 0x37cde197,0xb94b8106,0xb9a759c5,0xba2b9049,0xb884e682,0x3ac1fc76,0x3bc13ecc,0x3aca4adf\n"
+        ".long 0x3c3157e6,0xbdb5a145,0x33e080ca,0xb6d98dfc,0xb9b1bacc,0xb9604314,0x3a46c654,0x3ad29947\n"
+        ".long 0x3ad29947,0x3ba170ff,0xbbf9d556,0xbc79d556,0xbcf2c166,0xbbf9d556,0xbcf2c166,0x3e54ecdf\n"
+        ".long 0xb94b9ec2,0x3adcf370,0xb9cb9ec2,0x3a6017de,0x3b873085,0x3b69d8f7,0xbd147964,0x3b24ed79\n"
+        ".long 0x3ba1e48c,0xbdf49d1a,0xbdbbe46c,0x3e57005c,0xb94b9ec2,0x3a6017de,0xb986ffe6,0x3c02467f\n"
+        ".long 0xbd147964,0xbdddbe4b,0xbd5899df,0x3cf619cc,0x3ec465d5,0x3ee21062,0x3ef1f3d1,0x3d6d546c\n"
+        ".long 0x3f0a27d1,0xc11f74a0,0x3a59cf02,0xbb7ab8f4,0xbd1f2ef9,0xbd88502b,0x3e383d22,0x3ea6bb47\n"
+        ".long 0x3ea6bb47,0xbd896f45,0xbf7f133b,0xbfff133b,0xc0136409,0xbf7f133b,0xc0136409,0x420a9310\n"
+        ".long 0xb94b9ec2,0x3a6017de,0xb9cb9ec2,0x3b24ed79,0x3c02467f,0xb986ffe6,0xbd147964,0x3a6017de\n"
+        ".long 0x3ba1e48c,0xbd5899df,0xbdddbe4b,0x3cf619cc,0xb94b9ec2,0x3adcf370,0x3b69d8f7,0x3b873085\n"
+        ".long 0xbd147964,0xbdbbe46c,0xbdf49d1a,0x3e57005c,0x3d6d546c,0x3ee21062,0x3f0a27d1,0x3ec465d5\n"
+        ".long 0x3ef1f3d1,0xc11f74a0,0x3a59cf02,0xbb7ab8f4,0xbd88502b,0xbd1f2ef9,0x3e383d22,0x3ea6bb47\n"
+        ".long 0x3ea6bb47,0xbd896f45,0xbf7f133b,0xbfff133b,0xc0136409,0xbf7f133b,0xc0136409,0x420a9310\n"
+        ".long 0x3228e9aa,0x3441a975,0x32a8e9aa,0x33a59285,0xb787fcfc,0xb63cb105,0x37cd9c3c,0x349844d4\n"
+        ".long 0xb7aa7c91,0xb9a6b45e,0xb949f004,0xba2b68a7,0x3228e9aa,0x33a59285,0xb71bce8c,0xb72357ad\n"
+        ".long 0x37cd9c3c,0xb971aff1,0x37aa0bfe,0xbab9287a,0x3acb47b3,0x3ac31ee8,0x3c31a3ec,0xb8828cb6\n"
+        ".long 0x3bc16a23,0xbdb55726,0x33ddc065,0xb6d94495,0xb95f3183,0xb9b1551e,0x3a46e84d,0x3ad3707f\n"
+        ".long 0x3ad3707f,0x3ba1ddb4,0xbbfb8e48,0xbc7b8e48,0xbcf3ad20,0xbbfb8e48,0xbcf3ad20,0x3e546ff1\n"
+        ".long 0x3228e9aa,0x33a59285,0x32a8e9aa,0x349844d4,0xb72357ad,0xb71bce8c,0x37cd9c3c,0x33a59285\n"
+        ".long 0xb7aa7c91,0x37aa0bfe,0xb971aff1,0xbab9287a,0x3228e9aa,0x3441a975,0xb63cb105,0xb787fcfc\n"
+        ".long 0x37cd9c3c,0xb949f004,0xb9a6b45e,0xba2b68a7,0xb8828cb6,0x3ac31ee8,0x3bc16a23,0x3acb47b3\n"
+        ".long 0x3c31a3ec,0xbdb55726,0x33ddc065,0xb6d94495,0xb9b1551e,0xb95f3183,0x3a46e84d,0x3ad3707f\n"
+        ".long 0x3ad3707f,0x3ba1ddb4,0xbbfb8e48,0xbc7b8e48,0xbcf3ad20,0xbbfb8e48,0xbcf3ad20,0x3e546ff1\n"
+        ".long 0xb94a1aaf,0x3adacfc8,0xb9ca1aaf,0x3a5d02a0,0x3b8942fc,0x3b6a70a5,0xbd13d4ed,0x3b238f20\n"
+        ".long 0x3ba43bc3,0xbdf4a508,0xbdbbc691,0x3e55c6de,0xb94a1aaf,0x3a5d02a0,0xb95dc396,0x3c02b4b6\n"
+        ".long 0xbd13d4ed,0xbdde06a3,0xbd58936b,0x3cef49a6,0x3ec4dbb2,0x3ee2a0f0,0x3ef47c26,0x3d6e29f4\n"
+        ".long 0x3f0aa93b,0xc11f3cc9,0x3a589cf1,0xbb784cde,0xbd1ef9b7,0xbd885b52,0x3e37dda9,0x3ea71673\n"
+        ".long 0x3ea71673,0xbd835942,0xbf8028e0,0xc00028e0,0xc014271c,0xbf8028e0,0xc014271c,0x420a75a7\n"
+        ".long 0xb94a1aaf,0x3a5d02a0,0xb9ca1aaf,0x3b238f20,0x3c02b4b6,0xb95dc396,0xbd13d4ed,0x3a5d02a0\n"
+        ".long 0x3ba43bc3,0xbd58936b,0xbdde06a3,0x3cef49a6,0xb94a1aaf,0x3adacfc8,0x3b6a70a5,0x3b8942fc\n"
+        ".long 0xbd13d4ed,0xbdbbc691,0xbdf4a508,0x3e55c6de,0x3d6e29f4,0x3ee2a0f0,0x3f0aa93b,0x3ec4dbb2\n"
+        ".long 0x3ef47c26,0xc11f3cc9,0x3a589cf1,0xbb784cde,0xbd885b52,0xbd1ef9b7,0x3e37dda9,0x3ea71673\n"
+        ".long 0x3ea71673,0xbd835942,0xbf8028e0,0xc00028e0,0xc014271c,0xbf8028e0,0xc014271c,0x420a75a7\n"
+        ".long 0x3228f70c,0x343f170b,0x32a8f70c,0x33a2c2f1,0xb787fde6,0xb63c9283,0x37cd5f2c,0x3496664f\n"
+        ".long 0xb7aa95e0,0xb9a624d6,0xb94892f5,0xba2b43a8,0x3228f70c,0x33a2c2f1,0xb71ba738,0xb7237936\n"
+        ".long 0x37cd5f2c,0xb971bd34,0x37ad81cf,0xbab92590,0x3acc24aa,0x3ac41c7a,0x3c31e635,0xb88082f4\n"
+        ".long 0x3bc19184,0xbdb51675,0x33db6b25,0xb6d9052e,0xb95e432f,0xb9b0fcf3,0x3a470779,0x3ad42cd9\n"
+        ".long 0x3ad42cd9,0x3ba23ae6,0xbbfd10c8,0xbc7d10c8,0xbcf47a71,0xbbfd10c8,0xbcf47a71,0x3e5406f1\n"
+        ".long 0x3228f70c,0x33a2c2f1,0x32a8f70c,0x3496664f,0xb7237936,0xb71ba738,0x37cd5f2c,0x33a2c2f1\n"
+        ".long 0xb7aa95e0,0x37ad81cf,0xb971bd34,0xbab92590,0x3228f70c,0x343f170b,0xb63c9283,0xb787fde6\n"
+        ".long 0x37cd5f2c,0xb94892f5,0xb9a624d6,0xba2b43a8,0xb88082f4,0x3ac41c7a,0x3bc19184,0x3acc24aa\n"
+        ".long 0x3c31e635,0xbdb51675,0x33db6b25,0xb6d9052e,0xb9b0fcf3,0xb95e432f,0x3a470779,0x3ad42cd9\n"
+        ".long 0x3ad42cd9,0x3ba23ae6,0xbbfd10c8,0xbc7d10c8,0xbcf47a71,0xbbfd10c8,0xbcf47a71,0x3e5406f1\n"
+        ".long 0xb948c746,0x3ad8f71a,0xb9c8c746,0x3a5a5abc,0x3b8b068f,0x3b6af194,0xbd1344a5,0x3b22606b\n"
+        ".long 0x3ba63904,0xbdf4aaa3,0xbdbbab90,0x3e54b8b5,0xb948c746,0x3a5a5abc,0xb934962b,0x3c031205\n"
+        ".long 0xbd1344a5,0xbdde44dc,0xbd588d6e,0x3ce9678d,0x3ec5443c,0x3ee32145,0x3ef6abe3,0x3d6ee843\n"
+        ".long 0x3f0b1a83,0xc11f0ba3,0x3a579378,0xbb763af7,0xbd1ec9b3,0xbd8863ec,0x3e378bc3,0x3ea76734\n"
+        ".long 0x3ea76734,0xbd7c491c,0xbf80b5de,0xc000b5de,0xc014d0b7,0xbf80b5de,0xc014d0b7,0x420a5d21\n"
+        ".long 0xb948c746,0x3a5a5abc,0xb9c8c746,0x3b22606b,0x3c031205,0xb934962b,0xbd1344a5,0x3a5a5abc\n"
+        ".long 0x3ba63904,0xbd588d6e,0xbdde44dc,0x3ce9678d,0xb948c746,0x3ad8f71a,0x3b6af194,0x3b8b068f\n"
+        ".long 0xbd1344a5,0xbdbbab90,0xbdf4aaa3,0x3e54b8b5,0x3d6ee843,0x3ee32145,0x3f0b1a83,0x3ec5443c\n"
+        ".long 0x3ef6abe3,0xc11f0ba3,0x3a579378,0xbb763af7,0xbd8863ec,0xbd1ec9b3,0x3e378bc3,0x3ea76734\n"
+        ".long 0x3ea76734,0xbd7c491c,0xbf80b5de,0xc000b5de,0xc014d0b7,0xbf80b5de,0xc014d0b7,0x420a5d21\n"
+        ".long 0x3228fea8,0x343ce031,0x32a8fea8,0x33a05546,0xb787fdb0,0xb63c70be,0x37cd2912,0x3494cae0\n"
+        ".long 0xb7aaabb6,0xb9a5a735,0xb94760a0,0xba2b214c,0x3228fea8,0x33a05546,0xb71b8325,0xb723946b\n"
+        ".long 0x37cd2912,0xb971ca56,0x37b089fc,0xbab922ab,0x3acce742,0x3ac4fb9a,0x3c322077,0xb87d751a\n"
+        ".long 0x3bc1b553,0xbdb4dd8d,0x33d96b1d,0xb6d8cdea,0xb95d71e0,0xb9b0afd5,0x3a47240a,0x3ad4d2eb\n"
+        ".long 0x3ad4d2eb,0x3ba28b9a,0xbbfe6607,0xbc7e6607,0xbcf52eb8,0xbbfe6607,0xbcf52eb8,0x3e53ad9c\n"
+        ".long 0x3228fea8,0x33a05546,0x32a8fea8,0x3494cae0,0xb723946b,0xb71b8325,0x37cd2912,0x33a05546\n"
+        ".long 0xb7aaabb6,0x37b089fc,0xb971ca56,0xbab922ab,0x3228fea8,0x343ce031,0xb63c70be,0xb787fdb0\n"
+        ".long 0x37cd2912,0xb94760a0,0xb9a5a735,0xba2b214c,0xb87d751a,0x3ac4fb9a,0x3bc1b553,0x3acce742\n"
+        ".long 0x3c322077,0xbdb4dd8d,0x33d96b1d,0xb6d8cdea,0xb9b0afd5,0xb95d71e0,0x3a47240a,0x3ad4d2eb\n"
+        ".long 0x3ad4d2eb,0x3ba28b9a,0xbbfe6607,0xbc7e6607,0xbcf52eb8,0xbbfe6607,0xbcf52eb8,0x3e53ad9c\n"
+        ".long 0xb9479c25,0x3ad75b58,0xb9c79c25,0x3a580b7e,0x3b8c8b14,0x3b6b6063,0xbd12c524,0x3b215878\n"
+        ".long 0x3ba7ee81,0xbdf4ae93,0xbdbb9317,0x3e53cdb3,0xb9479c25,0x3a580b7e,0xb9111154,0x3c0361e8\n"
+        ".long 0xbd12c524,0xbdde7aeb,0xbd5887e7,0x3ce4470e,0x3ec5a187,0x3ee393e1,0x3ef8939f,0x3d6f92cd\n"
+        ".long 0x3f0b7e71,0xc11ee013,0x3a56ab32,0xbb747178,0xbd1e9e47,0xbd886a9f,0x3e3744d2,0x3ea7af2e\n"
+        ".long 0x3ea7af2e,0xbd734a18,0xbf813377,0xc0013377,0xc015656d,0xbf813377,0xc015656d,0x420a4873\n"
+        ".long 0xb9479c25,0x3a580b7e,0xb9c79c25,0x3b215878,0x3c0361e8,0xb9111154,0xbd12c524,0x3a580b7e\n"
+        ".long 0x3ba7ee81,0xbd5887e7,0xbdde7aeb,0x3ce4470e,0xb9479c25,0x3ad75b58,0x3b6b6063,0x3b8c8b14\n"
+        ".long 0xbd12c524,0xbdbb9317,0xbdf4ae93,0x3e53cdb3,0x3d6f92cd,0x3ee393e1,0x3f0b7e71,0x3ec5a187\n"
+        ".long 0x3ef8939f,0xc11ee013,0x3a56ab32,0xbb747178,0xbd886a9f,0xbd1e9e47,0x3e3744d2,0x3ea7af2e\n"
+        ".long 0x3ea7af2e,0xbd734a18,0xbf813377,0xc0013377,0xc015656d,0xbf813377,0xc015656d,0x420a4873\n"
+        ".long 0x32290234,0x343af3aa,0x32a90234,0x339e375f,0xb787fcb6,0xb63c4d72,0x37ccf8db,0x349365d2\n"
+        ".long 0xb7aabeb9,0xb9a5386a,0xb94651d2,0xba2b0177,0x32290234,0x339e375f,0xb71b620b,0xb723aabe\n"
+        ".long 0x37ccf8db,0xb971d71d,0x37b3373e,0xbab91fd9,0x3acd93d4,0x3ac5c151,0x3c325408,0xb87a5056\n"
+        ".long 0x3bc1d5f3,0xbdb4ab24,0x33d7aff5,0xb6d89d5d,0xb95cb8b9,0xb9b06bde,0x3a473e3b,0x3ad56656\n"
+        ".long 0x3ad56656,0x3ba2d21c,0xbbff954f,0xbc7f954f,0xbcf5ce2b,0xbbff954f,0xbcf5ce2b,0x3e5360d1\n"
+        ".long 0x32290234,0x339e375f,0x32a90234,0x349365d2,0xb723aabe,0xb71b620b,0x37ccf8db,0x339e375f\n"
+        ".long 0xb7aabeb9,0x37b3373e,0xb971d71d,0xbab91fd9,0x32290234,0x343af3aa,0xb63c4d72,0xb787fcb6\n"
+        ".long 0x37ccf8db,0xb94651d2,0xb9a5386a,0xba2b0177,0xb87a5056,0x3ac5c151,0x3bc1d5f3,0x3acd93d4\n"
+        ".long 0x3c325408,0xbdb4ab24,0x33d7aff5,0xb6d89d5d,0xb9b06bde,0xb95cb8b9,0x3a473e3b,0x3ad56656\n"
+        ".long 0x3ad56656,0x3ba2d21c,0xbbff954f,0xbc7f954f,0xbcf5ce2b,0xbbff954f,0xbcf5ce2b,0x3e5360d1\n"
+        ".long 0xb94692ad,0x3ad5f1b8,0xb9c692ad,0x3a56050d,0x3b8ddc75,0x3b6bc085,0xbd1253b6,0x3b207075\n"
+        ".long 0x3ba969de,0xbdf4b14c,0xbdbb7cd8,0x3e52ff97,0xb94692ad,0x3a56050d,0xb8e44da0,0x3c03a6f7\n"
+        ".long 0xbd1253b6,0xbddeaa4f,0xbd5882d0,0x3cdfc600,0x3ec5f542,0x3ee3fad0,0x3efa4015,0x3d702c6e\n"
+        ".long 0x3f0bd736,0xc11eb938,0x3a55de64,0xbb72e2f2,0xbd1e76e0,0xbd886fe3,0x3e3706d7,0x3ea7efb5\n"
+        ".long 0x3ea7efb5,0xbd6b72b3,0xbf81a3ff,0xc001a3ff,0xc015e8cd,0xbf81a3ff,0xc015e8cd,0x420a36d6\n"
+        ".long 0xb94692ad,0x3a56050d,0xb9c692ad,0x3b207075,0x3c03a6f7,0xb8e44da0,0xbd1253b6,0x3a56050d\n"
+        ".long 0x3ba969de,0xbd5882d0,0xbddeaa4f,0x3cdfc600,0xb94692ad,0x3ad5f1b8,0x3b6bc085,0x3b8ddc75\n"
+        ".long 0xbd1253b6,0xbdbb7cd8,0xbdf4b14c,0x3e52ff97,0x3d702c6e,0x3ee3fad0,0x3f0bd736,0x3ec5f542\n"
+        ".long 0x3efa4015,0xc11eb938,0x3a55de64,0xbb72e2f2,0xbd886fe3,0xbd1e76e0,0x3e3706d7,0x3ea7efb5\n"
+        ".long 0x3ea7efb5,0xbd6b72b3,0xbf81a3ff,0xc001a3ff,0xc015e8cd,0xbf81a3ff,0xc015e8cd,0x420a36d6\n"
+        ".long 0x322902da,0x34394441,0x32a902da,0x339c5b48,0xb787fb37,0xb63c29af,0x37cccda5,0x34922d6f\n"
+        ".long 0xb7aacf69,0xb9a4d608,0xb94560d5,0xba2ae3f9,0x322902da,0x339c5b48,0xb71b439f,0xb723bd3b\n"
+        ".long 0x37cccda5,0xb971e36a,0x37b59854,0xbab91d21,0x3ace2dd3,0x3ac671a5,0x3c3281fa,0xb87785c7\n"
+        ".long 0x3bc1f3c2,0xbdb47e35,0x33d62d3a,0xb6d87266,0xb95c13df,0xb9b02f8d,0x3a475649,0x3ad5ea02\n"
+        ".long 0x3ad5ea02,0x3ba31031,0xbc00523d,0xbc80523d,0xbcf65c1e,0xbc00523d,0xbcf65c1e,0x3e531e35\n"
+        ".long 0x322902da,0x339c5b48,0x32a902da,0x34922d6f,0xb723bd3b,0xb71b439f,0x37cccda5,0x339c5b48\n"
+        ".long 0xb7aacf69,0x37b59854,0xb971e36a,0xbab91d21,0x322902da,0x34394441,0xb63c29af,0xb787fb37\n"
+        ".long 0x37cccda5,0xb94560d5,0xb9a4d608,0xba2ae3f9,0xb87785c7,0x3ac671a5,0x3bc1f3c2,0x3ace2dd3\n"
+        ".long 0x3c3281fa,0xbdb47e35,0x33d62d3a,0xb6d87266,0xb9b02f8d,0xb95c13df,0x3a475649,0x3ad5ea02\n"
+        ".long 0x3ad5ea02,0x3ba31031,0xbc00523d,0xbc80523d,0xbcf65c1e,0xbc00523d,0xbcf65c1e,0x3e531e35\n"
+        ".long 0xb945a592,0x3ad4b1ce,0xb9c5a592,0x3a543b0f,0x3b8f03d3,0x3b6c149f,0xbd11ee2e,0x3b1fa30a\n"
+        ".long 0x3baab58d,0xbdf4b31f,0xbdbb6891,0x3e52497e,0xb945a592,0x3a543b0f,0xb8ae0da8,0x3c03e32c\n"
+        ".long 0xbd11ee2e,0xbdded42f,0xbd587e24,0x3cdbc9b5,0x3ec640cf,0x3ee457c0,0x3efbbb33,0x3d70b785\n"
+        ".long 0x3f0c2691,0xc11e965b,0x3a55288d,0xbb71850c,0xbd1e52fe,0xbd88740d,0x3e36d047,0x3ea829df\n"
+        ".long 0x3ea829df,0xbd648f75,0xbf82095d,0xc002095d,0xc0165da2,0xbf82095d,0xc0165da2,0x420a27b5\n"
+        ".long 0xb945a592,0x3a543b0f,0xb9c5a592,0x3b1fa30a,0x3c03e32c,0xb8ae0da8,0xbd11ee2e,0x3a543b0f\n"
+        ".long 0x3baab58d,0xbd587e24,0xbdded42f,0x3cdbc9b5,0xb945a592,0x3ad4b1ce,0x3b6c149f,0x3b8f03d3\n"
+        ".long 0xbd11ee2e,0xbdbb6891,0xbdf4b31f,0x3e52497e,0x3d70b785,0x3ee457c0,0x3f0c2691,0x3ec640cf\n"
+        ".long 0x3efbbb33,0xc11e965b,0x3a55288d,0xbb71850c,0xbd88740d,0xbd1e52fe,0x3e36d047,0x3ea829df\n"
+        ".long 0x3ea829df,0xbd648f75,0xbf82095d,0xc002095d,0xc0165da2,0xbf82095d,0xc0165da2,0x420a27b5\n"
+        ".long 0x3229016a,0x3437c7ab,0x32a9016a,0x339ab611,0xb787f95d,0xb63c061d,0x37cca6b6,0x34911a27\n"
+        ".long 0xb7aade2a,0xb9a47e1f,0xb9448915,0xba2ac89e,0x3229016a,0x339ab611,0xb71b2798,0xb723cca9\n"
+        ".long 0x37cca6b6,0xb971ef31,0x37b7b90b,0xbab91a87,0x3aceb80e,0x3ac70fd4,0x3c32ab27,0xb8750738\n"
+        ".long 0x3bc20f13,0xbdb455e9,0x33d4d946,0xb6d84c22,0xb95b8036,0xb9aff9b0,0x3a476c6f,0x3ad66048\n"
+        ".long 0x3ad66048,0x3ba3473b,0xbc00cc23,0xbc80cc23,0xbcf6db3f,0xbc00cc23,0xbcf6db3f,0x3e52e3f9\n"
+        ".long 0x3229016a,0x339ab611,0x32a9016a,0x34911a27,0xb723cca9,0xb71b2798,0x37cca6b6,0x339ab611\n"
+        ".long 0xb7aade2a,0x37b7b90b,0xb971ef31,0xbab91a87,0x3229016a,0x3437c7ab,0xb63c061d,0xb787f95d\n"
+        ".long 0x37cca6b6,0xb9448915,0xb9a47e1f,0xba2ac89e,0xb8750738,0x3ac70fd4,0x3bc20f13,0x3aceb80e\n"
+        ".long 0x3c32ab27,0xbdb455e9,0x33d4d946,0xb6d84c22,0xb9aff9b0,0xb95b8036,0x3a476c6f,0x3ad66048\n"
+        ".long 0x3ad66048,0x3ba3473b,0xbc00cc23,0xbc80cc23,0xbcf6db3f,0xbc00cc23,0xbcf6db3f,0x3e52e3f9\n"
+        ".long 0xb944d08e,0x3ad394eb,0xb9c4d08e,0x3a52a3c2,0x3b900849,0x3b6c5ec0,0xbd1192c9,0x3b1eebfa\n"
+        ".long 0x3babd9aa,0xbdf4b448,0xbdbb5605,0x3e51a78d,0xb944d08e,0x3a52a3c2,0xb87c3bda,0x3c041810\n"
+        ".long 0xbd1192c9,0xbddef972,0xbd5879d9,0x3cd83d04,0x3ec68554,0x3ee4ac15,0x3efd0cd6,0x3d71360d\n"
+        ".long 0x3f0c6deb,0xc11e76e9,0x3a548613,0xbb704faf,0xbd1e3231,0xbd88775b,0x3e369fec,0x3ea85e92\n"
+        ".long 0x3ea85e92,0xbd5e7804,0xbf826521,0xc0026521,0xc016c62b,0xbf826521,0xc016c62b,0x420a1a9f\n"
+        ".long 0xb944d08e,0x3a52a3c2,0xb9c4d08e,0x3b1eebfa,0x3c041810,0xb87c3bda,0xbd1192c9,0x3a52a3c2\n"
+        ".long 0x3babd9aa,0xbd5879d9,0xbddef972,0x3cd83d04,0xb944d08e,0x3ad394eb,0x3b6c5ec0,0x3b900849\n"
+        ".long 0xbd1192c9,0xbdbb5605,0xbdf4b448,0x3e51a78d,0x3d71360d,0x3ee4ac15,0x3f0c6deb,0x3ec68554\n"
+        ".long 0x3efd0cd6,0xc11e76e9,0x3a548613,0xbb704faf,0xbd88775b,0xbd1e3231,0x3e369fec,0x3ea85e92\n"
+        ".long 0x3ea85e92,0xbd5e7804,0xbf826521,0xc0026521,0xc016c62b,0xbf826521,0xc016c62b,0x420a1a9f\n"
+        ".long 0x3228fe75,0x343675c8,0x32a8fe75,0x33993f0f,0xb787f745,0xb63be31f,0x37cc8375,0x34902604\n"
+        ".long 0xb7aaeb4b,0xb9a42f20,0xb943c6d9,0xba2aaf33,0x3228fe75,0x33993f0f,0xb71b0db6,0xb723d99c\n"
+        ".long 0x37cc8375,0xb971fa6f,0x37b9a2f0,0xbab9180b,0x3acf34cc,0x3ac79e82,0x3c32d044,0xb872c934\n"
+        ".long 0x3bc22832,0xbdb43194,0x33d3ac80,0xb6d829dc,0xb95afb37,0xb9afc94f,0x3a4780e2,0x3ad6cb15\n"
+        ".long 0x3ad6cb15,0x3ba37855,0xbc013a4e,0xbc813a4e,0xbcf74dba,0xbc013a4e,0xbcf74dba,0x3e52b0b5\n"
+        ".long 0x3228fe75,0x33993f0f,0x32a8fe75,0x34902604,0xb723d99c,0xb71b0db6,0x37cc8375,0x33993f0f\n"
+        ".long 0xb7aaeb4b,0x37b9a2f0,0xb971fa6f,0xbab9180b,0x3228fe75,0x343675c8,0xb63be31f,0xb787f745\n"
+        ".long 0x37cc8375,0xb943c6d9,0xb9a42f20,0xba2aaf33,0xb872c934,0x3ac79e82,0x3bc22832,0x3acf34cc\n"
+        ".long 0x3c32d044,0xbdb43194,0x33d3ac80,0xb6d829dc,0xb9afc94f,0xb95afb37,0x3a4780e2,0x3ad6cb15\n"
+        ".long 0x3ad6cb15,0x3ba37855,0xbc013a4e,0xbc813a4e,0xbcf74dba,0xbc013a4e,0xbcf74dba,0x3e52b0b5\n"
+        ".long 0xb9441020,0x3ad295b2,0xb9c41020,0x3a513755,0x3b90ef77,0x3b6ca085,0xbd114015,0x3b1e47dd\n"
+        ".long 0x3bacdca0,0xbdf4b4ef,0xbdbb4500,0x3e5116ac,0xb9441020,0x3a513755,0xb826f9cf,0x3c0446d7\n"
+        ".long 0xbd114015,0xbddf1ad3,0xbd5875e8,0x3cd50eee,0x3ec6c3c3,0x3ee4f8f9,0x3efe3b4f,0x3d71a9b0\n"
+        ".long 0x3f0cae6c,0xc11e5a66,0x3a53f410,0xbb6f3c6d,0xbd1e1417,0xbd8879fb,0x3e3674ce,0x3ea88e8d\n"
+        ".long 0x3ea88e8d,0xbd590c4f,0xbf82b899,0xc002b899,0xc0172439,0xbf82b899,0xc0172439,0x420a0f3b\n"
+        ".long 0xb9441020,0x3a513755,0xb9c41020,0x3b1e47dd,0x3c0446d7,0xb826f9cf,0xbd114015,0x3a513755\n"
+        ".long 0x3bacdca0,0xbd5875e8,0xbddf1ad3,0x3cd50eee,0xb9441020,0x3ad295b2,0x3b6ca085,0x3b90ef77\n"
+        ".long 0xbd114015,0xbdbb4500,0xbdf4b4ef,0x3e5116ac,0x3d71a9b0,0x3ee4f8f9,0x3f0cae6c,0x3ec6c3c3\n"
+        ".long 0x3efe3b4f,0xc11e5a66,0x3a53f410,0xbb6f3c6d,0xbd8879fb,0xbd1e1417,0x3e3674ce,0x3ea88e8d\n"
+        ".long 0x3ea88e8d,0xbd590c4f,0xbf82b899,0xc002b899,0xc0172439,0xbf82b899,0xc0172439,0x420a0f3b\n"
+        ".long 0x3228fa61,0x34354811,0x32a8fa61,0x3397ef48,0xb787f503,0xb63bc0ed,0x37cc6362,0x348f4c3f\n"
+        ".long 0xb7aaf70c,0xb9a3e7c3,0xb9431715,0xba2a9787,0x3228fa61,0x3397ef48,0xb71af5ba,0xb723e488\n"
+        ".long 0x37cc6362,0xb9720529,0x37bb5dd5,0xbab915ad,0x3acfa5ef,0x3ac81fdc,0x3c32f1e2,0xb870c261\n"
+        ".long 0x3bc23f61,0xbdb410a6,0x33d2a0d9,0xb6d80afd,0xb95a82cf,0xb9af9da1,0x3a4793d3,0x3ad72c02\n"
+        ".long 0x3ad72c02,0x3ba3a462,0xbc019e59,0xbc819e59,0xbcf7b55a,0xbc019e59,0xbcf7b55a,0x3e52834c\n"
+        ".long 0x3228fa61,0x3397ef48,0x32a8fa61,0x348f4c3f,0xb723e488,0xb71af5ba,0x37cc6362,0x3397ef48\n"
+        ".long 0xb7aaf70c,0x37bb5dd5,0xb9720529,0xbab915ad,0x3228fa61,0x34354811,0xb63bc0ed,0xb787f503\n"
+        ".long 0x37cc6362,0xb9431715,0xb9a3e7c3,0xba2a9787,0xb870c261,0x3ac81fdc,0x3bc23f61,0x3acfa5ef\n"
+        ".long 0x3c32f1e2,0xbdb410a6,0x33d2a0d9,0xb6d80afd,0xb9af9da1,0xb95a82cf,0x3a4793d3,0x3ad72c02\n"
+        ".long 0x3ad72c02,0x3ba3a462,0xbc019e59,0xbc819e59,0xbcf7b55a,0xbc019e59,0xbcf7b55a,0x3e52834c\n"
+        ".long 0xb9436169,0x3ad1afcb,0xb9c36169,0x3a4fef72,0x3b91bdde,0x3b6cdb3d,0xbd10f4de,0x3b1db3ee\n"
+        ".long 0x3badc38d,0xbdf4b534,0xbdbb3554,0x3e50945a,0xb9436169,0x3a4fef72,0xb7b56f52,0x3c047076\n"
+        ".long 0xbd10f4de,0xbddf38e6,0xbd587249,0x3cd231a5,0x3ec6fcea,0x3ee53f64,0x3eff4bbf,0x3d7213d5\n"
+        ".long 0x3f0ce908,0xc11e406d,0x3a537024,0xbb6e461b,0xbd1df85f,0xbd887c10,0x3e364e26,0x3ea8ba6f\n"
+        ".long 0x3ea8ba6f,0xbd543286,0xbf8304dd,0xc00304dd,0xc0177946,0xbf8304dd,0xc0177946,0x420a0542\n"
+        ".long 0xb9436169,0x3a4fef72,0xb9c36169,0x3b1db3ee,0x3c047076,0xb7b56f52,0xbd10f4de,0x3a4fef72\n"
+        ".long 0x3badc38d,0xbd587249,0xbddf38e6,0x3cd231a5,0xb9436169,0x3ad1afcb,0x3b6cdb3d,0x3b91bdde\n"
+        ".long 0xbd10f4de,0xbdbb3554,0xbdf4b534,0x3e50945a,0x3d7213d5,0x3ee53f64,0x3f0ce908,0x3ec6fcea\n"
+        ".long 0x3eff4bbf,0xc11e406d,0x3a537024,0xbb6e461b,0xbd887c10,0xbd1df85f,0x3e364e26,0x3ea8ba6f\n"
+        ".long 0x3ea8ba6f,0xbd543286,0xbf8304dd,0xc00304dd,0xc0177946,0xbf8304dd,0xc0177946,0x420a0542\n"
+        ".long 0x3228f57a,0x3434393d,0x32a8f57a,0x3396c10e,0xb787f2a6,0xb63b9fa4,0x37cc4612,0x348e88f9\n"
+        ".long 0xb7ab019f,0xb9a3a6fb,0xb9427741,0xba2a816a,0x3228f57a,0x3396c10e,0xb71adf6f,0xb723edc5\n"
+        ".long 0x37cc4612,0xb9720f64,0x37bcf02c,0xbab9136b,0x3ad00d08,0x3ac895b0,0x3c33107b,0xb86eeb0d\n"
+        ".long 0x3bc254d9,0xbdb3f2a9,0x33d1b16b,0xb6d7ef0c,0xb95a1547,0xb9af75fe,0x3a47a56d,0x3ad78461\n"
+        ".long 0x3ad78461,0x3ba3cc1d,0xbc01f99c,0xbc81f99c,0xbcf81399,0xbc01f99c,0xbcf81399,0x3e525ada\n"
+        ".long 0x3228f57a,0x3396c10e,0x32a8f57a,0x348e88f9,0xb723edc5,0xb71adf6f,0x37cc4612,0x3396c10e\n"
+        ".long 0xb7ab019f,0x37bcf02c,0xb9720f64,0xbab9136b,0x3228f57a,0x3434393d,0xb63b9fa4,0xb787f2a6\n"
+        ".long 0x37cc4612,0xb9427741,0xb9a3a6fb,0xba2a816a,0xb86eeb0d,0x3ac895b0,0x3bc254d9,0x3ad00d08\n"
+        ".long 0x3c33107b,0xbdb3f2a9,0x33d1b16b,0xb6d7ef0c,0xb9af75fe,0xb95a1547,0x3a47a56d,0x3ad78461\n"
+        ".long 0x3ad78461,0x3ba3cc1d,0xbc01f99c,0xbc81f99c,0xbcf81399,0xbc01f99c,0xbcf81399,0x3e525ada\n"
+        ".long 0xb942c202,0x3ad0dfa2,0xb9c2c202,0x3a4ec6ea,0x3b927723,0x3b6d0ff1,0xbd10b024,0x3b1d2de8\n"
+        ".long 0x3bae9298,0xbdf4b52e,0xbdbb26d9,0x3e501e89,0xb942c202,0x3a4ec6ea,0xb6b12d36,0x3c0495b3\n"
+        ".long 0xbd10b024,0xbddf5424,0xbd586ef5,0x3ccf99d4,0x3ec73175,0x3ee5802b,0x3f00212d,0x3d7275af\n"
+        ".long 0x3f0d1e88,0xc11e28a7,0x3a52f85b,0xbb6d6888,0xbd1ddebe,0xbd887db4,0x3e362b4f,0x3ea8e2bf\n"
+        ".long 0x3ea8e2bf,0xbd4fd5a9,0xbf834ad7,0xc0034ad7,0xc017c68e,0xbf834ad7,0xc017c68e,0x4209fc7d\n"
+        ".long 0xb942c202,0x3a4ec6ea,0xb9c2c202,0x3b1d2de8,0x3c0495b3,0xb6b12d36,0xbd10b024,0x3a4ec6ea\n"
+        ".long 0x3bae9298,0xbd586ef5,0xbddf5424,0x3ccf99d4,0xb942c202,0x3ad0dfa2,0x3b6d0ff1,0x3b927723\n"
+        ".long 0xbd10b024,0xbdbb26d9,0xbdf4b52e,0x3e501e89,0x3d7275af,0x3ee5802b,0x3f0d1e88,0x3ec73175\n"
+        ".long 0x3f00212d,0xc11e28a7,0x3a52f85b,0xbb6d6888,0xbd887db4,0xbd1ddebe,0x3e362b4f,0x3ea8e2bf\n"
+        ".long 0x3ea8e2bf,0xbd4fd5a9,0xbf834ad7,0xc0034ad7,0xc017c68e,0xbf834ad7,0xc017c68e,0x4209fc7d\n"
+        ".long 0x3228eff5,0x343344f7,0x32a8eff5,0x3395afb8,0xb787f036,0xb63b7f4d,0x37cc2b2b,0x348dd909\n"
+        ".long 0xb7ab0b30,0xb9a36be6,0xb941e543,0xba2a6cb4,0x3228eff5,0x3395afb8,0xb71acaa5,0xb723f59b\n"
+        ".long 0x37cc2b2b,0xb9721929,0x37be5f57,0xbab91145,0x3ad06b67,0x3ac90181,0x3c332c76,0xb86d3cd1\n"
+        ".long 0x3bc268ce,0xbdb3d73a,0x33d0da37,0xb6d7d5a4,0xb959b12e,0xb9af51dc,0x3a47b5d6,0x3ad7d54e\n"
+        ".long 0x3ad7d54e,0x3ba3f01e,0xbc024d3a,0xbc824d3a,0xbcf869b2,0xbc024d3a,0xbcf869b2,0x3e5236a5\n"
+        ".long 0x3228eff5,0x3395afb8,0x32a8eff5,0x348dd909,0xb723f59b,0xb71acaa5,0x37cc2b2b,0x3395afb8\n"
+        ".long 0xb7ab0b30,0x37be5f57,0xb9721929,0xbab91145,0x3228eff5,0x343344f7,0xb63b7f4d,0xb787f036\n"
+        ".long 0x37cc2b2b,0xb941e543,0xb9a36be6,0xba2a6cb4,0xb86d3cd1,0x3ac90181,0x3bc268ce,0x3ad06b67\n"
+        ".long 0x3c332c76,0xbdb3d73a,0x33d0da37,0xb6d7d5a4,0xb9af51dc,0xb959b12e,0x3a47b5d6,0x3ad7d54e\n"
+        ".long 0x3ad7d54e,0x3ba3f01e,0xbc024d3a,0xbc824d3a,0xbcf869b2,0xbc024d3a,0xbcf869b2,0x3e5236a5\n"
+        ".long 0xb73cd861,0x3951df80,0xb7bcd861,0x38f9abe2,0x3a8fdfda,0x3a578c2f,0xbbd403d9,0x39937487\n"
+        ".long 0x3aa4964f,0xbd559c56,0xbd127c84,0x3d961cba,0xb73cd861,0x38f9abe2,0x38f634d7,0x3aec42a4\n"
+        ".long 0xbbd403d9,0xbd55b6ae,0xbc9eee13,0x3cb5fd09,0x3e8de1fe,0x3ea5ffe0,0x3ef844a4,0x3d40ef11\n"
+        ".long 0x3ebf54c4,0xc0a472bc,0x38aa131d,0xba38c594,0xbc860af4,0xbd06254c,0x3d513aef,0x3e6b8838\n"
+        ".long 0x3e6b8838,0x3de3bf80,0x3f2934fa,0x3fa934fa,0x3e93e477,0x3f2934fa,0x3e93e477,0x422392ea\n"
+        ".long 0xb73cd861,0x38f9abe2,0xb7bcd861,0x39937487,0x3aec42a4,0x38f634d7,0xbbd403d9,0x38f9abe2\n"
+        ".long 0x3aa4964f,0xbc9eee13,0xbd55b6ae,0x3cb5fd09,0xb73cd861,0x3951df80,0x3a578c2f,0x3a8fdfda\n"
+        ".long 0xbbd403d9,0xbd127c84,0xbd559c56,0x3d961cba,0x3d40ef11,0x3ea5ffe0,0x3ebf54c4,0x3e8de1fe\n"
+        ".long 0x3ef844a4,0xc0a472bc,0x38aa131d,0xba38c594,0xbd06254c,0xbc860af4,0x3d513aef,0x3e6b8838\n"
+        ".long 0x3e6b8838,0x3de3bf80,0x3f2934fa,0x3fa934fa,0x3e93e477,0x3f2934fa,0x3e93e477,0x422392ea\n"
+        ".long 0x31071c65,0x3348f7f4,0x31871c65,0x32be166a,0xb71478c9,0xb6070a8f,0x368a352c,0x3399725a\n"
+        ".long 0xb7220eb2,0xb951c8da,0xb908ce73,0xb923b033,0x31071c65,0x32be166a,0xb6ca407a,0xb6a23660\n"
+        ".long 0x368a352c,0xb91ee970,0xb74f4a15,0xb9bf092f,0x3b0e3143,0x3b269ab2,0x3c11d235,0x39c34b74\n"
+        ".long 0x3b8405b0,0xbd4d9a8d,0x32d3d97f,0xb686bb33,0xb8f7b3a3,0xb944d439,0x395a622b,0x3aeb8fa9\n"
+        ".long 0x3aeb8fa9,0x3b9f9ebb,0x3b8659cf,0x3c0659cf,0xbc6b00fc,0x3b8659cf,0xbc6b00fc,0x3e51c2c9\n"
+        ".long 0x31071c65,0x32be166a,0x31871c65,0x3399725a,0xb6a23660,0xb6ca407a,0x368a352c,0x32be166a\n"
+        ".long 0xb7220eb2,0xb74f4a15,0xb91ee970,0xb9bf092f,0x31071c65,0x3348f7f4,0xb6070a8f,0xb71478c9\n"
+        ".long 0x368a352c,0xb908ce73,0xb951c8da,0xb923b033,0x39c34b74,0x3b269ab2,0x3b8405b0,0x3b0e3143\n"
+        ".long 0x3c11d235,0xbd4d9a8d,0x32d3d97f,0xb686bb33,0xb944d439,0xb8f7b3a3,0x395a622b,0x3aeb8fa9\n"
+        ".long 0x3aeb8fa9,0x3b9f9ebb,0x3b8659cf,0x3c0659cf,0xbc6b00fc,0x3b8659cf,0xbc6b00fc,0x3e51c2c9\n"
+        ".long 0xb73ccbc3,0x394e2f58,0xb7bccbc3,0x38f3a09c,0x3a9464b5,0x3a587219,0xbbd3f36e,0x39914731\n"
+        ".long 0x3aaa176e,0xbd5627f5,0xbd133db6,0x3d940124,0xb73ccbc3,0x38f3a09c,0x3913c778,0x3aee24d2\n"
+        ".long 0xbbd3f36e,0xbd55a624,0xbc9fa34a,0x3cb04ce4,0x3e8e6d72,0x3ea69ae1,0x3efa76db,0x3d416b75\n"
+        ".long 0x3ebf9974,0xc0a47046,0x38a8be14,0xba33803a,0xbc86d822,0xbd065650,0x3d4fdbd7,0x3e6c8008\n"
+        ".long 0x3e6c8008,0x3deb759d,0x3f20685d,0x3fa0685d,0x3e50923f,0x3f20685d,0x3e50923f,0x4222d0c1\n"
+        ".long 0xb73ccbc3,0x38f3a09c,0xb7bccbc3,0x39914731,0x3aee24d2,0x3913c778,0xbbd3f36e,0x38f3a09c\n"
+        ".long 0x3aaa176e,0xbc9fa34a,0xbd55a624,0x3cb04ce4,0xb73ccbc3,0x394e2f58,0x3a587219,0x3a9464b5\n"
+        ".long 0xbbd3f36e,0xbd133db6,0xbd5627f5,0x3d940124,0x3d416b75,0x3ea69ae1,0x3ebf9974,0x3e8e6d72\n"
+        ".long 0x3efa76db,0xc0a47046,0x38a8be14,0xba33803a,0xbd065650,0xbc86d822,0x3d4fdbd7,0x3e6c8008\n"
+        ".long 0x3e6c8008,0x3deb759d,0x3f20685d,0x3fa0685d,0x3e50923f,0x3f20685d,0x3e50923f,0x4222d0c1\n"
+        ".long 0x3104d5c3,0x3341fd47,0x3184d5c3,0x32b4124b,0xb71445ac,0xb607352d,0x36898499,0x3394f8b4\n"
+        ".long 0xb721bd8e,0xb9516e53,0xb908896d,0xb9257f94,0x3104d5c3,0x32b4124b,0xb6ca00fd,0xb6a224f1\n"
+        ".long 0x36898499,0xb91ea6b8,0xb74dceb2,0xb9bfa74d,0x3b0e13fb,0x3b26397b,0x3c118149,0x39c12bfd\n"
+        ".long 0x3b837e64,0xbd4d8cbc,0x32cfe842,0xb6866666,0xb8f75903,0xb9449168,0x3959cf06,0x3aebdcf7\n"
+        ".long 0x3aebdcf7,0x3b9f842e,0x3b79d67d,0x3bf9d67d,0xbc761b1f,0x3b79d67d,0xbc761b1f,0x3e4fc507\n"
+        ".long 0x3104d5c3,0x32b4124b,0x3184d5c3,0x3394f8b4,0xb6a224f1,0xb6ca00fd,0x36898499,0x32b4124b\n"
+        ".long 0xb721bd8e,0xb74dceb2,0xb91ea6b8,0xb9bfa74d,0x3104d5c3,0x3341fd47,0xb607352d,0xb71445ac\n"
+        ".long 0x36898499,0xb908896d,0xb9516e53,0xb9257f94,0x39c12bfd,0x3b26397b,0x3b837e64,0x3b0e13fb\n"
+        ".long 0x3c118149,0xbd4d8cbc,0x32cfe842,0xb6866666,0xb9449168,0xb8f75903,0x3959cf06,0x3aebdcf7\n"
+        ".long 0x3aebdcf7,0x3b9f842e,0x3b79d67d,0x3bf9d67d,0xbc761b1f,0x3b79d67d,0xbc761b1f,0x3e4fc507\n"
+        ".long 0xb73caccc,0x394b1318,0xb7bcaccc,0x38ee8be7,0x3a98140b,0x3a592a20,0xbbd3d873,0x398f701e\n"
+        ".long 0x3aae9282,0xbd569855,0xbd13db70,0x3d923dfa,0xb73caccc,0x38ee8be7,0x3928041e,0x3aefa898\n"
+        ".long 0xbbd3d873,0xbd559655,0xbca03915,0x3cab8966,0x3e8ee3e8,0x3ea71ee5,0x3efc4b17,0x3d41d7e8\n"
+        ".long 0x3ebfd722,0xc0a46aae,0x38a79a49,0xba2f2919,0xbc877dcb,0xbd067bcb,0x3d4eb741,0x3e6d51d7\n"
+        ".long 0x3e6d51d7,0x3df1cfd2,0x3f190ae0,0x3f990ae0,0x3e07d27f,0x3f190ae0,0x3e07d27f,0x422230e8\n"
+        ".long 0xb73caccc,0x38ee8be7,0xb7bcaccc,0x398f701e,0x3aefa898,0x3928041e,0xbbd3d873,0x38ee8be7\n"
+        ".long 0x3aae9282,0xbca03915,0xbd559655,0x3cab8966,0xb73caccc,0x394b1318,0x3a592a20,0x3a98140b\n"
+        ".long 0xbbd3d873,0xbd13db70,0xbd569855,0x3d923dfa,0x3d41d7e8,0x3ea71ee5,0x3ebfd722,0x3e8ee3e8\n"
+        ".long 0x3efc4b17,0xc0a46aae,0x38a79a49,0xba2f2919,0xbd067bcb,0xbc877dcb,0x3d4eb741,0x3e6d51d7\n"
+        ".long 0x3e6d51d7,0x3df1cfd2,0x3f190ae0,0x3f990ae0,0x3e07d27f,0x3f190ae0,0x3e07d27f,0x422230e8\n"
+        ".long 0x3102f2b2,0x333c2357,0x3182f2b2,0x32abafae,0xb714198f,0xb60753b4,0x3688f437,0x3391376b\n"
+        ".long 0xb7217a3e,0xb9511c54,0xb90847e0,0xb926f3cb,0x3102f2b2,0x32abafae,0xb6c9c7e5,0xb6a21512\n"
+        ".long 0x3688f437,0xb91e6f58,0xb74c66f0,0xb9c02808,0x3b0e00e9,0x3b25eedb,0x3c113fe0,0x39bf6f94\n"
+        ".long 0x3b83104c,0xbd4d7d58,0x32cc9700,0xb6861e0b,0xb8f702e2,0xb94455e5,0x39595c44,0x3aec25ec\n"
+        ".long 0x3aec25ec,0x3b9f6f73,0x3b69eda6,0x3be9eda6,0xbc7f7144,0x3b69eda6,0xbc7f7144,0x3e4e1e10\n"
+        ".long 0x3102f2b2,0x32abafae,0x3182f2b2,0x3391376b,0xb6a21512,0xb6c9c7e5,0x3688f437,0x32abafae\n"
+        ".long 0xb7217a3e,0xb74c66f0,0xb91e6f58,0xb9c02808,0x3102f2b2,0x333c2357,0xb60753b4,0xb714198f\n"
+        ".long 0x3688f437,0xb90847e0,0xb9511c54,0xb926f3cb,0x39bf6f94,0x3b25eedb,0x3b83104c,0x3b0e00e9\n"
+        ".long 0x3c113fe0,0xbd4d7d58,0x32cc9700,0xb6861e0b,0xb94455e5,0xb8f702e2,0x39595c44,0x3aec25ec\n"
+        ".long 0x3aec25ec,0x3b9f6f73,0x3b69eda6,0x3be9eda6,0xbc7f7144,0x3b69eda6,0xbc7f7144,0x3e4e1e10\n"
+        ".long 0xb73c8359,0x39486bb3,0xb7bc8359,0x38ea3924,0x3a9b21ec,0x3a59c01b,0xbbd3b7b2,0x398ddd6a\n"
+        ".long 0x3ab247c6,0xbd56f45b,0xbd145e39,0x3d90bfc3,0xb73c8359,0x38ea3924,0x3938e024,0x3af0e5f5\n"
+        ".long 0xbbd3b7b2,0xbd55879f,0xbca0b6b4,0x3ca77ec2,0x3e8f49dc,0x3ea790d0,0x3efdd6c7,0x3d42379f\n"
+        ".long 0x3ec00eb2,0xc0a4634c,0x38a69e41,0xba2b8812,0xbc8805bd,0xbd069901,0x3d4dc026,0x3e6e05d0\n"
+        ".long 0x3e6e05d0,0x3df72055,0x3f12cb97,0x3f92cb97,0x3d949a3c,0x3f12cb97,0x3d949a3c,0x4221ab54\n"
+        ".long 0xb73c8359,0x38ea3924,0xb7bc8359,0x398ddd6a,0x3af0e5f5,0x3938e024,0xbbd3b7b2,0x38ea3924\n"
+        ".long 0x3ab247c6,0xbca0b6b4,0xbd55879f,0x3ca77ec2,0xb73c8359,0x39486bb3,0x3a59c01b,0x3a9b21ec\n"
+        ".long 0xbbd3b7b2,0xbd145e39,0xbd56f45b,0x3d90bfc3,0x3d42379f,0x3ea790d0,0x3ec00eb2,0x3e8f49dc\n"
+        ".long 0x3efdd6c7,0xc0a4634c,0x38a69e41,0xba2b8812,0xbd069901,0xbc8805bd,0x3d4dc026,0x3e6e05d0\n"
+        ".long 0x3e6e05d0,0x3df72055,0x3f12cb97,0x3f92cb97,0x3d949a3c,0x3f12cb97,0x3d949a3c,0x4221ab54\n"
+        ".long 0x31015c4f,0x33372b71,0x31815c4f,0x32a4930c,0xb713f320,0xb60769bd,0x36887c2c,0x338e06ae\n"
+        ".long 0xb7214192,0xb950d21d,0xb9080a6b,0xb92823c5,0x31015c4f,0x32a4930c,0xb6c9947c,0xb6a206a2\n"
+        ".long 0x36887c2c,0xb91e40ca,0xb74b1669,0xb9c0928b,0x3b0df4da,0x3b25b4ad,0x3c110a25,0x39bdfe92\n"
+        ".long 0x3b82b549,0xbd4d6d6e,0x32c9c3d7,0xb685df9d,0xb8f6b209,0xb94420b6,0x39590150,0x3aec6a10\n"
+        ".long 0x3aec6a10,0x3b9f5f02,0x3b5c58db,0x3bdc58db,0xbc83b260,0x3b5c58db,0xbc83b260,0x3e4cba12\n"
+        ".long 0x31015c4f,0x32a4930c,0x31815c4f,0x338e06ae,0xb6a206a2,0xb6c9947c,0x36887c2c,0x32a4930c\n"
+        ".long 0xb7214192,0xb74b1669,0xb91e40ca,0xb9c0928b,0x31015c4f,0x33372b71,0xb60769bd,0xb713f320\n"
+        ".long 0x36887c2c,0xb9080a6b,0xb950d21d,0xb92823c5,0x39bdfe92,0x3b25b4ad,0x3b82b549,0x3b0df4da\n"
+        ".long 0x3c110a25,0xbd4d6d6e,0x32c9c3d7,0xb685df9d,0xb94420b6,0xb8f6b209,0x39590150,0x3aec6a10\n"
+        ".long 0x3aec6a10,0x3b9f5f02,0x3b5c58db,0x3bdc58db,0xbc83b260,0x3b5c58db,0xbc83b260,0x3e4cba12\n"
+        ".long 0xb73c5431,0x3946221e,0xb7bc5431,0x38e68183,0x3a9db2ef,0x3a5a3c34,0xbbd3940b,0x398c81bd\n"
+        ".long 0x3ab5644b,0xbd5740ce,0xbd14cc15,0x3d8f7856,0xb73c5431,0x38e68183,0x39471bcb,0x3af1ed90\n"
+        ".long 0xbbd3940b,0xbd557a1d,0xbca12158,0x3ca40732,0x3e8fa295,0x3ea7f435,0x3eff294f,0x3d428cff\n"
+        ".long 0x3ec040f1,0xc0a45aef,0x38a5c2b9,0xba287542,0xbc8876d3,0xbd06b022,0x3d4ced13,0x3e6ea1eb\n"
+        ".long 0x3e6ea1eb,0x3dfba177,0x3f0d6fe7,0x3f8d6fe7,0x3cad619f,0x3f0d6fe7,0x3cad619f,0x42213a4b\n"
+        ".long 0xb73c5431,0x38e68183,0xb7bc5431,0x398c81bd,0x3af1ed90,0x39471bcb,0xbbd3940b,0x38e68183\n"
+        ".long 0x3ab5644b,0xbca12158,0xbd557a1d,0x3ca40732,0xb73c5431,0x3946221e,0x3a5a3c34,0x3a9db2ef\n"
+        ".long 0xbbd3940b,0xbd14cc15,0xbd5740ce,0x3d8f7856,0x3d428cff,0x3ea7f435,0x3ec040f1,0x3e8fa295\n"
+        ".long 0x3eff294f,0xc0a45aef,0x38a5c2b9,0xba287542,0xbd06b022,0xbc8876d3,0x3d4ced13,0x3e6ea1eb\n"
+        ".long 0x3e6ea1eb,0x3dfba177,0x3f0d6fe7,0x3f8d6fe7,0x3cad619f,0x3f0d6fe7,0x3cad619f,0x42213a4b\n"
+        ".long 0x31000237,0x3332e7c6,0x31800237,0x329e79c8,0xb713d15b,0xb60779ab,0x368816fa,0x338b4954\n"
+        ".long 0xb7211143,0xb9508ed9,0xb907d12b,0xb9291f78,0x31000237,0x329e79c8,0xb6c96611,0xb6a1f97b\n"
+        ".long 0x368816fa,0xb91e1936,0xb749ddb4,0xb9c0ebdd,0x3b0dedbc,0x3b2586c5,0x3c10dd6d,0x39bcc848\n"
+        ".long 0x3b82690a,0xbd4d5d96,0x32c755c3,0xb685a93c,0xb8f666a0,0xb943f0fd,0x3958b843,0x3aeca966\n"
+        ".long 0x3aeca966,0x3b9f51cf,0x3b50a26c,0x3bd0a26c,0xbc871e61,0x3b50a26c,0xbc871e61,0x3e4b8ad4\n"
+        ".long 0x31000237,0x329e79c8,0x31800237,0x338b4954,0xb6a1f97b,0xb6c96611,0x368816fa,0x329e79c8\n"
+        ".long 0xb7211143,0xb749ddb4,0xb91e1936,0xb9c0ebdd,0x31000237,0x3332e7c6,0xb60779ab,0xb713d15b\n"
+        ".long 0x368816fa,0xb907d12b,0xb9508ed9,0xb9291f78,0x39bcc848,0x3b2586c5,0x3b82690a,0x3b0dedbc\n"
+        ".long 0x3c10dd6d,0xbd4d5d96,0x32c755c3,0xb685a93c,0xb943f0fd,0xb8f666a0,0x3958b843,0x3aeca966\n"
+        ".long 0x3aeca966,0x3b9f51cf,0x3b50a26c,0x3bd0a26c,0xbc871e61,0x3b50a26c,0xbc871e61,0x3e4b8ad4\n"
+        ".long 0xb73c2240,0x394424e8,0xb7bc2240,0x38e347c8,0x3a9fe188,0x3a5aa43e,0xbbd36f3a,0x398b52f6\n"
+        ".long 0x3ab80896,0xbd578118,0xbd152965,0x3d8e5d21,0xb73c2240,0x38e347c8,0x395342d6,0x3af2cb4c\n"
+        ".long 0xbbd36f3a,0xbd556dce,0xbca17ccf,0x3ca10680,0x3e8ff08d,0x3ea84bc9,0x3f002702,0x3d42d9e2\n"
+        ".long 0x3ec06e93,0xc0a45219,0x38a50208,0xba25d389,0xbc88d5fa,0xbd06c2b0,0x3d4c3702,0x3e6f2aa1\n"
+        ".long 0x3e6f2aa1,0x3dff7dc1,0x3f08cc40,0x3f88cc40,0xbcbe59a2,0x3f08cc40,0xbcbe59a2,0x4220d99c\n"
+        ".long 0xb73c2240,0x38e347c8,0xb7bc2240,0x398b52f6,0x3af2cb4c,0x395342d6,0xbbd36f3a,0x38e347c8\n"
+        ".long 0x3ab80896,0xbca17ccf,0xbd556dce,0x3ca10680,0xb73c2240,0x394424e8,0x3a5aa43e,0x3a9fe188\n"
+        ".long 0xbbd36f3a,0xbd152965,0xbd578118,0x3d8e5d21,0x3d42d9e2,0x3ea84bc9,0x3ec06e93,0x3e8ff08d\n"
+        ".long 0x3f002702,0xc0a45219,0x38a50208,0xba25d389,0xbd06c2b0,0xbc88d5fa,0x3d4c3702,0x3e6f2aa1\n"
+        ".long 0x3e6f2aa1,0x3dff7dc1,0x3f08cc40,0x3f88cc40,0xbcbe59a2,0x3f08cc40,0xbcbe59a2,0x4220d99c\n"
+        ".long 0x30fdb0c2,0x332f360a,0x317db0c2,0x3299322e,0xb713b377,0xb607851e,0x3687c0aa,0x3388e97f\n"
+        ".long 0xb720e7a3,0xb95051ba,0xb9079bfb,0xb929f24e,0x30fdb0c2,0x3299322e,0xb6c93c06,0xb6a1ed76\n"
+        ".long 0x3687c0aa,0xb91df73e,0xb748bbef,0xb9c137a2,0x3b0dea2a,0x3b25623e,0x3c10b7c8,0x39bbc09d\n"
+        ".long 0x3b822874,0xbd4d4e22,0x32c539e6,0xb6857977,0xb8f62078,0xb943c5fb,0x39587cf6,0x3aece42d\n"
+        ".long 0x3aece42d,0x3b9f471c,0x3b4671cc,0x3bc671cc,0xbc8a1751,0x3b4671cc,0xbc8a1751,0x3e4a85dd\n"
+        ".long 0x30fdb0c2,0x3299322e,0x317db0c2,0x3388e97f,0xb6a1ed76,0xb6c93c06,0x3687c0aa,0x3299322e\n"
+        ".long 0xb720e7a3,0xb748bbef,0xb91df73e,0xb9c137a2,0x30fdb0c2,0x332f360a,0xb607851e,0xb713b377\n"
+        ".long 0x3687c0aa,0xb9079bfb,0xb95051ba,0xb929f24e,0x39bbc09d,0x3b25623e,0x3b822874,0x3b0dea2a\n"
+        ".long 0x3c10b7c8,0xbd4d4e22,0x32c539e6,0xb6857977,0xb943c5fb,0xb8f62078,0x39587cf6,0x3aece42d\n"
+        ".long 0x3aece42d,0x3b9f471c,0x3b4671cc,0x3bc671cc,0xbc8a1751,0x3b4671cc,0xbc8a1751,0x3e4a85dd\n"
+        ".long 0xb73bef53,0x394266a0,0xb7bbef53,0x38e07583,0x3aa1c149,0x3a5afc75,0xbbd34a4c,0x398a493f\n"
+        ".long 0x3aba4caf,0xbd57b7b8,0xbd157965,0x3d8d661a,0xb73bef53,0x38e07583,0x395dbd49,0x3af387db\n"
+        ".long 0xbbd34a4c,0xbd5562a3,0xbca1cbf7,0x3c9e672b,0x3e9035a8,0x3ea8999f,0x3f00a6ba,0x3d431fba\n"
+        ".long 0x3ec09837,0xc0a44916,0x38a457bd,0xba238d23,0xbc8926d3,0xbd06d1bd,0x3d4b989f,0x3e6fa362\n"
+        ".long 0x3e6fa362,0x3e016a7b,0x3f04bf85,0x3f84bf85,0xbd7da262,0x3f04bf85,0xbd7da262,0x42208627\n"
+        ".long 0xb73bef53,0x38e07583,0xb7bbef53,0x398a493f,0x3af387db,0x395dbd49,0xbbd34a4c,0x38e07583\n"
+        ".long 0x3aba4caf,0xbca1cbf7,0xbd5562a3,0x3c9e672b,0xb73bef53,0x394266a0,0x3a5afc75,0x3aa1c149\n"
+        ".long 0xbbd34a4c,0xbd157965,0xbd57b7b8,0x3d8d661a,0x3d431fba,0x3ea8999f,0x3ec09837,0x3e9035a8\n"
+        ".long 0x3f00a6ba,0xc0a44916,0x38a457bd,0xba238d23,0xbd06d1bd,0xbc8926d3,0x3d4b989f,0x3e6fa362\n"
+        ".long 0x3e6fa362,0x3e016a7b,0x3f04bf85,0x3f84bf85,0xbd7da262,0x3f04bf85,0xbd7da262,0x42208627\n"
+        ".long 0x30fbab7b,0x332bfc0e,0x317bab7b,0x3294965e,0xb71398d3,0xb6078d36,0x3687764c,0x3386d677\n"
+        ".long 0xb720c371,0xb9501a06,0xb9076a97,0xb92aa4a8,0x30fbab7b,0x3294965e,0xb6c915ce,0xb6a1e272\n"
+        ".long 0x3687764c,0xb91dd9d6,0xb747af8d,0xb9c17889,0x3b0de930,0x3b254503,0x3c1097cd,0x39bade93\n"
+        ".long 0x3b81f139,0xbd4d3f3f,0x32c361be,0xb6854f33,0xb8f5df3c,0xb9439f0d,0x39584c69,0x3aed1abc\n"
+        ".long 0x3aed1abc,0x3b9f3e60,0x3b3d82f7,0x3bbd82f7,0xbc8cb199,0x3b3d82f7,0xbc8cb199,0x3e49a347\n"
+        ".long 0x30fbab7b,0x3294965e,0x317bab7b,0x3386d677,0xb6a1e272,0xb6c915ce,0x3687764c,0x3294965e\n"
+        ".long 0xb720c371,0xb747af8d,0xb91dd9d6,0xb9c17889,0x30fbab7b,0x332bfc0e,0xb6078d36,0xb71398d3\n"
+        ".long 0x3687764c,0xb9076a97,0xb9501a06,0xb92aa4a8,0x39bade93,0x3b254503,0x3b81f139,0x3b0de930\n"
+        ".long 0x3c1097cd,0xbd4d3f3f,0x32c361be,0xb6854f33,0xb9439f0d,0xb8f5df3c,0x39584c69,0x3aed1abc\n"
+        ".long 0x3aed1abc,0x3b9f3e60,0x3b3d82f7,0x3bbd82f7,0xbc8cb199,0x3b3d82f7,0xbc8cb199,0x3e49a347\n"
+        ".long 0xb73bbc85,0x3940dcbd,0xb7bbbc85,0x38ddf933,0x3aa360fd,0x3a5b4800,0xbbd325e0,0x39895e71\n"
+        ".long 0x3abc42b7,0xbd57e68e,0xbd15be8b,0x3d8c8d07,0xb73bbc85,0x38ddf933,0x3966da19,0x3af429ba\n"
+        ".long 0xbbd325e0,0xbd555885,0xbca21100,0x3c9c1885,0x3e907363,0x3ea8df59,0x3f011719,0x3d435fb1\n"
+        ".long 0x3ec0be62,0xc0a44019,0x38a3c048,0xba21917a,0xbc896c16,0xbd06de0e,0x3d4b0dcc,0x3e700eda\n"
+        ".long 0x3e700eda,0x3e02dfa2,0x3f01300f,0x3f81300f,0xbdc45dd1,0x3f01300f,0xbdc45dd1,0x42203d87\n"
+        ".long 0xb73bbc85,0x38ddf933,0xb7bbbc85,0x39895e71,0x3af429ba,0x3966da19,0xbbd325e0,0x38ddf933\n"
+        ".long 0x3abc42b7,0xbca21100,0xbd555885,0x3c9c1885,0xb73bbc85,0x3940dcbd,0x3a5b4800,0x3aa360fd\n"
+        ".long 0xbbd325e0,0xbd15be8b,0xbd57e68e,0x3d8c8d07,0x3d435fb1,0x3ea8df59,0x3ec0be62,0x3e907363\n"
+        ".long 0x3f011719,0xc0a44019,0x38a3c048,0xba21917a,0xbd06de0e,0xbc896c16,0x3d4b0dcc,0x3e700eda\n"
+        ".long 0x3e700eda,0x3e02dfa2,0x3f01300f,0x3f81300f,0xbdc45dd1,0x3f01300f,0xbdc45dd1,0x42203d87\n"
+        ".long 0x30f9e6b6,0x33292579,0x3179e6b6,0x329088fd,0xb71380ee,0xb60792c1,0x368735a8,0x3385033a\n"
+        ".long 0xb720a3b5,0xb94fe712,0xb9073cb0,0xb92b3ccc,0x30f9e6b6,0x329088fd,0xb6c8f2ee,0xb6a1d84f\n"
+        ".long 0x368735a8,0xb91dc031,0xb746b6bf,0xb9c1b099,0x3b0dea26,0x3b252d91,0x3c107c68,0x39ba1b59\n"
+        ".long 0x3b81c19b,0xbd4d30fe,0x32c1c1f5,0xb685298e,0xb8f5a287,0xb9437ba6,0x39582466,0x3aed4d76\n"
+        ".long 0x3aed4d76,0x3b9f3736,0x3b35a0c4,0x3bb5a0c4,0xbc8efd1f,0x3b35a0c4,0xbc8efd1f,0x3e48dd02\n"
+        ".long 0x30f9e6b6,0x329088fd,0x3179e6b6,0x3385033a,0xb6a1d84f,0xb6c8f2ee,0x368735a8,0x329088fd\n"
+        ".long 0xb720a3b5,0xb746b6bf,0xb91dc031,0xb9c1b099,0x30f9e6b6,0x33292579,0xb60792c1,0xb71380ee\n"
+        ".long 0x368735a8,0xb9073cb0,0xb94fe712,0xb92b3ccc,0x39ba1b59,0x3b252d91,0x3b81c19b,0x3b0dea26\n"
+        ".long 0x3c107c68,0xbd4d30fe,0x32c1c1f5,0xb685298e,0xb9437ba6,0xb8f5a287,0x39582466,0x3aed4d76\n"
+        ".long 0x3aed4d76,0x3b9f3736,0x3b35a0c4,0x3bb5a0c4,0xbc8efd1f,0x3b35a0c4,0xbc8efd1f,0x3e48dd02\n"
+        ".long 0xb73b8a7e,0x393f7ee5,0xb7bb8a7e,0x38dbc4fc,0x3aa4cc02,0x3a5b8944,0xbbd30250,0x39888da6\n"
+        ".long 0x3abdf89a,0xbd580f04,0xbd15fabd,0x3d8bcd01,0xb73b8a7e,0x38dbc4fc,0x396ed645,0x3af4b5dc\n"
+        ".long 0xbbd30250,0xbd554f5e,0xbca24d9f,0x3c9a0d68,0x3e90aaeb,0x3ea91e42,0x3f017ab2,0x3d439ab6\n"
+        ".long 0x3ec0e189,0xc0a4373e,0x38a338ce,0xba1fd3b3,0xbc89a7da,0xbd06e834,0x3d4a934e,0x3e706f29\n"
+        ".long 0x3e706f29,0x3e0427b6,0x3efc1361,0x3f7c1361,0xbe00e944,0x3efc1361,0xbe00e944,0x421ffde3\n"
+        ".long 0xb73b8a7e,0x38dbc4fc,0xb7bb8a7e,0x39888da6,0x3af4b5dc,0x396ed645,0xbbd30250,0x38dbc4fc\n"
+        ".long 0x3abdf89a,0xbca24d9f,0xbd554f5e,0x3c9a0d68,0xb73b8a7e,0x393f7ee5,0x3a5b8944,0x3aa4cc02\n"
+        ".long 0xbbd30250,0xbd15fabd,0xbd580f04,0x3d8bcd01,0x3d439ab6,0x3ea91e42,0x3ec0e189,0x3e90aaeb\n"
+        ".long 0x3f017ab2,0xc0a4373e,0x38a338ce,0xba1fd3b3,0xbd06e834,0xbc89a7da,0x3d4a934e,0x3e706f29\n"
+        ".long 0x3e706f29,0x3e0427b6,0x3efc1361,0x3f7c1361,0xbe00e944,0x3efc1361,0xbe00e944,0x421ffde3\n"
+        ".long 0x30f8579e,0x3326a23d,0x3178579e,0x328cf2e9,0xb7136b62,0xb6079655,0x3686fd0a,0x33836582\n"
+        ".long 0xb72087b0,0xb94fb84c,0xb90711f2,0xb92bbf7f,0x30f8579e,0x328cf2e9,0xb6c8d2fc,0xb6a1cef2\n"
+        ".long 0x3686fd0a,0xb91da9ae,0xb745cfa9,0xb9c1e161,0x3b0dec93,0x3b251ac8,0x3c1064ca,0x39b971a9\n"
+        ".long 0x3b819843,0xbd4d2368,0x32c05190,0xb68507d1,0xb8f569ef,0xb9435b51,0x39580344,0x3aed7cbb\n"
+        ".long 0x3aed7cbb,0x3b9f3150,0x3b2ea106,0x3baea106,0xbc910674,0x3b2ea106,0xbc910674,0x3e482e51\n"
+        ".long 0x30f8579e,0x328cf2e9,0x3178579e,0x33836582,0xb6a1cef2,0xb6c8d2fc,0x3686fd0a,0x328cf2e9\n"
+        ".long 0xb72087b0,0xb745cfa9,0xb91da9ae,0xb9c1e161,0x30f8579e,0x3326a23d,0xb6079655,0xb7136b62\n"
+        ".long 0x3686fd0a,0xb90711f2,0xb94fb84c,0xb92bbf7f,0x39b971a9,0x3b251ac8,0x3b819843,0x3b0dec93\n"
+        ".long 0x3c1064ca,0xbd4d2368,0x32c05190,0xb68507d1,0xb9435b51,0xb8f569ef,0x39580344,0x3aed7cbb\n"
+        ".long 0x3aed7cbb,0x3b9f3150,0x3b2ea106,0x3baea106,0xbc910674,0x3b2ea106,0xbc910674,0x3e482e51\n"
+        ".long 0xb73b599e,0x393e4660,0xb7bb599e,0x38d9cdc7,0x3aa60b3a,0x3a5bc219,0xbbd2dfce,0x3987d2ee\n"
+        ".long 0x3abf7932,0xbd583235,0xbd162f76,0x3d8b2220,0xb73b599e,0x38d9cdc7,0x3975e1a6,0x3af53011\n"
+        ".long 0xbbd2dfce,0xbd554716,0xbca2832e,0x3c983b59,0x3e90dd34,0x3ea95766,0x3f01d38d,0x3d43d18e\n"
+        ".long 0x3ec1020e,0xc0a42e95,0x38a2bef8,0xba1e49af,0xbc89dbbd,0xbd06f09e,0x3d4a2693,0x3e70c604\n"
+        ".long 0x3e70c604,0x3e054a17,0x3ef67896,0x3f767896,0xbe1c3949,0x3ef67896,0xbe1c3949,0x421fc5c4\n"
+        ".long 0xb73b599e,0x38d9cdc7,0xb7bb599e,0x3987d2ee,0x3af53011,0x3975e1a6,0xbbd2dfce,0x38d9cdc7\n"
+        ".long 0x3abf7932,0xbca2832e,0xbd554716,0x3c983b59,0xb73b599e,0x393e4660,0x3a5bc219,0x3aa60b3a\n"
+        ".long 0xbbd2dfce,0xbd162f76,0xbd583235,0x3d8b2220,0x3d43d18e,0x3ea95766,0x3ec1020e,0x3e90dd34\n"
+        ".long 0x3f01d38d,0xc0a42e95,0x38a2bef8,0xba1e49af,0xbd06f09e,0xbc89dbbd,0x3d4a2693,0x3e70c604\n"
+        ".long 0x3e70c604,0x3e054a17,0x3ef67896,0x3f767896,0xbe1c3949,0x3ef67896,0xbe1c3949,0x421fc5c4\n"
+        ".long 0x30f6f5a2,0x33246584,0x3176f5a2,0x3289c1ad,0xb71357d7,0xb607985e,0x3686cb1c,0x3381f519\n"
+        ".long 0xb7206ec9,0xb94f8d31,0xb906ea0f,0xb92c3075,0x30f6f5a2,0x3289c1ad,0xb6c8b59b,0xb6a1c642\n"
+        ".long 0x3686cb1c,0xb91d95cd,0xb744f886,0xb9c20c1b,0x3b0df020,0x3b250bcc,0x3c10504e,0x39b8dd63\n"
+        ".long 0x3b817426,0xbd4d1678,0x32bf095b,0xb684e96c,0xb8f5350d,0xb9433da9,0x3957e7c0,0x3aeda8e7\n"
+        ".long 0x3aeda8e7,0x3b9f2c76,0x3b2861d8,0x3ba861d8,0xbc92d7ab,0x3b2861d8,0xbc92d7ab,0x3e479374\n"
+        ".long 0x30f6f5a2,0x3289c1ad,0x3176f5a2,0x3381f519,0xb6a1c642,0xb6c8b59b,0x3686cb1c,0x3289c1ad\n"
+        ".long 0xb7206ec9,0xb744f886,0xb91d95cd,0xb9c20c1b,0x30f6f5a2,0x33246584,0xb607985e,0xb71357d7\n"
+        ".long 0x3686cb1c,0xb906ea0f,0xb94f8d31,0xb92c3075,0x39b8dd63,0x3b250bcc,0x3b817426,0x3b0df020\n"
+        ".long 0x3c10504e,0xbd4d1678,0x32bf095b,0xb684e96c,0xb9433da9,0xb8f5350d,0x3957e7c0,0x3aeda8e7\n"
+        ".long 0x3aeda8e7,0x3b9f2c76,0x3b2861d8,0x3ba861d8,0xbc92d7ab,0x3b2861d8,0xbc92d7ab,0x3e479374\n"
+        ".long 0xb73b2a16,0x393d2db9,0xb7bb2a16,0x38d80a96,0x3aa725ab,0x3a5bf3ed,0xbbd2be6e,0x39872b14\n"
+        ".long 0x3ac0cd17,0xbd5850ff,0xbd165de3,0x3d8a893c,0xb73b2a16,0x38d80a96,0x397c2242,0x3af59b59\n"
+        ".long 0xbbd2be6e,0xbd553f98,0xbca2b2c2,0x3c9699de,0x3e910b03,0x3ea98b9e,0x3f02234d,0x3d4404db\n"
+        ".long 0x3ec12047,0xc0a42628,0x38a250dc,0xba1ceb5d,0xbc8a0904,0xbd06f79e,0x3d49c589,0x3e7114cf\n"
+        ".long 0x3e7114cf,0x3e064ca6,0x3ef175b1,0x3f7175b1,0xbe34a128,0x3ef175b1,0xbe34a128,0x421f9402\n"
+        ".long 0xb73b2a16,0x38d80a96,0xb7bb2a16,0x39872b14,0x3af59b59,0x397c2242,0xbbd2be6e,0x38d80a96\n"
+        ".long 0x3ac0cd17,0xbca2b2c2,0xbd553f98,0x3c9699de,0xb73b2a16,0x393d2db9,0x3a5bf3ed,0x3aa725ab\n"
+        ".long 0xbbd2be6e,0xbd165de3,0xbd5850ff,0x3d8a893c,0x3d4404db,0x3ea98b9e,0x3ec12047,0x3e910b03\n"
+        ".long 0x3f02234d,0xc0a42628,0x38a250dc,0xba1ceb5d,0xbd06f79e,0xbc8a0904,0x3d49c589,0x3e7114cf\n"
+        ".long 0x3e7114cf,0x3e064ca6,0x3ef175b1,0x3f7175b1,0xbe34a128,0x3ef175b1,0xbe34a128,0x421f9402\n"
+        ".long 0x30f5b9e3,0x332264ed,0x3175b9e3,0x3286e65e,0xb7134608,0xb607992d,0x36869ed0,0x3380ab55\n"
+        ".long 0xb7205886,0xb94f6551,0xb906c4bb,0xb92c9297,0x30f5b9e3,0x3286e65e,0xb6c89a7c,0xb6a1be2a\n"
+        ".long 0x36869ed0,0xb91d8427,0xb7442fac,0xb9c231bb,0x3b0df48f,0x3b24fff6,0x3c103e75,0x39b85b3c\n"
+        ".long 0x3b815471,0xbd4d0a27,0x32bde37b,0xb684cde5,0xb8f50380,0xb9432256,0x3957d0df,0x3aedd24f\n"
+        ".long 0x3aedd24f,0x3b9f2878,0x3b22c7a7,0x3ba2c7a7,0xbc9478ee,0x3b22c7a7,0xbc9478ee,0x3e47096a\n"
+        ".long 0x30f5b9e3,0x3286e65e,0x3175b9e3,0x3380ab55,0xb6a1be2a,0xb6c89a7c,0x36869ed0,0x3286e65e\n"
+        ".long 0xb7205886,0xb7442fac,0xb91d8427,0xb9c231bb,0x30f5b9e3,0x332264ed,0xb607992d,0xb7134608\n"
+        ".long 0x36869ed0,0xb906c4bb,0xb94f6551,0xb92c9297,0x39b85b3c,0x3b24fff6,0x3b815471,0x3b0df48f\n"
+        ".long 0x3c103e75,0xbd4d0a27,0x32bde37b,0xb684cde5,0xb9432256,0xb8f50380,0x3957d0df,0x3aedd24f\n"
+        ".long 0x3aedd24f,0x3b9f2878,0x3b22c7a7,0x3ba2c7a7,0xbc9478ee,0x3b22c7a7,0xbc9478ee,0x3e47096a\n"
+        ".long 0xb73afbfc,0x393c3077,0xb7bafbfc,0x38d6740c,0x3aa820f8,0x3a5c1fe6,0xbbd29e33,0x39869374\n"
+        ".long 0x3ac1fb27,0xbd586c11,0xbd1686f7,0x3d89ffc4,0xb73afbfc,0x38d6740c,0x3980db58,0x3af5fa15\n"
+        ".long 0xbbd29e33,0xbd5538d0,0xbca2dd39,0x3c95220b,0x3e9134fa,0x3ea9bb9f,0x3f026b48,0x3d443523\n"
+        ".long 0x3ec13c7f,0xc0a41dfa,0x38a1ece3,0xba1bb23a,0xbc8a30b5,0xbd06fd74,0x3d496e83,0x3e715cac\n"
+        ".long 0x3e715cac,0x3e073423,0x3eecf56c,0x3f6cf56c,0xbe4a8aed,0x3eecf56c,0xbe4a8aed,0x421f67aa\n"
+        ".long 0xb73afbfc,0x38d6740c,0xb7bafbfc,0x39869374,0x3af5fa15,0x3980db58,0xbbd29e33,0x38d6740c\n"
+        ".long 0x3ac1fb27,0xbca2dd39,0xbd5538d0,0x3c95220b,0xb73afbfc,0x393c3077,0x3a5c1fe6,0x3aa820f8\n"
+        ".long 0xbbd29e33,0xbd1686f7,0xbd586c11,0x3d89ffc4,0x3d443523,0x3ea9bb9f,0x3ec13c7f,0x3e9134fa\n"
+        ".long 0x3f026b48,0xc0a41dfa,0x38a1ece3,0xba1bb23a,0xbd06fd74,0xbc8a30b5,0x3d496e83,0x3e715cac\n"
+        ".long 0x3e715cac,0x3e073423,0x3eecf56c,0x3f6cf56c,0xbe4a8aed,0x3eecf56c,0xbe4a8aed,0x421f67aa\n"
+        ".long 0x30f49ecf,0x332097fc,0x31749ecf,0x328454d1,0xb71335b9,0xb6079900,0x3686774b,0x337f058f\n"
+        ".long 0xb7204485,0xb94f404a,0xb906a1b2,0xb92ce832,0x30f49ecf,0x328454d1,0xb6c88159,0xb6a1b698\n"
+        ".long 0x3686774b,0xb91d7469,0xb7437399,0xb9c25308,0x3b0df9b1,0x3b24f6c3,0x3c102ed7,0x39b7e88f\n"
+        ".long 0x3b813879,0xbd4cfe6c,0x32bcdb27,0xb684b4d9,0xb8f4d4f1,0xb9430910,0x3957bdde,0x3aedf93f\n"
+        ".long 0x3aedf93f,0x3b9f2536,0x3b1dbbcf,0x3b9dbbcf,0xbc95f0ef,0x3b1dbbcf,0xbc95f0ef,0x3e468dc1\n"
+        ".long 0x30f49ecf,0x328454d1,0x31749ecf,0x337f058f,0xb6a1b698,0xb6c88159,0x3686774b,0x328454d1\n"
+        ".long 0xb7204485,0xb7437399,0xb91d7469,0xb9c25308,0x30f49ecf,0x332097fc,0xb6079900,0xb71335b9\n"
+        ".long 0x3686774b,0xb906a1b2,0xb94f404a,0xb92ce832,0x39b7e88f,0x3b24f6c3,0x3b813879,0x3b0df9b1\n"
+        ".long 0x3c102ed7,0xbd4cfe6c,0x32bcdb27,0xb684b4d9,0xb9430910,0xb8f4d4f1,0x3957bdde,0x3aedf93f\n"
+        ".long 0x3aedf93f,0x3b9f2536,0x3b1dbbcf,0x3b9dbbcf,0xbc95f0ef,0x3b1dbbcf,0xbc95f0ef,0x3e468dc1\n"
+        ".long 0x368413d9,0x3a3c604a,0x370413d9,0x3a0dd7a3,0x3d5b6e80,0x3c1830df,0x3b6aad71,0x3a6ae8f1\n"
+        ".long 0x3d8162ff,0x40035117,0x3f957f5e,0x3eccbcc8,0x368413d9,0x3a0dd7a3,0x3d0e0ac9,0x3ce6dfdc\n"
+        ".long 0x3b6aad71,0x401d679e,0x3f311336,0x3e664e3b,0x4228ec36,0x42450200,0x416923fb,0x40e0ae49\n"
+        ".long 0x40599e6c,0x40ae2873,0x393a229b,0x3ccffd23,0x3ef3d70d,0x3fae1894,0x3e332b55,0x420cd66d\n"
+        ".long 0x420cd66d,0x4132bc60,0x43c85fd5,0x44485fd5,0x435d8751,0x43c85fd5,0x435d8751,0x433e3c73\n"
+        ".long 0x368413d9,0x3a0dd7a3,0x370413d9,0x3a6ae8f1,0x3ce6dfdc,0x3d0e0ac9,0x3b6aad71,0x3a0dd7a3\n"
+        ".long 0x3d8162ff,0x3f311336,0x401d679e,0x3e664e3b,0x368413d9,0x3a3c604a,0x3c1830df,0x3d5b6e80\n"
+        ".long 0x3b6aad71,0x3f957f5e,0x40035117,0x3eccbcc8,0x40e0ae49,0x42450200,0x40599e6c,0x4228ec36\n"
+        ".long 0x416923fb,0x40ae2873,0x393a229b,0x3ccffd23,0x3fae1894,0x3ef3d70d,0x3e332b55,0x420cd66d\n"
+        ".long 0x420cd66d,0x4132bc60,0x43c85fd5,0x44485fd5,0x435d8751,0x43c85fd5,0x435d8751,0x433e3c73\n"
+        ".long 0x2df29cbc,0xb3cae741,0x2e729cbc,0xb3ab0b33,0xb5a46887,0xb57caef8,0xb5de28d6,0xb3eac34f\n"
+        ".long 0xb24b68a7,0xb80dc577,0xb7dbf101,0xb9bb0ec7,0x2df29cbc,0xb3ab0b33,0xb5c8e2c0,0xb533ba85\n"
+        ".long 0xb5de28d6,0xb7e442e7,0xb74a1e1b,0xba0ecad0,0xbbce28a9,0xbc349b23,0xbcb0f031,0xbb9b0d9c\n"
+        ".long 0xbc9e5f32,0x3d2420d2,0xb27ee071,0xb5151688,0xb76dc3e8,0xb7b67be0,0x39450db2,0xbacc6c34\n"
+        ".long 0xbacc6c34,0xbb1487f6,0xbcc5b63a,0xbd45b63a,0xbd0dbd47,0xbcc5b63a,0xbd0dbd47,0x3fcacc9c\n"
+        ".long 0x2df29cbc,0xb3ab0b33,0x2e729cbc,0xb3eac34f,0xb533ba85,0xb5c8e2c0,0xb5de28d6,0xb3ab0b33\n"
+        ".long 0xb24b68a7,0xb74a1e1b,0xb7e442e7,0xba0ecad0,0x2df29cbc,0xb3cae741,0xb57caef8,0xb5a46887\n"
+        ".long 0xb5de28d6,0xb7dbf101,0xb80dc577,0xb9bb0ec7,0xbb9b0d9c,0xbc349b23,0xbc9e5f32,0xbbce28a9\n"
+        ".long 0xbcb0f031,0x3d2420d2,0xb27ee071,0xb5151688,0xb7b67be0,0xb76dc3e8,0x39450db2,0xbacc6c34\n"
+        ".long 0xbacc6c34,0xbb1487f6,0xbcc5b63a,0xbd45b63a,0xbd0dbd47,0xbcc5b63a,0xbd0dbd47,0x3fcacc9c\n"
+        ".long 0x368083e3,0x3a385399,0x370083e3,0x3a0abcf3,0x3d57b0bc,0x3c154694,0x3b671219,0x3a65ea3f\n"
+        ".long 0x3d7e607d,0x40019b47,0x3f9375ca,0x3ecaab90,0x368083e3,0x3a0abcf3,0x3d0baf55,0x3ce2a617\n"
+        ".long 0x3b671219,0x401b5c9e,0x3f2e6f6a,0x3e6398ee,0x42276eab,0x42433397,0x41678cf4,0x40de275e\n"
+        ".long 0x40574578,0x40ad7942,0x39365a98,0x3cccbb60,0x3ef0f855,0x3fabfed9,0x3e31be31,0x420ba9bf\n"
+        ".long 0x420ba9bf,0x4131bb96,0x43c7a83b,0x4447a83b,0x435d1c16,0x43c7a83b,0x435d1c16,0x433e2a65\n"
+        ".long 0x368083e3,0x3a0abcf3,0x370083e3,0x3a65ea3f,0x3ce2a617,0x3d0baf55,0x3b671219,0x3a0abcf3\n"
+        ".long 0x3d7e607d,0x3f2e6f6a,0x401b5c9e,0x3e6398ee,0x368083e3,0x3a385399,0x3c154694,0x3d57b0bc\n"
+        ".long 0x3b671219,0x3f9375ca,0x40019b47,0x3ecaab90,0x40de275e,0x42433397,0x40574578,0x42276eab\n"
+        ".long 0x41678cf4,0x40ad7942,0x39365a98,0x3cccbb60,0x3fabfed9,0x3ef0f855,0x3e31be31,0x420ba9bf\n"
+        ".long 0x420ba9bf,0x4131bb96,0x43c7a83b,0x4447a83b,0x435d1c16,0x43c7a83b,0x435d1c16,0x433e2a65\n"
+        ".long 0x2ddf8811,0xb3c7a036,0x2e5f8811,0xb3a8274b,0xb5a58d32,0xb57fab92,0xb5e1df31,0xb3e71921\n"
+        ".long 0xb15358e9,0xb80e43d7,0xb7dba471,0xb9b9f49b,0x2ddf8811,0xb3a8274b,0xb5cadaee,0xb535101a\n"
+        ".long 0xb5e1df31,0xb7e185f5,0xb73f7ef5,0xba0e43ef,0xbbce030d,0xbc34a391,0xbcb0f0da,0xbb9b4414\n"
+        ".long 0xbc9e9700,0x3d2357ee,0xb27bc757,0xb5160a4a,0xb777c9ec,0xb7bcc833,0x39452686,0xbacafbe3\n"
+        ".long 0xbacafbe3,0xbb12cecc,0xbcc76a2b,0xbd476a2b,0xbd0f59b4,0xbcc76a2b,0xbd0f59b4,0x3fcaac1d\n"
+        ".long 0x2ddf8811,0xb3a8274b,0x2e5f8811,0xb3e71921,0xb535101a,0xb5cadaee,0xb5e1df31,0xb3a8274b\n"
+        ".long 0xb15358e9,0xb73f7ef5,0xb7e185f5,0xba0e43ef,0x2ddf8811,0xb3c7a036,0xb57fab92,0xb5a58d32\n"
+        ".long 0xb5e1df31,0xb7dba471,0xb80e43d7,0xb9b9f49b,0xbb9b4414,0xbc34a391,0xbc9e9700,0xbbce030d\n"
+        ".long 0xbcb0f0da,0x3d2357ee,0xb27bc757,0xb5160a4a,0xb7bcc833,0xb777c9ec,0x39452686,0xbacafbe3\n"
+        ".long 0xbacafbe3,0xbb12cecc,0xbcc76a2b,0xbd476a2b,0xbd0f59b4,0xbcc76a2b,0xbd0f59b4,0x3fcaac1d\n"
+        ".long 0x367b33c8,0x3a3500ac,0x36fb33c8,0x3a0830d3,0x3d549bd4,0x3c12dfee,0x3b6417ae,0x3a61d085\n"
+        ".long 0x3d7ac188,0x40003180,0x3f91c6cc,0x3ec8f586,0x367b33c8,0x3a0830d3,0x3d09be25,0x3cdf2b56\n"
+        ".long 0x3b6417ae,0x4019ac76,0x3f2c4108,0x3e615b02,0x42263267,0x4241b437,0x41663b12,0x40dc0e86\n"
+        ".long 0x405551b7,0x40ace792,0x39333f65,0x3cca0c53,0x3eee9922,0x3faa427c,0x3e30900a,0x420ab096\n"
+        ".long 0x420ab096,0x4130e6a4,0x43c7102c,0x4447102c,0x435cc37b,0x43c7102c,0x435cc37b,0x433e1bb7\n"
+        ".long 0x367b33c8,0x3a0830d3,0x36fb33c8,0x3a61d085,0x3cdf2b56,0x3d09be25,0x3b6417ae,0x3a0830d3\n"
+        ".long 0x3d7ac188,0x3f2c4108,0x4019ac76,0x3e615b02,0x367b33c8,0x3a3500ac,0x3c12dfee,0x3d549bd4\n"
+        ".long 0x3b6417ae,0x3f91c6cc,0x40003180,0x3ec8f586,0x40dc0e86,0x4241b437,0x405551b7,0x42263267\n"
+        ".long 0x41663b12,0x40ace792,0x39333f65,0x3cca0c53,0x3faa427c,0x3eee9922,0x3e30900a,0x420ab096\n"
+        ".long 0x420ab096,0x4130e6a4,0x43c7102c,0x4447102c,0x435cc37b,0x43c7102c,0x435cc37b,0x433e1bb7\n"
+        ".long 0x2dce68d6,0xb3c4e9a5,0x2e4e68d6,0xb3a5c1cd,0xb5a6951a,0xb5811912,0xb5e4fc2c,0xb3e4117e\n"
+        ".long 0x3170c533,0xb80ebfd3,0xb7db8358,0xb9b90ca6,0x2dce68d6,0xb3a5c1cd,0xb5cc8983,0xb5364952\n"
+        ".long 0xb5e4fc2c,0xb7df5e39,0xb736cb3b,0xba0dd4c1,0xbbcde861,0xbc34ae5e,0xbcb0f2db,0xbb9b745a\n"
+        ".long 0xbc9ec697,0x3d22b0bc,0xb2793ec4,0xb516e0e2,0xb7801dbb,0xb7c21a08,0x394539b9,0xbac9d01c\n"
+        ".long 0xbac9d01c,0xbb116219,0xbcc8e12d,0xbd48e12d,0xbd10b5ec,0xbcc8e12d,0xbd10b5ec,0x3fca912f\n"
+        ".long 0x2dce68d6,0xb3a5c1cd,0x2e4e68d6,0xb3e4117e,0xb5364952,0xb5cc8983,0xb5e4fc2c,0xb3a5c1cd\n"
+        ".long 0x3170c533,0xb736cb3b,0xb7df5e39,0xba0dd4c1,0x2dce68d6,0xb3c4e9a5,0xb5811912,0xb5a6951a\n"
+        ".long 0xb5e4fc2c,0xb7db8358,0xb80ebfd3,0xb9b90ca6,0xbb9b745a,0xbc34ae5e,0xbc9ec697,0xbbcde861\n"
+        ".long 0xbcb0f2db,0x3d22b0bc,0xb2793ec4,0xb516e0e2,0xb7c21a08,0xb7801dbb,0x394539b9,0xbac9d01c\n"
+        ".long 0xbac9d01c,0xbb116219,0xbcc8e12d,0xbd48e12d,0xbd10b5ec,0xbcc8e12d,0xbd10b5ec,0x3fca912f\n"
+        ".long 0x36765aa9,0x3a323ac6,0x36f65aa9,0x3a0610e3,0x3d5207b8,0x3c10ddae,0x3b619873,0x3a5e64a9\n"
+        ".long 0x3d77b9fb,0x3ffe03f4,0x3f905d34,0x3ec78581,0x36765aa9,0x3a0610e3,0x3d081e0a,0x3cdc4234\n"
+        ".long 0x3b619873,0x401841e6,0x3f2a6c95,0x3e5f78c3,0x4225285e,0x424071ae,0x41651e84,0x40da4a7e\n"
+        ".long 0x4053ac2d,0x40ac6cb2,0x3930a78c,0x3cc7cd3c,0x3eec9ba5,0x3fa8cdaa,0x3e2f9240,0x4209df0f\n"
+        ".long 0x4209df0f,0x41303378,0x43c69063,0x44469063,0x435c792d,0x43c69063,0x435c792d,0x433e0f98\n"
+        ".long 0x36765aa9,0x3a0610e3,0x36f65aa9,0x3a5e64a9,0x3cdc4234,0x3d081e0a,0x3b619873,0x3a0610e3\n"
+        ".long 0x3d77b9fb,0x3f2a6c95,0x401841e6,0x3e5f78c3,0x36765aa9,0x3a323ac6,0x3c10ddae,0x3d5207b8\n"
+        ".long 0x3b619873,0x3f905d34,0x3ffe03f4,0x3ec78581,0x40da4a7e,0x424071ae,0x4053ac2d,0x4225285e\n"
+        ".long 0x41651e84,0x40ac6cb2,0x3930a78c,0x3cc7cd3c,0x3fa8cdaa,0x3eec9ba5,0x3e2f9240,0x4209df0f\n"
+        ".long 0x4209df0f,0x41303378,0x43c69063,0x44469063,0x435c792d,0x43c69063,0x435c792d,0x433e0f98\n"
+        ".long 0x2dbf1825,0xb3c2a239,0x2e3f1825,0xb3a3bdc0,0xb5a782ac,0xb5822d9b,0xb5e7a133,0xb3e186b3\n"
+        ".long 0x3212a20e,0xb80f36c4,0xb7db7eea,0xb9b84b19,0x2dbf1825,0xb3a3bdc0,0xb5cdfd01,0xb537668c\n"
+        ".long 0xb5e7a133,0xb7dda47d,0xb72f8e81,0xba0d77c1,0xbbcdd565,0xbc34ba5b,0xbcb0f5a4,0xbb9b9f51\n"
+        ".long 0xbc9eef9e,0x3d22239c,0xb27723ca,0xb5179ecc,0xb783b7a9,0xb7c6a647,0x394548d1,0xbac8d84f\n"
+        ".long 0xbac8d84f,0xbb103035,0xbcca26e4,0xbd4a26e4,0xbd11df8c,0xbcca26e4,0xbd11df8c,0x3fca7a8c\n"
+        ".long 0x2dbf1825,0xb3a3bdc0,0x2e3f1825,0xb3e186b3,0xb537668c,0xb5cdfd01,0xb5e7a133,0xb3a3bdc0\n"
+        ".long 0x3212a20e,0xb72f8e81,0xb7dda47d,0xba0d77c1,0x2dbf1825,0xb3c2a239,0xb5822d9b,0xb5a782ac\n"
+        ".long 0xb5e7a133,0xb7db7eea,0xb80f36c4,0xb9b84b19,0xbb9b9f51,0xbc34ba5b,0xbc9eef9e,0xbbcdd565\n"
+        ".long 0xbcb0f5a4,0x3d22239c,0xb27723ca,0xb5179ecc,0xb7c6a647,0xb783b7a9,0x394548d1,0xbac8d84f\n"
+        ".long 0xbac8d84f,0xbb103035,0xbcca26e4,0xbd4a26e4,0xbd11df8c,0xbcca26e4,0xbd11df8c,0x3fca7a8c\n"
+        ".long 0x367243ad,0x3a2fe26c,0x36f243ad,0x3a0444f7,0x3d4fd810,0x3c0f29b8,0x3b5f7996,0x3a5b7fe2\n"
+        ".long 0x3d752881,0x3ffc001e,0x3f8f29ee,0x3ec64c6a,0x367243ad,0x3a0444f7,0x3d06bd31,0x3cd9ca9a\n"
+        ".long 0x3b5f7996,0x40170dd1,0x3f28de87,0x3e5dde71,0x422445d1,0x423f5ef7,0x41642bf2,0x40d8c931\n"
+        ".long 0x40524455,0x40ac03d2,0x392e75d6,0x3cc5e586,0x3eeaeaac,0x3fa790da,0x3e2eba63,0x42092cab\n"
+        ".long 0x42092cab,0x412f9add,0x43c623ab,0x444623ab,0x435c3a15,0x43c623ab,0x435c3a15,0x433e0572\n"
+        ".long 0x367243ad,0x3a0444f7,0x36f243ad,0x3a5b7fe2,0x3cd9ca9a,0x3d06bd31,0x3b5f7996,0x3a0444f7\n"
+        ".long 0x3d752881,0x3f28de87,0x40170dd1,0x3e5dde71,0x367243ad,0x3a2fe26c,0x3c0f29b8,0x3d4fd810\n"
+        ".long 0x3b5f7996,0x3f8f29ee,0x3ffc001e,0x3ec64c6a,0x40d8c931,0x423f5ef7,0x40524455,0x422445d1\n"
+        ".long 0x41642bf2,0x40ac03d2,0x392e75d6,0x3cc5e586,0x3fa790da,0x3eeaeaac,0x3e2eba63,0x42092cab\n"
+        ".long 0x42092cab,0x412f9add,0x43c623ab,0x444623ab,0x435c3a15,0x43c623ab,0x435c3a15,0x433e0572\n"
+        ".long 0x2db164ff,0xb3c0b21c,0x2e3164ff,0xb3a20661,0xb5a858a9,0xb5831c7c,0xb5e9e6af,0xb3df5dd7\n"
+        ".long 0x3255c3c5,0xb80fa77f,0xb7db8da4,0xb9b7a78d,0x2db164ff,0xb3a20661,0xb5cf405d,0xb538698f\n"
+        ".long 0xb5e9e6af,0xb7dc3dc5,0xb729761f,0xba0d28fc,0xbbcdc7ef,0xbc34c6d4,0xbcb0f8df,0xbb9bc5ba\n"
+        ".long 0xbc9f134f,0x3d21ab14,0xb2755ddb,0xb51847c3,0xb786d295,0xb7ca93ef,0x394554d7,0xbac808d2\n"
+        ".long 0xbac808d2,0xbb0f2c7e,0xbccb442d,0xbd4b442d,0xbd12e095,0xbccb442d,0xbd12e095,0x3fca6748\n"
+        ".long 0x2db164ff,0xb3a20661,0x2e3164ff,0xb3df5dd7,0xb538698f,0xb5cf405d,0xb5e9e6af,0xb3a20661\n"
+        ".long 0x3255c3c5,0xb729761f,0xb7dc3dc5,0xba0d28fc,0x2db164ff,0xb3c0b21c,0xb5831c7c,0xb5a858a9\n"
+        ".long 0xb5e9e6af,0xb7db8da4,0xb80fa77f,0xb9b7a78d,0xbb9bc5ba,0xbc34c6d4,0xbc9f134f,0xbbcdc7ef\n"
+        ".long 0xbcb0f8df,0x3d21ab14,0xb2755ddb,0xb51847c3,0xb7ca93ef,0xb786d295,0x394554d7,0xbac808d2\n"
+        ".long 0xbac808d2,0xbb0f2c7e,0xbccb442d,0xbd4b442d,0xbd12e095,0xbccb442d,0xbd12e095,0x3fca6748\n"
+        ".long 0x366ec5ea,0x3a2de0d1,0x36eec5ea,0x3a02bb8d,0x3d4df839,0x3c0db3f7,0x3b5da77f,0x3a590615\n"
+        ".long 0x3d72f4d4,0x3ffa44fe,0x3f8e21f8,0x3ec53f30,0x366ec5ea,0x3a02bb8d,0x3d058ea0,0x3cd7ad2d\n"
+        ".long 0x3b5da77f,0x4016052b,0x3f278896,0x3e5c7d90,0x422382d7,0x423e7282,0x41635b03,0x40d77d54\n"
+        ".long 0x40510dff,0x40aba963,0x392c9511,0x3cc44345,0x3ee976b3,0x3fa680b2,0x3e2e00d0,0x4208932d\n"
+        ".long 0x4208932d,0x412f1784,0x43c5c633,0x4445c633,0x435c03f1,0x43c5c633,0x435c03f1,0x433dfcdb\n"
+        ".long 0x366ec5ea,0x3a02bb8d,0x36eec5ea,0x3a590615,0x3cd7ad2d,0x3d058ea0,0x3b5da77f,0x3a02bb8d\n"
+        ".long 0x3d72f4d4,0x3f278896,0x4016052b,0x3e5c7d90,0x366ec5ea,0x3a2de0d1,0x3c0db3f7,0x3d4df839\n"
+        ".long 0x3b5da77f,0x3f8e21f8,0x3ffa44fe,0x3ec53f30,0x40d77d54,0x423e7282,0x40510dff,0x422382d7\n"
+        ".long 0x41635b03,0x40aba963,0x392c9511,0x3cc44345,0x3fa680b2,0x3ee976b3,0x3e2e00d0,0x4208932d\n"
+        ".long 0x4208932d,0x412f1784,0x43c5c633,0x4445c633,0x435c03f1,0x43c5c633,0x435c03f1,0x433dfcdb\n"
+        ".long 0x2da51e38,0xb3bf07cd,0x2e251e38,0xb3a08c67,0xb5a919bf,0xb583ec9a,0xb5ebdee4,0xb3dd8333\n"
+        ".long 0x3285493e,0xb81011a9,0xb7dba949,0xb9b71be1,0x2da51e38,0xb3a08c67,0xb5d05c08,0xb53954a2\n"
+        ".long 0xb5ebdee4,0xb7db16fa,0xb72445ce,0xba0ce591,0xbbcdbe84,0xbc34d35e,0xbcb0fc55,0xbb9be838\n"
+        ".long 0xbc9f329f,0x3d214315,0xb273db2e,0xb518dedc,0xb7898661,0xb7ce006b,0x39455e83,0xbac7592e\n"
+        ".long 0xbac7592e,0xbb0e4daf,0xbccc3fe8,0xbd4c3fe8,0xbd13c08f,0xbccc3fe8,0xbd13c08f,0x3fca56b8\n"
+        ".long 0x2da51e38,0xb3a08c67,0x2e251e38,0xb3dd8333,0xb53954a2,0xb5d05c08,0xb5ebdee4,0xb3a08c67\n"
+        ".long 0x3285493e,0xb72445ce,0xb7db16fa,0xba0ce591,0x2da51e38,0xb3bf07cd,0xb583ec9a,0xb5a919bf\n"
+        ".long 0xb5ebdee4,0xb7dba949,0xb81011a9,0xb9b71be1,0xbb9be838,0xbc34d35e,0xbc9f329f,0xbbcdbe84\n"
+        ".long 0xbcb0fc55,0x3d214315,0xb273db2e,0xb518dedc,0xb7ce006b,0xb7898661,0x39455e83,0xbac7592e\n"
+        ".long 0xbac7592e,0xbb0e4daf,0xbccc3fe8,0xbd4c3fe8,0xbd13c08f,0xbccc3fe8,0xbd13c08f,0x3fca56b8\n"
+        ".long 0x366bc31b,0x3a2c2506,0x36ebc31b,0x3a0167a6,0x3d4c58d1,0x3c0c706c,0x3b5c1383,0x3a56e265\n"
+        ".long 0x3d710cdf,0x3ff8c4bb,0x3f8d3d11,0x3ec45585,0x366bc31b,0x3a0167a6,0x3d0488a9,0x3cd5d887\n"
+        ".long 0x3b5c1383,0x40151fae,0x3f266012,0x3e5b4b41,0x4222d981,0x423da51d,0x4162a56c,0x40d65ce4\n"
+        ".long 0x404ffff7,0x40ab5ab8,0x392af57d,0x3cc2d91c,0x3ee8341f,0x3fa594b2,0x3e2d5fc8,0x42080de4\n"
+        ".long 0x42080de4,0x412ea56f,0x43c5751c,0x4445751c,0x435bd50e,0x43c5751c,0x435bd50e,0x433df582\n"
+        ".long 0x366bc31b,0x3a0167a6,0x36ebc31b,0x3a56e265,0x3cd5d887,0x3d0488a9,0x3b5c1383,0x3a0167a6\n"
+        ".long 0x3d710cdf,0x3f266012,0x40151fae,0x3e5b4b41,0x366bc31b,0x3a2c2506,0x3c0c706c,0x3d4c58d1\n"
+        ".long 0x3b5c1383,0x3f8d3d11,0x3ff8c4bb,0x3ec45585,0x40d65ce4,0x423da51d,0x404ffff7,0x4222d981\n"
+        ".long 0x4162a56c,0x40ab5ab8,0x392af57d,0x3cc2d91c,0x3fa594b2,0x3ee8341f,0x3e2d5fc8,0x42080de4\n"
+        ".long 0x42080de4,0x412ea56f,0x43c5751c,0x4445751c,0x435bd50e,0x43c5751c,0x435bd50e,0x433df582\n"
+        ".long 0x2d9a1666,0xb3bd9625,0x2e1a1666,0xb39f4452,0xb5a9c865,0xb584a34a,0xb5ed97c1,0xb3dbe7f7\n"
+        ".long 0x329a4712,0xb8107555,0xb7dbcdac,0xb9b6a37d,0x2d9a1666,0xb39f4452,0xb5d1569d,0xb53a2a25\n"
+        ".long 0xb5ed97c1,0xb7da2247,0xb71fd098,0xba0cab55,0xbbcdb81d,0xbc34dfb9,0xbcb0ffe3,0xbb9c0756\n"
+        ".long 0xbc9f4e49,0x3d20e88f,0xb2728e95,0xb51966a5,0xb78be560,0xb7d1025d,0x3945665b,0xbac6c31d\n"
+        ".long 0xbac6c31d,0xbb0d8cd1,0xbccd1f82,0xbd4d1f82,0xbd148543,0xbccd1f82,0xbd148543,0x3fca4858\n"
+        ".long 0x2d9a1666,0xb39f4452,0x2e1a1666,0xb3dbe7f7,0xb53a2a25,0xb5d1569d,0xb5ed97c1,0xb39f4452\n"
+        ".long 0x329a4712,0xb71fd098,0xb7da2247,0xba0cab55,0x2d9a1666,0xb3bd9625,0xb584a34a,0xb5a9c865\n"
+        ".long 0xb5ed97c1,0xb7dbcdac,0xb8107555,0xb9b6a37d,0xbb9c0756,0xbc34dfb9,0xbc9f4e49,0xbbcdb81d\n"
+        ".long 0xbcb0ffe3,0x3d20e88f,0xb2728e95,0xb51966a5,0xb7d1025d,0xb78be560,0x3945665b,0xbac6c31d\n"
+        ".long 0xbac6c31d,0xbb0d8cd1,0xbccd1f82,0xbd4d1f82,0xbd148543,0xbccd1f82,0xbd148543,0x3fca4858\n"
+        ".long 0x36692462,0x3a2aa234,0x36e92462,0x3a003f6a,0x3d4aee23,0x3c0b55f6,0x3b5ab274,0x3a5504fd\n"
+        ".long 0x3d6f62dd,0x3ff774c1,0x3f8c74ec,0x3ec3890f,0x36692462,0x3a003f6a,0x3d03a3ec,0x3cd43f6a\n"
+        ".long 0x3b5ab274,0x40145709,0x3f255cd0,0x3e5a3f34,0x42224541,0x423cf147,0x41620659,0x40d56032\n"
+        ".long 0x404f132a,0x40ab15c0,0x39298b26,0x3cc19cdd,0x3ee71a11,0x3fa4c659,0x3e2cd2ea,0x4207993b\n"
+        ".long 0x4207993b,0x412e418f,0x43c52e33,0x44452e33,0x435bac20,0x43c52e33,0x435bac20,0x433def2d\n"
+        ".long 0x36692462,0x3a003f6a,0x36e92462,0x3a5504fd,0x3cd43f6a,0x3d03a3ec,0x3b5ab274,0x3a003f6a\n"
+        ".long 0x3d6f62dd,0x3f255cd0,0x40145709,0x3e5a3f34,0x36692462,0x3a2aa234,0x3c0b55f6,0x3d4aee23\n"
+        ".long 0x3b5ab274,0x3f8c74ec,0x3ff774c1,0x3ec3890f,0x40d56032,0x423cf147,0x404f132a,0x42224541\n"
+        ".long 0x41620659,0x40ab15c0,0x39298b26,0x3cc19cdd,0x3fa4c659,0x3ee71a11,0x3e2cd2ea,0x4207993b\n"
+        ".long 0x4207993b,0x412e418f,0x43c52e33,0x44452e33,0x435bac20,0x43c52e33,0x435bac20,0x433def2d\n"
+        ".long 0x2d902526,0xb3bc5311,0x2e102526,0xb39e254f,0xb5aa66d0,0xb58544b9,0xb5ef1c1a,0xb3da80d3\n"
+        ".long 0x32ab1cc9,0xb810d2d1,0xb7dbf7fc,0xb9b63ae5,0x2d902526,0xb39e254f,0xb5d2355a,0xb53aec5e\n"
+        ".long 0xb5ef1c1a,0xb7d95572,0xb71bf44b,0xba0c78a2,0xbbcdb3fd,0xbc34ebc1,0xbcb10375,0xbb9c2386\n"
+        ".long 0xbc9f66e3,0x3d209927,0xb2716e13,0xb519e142,0xb78dfdd7,0xb7d3ab7d,0x39456cbe,0xbac641df\n"
+        ".long 0xbac641df,0xbb0ce48e,0xbccde751,0xbd4de751,0xbd153338,0xbccde751,0xbd153338,0x3fca3bc7\n"
+        ".long 0x2d902526,0xb39e254f,0x2e102526,0xb3da80d3,0xb53aec5e,0xb5d2355a,0xb5ef1c1a,0xb39e254f\n"
+        ".long 0x32ab1cc9,0xb71bf44b,0xb7d95572,0xba0c78a2,0x2d902526,0xb3bc5311,0xb58544b9,0xb5aa66d0\n"
+        ".long 0xb5ef1c1a,0xb7dbf7fc,0xb810d2d1,0xb9b63ae5,0xbb9c2386,0xbc34ebc1,0xbc9f66e3,0xbbcdb3fd\n"
+        ".long 0xbcb10375,0x3d209927,0xb2716e13,0xb519e142,0xb7d3ab7d,0xb78dfdd7,0x39456cbe,0xbac641df\n"
+        ".long 0xbac641df,0xbb0ce48e,0xbccde751,0xbd4de751,0xbd153338,0xbccde751,0xbd153338,0x3fca3bc7\n"
+        ".long 0x3666d827,0x3a294e71,0x36e6d827,0x39fe767a,0x3d49af1e,0x3c0a5d85,0x3b597ba0,0x3a5361a5\n"
+        ".long 0x3d6dec26,0x3ff64cda,0x3f8bc4a6,0x3ec2d4dd,0x3666d827,0x39fe767a,0x3d02dab4,0x3cd2d796\n"
+        ".long 0x3b597ba0,0x4013a653,0x3f247879,0x3e5952ef,0x4221c28b,0x423c52b3,0x41617a05,0x40d48140\n"
+        ".long 0x404e4210,0x40aad8de,0x39284ccf,0x3cc086a6,0x3ee621a4,0x3fa4109e,0x3e2c56cb,0x42073263\n"
+        ".long 0x42073263,0x412de981,0x43c4efc1,0x4444efc1,0x435b8826,0x43c4efc1,0x435b8826,0x433de9ad\n"
+        ".long 0x3666d827,0x39fe767a,0x36e6d827,0x3a5361a5,0x3cd2d796,0x3d02dab4,0x3b597ba0,0x39fe767a\n"
+        ".long 0x3d6dec26,0x3f247879,0x4013a653,0x3e5952ef,0x3666d827,0x3a294e71,0x3c0a5d85,0x3d49af1e\n"
+        ".long 0x3b597ba0,0x3f8bc4a6,0x3ff64cda,0x3ec2d4dd,0x40d48140,0x423c52b3,0x404e4210,0x4221c28b\n"
+        ".long 0x41617a05,0x40aad8de,0x39284ccf,0x3cc086a6,0x3fa4109e,0x3ee621a4,0x3e2c56cb,0x42073263\n"
+        ".long 0x42073263,0x412de981,0x43c4efc1,0x4444efc1,0x435b8826,0x43c4efc1,0x435b8826,0x433de9ad\n"
+        ".long 0x2d872733,0xb3bb36b8,0x2e072733,0xb39d2879,0xb5aaf6ef,0xb585d43c,0xb5f07477,0xb3d944f7\n"
+        ".long 0x32b8b564,0xb8112a89,0xb7dc264c,0xb9b5df64,0x2d872733,0xb39d2879,0xb5d2fc78,0xb53b9d66\n"
+        ".long 0xb5f07477,0xb7d8a8c6,0xb7189674,0xba0c4c2f,0xbbcdb19e,0xbc34f764,0xbcb106fd,0xbb9c3d2a\n"
+        ".long 0xbc9f7ce5,0x3d205303,0xb27071f6,0xb51a5078,0xb78fdb13,0xb7d609d9,0x394571f5,0xbac5d1cd\n"
+        ".long 0xbac5d1cd,0xbb0c50c0,0xbcce9ada,0xbd4e9ada,0xbd15ce05,0xbcce9ada,0xbd15ce05,0x3fca30b7\n"
+        ".long 0x2d872733,0xb39d2879,0x2e072733,0xb3d944f7,0xb53b9d66,0xb5d2fc78,0xb5f07477,0xb39d2879\n"
+        ".long 0x32b8b564,0xb7189674,0xb7d8a8c6,0xba0c4c2f,0x2d872733,0xb3bb36b8,0xb585d43c,0xb5aaf6ef\n"
+        ".long 0xb5f07477,0xb7dc264c,0xb8112a89,0xb9b5df64,0xbb9c3d2a,0xbc34f764,0xbc9f7ce5,0xbbcdb19e\n"
+        ".long 0xbcb106fd,0x3d205303,0xb27071f6,0xb51a5078,0xb7d609d9,0xb78fdb13,0x394571f5,0xbac5d1cd\n"
+        ".long 0xbac5d1cd,0xbb0c50c0,0xbcce9ada,0xbd4e9ada,0xbd15ce05,0xbcce9ada,0xbd15ce05,0x3fca30b7\n"
+        ".long 0x3664d0a5,0x3a2821f8,0x36e4d0a5,0x39fcaa54,0x3d48949e,0x3c098188,0x3b58682f,0x3a51eec6\n"
+        ".long 0x3d6ca057,0x3ff5468a,0x3f8b2860,0x3ec23507,0x3664d0a5,0x39fcaa54,0x3d022883,0x3cd198fa\n"
+        ".long 0x3b58682f,0x401309ad,0x3f23ae0d,0x3e588155,0x42214e90,0x423bc5fa,0x4160fd73,0x40d3bb51\n"
+        ".long 0x404d8846,0x40aaa2c8,0x39273337,0x3cbf9041,0x3ee54568,0x3fa36f84,0x3e2be8b8,0x4206d726\n"
+        ".long 0x4206d726,0x412d9b61,0x43c4b86b,0x4444b86b,0x435b6852,0x43c4b86b,0x435b6852,0x433de4df\n"
+        ".long 0x3664d0a5,0x39fcaa54,0x36e4d0a5,0x3a51eec6,0x3cd198fa,0x3d022883,0x3b58682f,0x39fcaa54\n"
+        ".long 0x3d6ca057,0x3f23ae0d,0x401309ad,0x3e588155,0x3664d0a5,0x3a2821f8,0x3c098188,0x3d48949e\n"
+        ".long 0x3b58682f,0x3f8b2860,0x3ff5468a,0x3ec23507,0x40d3bb51,0x423bc5fa,0x404d8846,0x42214e90\n"
+        ".long 0x4160fd73,0x40aaa2c8,0x39273337,0x3cbf9041,0x3fa36f84,0x3ee54568,0x3e2be8b8,0x4206d726\n"
+        ".long 0x4206d726,0x412d9b61,0x43c4b86b,0x4444b86b,0x435b6852,0x43c4b86b,0x435b6852,0x433de4df\n"
+        ".long 0x2d7dfc19,0xb3ba3ae6,0x2dfdfc19,0xb39c485f,0xb5ab7a73,0xb5865480,0xb5f1a7ab,0xb3d82d6d\n"
+        ".long 0x32c3bf95,0xb8117cf3,0xb7dc5749,0xb9b58ed7,0x2d7dfc19,0xb39c485f,0xb5d3af64,0xb53c3f1d\n"
+        ".long 0xb5f1a7ab,0xb7d8165f,0xb715a24c,0xba0c24f9,0xbbcdb09a,0xbc350299,0xbcb10a74,0xbb9c5497\n"
+        ".long 0xbc9f90b0,0x3d2014ad,0xb26f943a,0xb51ab5c9,0xb7918623,0xb7d828c0,0x39457637,0xbac5700a\n"
+        ".long 0xbac5700a,0xbb0bce1f,0xbccf3cfc,0xbd4f3cfc,0xbd16588f,0xbccf3cfc,0xbd16588f,0x3fca26e9\n"
+        ".long 0x2d7dfc19,0xb39c485f,0x2dfdfc19,0xb3d82d6d,0xb53c3f1d,0xb5d3af64,0xb5f1a7ab,0xb39c485f\n"
+        ".long 0x32c3bf95,0xb715a24c,0xb7d8165f,0xba0c24f9,0x2d7dfc19,0xb3ba3ae6,0xb5865480,0xb5ab7a73\n"
+        ".long 0xb5f1a7ab,0xb7dc5749,0xb8117cf3,0xb9b58ed7,0xbb9c5497,0xbc350299,0xbc9f90b0,0xbbcdb09a\n"
+        ".long 0xbcb10a74,0x3d2014ad,0xb26f943a,0xb51ab5c9,0xb7d828c0,0xb7918623,0x39457637,0xbac5700a\n"
+        ".long 0xbac5700a,0xbb0bce1f,0xbccf3cfc,0xbd4f3cfc,0xbd16588f,0xbccf3cfc,0xbd16588f,0x3fca26e9\n"
+        ".long 0x366302f1,0x3a27169a,0x36e302f1,0x39fb10e5,0x3d4798f4,0x3c08bd92,0x3b5772a9,0x3a50a4c1\n"
+        ".long 0x3d6b78c1,0x3ff45ca3,0x3f8a9d06,0x3ec1a66c,0x366302f1,0x39fb10e5,0x3d0189c2,0x3cd07d2b\n"
+        ".long 0x3b5772a9,0x40127dff,0x3f22f98b,0x3e57c650,0x4220e711,0x423b4864,0x41608e3d,0x40d30a95\n"
+        ".long 0x404ce244,0x40aa7279,0x3926389c,0x3cbeb4bc,0x3ee48104,0x3fa2dfde,0x3e2b8689,0x420685be\n"
+        ".long 0x420685be,0x412d55ac,0x43c4871c,0x4444871c,0x435b4c02,0x43c4871c,0x435b4c02,0x433de0a5\n"
+        ".long 0x366302f1,0x39fb10e5,0x36e302f1,0x3a50a4c1,0x3cd07d2b,0x3d0189c2,0x3b5772a9,0x39fb10e5\n"
+        ".long 0x3d6b78c1,0x3f22f98b,0x40127dff,0x3e57c650,0x366302f1,0x3a27169a,0x3c08bd92,0x3d4798f4\n"
+        ".long 0x3b5772a9,0x3f8a9d06,0x3ff45ca3,0x3ec1a66c,0x40d30a95,0x423b4864,0x404ce244,0x4220e711\n"
+        ".long 0x41608e3d,0x40aa7279,0x3926389c,0x3cbeb4bc,0x3fa2dfde,0x3ee48104,0x3e2b8689,0x420685be\n"
+        ".long 0x420685be,0x412d55ac,0x43c4871c,0x4444871c,0x435b4c02,0x43c4871c,0x435b4c02,0x433de0a5\n"
+        ".long 0x2d6f1ed3,0xb3b95aa4,0x2def1ed3,0xb39b80a1,0xb5abf2d5,0xb586c7b5,0xb5f2bb39,0xb3d734a6\n"
+        ".long 0x32ccbf26,0xb811ca86,0xb7dc8a0a,0xb9b5478c,0x2d6f1ed3,0xb39b80a1,0xb5d450f1,0xb53cd332\n"
+        ".long 0xb5f2bb39,0xb7d799aa,0xb713074e,0xba0c0231,0xbbcdb0a8,0xbc350d5d,0xbcb10dd5,0xbb9c6a13\n"
+        ".long 0xbc9fa294,0x3d1fdcf7,0xb26ed014,0xb51b1277,0xb7930663,0xb7da1164,0x394579ad,0xbac51a54\n"
+        ".long 0xbac51a54,0xbb0b5a0c,0xbccfd018,0xbd4fd018,0xbd16d52c,0xbccfd018,0xbd16d52c,0x3fca1e2d\n"
+        ".long 0x2d6f1ed3,0xb39b80a1,0x2def1ed3,0xb3d734a6,0xb53cd332,0xb5d450f1,0xb5f2bb39,0xb39b80a1\n"
+        ".long 0x32ccbf26,0xb713074e,0xb7d799aa,0xba0c0231,0x2d6f1ed3,0xb3b95aa4,0xb586c7b5,0xb5abf2d5\n"
+        ".long 0xb5f2bb39,0xb7dc8a0a,0xb811ca86,0xb9b5478c,0xbb9c6a13,0xbc350d5d,0xbc9fa294,0xbbcdb0a8\n"
+        ".long 0xbcb10dd5,0x3d1fdcf7,0xb26ed014,0xb51b1277,0xb7da1164,0xb7930663,0x394579ad,0xbac51a54\n"
+        ".long 0xbac51a54,0xbb0b5a0c,0xbccfd018,0xbd4fd018,0xbd16d52c,0xbccfd018,0xbd16d52c,0x3fca1e2d\n"
+        ".long 0x36616649,0x3a26275d,0x36e16649,0x39f9a28f,0x3d46b789,0x3c080e0e,0x3b5696a0,0x3a4f7d73\n"
+        ".long 0x3d6a6ffe,0x3ff38af4,0x3f8a201a,0x3ec12686,0x36616649,0x39f9a28f,0x3d00fb90,0x3ccf7ef9\n"
+        ".long 0x3b5696a0,0x401200c9,0x3f2257b8,0x3e571e8d,0x42208a3b,0x423ad7ba,0x41602a73,0x40d26bf8\n"
+        ".long 0x404c4d2f,0x40aa471a,0x39255856,0x3cbdf018,0x3ee3d0f5,0x3fa25f18,0x3e2b2e7f,0x42063cbc\n"
+        ".long 0x42063cbc,0x412d1727,0x43c45af2,0x44445af2,0x435b32b2,0x43c45af2,0x435b32b2,0x433ddcea\n"
+        ".long 0x36616649,0x39f9a28f,0x36e16649,0x3a4f7d73,0x3ccf7ef9,0x3d00fb90,0x3b5696a0,0x39f9a28f\n"
+        ".long 0x3d6a6ffe,0x3f2257b8,0x401200c9,0x3e571e8d,0x36616649,0x3a26275d,0x3c080e0e,0x3d46b789\n"
+        ".long 0x3b5696a0,0x3f8a201a,0x3ff38af4,0x3ec12686,0x40d26bf8,0x423ad7ba,0x404c4d2f,0x42208a3b\n"
+        ".long 0x41602a73,0x40aa471a,0x39255856,0x3cbdf018,0x3fa25f18,0x3ee3d0f5,0x3e2b2e7f,0x42063cbc\n"
+        ".long 0x42063cbc,0x412d1727,0x43c45af2,0x44445af2,0x435b32b2,0x43c45af2,0x435b32b2,0x433ddcea\n"
+        ".long 0x2d618956,0xb3b891ea,0x2de18956,0xb39acdb4,0xb5ac615c,0xb5872fa7,0xb5f3b3a3,0xb3d6561f\n"
+        ".long 0x32d418d2,0xb81213b5,0xb7dcbded,0xb9b50825,0x2d618956,0xb39acdb4,0xb5d4e373,0xb53d5b20\n"
+        ".long 0xb5f3b3a3,0xb7d72f0f,0xb710b82e,0xba0be330,0xbbcdb190,0xbc3517b5,0xbcb1111f,0xbb9c7dda\n"
+        ".long 0xbc9fb2d2,0x3d1faaec,0xb26e21ad,0xb51b6797,0xb79461d6,0xb7dbcb52,0x39457c79,0xbac4ced9\n"
+        ".long 0xbac4ced9,0xbb0af265,0xbcd05629,0xbd505629,0xbd1745cc,0xbcd05629,0xbd1745cc,0x3fca165b\n"
+        ".long 0x2d618956,0xb39acdb4,0x2de18956,0xb3d6561f,0xb53d5b20,0xb5d4e373,0xb5f3b3a3,0xb39acdb4\n"
+        ".long 0x32d418d2,0xb710b82e,0xb7d72f0f,0xba0be330,0x2d618956,0xb3b891ea,0xb5872fa7,0xb5ac615c\n"
+        ".long 0xb5f3b3a3,0xb7dcbded,0xb81213b5,0xb9b50825,0xbb9c7dda,0xbc3517b5,0xbc9fb2d2,0xbbcdb190\n"
+        ".long 0xbcb1111f,0x3d1faaec,0xb26e21ad,0xb51b6797,0xb7dbcb52,0xb79461d6,0x39457c79,0xbac4ced9\n"
+        ".long 0xbac4ced9,0xbb0af265,0xbcd05629,0xbd505629,0xbd1745cc,0xbcd05629,0xbd1745cc,0x3fca165b\n"
+        ".popsection\n");
+extern "C" const float fg_coefficients[];
+
 namespace {
 
 const int u_5844036af4bceda53900_terms[] = {40, 40, 40, 40};
@@ -19,2308 +990,292 @@ const fg_unit_info fg_unit_table[] = {
 const char* const kn_p_w00_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w00_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w00_reflections[] = {-1};
-alignas(64) const float kn_p_w00_coef[160] = {
-    2.376406164457941e-08f, -3.8277847974385986e-06f, 4.752812328915882e-08f, -3.030307738255216e-06f,
-    -4.236944458140282e-05f, -6.0098255769723637e-05f, -1.3362736850000597e-06f, -4.6252618566219806e-06f,
-    4.9476036400407101e-05f, -0.0017963608745285185f, -0.0022796675802272521f, -0.0068736874426876147f,
-    2.376406164457941e-08f, -3.030307738255216e-06f, -7.4116669793489396e-05f, -2.835103055763715e-05f,
-    -1.3362736850000597e-06f, 0.0070430419866991945f, 0.0060764285753017169f, -0.004583739610459478f,
-    -2.538240759101857f, -3.2492066699915925f, -1.8215276992655487f, -0.71096591088973593f,
-    -0.83015366512458189f, 0.00068968609640274181f, -7.9747705918338252e-07f, -1.4018414023765718e-05f,
-    -0.0083560961555289685f, -0.0078727894498302354f, -0.0022899478322281398f, -1.8272748482121208f,
-    -1.8272748482121208f, -0.99137403414096692f, 43.665917442771828f, 87.331834885543671f,
-    58.280544941508857f, 43.665917442771828f, 58.280544941508857f, 120.02093509191442f,
-    2.376406164457941e-08f, -3.030307738255216e-06f, 4.752812328915882e-08f, -4.6252618566219798e-06f,
-    -2.835103055763715e-05f, -7.4116669793489396e-05f, -1.3362736850000597e-06f, -3.030307738255216e-06f,
-    4.9476036400407115e-05f, 0.0060764285753017169f, 0.0070430419866991945f, -0.004583739610459478f,
-    2.376406164457941e-08f, -3.8277847974385986e-06f, -6.0098255769723637e-05f, -4.236944458140282e-05f,
-    -1.3362736850000597e-06f, -0.0022796675802272521f, -0.0017963608745285185f, -0.0068736874426876147f,
-    -0.71096591088973593f, -3.2492066699915929f, -0.83015366512458189f, -2.538240759101857f,
-    -1.8215276992655487f, 0.00068968609640274181f, -7.9747705918338252e-07f, -1.4018414023765718e-05f,
-    -0.0078727894498302354f, -0.0083560961555289685f, -0.0022899478322281398f, -1.8272748482121208f,
-    -1.8272748482121208f, -0.99137403414096692f, 43.665917442771828f, 87.331834885543671f,
-    58.280544941508857f, 43.665917442771828f, 58.280544941508857f, 120.02093509191442f,
-    1.4160839409658981e-10f, -3.7423377216430168e-08f, 2.8321678819317962e-10f, -2.6925896296941395e-08f,
-    -2.8450242364716628e-06f, -5.2587993350936863e-07f, -1.705115428241154e-07f, -4.7920858135918941e-08f,
-    -2.8961217972068792e-06f, -9.9317637603356138e-05f, -0.00010320568498708799f, -0.00018405394562076742f,
-    1.4160839409658981e-10f, -2.6925896296941395e-08f, -2.268046742227079e-06f, -1.102857427753953e-06f,
-    -1.705115428241154e-07f, -3.8505733561754084e-05f, -4.6281828329217798e-05f, -0.00010723421551944017f,
-    -0.0016046504754482517f, -0.0031291154801473689f, -0.003154160383940514f, -0.0015244650046991168f,
-    -0.0029222530423786679f, -0.0083260930386512329f, -1.049748091948877e-08f, -1.7421668087177104e-06f,
-    -5.6923856657870207e-05f, -5.3035809274138347e-05f, -7.6819730101327266e-05f, -8.0185470749135018e-05f,
-    -8.0185470749134991e-05f, -0.00023190734156184592f, -0.00021557172089919766f, -0.00043114344179839533f,
-    0.0010690980037666533f, -0.00021557172089919766f, 0.0010690980037666533f, 1.0070202116909877f,
-    1.4160839409658981e-10f, -2.6925896296941395e-08f, 2.8321678819317962e-10f, -4.7920858135918941e-08f,
-    -1.102857427753953e-06f, -2.268046742227079e-06f, -1.705115428241154e-07f, -2.6925896296941395e-08f,
-    -2.8961217972068792e-06f, -4.6281828329217798e-05f, -3.8505733561754084e-05f, -0.00010723421551944017f,
-    1.4160839409658981e-10f, -3.7423377216430168e-08f, -5.2587993350936863e-07f, -2.8450242364716628e-06f,
-    -1.705115428241154e-07f, -0.00010320568498708799f, -9.9317637603356138e-05f, -0.00018405394562076742f,
-    -0.0015244650046991168f, -0.0031291154801473689f, -0.0029222530423786679f, -0.0016046504754482517f,
-    -0.003154160383940514f, -0.0083260930386512329f, -1.049748091948877e-08f, -1.7421668087177104e-06f,
-    -5.3035809274138347e-05f, -5.6923856657870207e-05f, -7.6819730101327266e-05f, -8.0185470749134991e-05f,
-    -8.0185470749135018e-05f, -0.00023190734156184592f, -0.00021557172089919766f, -0.00043114344179839533f,
-    0.0010690980037666533f, -0.00021557172089919766f, 0.0010690980037666533f, 1.0070202116909877f,
-};
 
 const char* const kn_p_w01_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w01_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w01_reflections[] = {-1};
-alignas(64) const float kn_p_w01_coef[160] = {
-    2.2683503543957286e-08f, -3.7540836562269216e-06f, 4.5367007087914573e-08f, -2.9771189290236672e-06f,
-    -4.8298268538626141e-05f, -6.1734318775412278e-05f, -3.4229450632700887e-06f, -4.531048383430176e-06f,
-    4.3610594732406237e-05f, -0.0016012809245305082f, -0.002156488722803837f, -0.0067413170058578196f,
-    2.2683503543957286e-08f, -2.9771189290236672e-06f, -7.8472813034246458e-05f, -3.1559774279792002e-05f,
-    -3.4229450632700887e-06f, 0.0072335616024508838f, 0.0061231460059042106f, -0.0044944231993660358f,
-    -2.5343527762057794f, -3.2444401974937525f, -1.8203904783236289f, -0.71008742128797353f,
-    -0.82967240841555412f, 0.0001140767690372968f, -7.7696472720325443e-07f, -1.6738494258834166e-05f,
-    -0.0082796347287080463f, -0.0077244269304347192f, -0.0022468938064917812f, -1.8242653549178056f,
-    -1.8242653549178056f, -0.99071806990807476f, 43.592407177301347f, 87.184814354602679f,
-    58.232410038434971f, 43.592407177301347f, 58.232410038434971f, 120.00694332877566f,
-    2.2683503543957286e-08f, -2.9771189290236672e-06f, 4.5367007087914573e-08f, -4.531048383430176e-06f,
-    -3.1559774279792002e-05f, -7.8472813034246458e-05f, -3.4229450632700887e-06f, -2.9771189290236655e-06f,
-    4.3610594732406278e-05f, 0.0061231460059042106f, 0.0072335616024508838f, -0.0044944231993660358f,
-    2.2683503543957286e-08f, -3.7540836562269216e-06f, -6.1734318775412278e-05f, -4.8298268538626141e-05f,
-    -3.4229450632700887e-06f, -0.002156488722803837f, -0.0016012809245305082f, -0.0067413170058578196f,
-    -0.71008742128797353f, -3.2444401974937525f, -0.82967240841555412f, -2.5343527762057794f,
-    -1.8203904783236289f, 0.0001140767690372968f, -7.7696472720325443e-07f, -1.6738494258834166e-05f,
-    -0.0077244269304347192f, -0.0082796347287080463f, -0.0022468938064917812f, -1.8242653549178056f,
-    -1.8242653549178056f, -0.99071806990807476f, 43.592407177301347f, 87.184814354602679f,
-    58.232410038434971f, 43.592407177301347f, 58.232410038434971f, 120.00694332877566f,
-    1.3505629275617758e-10f, -3.7240569306162984e-08f, 2.7011258551235515e-10f, -2.6787931237512461e-08f,
-    -2.8460740741751604e-06f, -5.2918370731025624e-07f, -1.8478560016918771e-07f, -4.7693207374813494e-08f,
-    -2.8958887381260356e-06f, -9.9203114816933215e-05f, -0.00010300003054395919f, -0.00018294180694384277f,
-    1.3505629275617758e-10f, -2.6787931237512461e-08f, -2.2670757029140282e-06f, -1.1081820785713881e-06f,
-    -1.8478560016918771e-07f, -3.8586914136507328e-05f, -4.6180745590559258e-05f, -0.00010648730184791312f,
-    -0.0015989844109885192f, -0.0031206878302346011f, -0.0031420413014278917f, -0.001521703419246082f,
-    -0.0029170189724423302f, -0.0083318942116717021f, -1.0452638068650518e-08f, -1.7378919956037723e-06f,
-    -5.6819284953399912e-05f, -5.3022369226373944e-05f, -7.6454505095929637e-05f, -7.72809917424375e-05f,
-    -7.72809917424375e-05f, -0.00022502232898556141f, -0.00023354018932804528f, -0.00046708037865609057f,
-    0.00099696481565160738f, -0.00023354018932804528f, 0.00099696481565160738f, 1.0067213467679372f,
-    1.3505629275617758e-10f, -2.6787931237512461e-08f, 2.7011258551235515e-10f, -4.7693207374813494e-08f,
-    -1.1081820785713881e-06f, -2.2670757029140282e-06f, -1.8478560016918771e-07f, -2.6787931237512455e-08f,
-    -2.8958887381260356e-06f, -4.6180745590559258e-05f, -3.8586914136507328e-05f, -0.00010648730184791312f,
-    1.3505629275617758e-10f, -3.7240569306162984e-08f, -5.2918370731025624e-07f, -2.8460740741751604e-06f,
-    -1.8478560016918771e-07f, -0.00010300003054395919f, -9.9203114816933215e-05f, -0.00018294180694384277f,
-    -0.001521703419246082f, -0.0031206878302346011f, -0.0029170189724423302f, -0.0015989844109885192f,
-    -0.0031420413014278917f, -0.0083318942116717021f, -1.0452638068650518e-08f, -1.7378919956037723e-06f,
-    -5.3022369226373944e-05f, -5.6819284953399912e-05f, -7.6454505095929637e-05f, -7.72809917424375e-05f,
-    -7.72809917424375e-05f, -0.00022502232898556141f, -0.00023354018932804528f, -0.00046708037865609057f,
-    0.00099696481565160738f, -0.00023354018932804528f, 0.00099696481565160738f, 1.0067213467679372f,
-};
 
 const char* const kn_p_w02_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w02_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w02_reflections[] = {-1};
-alignas(64) const float kn_p_w02_coef[160] = {
-    2.1787829082304975e-08f, -3.6924677132808104e-06f, 4.3575658164609957e-08f, -2.9325573803762491e-06f,
-    -5.3177744174351301e-05f, -6.306330930258039e-05f, -5.1317499136015014e-06f, -4.4523780461853707e-06f,
-    3.8754158084378001e-05f, -0.0014495381881897006f, -0.0020605528894914104f, -0.0066339207216980743f,
-    2.1787829082304975e-08f, -2.9325573803762487e-06f, -8.2046337130500362e-05f, -3.4194716346431343e-05f,
-    -5.1317499136015014e-06f, 0.0073780268886856591f, 0.0061559974860822203f, -0.0044223043382710468f,
-    -2.5307100080549456f, -3.2399697951876143f, -1.81912661203667f, -0.70925978713266891f,
-    -0.82914240059426692f, -0.00016670298943777251f, -7.5991033290456101e-07f, -1.8983027827919965e-05f,
-    -0.0082165503755736325f, -0.0076055356742719214f, -0.0022116163834270237f, -1.8214502209222763f,
-    -1.8214502209222763f, -0.98998421144240323f, 43.531757196748501f, 87.063514393497002f,
-    58.192940481277461f, 43.531757196748501f, 58.192940481277461f, 119.99598913160874f,
-    2.1787829082304975e-08f, -2.9325573803762487e-06f, 4.3575658164609957e-08f, -4.4523780461853707e-06f,
-    -3.4194716346431343e-05f, -8.204633713050039e-05f, -5.1317499136015014e-06f, -2.9325573803762491e-06f,
-    3.8754158084378028e-05f, 0.0061559974860822203f, 0.0073780268886856591f, -0.0044223043382710468f,
-    2.1787829082304975e-08f, -3.6924677132808104e-06f, -6.306330930258039e-05f, -5.3177744174351301e-05f,
-    -5.1317499136015014e-06f, -0.0020605528894914104f, -0.0014495381881897006f, -0.0066339207216980743f,
-    -0.70925978713266891f, -3.2399697951876143f, -0.82914240059426692f, -2.5307100080549456f,
-    -1.81912661203667f, -0.00016670298943777251f, -7.5991033290456101e-07f, -1.8983027827919965e-05f,
-    -0.0076055356742719214f, -0.0082165503755736325f, -0.0022116163834270237f, -1.8214502209222763f,
-    -1.8214502209222763f, -0.98998421144240323f, 43.531757196748501f, 87.063514393497002f,
-    58.192940481277461f, 43.531757196748501f, 58.192940481277461f, 119.99598913160874f,
-    1.2961077270399373e-10f, -3.7084506300006754e-08f, 2.5922154540798747e-10f, -2.6670446874994941e-08f,
-    -2.8466408276035622e-06f, -5.3189071741459588e-07f, -1.9655760913137499e-07f, -4.749856572501855e-08f,
-    -2.8954305004313083e-06f, -9.909820418798994e-05f, -0.00010281926841980588f, -0.00018199595603255809f,
-    1.2961077270399373e-10f, -2.6670446874994941e-08f, -2.2659604373612205e-06f, -1.1125711076569379e-06f,
-    -1.9655760913137499e-07f, -3.8653619140327492e-05f, -4.6095747603959362e-05f, -0.00010585708636290813f,
-    -0.0015941859621634142f, -0.0031135025600734544f, -0.0031316688420500827f, -0.0015193165979100402f,
-    -0.0029123606967724558f, -0.0083350101069838943f, -1.0414059425011806e-08f, -1.7340697199466245e-06f,
-    -5.6723520815846524e-05f, -5.3002456584030585e-05f, -7.6138869669649956e-05f, -7.4869364253373806e-05f,
-    -7.4869364253373806e-05f, -0.00021930814527762742f, -0.00024855084512733102f, -0.00049710169025466247f,
-    0.00093703755110649805f, -0.00024855084512733102f, 0.00093703755110649805f, 1.0064739094017106f,
-    1.2961077270399373e-10f, -2.6670446874994941e-08f, 2.5922154540798747e-10f, -4.749856572501855e-08f,
-    -1.1125711076569379e-06f, -2.2659604373612205e-06f, -1.9655760913137499e-07f, -2.6670446874994941e-08f,
-    -2.8954305004313083e-06f, -4.6095747603959362e-05f, -3.8653619140327492e-05f, -0.00010585708636290813f,
-    1.2961077270399373e-10f, -3.7084506300006754e-08f, -5.3189071741459588e-07f, -2.8466408276035622e-06f,
-    -1.9655760913137499e-07f, -0.00010281926841980588f, -9.909820418798994e-05f, -0.00018199595603255809f,
-    -0.0015193165979100402f, -0.0031135025600734544f, -0.0029123606967724558f, -0.0015941859621634142f,
-    -0.0031316688420500827f, -0.0083350101069838943f, -1.0414059425011806e-08f, -1.7340697199466245e-06f,
-    -5.3002456584030585e-05f, -5.6723520815846524e-05f, -7.6138869669649956e-05f, -7.4869364253373806e-05f,
-    -7.4869364253373806e-05f, -0.00021930814527762742f, -0.00024855084512733102f, -0.00049710169025466247f,
-    0.00093703755110649805f, -0.00024855084512733102f, 0.00093703755110649805f, 1.0064739094017106f,
-};
 
 const char* const kn_p_w03_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w03_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w03_reflections[] = {-1};
-alignas(64) const float kn_p_w03_coef[160] = {
-    2.1034914523606772e-08f, -3.6402960808505776e-06f, 4.2069829047213551e-08f, -2.8947582496253545e-06f,
-    -5.7252830892140396e-05f, -6.4160043538494732e-05f, -6.5527828592717738e-06f, -4.3858339120758024e-06f,
-    3.4676597741901702e-05f, -0.0013294473274116704f, -0.0019845349175549969f, -0.0065453744510524953f,
-    2.1034914523606772e-08f, -2.8947582496253545e-06f, -8.5022215987687967e-05f, -3.6390658442947174e-05f,
-    -6.5527828592717738e-06f, 0.0074893607893953013f, 0.0061791856091086318f, -0.0043631112291143892f,
-    -2.5273294700276256f, -3.2358179892042815f, -1.8178208624940255f, -0.70848851917665612f,
-    -0.82859734171736599f, -0.00025421419274496149f, -7.4553783122522353e-07f, -2.0862172449193215e-05f,
-    -0.008163720526663627f, -0.0075086329365203017f, -0.0021822632219381031f, -1.8188409508509693f,
-    -1.8188409508509693f, -0.98922352077665954f, 43.480968591565748f, 86.961937183131496f,
-    58.160075956544269f, 43.480968591565748f, 58.160075956544269f, 119.98726587220197f,
-    2.1034914523606772e-08f, -2.8947582496253545e-06f, 4.2069829047213551e-08f, -4.3858339120758024e-06f,
-    -3.6390658442947174e-05f, -8.502221598768794e-05f, -6.5527828592717738e-06f, -2.8947582496253545e-06f,
-    3.4676597741901716e-05f, 0.0061791856091086318f, 0.0074893607893953013f, -0.0043631112291143892f,
-    2.1034914523606772e-08f, -3.6402960808505776e-06f, -6.4160043538494732e-05f, -5.7252830892140396e-05f,
-    -6.5527828592717738e-06f, -0.0019845349175549969f, -0.0013294473274116704f, -0.0065453744510524953f,
-    -0.70848851917665612f, -3.2358179892042815f, -0.82859734171736599f, -2.5273294700276256f,
-    -1.8178208624940255f, -0.00025421419274496149f, -7.4553783122522353e-07f, -2.0862172449193215e-05f,
-    -0.0075086329365203017f, -0.008163720526663627f, -0.0021822632219381031f, -1.8188409508509693f,
-    -1.8188409508509693f, -0.98922352077665954f, 43.480968591565748f, 86.961937183131496f,
-    58.160075956544269f, 43.480968591565748f, 58.160075956544269f, 119.98726587220197f,
-    1.2502135673839689e-10f, -3.6949900663775514e-08f, 2.5004271347679379e-10f, -2.656935116792729e-08f,
-    -2.8468850932984155e-06f, -5.3414219486846008e-07f, -2.0641079274754471e-07f, -4.7330450159623742e-08f,
-    -2.8948414276410945e-06f, -9.9002423612620945e-05f, -0.00010265948269638213f, -0.00018118243230792023f,
-    1.2502135673839689e-10f, -2.656935116792729e-08f, -2.264786564087276e-06f, -1.1162407240795992e-06f,
-    -2.0641079274754471e-07f, -3.8709256224310627e-05f, -4.6023374391832982e-05f, -0.00010531875439875954f,
-    -0.0015900734236299369f, -0.0031073079913713623f, -0.0031226972733162384f, -0.0015172345677414258f,
-    -0.0029081992058030259f, -0.0083363496937912673f, -1.0380549495848226e-08f, -1.730644369218816e-06f,
-    -5.6636108304549138e-05f, -5.2979049220787963e-05f, -7.5863677909160707e-05f, -7.283885588851117e-05f,
-    -7.283885588851117e-05f, -0.00021449806751321256f, -0.0002612572378262179f, -0.00052251447565243537f,
-    0.00088655046725897657f, -0.0002612572378262179f, 0.00088655046725897657f, 1.0062660539139439f,
-    1.2502135673839689e-10f, -2.656935116792729e-08f, 2.5004271347679379e-10f, -4.7330450159623742e-08f,
-    -1.1162407240795992e-06f, -2.264786564087276e-06f, -2.0641079274754471e-07f, -2.656935116792729e-08f,
-    -2.8948414276410945e-06f, -4.6023374391832982e-05f, -3.8709256224310627e-05f, -0.00010531875439875954f,
-    1.2502135673839689e-10f, -3.6949900663775514e-08f, -5.3414219486846008e-07f, -2.8468850932984155e-06f,
-    -2.0641079274754471e-07f, -0.00010265948269638213f, -9.9002423612620945e-05f, -0.00018118243230792023f,
-    -0.0015172345677414258f, -0.0031073079913713623f, -0.0029081992058030259f, -0.0015900734236299369f,
-    -0.0031226972733162384f, -0.0083363496937912673f, -1.0380549495848226e-08f, -1.730644369218816e-06f,
-    -5.2979049220787963e-05f, -5.6636108304549138e-05f, -7.5863677909160707e-05f, -7.283885588851117e-05f,
-    -7.283885588851117e-05f, -0.00021449806751321256f, -0.0002612572378262179f, -0.00052251447565243537f,
-    0.00088655046725897657f, -0.0002612572378262179f, 0.00088655046725897657f, 1.0062660539139439f,
-};
 
 const char* const kn_p_w04_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w04_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w04_reflections[] = {-1};
-alignas(64) const float kn_p_w04_coef[160] = {
-    2.0394427481788566e-08f, -3.5956374308143252e-06f, 4.0788854963577119e-08f, -2.8623522019625708e-06f,
-    -6.069851501378358e-05f, -6.5077197665349773e-05f, -7.7498828268289643e-06f, -4.3289226596660833e-06f,
-    3.121216052721769e-05f, -0.0012330442104978869f, -0.0019234382902102213f, -0.0064713803511783317f,
-    2.0394427481788566e-08f, -2.8623522019625696e-06f, -8.7531992889434881e-05f, -3.8243719789698283e-05f,
-    -7.7498828268289643e-06f, 0.0075762707866310862f, 0.0061954826272064166f, -0.0043138578487439362f,
-    -2.5242061499460045f, -3.2319797028739732f, -1.8165209542059753f, -0.7077735529279684f,
-    -0.82805614542342199f, -0.00021333901163500535f, -7.3328522885175582e-07f, -2.2454795224085236e-05f,
-    -0.0081189209174166339f, -0.007428526837704303f, -0.0021575225024344008f, -1.8164325970180364f,
-    -1.8164325970180364f, -0.98846480878255338f, 43.43790427291475f, 86.875808545829514f,
-    58.132356808016034f, 43.43790427291475f, 58.132356808016034f, 119.98022076646431f,
-    2.0394427481788566e-08f, -2.8623522019625696e-06f, 4.0788854963577119e-08f, -4.3289226596660816e-06f,
-    -3.8243719789698283e-05f, -8.7531992889434962e-05f, -7.7498828268289643e-06f, -2.8623522019625725e-06f,
-    3.1212160527217758e-05f, 0.0061954826272064166f, 0.0075762707866310862f, -0.0043138578487439362f,
-    2.0394427481788566e-08f, -3.5956374308143252e-06f, -6.5077197665349773e-05f, -6.069851501378358e-05f,
-    -7.7498828268289643e-06f, -0.0019234382902102213f, -0.0012330442104978869f, -0.0064713803511783317f,
-    -0.7077735529279684f, -3.2319797028739732f, -0.82805614542342199f, -2.5242061499460045f,
-    -1.8165209542059753f, -0.00021333901163500535f, -7.3328522885175582e-07f, -2.2454795224085236e-05f,
-    -0.007428526837704303f, -0.0081189209174166339f, -0.0021575225024344008f, -1.8164325970180364f,
-    -1.8164325970180364f, -0.98846480878255338f, 43.43790427291475f, 86.875808545829514f,
-    58.132356808016034f, 43.43790427291475f, 58.132356808016034f, 119.98022076646431f,
-    1.2110748065720547e-10f, -3.683276454175694e-08f, 2.4221496131441093e-10f, -2.6481566915693877e-08f,
-    -2.8469106538055103e-06f, -5.3603847681167616e-07f, -2.1476138992057839e-07f, -4.7183962167820013e-08f,
-    -2.8941795308967278e-06f, -9.8915034890092616e-05f, -0.00010251745808217212f, -0.00018047592908662982f,
-    1.2110748065720547e-10f, -2.6481566915693871e-08f, -2.2636032999026165e-06f, -1.11934583071457e-06f,
-    -2.1476138992057839e-07f, -3.8756251189753161e-05f, -4.5961097573912203e-05f, -0.00010485406895310956f,
-    -0.0015865127481259739f, -0.0031019163674377266f, -0.0031148663421958316f, -0.0015154036193117525f,
-    -0.0029044657952384352f, -0.0083364960633353757f, -1.0351197626063064e-08f, -1.7275648230909404e-06f,
-    -5.6556360508259928e-05f, -5.2953937316180414e-05f, -7.5621860133520289e-05f, -7.1109128814221293e-05f,
-    -7.1109128814221293e-05f, -0.00021040054695739676f, -0.00027213291802217013f, -0.00054426583604434003f,
-    0.00084351465023420075f, -0.00027213291802217013f, 0.00084351465023420075f, 1.006089304032884f,
-    1.2110748065720547e-10f, -2.6481566915693871e-08f, 2.4221496131441093e-10f, -4.7183962167820006e-08f,
-    -1.11934583071457e-06f, -2.2636032999026165e-06f, -2.1476138992057839e-07f, -2.6481566915693884e-08f,
-    -2.8941795308967278e-06f, -4.5961097573912203e-05f, -3.8756251189753161e-05f, -0.00010485406895310956f,
-    1.2110748065720547e-10f, -3.683276454175694e-08f, -5.3603847681167616e-07f, -2.8469106538055103e-06f,
-    -2.1476138992057839e-07f, -0.00010251745808217212f, -9.8915034890092616e-05f, -0.00018047592908662982f,
-    -0.0015154036193117525f, -0.0031019163674377266f, -0.0029044657952384352f, -0.0015865127481259739f,
-    -0.0031148663421958316f, -0.0083364960633353757f, -1.0351197626063064e-08f, -1.7275648230909404e-06f,
-    -5.2953937316180414e-05f, -5.6556360508259928e-05f, -7.5621860133520289e-05f, -7.1109128814221293e-05f,
-    -7.1109128814221293e-05f, -0.00021040054695739676f, -0.00027213291802217013f, -0.00054426583604434003f,
-    0.00084351465023420075f, -0.00027213291802217013f, 0.00084351465023420075f, 1.006089304032884f,
-};
 
 const char* const kn_p_w05_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w05_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w05_reflections[] = {-1};
-alignas(64) const float kn_p_w05_coef[160] = {
-    1.9843973819185624e-08f, -3.5570471421694033e-06f, 3.9687947638371249e-08f, -2.8343115043056522e-06f,
-    -6.3643031584473915e-05f, -6.5852868872837725e-05f, -8.769512873403059e-06f, -4.2797827800331604e-06f,
-    2.8238496293220675e-05f, -0.0011547456303615602f, -0.0018737574238960148f, -0.0064088381088904219f,
-    1.9843973819185624e-08f, -2.8343115043056505e-06f, -8.9671690589330542e-05f, -3.9824209867981016e-05f,
-    -8.769512873403059e-06f, 0.0076447899462357971f, 0.0062067663591668853f, -0.0042723984165352336f,
-    -2.5213247515624935f, -3.2284368774224457f, -1.8152532010528772f, -0.7071121258599532f,
-    -0.82752917823775896f, -8.6469249691245587e-05f, -7.227356378637543e-07f, -2.3818821716492899e-05f,
-    -0.0080805237830629002f, -0.0073615119895284438f, -0.0021364396923551892f, -1.8142126257025397f,
-    -1.8142126257025397f, -0.98772402281511817f, 43.400999545054169f, 86.801999090108325f,
-    58.108720311789632f, 43.400999545054169f, 58.108720311789632f, 119.9744642289464f,
-    1.9843973819185624e-08f, -2.8343115043056505e-06f, 3.9687947638371249e-08f, -4.2797827800331604e-06f,
-    -3.9824209867981016e-05f, -8.9671690589330542e-05f, -8.769512873403059e-06f, -2.8343115043056522e-06f,
-    2.8238496293220641e-05f, 0.0062067663591668853f, 0.0076447899462357971f, -0.0042723984165352336f,
-    1.9843973819185624e-08f, -3.5570471421694033e-06f, -6.5852868872837725e-05f, -6.3643031584473915e-05f,
-    -8.769512873403059e-06f, -0.0018737574238960148f, -0.0011547456303615602f, -0.0064088381088904219f,
-    -0.7071121258599532f, -3.2284368774224457f, -0.82752917823775896f, -2.5213247515624935f,
-    -1.8152532010528772f, -8.6469249691245587e-05f, -7.227356378637543e-07f, -2.3818821716492899e-05f,
-    -0.0073615119895284438f, -0.0080805237830629002f, -0.0021364396923551892f, -1.8142126257025397f,
-    -1.8142126257025397f, -0.98772402281511817f, 43.400999545054169f, 86.801999090108325f,
-    58.108720311789632f, 43.400999545054169f, 58.108720311789632f, 119.9744642289464f,
-    1.1773563252473092e-10f, -3.6730030435987831e-08f, 2.3547126504946185e-10f, -2.6404733879521179e-08f,
-    -2.8467861066989316e-06f, -5.3765275662185294e-07f, -2.2191441646221869e-07f, -4.7055326992454513e-08f,
-    -2.8934808602888267e-06f, -9.8835226996334135e-05f, -0.00010239054994214815f, -0.00017985716647520871f,
-    1.1773563252473092e-10f, -2.6404733879521169e-08f, -2.2624385964871837e-06f, -1.1220002668336013e-06f,
-    -2.2191441646221869e-07f, -3.8796377208490028e-05f, -4.5907023100118077e-05f, -0.00010444930286974164f,
-    -0.0015834026502540702f, -0.0030971844148292207f, -0.0031079759760834678f, -0.0015137817645751507f,
-    -0.0029011016195615055f, -0.0083358320379442689f, -1.0325296556466667e-08f, -1.7247858398653305e-06f,
-    -5.6483526842030079e-05f, -5.2928203896216052e-05f, -7.5407863605467078e-05f, -6.9620885678919853e-05f,
-    -6.9620885678919853e-05f, -0.00020687435652196214f, -0.000281529926970796f, -0.000563059853941592f,
-    0.000806461776880249f, -0.000281529926970796f, 0.000806461776880249f, 1.0059374304820752f,
-    1.1773563252473092e-10f, -2.6404733879521169e-08f, 2.3547126504946185e-10f, -4.7055326992454513e-08f,
-    -1.1220002668336013e-06f, -2.2624385964871837e-06f, -2.2191441646221869e-07f, -2.6404733879521179e-08f,
-    -2.8934808602888267e-06f, -4.5907023100118077e-05f, -3.8796377208490028e-05f, -0.00010444930286974164f,
-    1.1773563252473092e-10f, -3.6730030435987831e-08f, -5.3765275662185294e-07f, -2.8467861066989316e-06f,
-    -2.2191441646221869e-07f, -0.00010239054994214815f, -9.8835226996334135e-05f, -0.00017985716647520871f,
-    -0.0015137817645751507f, -0.0030971844148292207f, -0.0029011016195615055f, -0.0015834026502540702f,
-    -0.0031079759760834678f, -0.0083358320379442689f, -1.0325296556466667e-08f, -1.7247858398653305e-06f,
-    -5.2928203896216052e-05f, -5.6483526842030079e-05f, -7.5407863605467078e-05f, -6.9620885678919853e-05f,
-    -6.9620885678919853e-05f, -0.00020687435652196214f, -0.000281529926970796f, -0.000563059853941592f,
-    0.000806461776880249f, -0.000281529926970796f, 0.000806461776880249f, 1.0059374304820752f,
-};
 
 const char* const kn_p_w06_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w06_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w06_reflections[] = {-1};
-alignas(64) const float kn_p_w06_coef[160] = {
-    1.9366664181867817e-08f, -3.5234234485619881e-06f, 3.8733328363735647e-08f, -2.8098500745152001e-06f,
-    -6.618243255677463e-05f, -6.6515250898482189e-05f, -9.646270360244028e-06f, -4.2369968226087769e-06f,
-    2.566337132737121e-05f, -0.0010905414489016155f, -0.0018329724369784786f, -0.0063554580754240399f,
-    1.9366664181867817e-08f, -2.8098500745152001e-06f, -9.1512985542438417e-05f, -4.1184697912818463e-05f,
-    -9.646270360244028e-06f, 0.007699199825811907f, 0.0062143378496581731f, -0.004237154044799683f,
-    -2.5186657587145707f, -3.2251660412023417f, -1.8140313207468639f, -0.70650028248777053f,
-    -0.82702178189430342f, 9.8198125689452631e-05f, -7.1357337404678884e-07f, -2.4997734643956228e-05f,
-    -0.0080473102866366539f, -0.0073048792985597908f, -0.0021183040306243604f, -1.8121654762268005f,
-    -1.8121654762268005f, -0.98700953885256026f, 43.36908228716532f, 86.738164574330654f,
-    58.088374619852587f, 43.36908228716532f, 58.088374619852587f, 119.96971502539918f,
-    1.9366664181867817e-08f, -2.8098500745152001e-06f, 3.8733328363735647e-08f, -4.2369968226087769e-06f,
-    -4.1184697912818463e-05f, -9.1512985542438377e-05f, -9.646270360244028e-06f, -2.8098500745152009e-06f,
-    2.5663371327371244e-05f, 0.0062143378496581731f, 0.007699199825811907f, -0.004237154044799683f,
-    1.9366664181867817e-08f, -3.5234234485619881e-06f, -6.6515250898482189e-05f, -6.618243255677463e-05f,
-    -9.646270360244028e-06f, -0.0018329724369784786f, -0.0010905414489016155f, -0.0063554580754240399f,
-    -0.70650028248777053f, -3.2251660412023417f, -0.82702178189430342f, -2.5186657587145707f,
-    -1.8140313207468639f, 9.8198125689452631e-05f, -7.1357337404678884e-07f, -2.4997734643956228e-05f,
-    -0.0073048792985597908f, -0.0080473102866366539f, -0.0021183040306243604f, -1.8121654762268005f,
-    -1.8121654762268005f, -0.98700953885256026f, 43.36908228716532f, 86.738164574330654f,
-    58.088374619852587f, 43.36908228716532f, 58.088374619852587f, 119.96971502539918f,
-    1.1480494335836502e-10f, -3.6639298740952113e-08f, 2.2960988671673013e-10f, -2.6337010735882481e-08f,
-    -2.8465576324228626e-06f, -5.3903964265559954e-07f, -2.2809845142830981e-07f, -4.6941586746021752e-08f,
-    -2.8927678756501839e-06f, -9.8762203176816098e-05f, -0.00010227657430912117f, -0.00017931118027020602f,
-    1.1480494335836502e-10f, -2.6337010735882481e-08f, -2.2613077465399418e-06f, -1.1242895285385206e-06f,
-    -2.2809845142830981e-07f, -3.883095981967489e-05f, -4.5859702084285033e-05f, -0.00010409391363999438f,
-    -0.0015806650498706165f, -0.003093000720861962f, -0.0031018696334149734f, -0.0015123356709913452f,
-    -0.0028980566028153636f, -0.008334613711041659f, -1.0302288005069635e-08f, -1.7222681038843422e-06f,
-    -5.6416872224836143e-05f, -5.2902501092531072e-05f, -7.5217266630211638e-05f, -6.8329378879271451e-05f,
-    -6.8329378879271451e-05f, -0.00020381303059960931f, -0.00028971569835814655f, -0.00057943139671629311f,
-    0.00077428354167430975f, -0.00028971569835814655f, 0.00077428354167430975f, 1.0058057509124785f,
-    1.1480494335836502e-10f, -2.6337010735882481e-08f, 2.2960988671673013e-10f, -4.6941586746021752e-08f,
-    -1.1242895285385206e-06f, -2.2613077465399418e-06f, -2.2809845142830981e-07f, -2.6337010735882481e-08f,
-    -2.8927678756501839e-06f, -4.5859702084285033e-05f, -3.883095981967489e-05f, -0.00010409391363999438f,
-    1.1480494335836502e-10f, -3.6639298740952113e-08f, -5.3903964265559954e-07f, -2.8465576324228626e-06f,
-    -2.2809845142830981e-07f, -0.00010227657430912117f, -9.8762203176816098e-05f, -0.00017931118027020602f,
-    -0.0015123356709913452f, -0.003093000720861962f, -0.0028980566028153636f, -0.0015806650498706165f,
-    -0.0031018696334149734f, -0.008334613711041659f, -1.0302288005069635e-08f, -1.7222681038843422e-06f,
-    -5.2902501092531072e-05f, -5.6416872224836143e-05f, -7.5217266630211638e-05f, -6.8329378879271451e-05f,
-    -6.8329378879271451e-05f, -0.00020381303059960931f, -0.00028971569835814655f, -0.00057943139671629311f,
-    0.00077428354167430975f, -0.00028971569835814655f, 0.00077428354167430975f, 1.0058057509124785f,
-};
 
 const char* const kn_p_w07_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w07_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w07_reflections[] = {-1};
-alignas(64) const float kn_p_w07_coef[160] = {
-    1.8949524655725753e-08f, -3.4939117530891166e-06f, 3.7899049311451507e-08f, -2.7883566636947676e-06f,
-    -6.8390037757407661e-05f, -6.7085627589083619e-05f, -1.0406429018396622e-05f, -4.1994668424834652e-06f,
-    2.3415975014843022e-05f, -0.0010374899976836149f, -0.0017992333958502717f, -0.0063095146104304774f,
-    1.8949524655725753e-08f, -2.7883566636947676e-06f, -9.3110422940574674e-05f, -4.2365242405916586e-05f,
-    -1.0406429018396622e-05f, 0.0077426030726342153f, 0.0062191162763008947f, -0.004206938954225737f,
-    -2.5162085723620593f, -3.2221422390491905f, -1.8128615515331585f, -0.70593366668713098f,
-    -0.82653631895900814f, 0.00032164477562501848f, -7.0555508939434879e-07f, -2.6024795351491055e-05f,
-    -0.0080183496721511725f, -0.0072566062739845153f, -0.0021025756562047431f, -1.8102749056749283f,
-    -1.8102749056749283f, -0.9863252325741505f, 43.341257087212178f, 86.682514174424369f,
-    58.070717875731305f, 43.341257087212178f, 58.070717875731305f, 119.96576587118246f,
-    1.8949524655725753e-08f, -2.7883566636947676e-06f, 3.7899049311451507e-08f, -4.1994668424834652e-06f,
-    -4.2365242405916586e-05f, -9.3110422940574701e-05f, -1.0406429018396622e-05f, -2.7883566636947672e-06f,
-    2.3415975014842988e-05f, 0.0062191162763008947f, 0.0077426030726342153f, -0.004206938954225737f,
-    1.8949524655725753e-08f, -3.4939117530891166e-06f, -6.7085627589083619e-05f, -6.8390037757407661e-05f,
-    -1.0406429018396622e-05f, -0.0017992333958502717f, -0.0010374899976836149f, -0.0063095146104304774f,
-    -0.70593366668713098f, -3.2221422390491905f, -0.82653631895900814f, -2.5162085723620593f,
-    -1.8128615515331585f, 0.00032164477562501848f, -7.0555508939434879e-07f, -2.6024795351491055e-05f,
-    -0.0072566062739845153f, -0.0080183496721511725f, -0.0021025756562047431f, -1.8102749056749283f,
-    -1.8102749056749283f, -0.9863252325741505f, 43.341257087212178f, 86.682514174424369f,
-    58.070717875731305f, 43.341257087212178f, 58.070717875731305f, 119.96576587118246f,
-    1.1223778450624951e-10f, -3.6558664817725642e-08f, 2.2447556901249901e-10f, -2.6276939674855003e-08f,
-    -2.8462567830236218e-06f, -5.4024067554866166e-07f, -2.33488122318948e-07f, -4.6840389960596279e-08f,
-    -2.8920544704906646e-06f, -9.869522007681543e-05f, -0.00010217371856054449f, -0.00017882617003809486f,
-    1.1223778450624951e-10f, -2.6276939674855003e-08f, -2.2602184200079175e-06f, -1.1262790385643661e-06f,
-    -2.33488122318948e-07f, -3.8861009218116531e-05f, -4.5818006185574677e-05f, -0.00010377966442014809f,
-    -0.0015782387220444948f, -0.0030892772500109786f, -0.0030964229814447269f, -0.001511038527966484f,
-    -0.0028952882139350335f, -0.008333014986302293f, -1.0281725142870638e-08f, -1.719977744459256e-06f,
-    -5.6355712374969837e-05f, -5.2877213891240767e-05f, -7.5046505617946775e-05f, -6.7200194078010831e-05f,
-    -6.7200194078010885e-05f, -0.00020113476750969317f, -0.00029689718071056312f, -0.0005937943614211258f,
-    0.00074612736163268177f, -0.00029689718071056312f, 0.00074612736163268177f, 1.0056906771637202f,
-    1.1223778450624951e-10f, -2.6276939674855003e-08f, 2.2447556901249901e-10f, -4.6840389960596279e-08f,
-    -1.1262790385643661e-06f, -2.2602184200079175e-06f, -2.33488122318948e-07f, -2.6276939674855003e-08f,
-    -2.8920544704906646e-06f, -4.5818006185574677e-05f, -3.8861009218116531e-05f, -0.00010377966442014809f,
-    1.1223778450624951e-10f, -3.6558664817725642e-08f, -5.4024067554866166e-07f, -2.8462567830236218e-06f,
-    -2.33488122318948e-07f, -0.00010217371856054449f, -9.869522007681543e-05f, -0.00017882617003809486f,
-    -0.001511038527966484f, -0.0030892772500109786f, -0.0028952882139350335f, -0.0015782387220444948f,
-    -0.0030964229814447269f, -0.008333014986302293f, -1.0281725142870638e-08f, -1.719977744459256e-06f,
-    -5.2877213891240767e-05f, -5.6355712374969837e-05f, -7.5046505617946775e-05f, -6.7200194078010885e-05f,
-    -6.7200194078010831e-05f, -0.00020113476750969317f, -0.00029689718071056312f, -0.0005937943614211258f,
-    0.00074612736163268177f, -0.00029689718071056312f, 0.00074612736163268177f, 1.0056906771637202f,
-};
 
 const char* const kn_p_w08_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w08_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w08_reflections[] = {-1};
-alignas(64) const float kn_p_w08_coef[160] = {
-    1.858242824168017e-08f, -3.4678392879838376e-06f, 3.7164856483360426e-08f, -2.7693490346287438e-06f,
-    -7.0322746924574432e-05f, -6.7580348061808596e-05f, -1.1070286150466726e-05f, -4.1663295413389408e-06f,
-    2.1441069787141408e-05f, -0.00099339304534828326f, -0.0017711568136105711f, -0.0062696839122697717f,
-    1.858242824168017e-08f, -2.7693490346287438e-06f, -9.4506215574481503e-05f, -4.3396879411901308e-05f,
-    -1.1070286150466726e-05f, 0.0077772896832055188f, 0.0062217621466809456f, -0.0041808465409559131f,
-    -2.513933101175136f, -3.2193410351579015f, -1.8117456903022529f, -0.70540793398276536f,
-    -0.82607338754616988f, 0.00057090968912043571f, -6.9849025335509344e-07f, -2.6925867512673233e-05f,
-    -0.0079929189602915111f, -0.0072151551920292267f, -0.0020888373713138521f, -1.8085251671923706f,
-    -1.8085251671923706f, -0.98567230275608297f, 43.316828217012386f, 86.633656434024786f,
-    58.055284672706726f, 43.316828217012386f, 58.055284672706726f, 119.9624611762581f,
-    1.858242824168017e-08f, -2.7693490346287438e-06f, 3.7164856483360426e-08f, -4.1663295413389366e-06f,
-    -4.3396879411901308e-05f, -9.4506215574481788e-05f, -1.1070286150466726e-05f, -2.7693490346287488e-06f,
-    2.1441069787141706e-05f, 0.0062217621466809456f, 0.0077772896832055188f, -0.0041808465409559131f,
-    1.858242824168017e-08f, -3.4678392879838376e-06f, -6.7580348061808596e-05f, -7.0322746924574432e-05f,
-    -1.1070286150466726e-05f, -0.0017711568136105711f, -0.00099339304534828326f, -0.0062696839122697717f,
-    -0.70540793398276536f, -3.2193410351579015f, -0.82607338754616988f, -2.513933101175136f,
-    -1.8117456903022529f, 0.00057090968912043571f, -6.9849025335509344e-07f, -2.6925867512673233e-05f,
-    -0.0072151551920292267f, -0.0079929189602915111f, -0.0020888373713138521f, -1.8085251671923706f,
-    -1.8085251671923706f, -0.98567230275608297f, 43.316828217012386f, 86.633656434024786f,
-    58.055284672706726f, 43.316828217012386f, 58.055284672706726f, 119.9624611762581f,
-    1.0997344695916428e-10f, -3.6486597572157801e-08f, 2.1994689391832895e-10f, -2.6223351541191282e-08f,
-    -2.8459053686164936e-06f, -5.4128799371958294e-07f, -2.3821908832487313e-07f, -4.6749843603124342e-08f,
-    -2.8913490636112105e-06f, -9.8633602702788491e-05f, -0.00010208047008351024f, -0.00017839270160583412f,
-    1.0997344695916428e-10f, -2.6223351541191282e-08f, -2.2591736799021945e-06f, -1.1280196824338823e-06f,
-    -2.3821908832487313e-07f, -3.8887308271081305e-05f, -4.578104303252481e-05f, -0.00010350002368890275f,
-    -0.001576074950095975f, -0.0030859434740695764f, -0.0030915359815954255f, -0.0015098685239736019f,
-    -0.0028927603089326241f, -0.0083311553419386612f, -1.0263246030966517e-08f, -1.7178856861826117e-06f,
-    -5.6299427050985419e-05f, -5.2852559670263667e-05f, -7.4892677916931318e-05f, -6.6206426122373115e-05f,
-    -6.6206426122373115e-05f, -0.00019877567266280132f, -0.00030323709251256221f, -0.00060647418502512442f,
-    0.00072132652323122787f, -0.00030323709251256221f, 0.00072132652323122787f, 1.0055894132616805f,
-    1.0997344695916428e-10f, -2.6223351541191282e-08f, 2.1994689391832895e-10f, -4.6749843603124322e-08f,
-    -1.1280196824338823e-06f, -2.2591736799021945e-06f, -2.3821908832487313e-07f, -2.6223351541191305e-08f,
-    -2.8913490636112105e-06f, -4.578104303252481e-05f, -3.8887308271081305e-05f, -0.00010350002368890275f,
-    1.0997344695916428e-10f, -3.6486597572157801e-08f, -5.4128799371958294e-07f, -2.8459053686164936e-06f,
-    -2.3821908832487313e-07f, -0.00010208047008351024f, -9.8633602702788491e-05f, -0.00017839270160583412f,
-    -0.0015098685239736019f, -0.0030859434740695764f, -0.0028927603089326241f, -0.001576074950095975f,
-    -0.0030915359815954255f, -0.0083311553419386612f, -1.0263246030966517e-08f, -1.7178856861826117e-06f,
-    -5.2852559670263667e-05f, -5.6299427050985419e-05f, -7.4892677916931318e-05f, -6.6206426122373115e-05f,
-    -6.6206426122373115e-05f, -0.00019877567266280132f, -0.00030323709251256221f, -0.00060647418502512442f,
-    0.00072132652323122787f, -0.00030323709251256221f, 0.00072132652323122787f, 1.0055894132616805f,
-};
 
 const char* const kn_p_w09_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w09_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w09_reflections[] = {-1};
-alignas(64) const float kn_p_w09_coef[160] = {
-    1.8257358139415926e-08f, -3.4446694516369943e-06f, 3.6514716278831859e-08f, -2.7524418224599329e-06f,
-    -7.2025363846093624e-05f, -6.8012164581397825e-05f, -1.1653759722561477e-05f, -4.1368970808140577e-06f,
-    1.9694956201019645e-05f, -0.00095658072830503787f, -0.001747690923639863f, -0.0062349345006108454f,
-    1.8257358139415926e-08f, -2.7524418224599317e-06f, -9.5733519311809023e-05f, -4.4304009115682379e-05f,
-    -1.1653759722561477e-05f, 0.0078049775991093067f, 0.0062227572084396542f, -0.0041581726529860931f,
-    -2.511820522590662f, -3.2167394802692044f, -1.8106829277686589f, -0.70491895767854185f,
-    -0.82563255483031761f, 0.00083709870430981326f, -6.9222762917706215e-07f, -2.7721354730411306e-05f,
-    -0.007970448132079519f, -0.0071793379367446957f, -0.0020767618476247528f, -1.8069015649121205f,
-    -1.8069015649121205f, -0.9850503729383413f, 43.295247026577329f, 86.590494053154686f,
-    58.041709641672881f, 43.295247026577329f, 58.041709641672881f, 119.95968225556854f,
-    1.8257358139415926e-08f, -2.7524418224599317e-06f, 3.6514716278831859e-08f, -4.1368970808140577e-06f,
-    -4.4304009115682379e-05f, -9.573351931180905e-05f, -1.1653759722561477e-05f, -2.7524418224599329e-06f,
-    1.9694956201019597e-05f, 0.0062227572084396542f, 0.0078049775991093084f, -0.0041581726529860931f,
-    1.8257358139415926e-08f, -3.4446694516369943e-06f, -6.8012164581397825e-05f, -7.2025363846093624e-05f,
-    -1.1653759722561477e-05f, -0.001747690923639863f, -0.00095658072830503787f, -0.0062349345006108454f,
-    -0.70491895767854185f, -3.2167394802692044f, -0.82563255483031761f, -2.511820522590662f,
-    -1.8106829277686589f, 0.00083709870430981326f, -6.9222762917706215e-07f, -2.7721354730411306e-05f,
-    -0.0071793379367446957f, -0.007970448132079519f, -0.0020767618476247528f, -1.8069015649121205f,
-    -1.8069015649121205f, -0.9850503729383413f, 43.295247026577329f, 86.590494053154686f,
-    58.041709641672881f, 43.295247026577329f, 58.041709641672881f, 119.95968225556854f,
-    1.0796378154990552e-10f, -3.6421852334368135e-08f, 2.1592756309981104e-10f, -2.6175297940088304e-08f,
-    -2.84551859801811e-06f, -5.4220683326106983e-07f, -2.4239829160727645e-07f, -4.6668406728647971e-08f,
-    -2.8906565417918258e-06f, -9.8576747293833544e-05f, -0.00010199555963171588f, -0.00017800314149554104f,
-    1.0796378154990552e-10f, -2.6175297940088298e-08f, -2.2581738209833249e-06f, -1.1295516102958552e-06f,
-    -2.4239829160727645e-07f, -3.8910472647819793e-05f, -4.5748097323584477e-05f, -0.00010324974474551295f,
-    -0.0015741344728622863f, -0.0030829422089056788f, -0.0030871272255065213f, -0.0015088077360433927f,
-    -0.0028904421099729362f, -0.0083291175724748232f, -1.024655439427983e-08f, -1.7159669877222554e-06f,
-    -5.6247462308131405e-05f, -5.282864997024906e-05f, -7.4753396750028089e-05f, -6.5326736818893446e-05f,
-    -6.5326736818893446e-05f, -0.00019668511553358494f, -0.00030886516758457877f, -0.00061773033516915755f,
-    0.00069935213798521991f, -0.00030886516758457877f, 0.00069935213798521991f, 1.0054997484937978f,
-    1.0796378154990552e-10f, -2.6175297940088298e-08f, 2.1592756309981104e-10f, -4.6668406728647971e-08f,
-    -1.1295516102958552e-06f, -2.2581738209833249e-06f, -2.4239829160727645e-07f, -2.6175297940088304e-08f,
-    -2.8906565417918258e-06f, -4.5748097323584477e-05f, -3.8910472647819793e-05f, -0.00010324974474551295f,
-    1.0796378154990552e-10f, -3.6421852334368135e-08f, -5.4220683326106983e-07f, -2.84551859801811e-06f,
-    -2.4239829160727645e-07f, -0.00010199555963171588f, -9.8576747293833544e-05f, -0.00017800314149554104f,
-    -0.0015088077360433927f, -0.0030829422089056788f, -0.0028904421099729362f, -0.0015741344728622863f,
-    -0.0030871272255065213f, -0.0083291175724748232f, -1.024655439427983e-08f, -1.7159669877222554e-06f,
-    -5.282864997024906e-05f, -5.6247462308131405e-05f, -7.4753396750028089e-05f, -6.5326736818893446e-05f,
-    -6.5326736818893446e-05f, -0.00019668511553358494f, -0.00030886516758457877f, -0.00061773033516915755f,
-    0.00069935213798521991f, -0.00030886516758457877f, 0.00069935213798521991f, 1.0054997484937978f,
-};
 
 const char* const kn_p_w10_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w10_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w10_reflections[] = {-1};
-alignas(64) const float kn_p_w10_coef[160] = {
-    1.7967888432632341e-08f, -3.4239692365747605e-06f, 3.5935776865264676e-08f, -2.7373235363120976e-06f,
-    -7.353362574567491e-05f, -6.8391159959217099e-05f, -1.2169500582993065e-05f, -4.1106149368374192e-06f,
-    1.8142628723576944e-05f, -0.00092576583191589365f, -0.0017280243478368746f, -0.0062044514932057433f,
-    1.7967888432632341e-08f, -2.7373235363120985e-06f, -9.6818720255709709e-05f, -4.5106065449182232e-05f,
-    -1.2169500582993065e-05f, 0.0078269745039548783f, 0.0062224574721129007f, -0.0041383626904132782f,
-    -2.5098535968061819f, -3.2143165190576881f, -1.8096709704226579f, -0.70446292225150653f,
-    -0.82521280512718731f, 0.0011140879518758418f, -6.8664570026266099e-07f, -2.8427560296492569e-05f,
-    -0.0079504818199497805f, -0.0071482233040288f, -0.0020660888027924673f, -1.8053906745546751f,
-    -1.8053906745546751f, -0.98445816529547059f, 43.276075158747908f, 86.55215031749583f,
-    58.029702096546899f, 43.276075158747908f, 58.029702096546899f, 119.95733726557329f,
-    1.7967888432632341e-08f, -2.7373235363120985e-06f, 3.5935776865264676e-08f, -4.1106149368374192e-06f,
-    -4.5106065449182232e-05f, -9.6818720255709736e-05f, -1.2169500582993065e-05f, -2.7373235363120976e-06f,
-    1.8142628723576972e-05f, 0.0062224574721129007f, 0.0078269745039548783f, -0.0041383626904132782f,
-    1.7967888432632341e-08f, -3.4239692365747605e-06f, -6.8391159959217099e-05f, -7.353362574567491e-05f,
-    -1.2169500582993065e-05f, -0.0017280243478368746f, -0.00092576583191589365f, -0.0062044514932057433f,
-    -0.70446292225150653f, -3.2143165190576881f, -0.82521280512718731f, -2.5098535968061819f,
-    -1.8096709704226579f, 0.0011140879518758418f, -6.8664570026266099e-07f, -2.8427560296492569e-05f,
-    -0.0071482233040288f, -0.0079504818199497805f, -0.0020660888027924673f, -1.8053906745546751f,
-    -1.8053906745546751f, -0.98445816529547059f, 43.276075158747908f, 86.55215031749583f,
-    58.029702096546899f, 43.276075158747908f, 58.029702096546899f, 119.95733726557329f,
-    1.0617012320068147e-10f, -3.6363407153231099e-08f, 2.1234024640136288e-10f, -2.6132001715811191e-08f,
-    -2.8451071400910808e-06f, -5.430172725249834e-07f, -2.4611113492157519e-07f, -4.6594812590650991e-08f,
-    -2.8899795019061808e-06f, -9.8524118351719844e-05f, -0.00010191791636058387f, -0.00017765124741026624f,
-    1.0617012320068147e-10f, -2.6132001715811194e-08f, -2.257217505750996e-06f, -1.1309069068650672e-06f,
-    -2.4611113492157519e-07f, -3.8930992857043876e-05f, -4.5718588874771935e-05f, -0.00010302456465036651f,
-    -0.001572385292916678f, -0.003080226597896257f, -0.0030831297990143287f, -0.0015078413049795791f,
-    -0.0028883073346872715f, -0.008326959372045268f, -1.02314054374199e-08f, -1.7142002332260131e-06f,
-    -5.6199327485811948e-05f, -5.2805529476947916e-05f, -7.4626682759899738e-05f, -6.4543987937098945e-05f,
-    -6.4543987937098972e-05f, -0.0001948224643270571f, -0.00031388611514689027f, -0.00062777223029378097f,
-    0.00067977932256464485f, -0.00031388611514689027f, 0.00067977932256464485f, 1.0054199122729595f,
-    1.0617012320068147e-10f, -2.6132001715811194e-08f, 2.1234024640136288e-10f, -4.6594812590650991e-08f,
-    -1.1309069068650672e-06f, -2.257217505750996e-06f, -2.4611113492157519e-07f, -2.6132001715811191e-08f,
-    -2.8899795019061808e-06f, -4.5718588874771935e-05f, -3.8930992857043876e-05f, -0.00010302456465036651f,
-    1.0617012320068147e-10f, -3.6363407153231099e-08f, -5.430172725249834e-07f, -2.8451071400910808e-06f,
-    -2.4611113492157519e-07f, -0.00010191791636058387f, -9.8524118351719844e-05f, -0.00017765124741026624f,
-    -0.0015078413049795791f, -0.003080226597896257f, -0.0028883073346872715f, -0.001572385292916678f,
-    -0.0030831297990143287f, -0.008326959372045268f, -1.02314054374199e-08f, -1.7142002332260131e-06f,
-    -5.2805529476947916e-05f, -5.6199327485811948e-05f, -7.4626682759899738e-05f, -6.4543987937098972e-05f,
-    -6.4543987937098945e-05f, -0.0001948224643270571f, -0.00031388611514689027f, -0.00062777223029378097f,
-    0.00067977932256464485f, -0.00031388611514689027f, 0.00067977932256464485f, 1.0054199122729595f,
-};
 
 const char* const kn_p_w11_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_p_w11_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_p_w11_reflections[] = {-1};
-alignas(64) const float kn_p_w11_coef[160] = {
-    1.7708810780468048e-08f, -3.4053855675629939e-06f, 3.541762156093609e-08f, -2.7237398053358614e-06f,
-    -7.4876368188837918e-05f, -6.8725403729549592e-05f, -1.2627683081345915e-05f, -4.087031329790128e-06f,
-    1.6755731687182856e-05f, -0.00089994296010521835f, -0.0017115228658206097f, -0.0061775831441687641f,
-    1.7708810780468048e-08f, -2.7237398053358614e-06f, -9.7783064335308723e-05f, -4.5818707583078577e-05f,
-    -1.2627683081345915e-05f, 0.0078442889190609866f, 0.0062211291076302109f, -0.0041209743608188291f,
-    -2.5080167419305734f, -3.2120530972220722f, -1.8087067310707539f, -0.70403635529149855f,
-    -0.82481281529858974f, 0.001397663601363619f, -6.8164576222713331e-07f, -2.905766060575926e-05f,
-    -0.0079326519734508206f, -0.0071210720677354292f, -0.0020566087833499393f, -1.8039803866390747f,
-    -1.8039803866390747f, -0.9838939157721639f, 43.258958286726603f, 86.517916573453235f,
-    58.019028007686181f, 43.258958286726603f, 58.019028007686181f, 119.9553542117862f,
-    1.7708810780468048e-08f, -2.7237398053358614e-06f, 3.541762156093609e-08f, -4.087031329790128e-06f,
-    -4.5818707583078577e-05f, -9.7783064335308831e-05f, -1.2627683081345915e-05f, -2.723739805335864e-06f,
-    1.6755731687182937e-05f, 0.0062211291076302109f, 0.0078442889190609866f, -0.0041209743608188291f,
-    1.7708810780468048e-08f, -3.4053855675629939e-06f, -6.8725403729549592e-05f, -7.4876368188837918e-05f,
-    -1.2627683081345915e-05f, -0.0017115228658206097f, -0.00089994296010521835f, -0.0061775831441687641f,
-    -0.70403635529149855f, -3.2120530972220722f, -0.82481281529858974f, -2.5080167419305734f,
-    -1.8087067310707539f, 0.001397663601363619f, -6.8164576222713331e-07f, -2.905766060575926e-05f,
-    -0.0071210720677354292f, -0.0079326519734508206f, -0.0020566087833499393f, -1.8039803866390747f,
-    -1.8039803866390747f, -0.9838939157721639f, 43.258958286726603f, 86.517916573453235f,
-    58.019028007686181f, 43.258958286726603f, 58.019028007686181f, 119.9553542117862f,
-    1.0456107752339713e-10f, -3.6310415426195442e-08f, 2.0912215504679426e-10f, -2.6092820220730727e-08f,
-    -2.8446785017225262e-06f, -5.4373547460674814e-07f, -2.494266106043775e-07f, -4.6528010631660164e-08f,
-    -2.889319056478752e-06f, -9.8475243089846668e-05f, -0.00010184663204018328f, -0.00017733186626706614f,
-    1.0456107752339713e-10f, -2.6092820220730724e-08f, -2.2563024723595519e-06f, -1.1321115039697225e-06f,
-    -2.494266106043775e-07f, -3.8949264239953441e-05f, -4.569204214062667e-05f, -0.0001028209845018699f,
-    -0.0015708010722405201f, -0.0030777578852048057f, -0.0030794882082903511f, -0.0015069568129642851f,
-    -0.0028863334660882123f, -0.0083247210397413649f, -1.0217595205464717e-08f, -1.7125669977528034e-06f,
-    -5.6154589899556609e-05f, -5.2783200949220005e-05f, -7.4510881765196276e-05f, -6.3844259276234889e-05f,
-    -6.3844259276234889e-05f, -0.00019315474220213871f, -0.00031838536911138948f, -0.00063677073822278026f,
-    0.00066226290112171614f, -0.00031838536911138948f, 0.00066226290112171614f, 1.0053484702216193f,
-    1.0456107752339713e-10f, -2.6092820220730724e-08f, 2.0912215504679426e-10f, -4.6528010631660157e-08f,
-    -1.1321115039697225e-06f, -2.2563024723595519e-06f, -2.494266106043775e-07f, -2.6092820220730734e-08f,
-    -2.889319056478752e-06f, -4.569204214062667e-05f, -3.8949264239953441e-05f, -0.0001028209845018699f,
-    1.0456107752339713e-10f, -3.6310415426195442e-08f, -5.4373547460674814e-07f, -2.8446785017225262e-06f,
-    -2.494266106043775e-07f, -0.00010184663204018328f, -9.8475243089846668e-05f, -0.00017733186626706614f,
-    -0.0015069568129642851f, -0.0030777578852048057f, -0.0028863334660882123f, -0.0015708010722405201f,
-    -0.0030794882082903511f, -0.0083247210397413649f, -1.0217595205464717e-08f, -1.7125669977528034e-06f,
-    -5.2783200949220005e-05f, -5.6154589899556609e-05f, -7.4510881765196276e-05f, -6.3844259276234889e-05f,
-    -6.3844259276234889e-05f, -0.00019315474220213871f, -0.00031838536911138948f, -0.00063677073822278026f,
-    0.00066226290112171614f, -0.00031838536911138948f, 0.00066226290112171614f, 1.0053484702216193f,
-};
 
 const char* const kn_g1_0_w00_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w00_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w00_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w00_coef[160] = {
-    -0.00019779550073686347f, 0.0017274917424387247f, -0.00039559100147372684f, 0.00088505188843403801f,
-    0.0039596684942767822f, 0.0035444324633990077f, -0.036637818332597515f, 0.0025699315964434108f,
-    0.0047525307822772322f, -0.11938827884079237f, -0.091877019118100103f, 0.21303137345369993f,
-    -0.00019779550073686347f, 0.00088505188843403801f, -0.00037762625712268354f, 0.007881727214798474f,
-    -0.036637818332597515f, -0.10791706638117403f, -0.052894546935789523f, 0.032168212879126044f,
-    0.38140243620266112f, 0.43885362582366272f, 0.45990694199158455f, 0.057451189621001805f,
-    0.53474481650532102f, -9.9995950422937483f, 0.00084243985400468658f, -0.0039220587205216918f,
-    -0.03898247218231058f, -0.066493731905002837f, 0.18086316057457388f, 0.32395124658165925f,
-    0.32395124658165925f, -0.074837874513736524f, -0.98452663596492518f, -1.969053271929849f,
-    -2.2729109754923611f, -0.98452663596492518f, -2.2729109754923611f, 34.721681499717668f,
-    -0.00019779550073686347f, 0.00088505188843403801f, -0.00039559100147372684f, 0.0025699315964434108f,
-    0.007881727214798474f, -0.00037762625712268354f, -0.036637818332597515f, 0.00088505188843403791f,
-    0.0047525307822772322f, -0.052894546935789523f, -0.10791706638117403f, 0.032168212879126044f,
-    -0.00019779550073686347f, 0.0017274917424387247f, 0.0035444324633990077f, 0.0039596684942767822f,
-    -0.036637818332597515f, -0.091877019118100103f, -0.11938827884079237f, 0.21303137345369993f,
-    0.057451189621001805f, 0.43885362582366272f, 0.53474481650532102f, 0.38140243620266112f,
-    0.45990694199158455f, -9.9995950422937483f, 0.00084243985400468658f, -0.0039220587205216918f,
-    -0.066493731905002837f, -0.03898247218231058f, 0.18086316057457388f, 0.32395124658165925f,
-    0.32395124658165925f, -0.074837874513736524f, -0.98452663596492518f, -1.969053271929849f,
-    -2.2729109754923611f, -0.98452663596492518f, -2.2729109754923611f, 34.721681499717668f,
-    9.8193373104499117e-09f, 1.8651676908224556e-07f, 1.963867462089982e-08f, 8.0443379924881071e-08f,
-    -1.6207459736342151e-05f, -2.8139448533337189e-06f, 2.4579880617996763e-05f, 2.9259015823961e-07f,
-    -2.0293399067014657e-05f, -0.00032063018862089286f, -0.00019580879287838142f, -0.0006550888350459669f,
-    9.8193373104499117e-09f, 8.0443379924881045e-08f, -9.3075755523359213e-06f, -9.7138290373399459e-06f,
-    2.4579880617996763e-05f, -0.00023039823704380335f, 1.9244554441219526e-05f, -0.0014128052190562112f,
-    0.0015346725329207582f, 0.0014699945448299924f, 0.010803202893362373f, -6.46779880907653e-05f,
-    0.0058917004350829642f, -0.088849866907953573f, 1.0607338915736438e-07f, -6.4936306990022078e-06f,
-    -0.00021505334731960097f, -0.00033987474306211248f, 0.00075771638401024403f, 0.0015993505210115228f,
-    0.0015993505210115228f, 0.0049115024582794074f, -0.0075638496908225338f, -0.015127699381645062f,
-    -0.029502982431144381f, -0.0075638496908225338f, -0.029502982431144381f, 0.20851012178509173f,
-    9.8193373104499117e-09f, 8.0443379924881045e-08f, 1.963867462089982e-08f, 2.9259015823960989e-07f,
-    -9.7138290373399459e-06f, -9.307575552335923e-06f, 2.4579880617996763e-05f, 8.0443379924881071e-08f,
-    -2.0293399067014657e-05f, 1.9244554441219526e-05f, -0.00023039823704380335f, -0.0014128052190562112f,
-    9.8193373104499117e-09f, 1.8651676908224556e-07f, -2.8139448533337189e-06f, -1.6207459736342151e-05f,
-    2.4579880617996763e-05f, -0.00019580879287838142f, -0.00032063018862089286f, -0.0006550888350459669f,
-    -6.46779880907653e-05f, 0.0014699945448299924f, 0.0058917004350829642f, 0.0015346725329207582f,
-    0.010803202893362373f, -0.088849866907953573f, 1.0607338915736438e-07f, -6.4936306990022078e-06f,
-    -0.00033987474306211248f, -0.00021505334731960097f, 0.00075771638401024403f, 0.0015993505210115228f,
-    0.0015993505210115228f, 0.0049115024582794074f, -0.0075638496908225338f, -0.015127699381645062f,
-    -0.029502982431144381f, -0.0075638496908225338f, -0.029502982431144381f, 0.20851012178509173f,
-};
 
 const char* const kn_g1_0_w01_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w01_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w01_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w01_coef[160] = {
-    -0.0001958544483875096f, 0.0017048336623424832f, -0.0003917088967750192f, 0.00086864908159277668f,
-    0.0040504454406990126f, 0.0035574590822353594f, -0.03642881571693847f, 0.00254101824309219f,
-    0.0048554629579907992f, -0.11941884908923721f, -0.09180730511625225f, 0.21136503327269102f,
-    -0.0001958544483875096f, 0.00086864908159277668f, -0.00031203115882813141f, 0.0079199356817625036f,
-    -0.03642881571693847f, -0.10811076497266665f, -0.052887677026696743f, 0.03101493492933426f,
-    0.38256889440601105f, 0.44028093581845024f, 0.46677238280809746f, 0.057712041412439269f,
-    0.53739419919050735f, -9.9815784523851434f, 0.00083618458074970648f, -0.0038694902410634905f,
-    -0.038919628089555507f, -0.066531172062540486f, 0.18035009834335675f, 0.32485685299357175f,
-    0.32485685299357181f, -0.070621816382409969f, -0.99085987854344915f, -1.9817197570868987f,
-    -2.2891531030136569f, -0.99085987854344915f, -2.2891531030136569f, 34.678535090956366f,
-    -0.0001958544483875096f, 0.00086864908159277668f, -0.0003917088967750192f, 0.00254101824309219f,
-    0.0079199356817625036f, -0.00031203115882813147f, -0.03642881571693847f, 0.00086864908159277668f,
-    0.0048554629579907983f, -0.052887677026696743f, -0.10811076497266665f, 0.03101493492933426f,
-    -0.0001958544483875096f, 0.0017048336623424832f, 0.0035574590822353594f, 0.0040504454406990126f,
-    -0.03642881571693847f, -0.09180730511625225f, -0.11941884908923721f, 0.21136503327269102f,
-    0.057712041412439269f, 0.44028093581845018f, 0.53739419919050735f, 0.38256889440601105f,
-    0.46677238280809746f, -9.9815784523851434f, 0.00083618458074970648f, -0.0038694902410634905f,
-    -0.066531172062540486f, -0.038919628089555507f, 0.18035009834335675f, 0.32485685299357181f,
-    0.32485685299357175f, -0.070621816382409969f, -0.99085987854344915f, -1.9817197570868987f,
-    -2.2891531030136569f, -0.99085987854344915f, -2.2891531030136569f, 34.678535090956366f,
-    9.8270747925230879e-09f, 1.8317378389458186e-07f, 1.9654149585046176e-08f, 7.8631389616480551e-08f,
-    -1.6209850164354494e-05f, -2.8131442680426044e-06f, 2.454295330889502e-05f, 2.8771617817268327e-07f,
-    -2.0309778485812687e-05f, -0.00031919605129623868f, -0.00019407654199506556f, -0.00065446323049288811f,
-    9.8270747925230879e-09f, 7.8631389616480551e-08f, -9.2967775748537015e-06f, -9.7262168575434002e-06f,
-    2.454295330889502e-05f, -0.00023044262955151555f, 1.9796389050830714e-05f, -0.0014127286266924098f,
-    0.0015433689800872937f, 0.0014799971189311866f, 0.01082417898626723f, -6.3371861156106426e-05f,
-    0.0058973787476753322f, -0.088686502220917104f, 1.0454239427810135e-07f, -6.4836333068110988e-06f,
-    -0.00021387293104589624f, -0.00033899244034706939f, 0.00075826539619952191f, 0.0016067408412433998f,
-    0.0016067408412434002f, 0.0049268002385918974f, -0.007624308622327095f, -0.015248617244654192f,
-    -0.029633234754001089f, -0.007624308622327095f, -0.029633234754001089f, 0.20793484610305291f,
-    9.8270747925230879e-09f, 7.8631389616480551e-08f, 1.9654149585046176e-08f, 2.8771617817268327e-07f,
-    -9.7262168575434002e-06f, -9.2967775748536998e-06f, 2.454295330889502e-05f, 7.8631389616480564e-08f,
-    -2.0309778485812694e-05f, 1.9796389050830714e-05f, -0.00023044262955151555f, -0.0014127286266924098f,
-    9.8270747925230879e-09f, 1.8317378389458186e-07f, -2.8131442680426044e-06f, -1.6209850164354494e-05f,
-    2.454295330889502e-05f, -0.00019407654199506556f, -0.00031919605129623868f, -0.00065446323049288811f,
-    -6.3371861156106426e-05f, 0.0014799971189311866f, 0.0058973787476753322f, 0.0015433689800872937f,
-    0.01082417898626723f, -0.088686502220917104f, 1.0454239427810135e-07f, -6.4836333068110988e-06f,
-    -0.00033899244034706939f, -0.00021387293104589624f, 0.00075826539619952191f, 0.0016067408412434002f,
-    0.0016067408412433998f, 0.0049268002385918974f, -0.007624308622327095f, -0.015248617244654192f,
-    -0.029633234754001089f, -0.007624308622327095f, -0.029633234754001089f, 0.20793484610305291f,
-};
 
 const char* const kn_g1_0_w02_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w02_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w02_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w02_coef[160] = {
-    -0.00019418731004182245f, 0.0016857218245301096f, -0.00038837462008364495f, 0.00085484785047182572f,
-    0.0041256568117680487f, 0.0035682300459698594f, -0.03624857951958773f, 0.0025165957985883928f,
-    0.0049405748756399448f, -0.11944027206960042f, -0.091744274121520905f, 0.20996230163052806f,
-    -0.00019418731004182245f, 0.00085484785047182594f, -0.00025749129807370791f, 0.0079513781558116156f,
-    -0.03624857951958773f, -0.10827311239715556f, -0.052881116500996514f, 0.030041597397978813f,
-    0.38358941131574176f, 0.44153124993990722f, 0.47256328735604947f, 0.057941838624165055f,
-    0.53967004533915164f, -9.9659726217750801f, 0.00083087397405828367f, -0.0038257213440435673f,
-    -0.038863157620524384f, -0.066559155568603895f, 0.17992070423254922f, 0.32564757269157674f,
-    0.32564757269157679f, -0.067106757983102061f, -0.99638721047236867f, -1.9927744209447387f,
-    -2.3029807534292619f, -0.99638721047236867f, -2.3029807534292619f, 34.643615680406306f,
-    -0.00019418731004182245f, 0.00085484785047182594f, -0.00038837462008364495f, 0.0025165957985883928f,
-    0.0079513781558116156f, -0.00025749129807370747f, -0.03624857951958773f, 0.00085484785047182572f,
-    0.0049405748756399448f, -0.052881116500996514f, -0.10827311239715556f, 0.030041597397978813f,
-    -0.00019418731004182245f, 0.0016857218245301096f, 0.0035682300459698594f, 0.0041256568117680487f,
-    -0.03624857951958773f, -0.091744274121520905f, -0.11944027206960042f, 0.20996230163052806f,
-    0.057941838624165055f, 0.44153124993990722f, 0.53967004533915164f, 0.38358941131574176f,
-    0.47256328735604947f, -9.9659726217750801f, 0.00083087397405828367f, -0.0038257213440435673f,
-    -0.066559155568603895f, -0.038863157620524384f, 0.17992070423254922f, 0.32564757269157679f,
-    0.32564757269157674f, -0.067106757983102061f, -0.99638721047236867f, -1.9927744209447387f,
-    -2.3029807534292619f, -0.99638721047236867f, -2.3029807534292619f, 34.643615680406306f,
-    9.8320156918007327e-09f, 1.8036174004927643e-07f, 1.9664031383601462e-08f, 7.7100630864732645e-08f,
-    -1.6211058964025161e-05f, -2.8117221269035137e-06f, 2.4510656799051375e-05f, 2.8362284923382043e-07f,
-    -2.0323585708941168e-05f, -0.00031796371275271605f, -0.0001925826609995243f, -0.00065387268608539434f,
-    9.8320156918007327e-09f, 7.7100630864732565e-08f, -9.2868100922056583e-06f, -9.7359709987230253e-06f,
-    2.4510656799051375e-05f, -0.00023049093915590983f, 2.0271164350473616e-05f, -0.0014126442684985433f,
-    0.0015509039413611682f, 0.0014886530181675536f, 0.010842304528909025f, -6.2250923193614351e-05f,
-    0.0059025451770987275f, -0.088545131795850704f, 1.032611091845439e-07f, -6.4750879653021429e-06f,
-    -0.00021285382534999789f, -0.00033823487710318959f, 0.00075877158241314895f, 0.0016131548645547827f,
-    0.0016131548645547829f, 0.0049397593518102981f, -0.0076768731979673542f, -0.015353746395934712f,
-    -0.029745638892833527f, -0.0076768731979673542f, -0.029745638892833527f, 0.20745827775895709f,
-    9.8320156918007327e-09f, 7.7100630864732565e-08f, 1.9664031383601462e-08f, 2.8362284923382049e-07f,
-    -9.7359709987230253e-06f, -9.2868100922056549e-06f, 2.4510656799051375e-05f, 7.7100630864732658e-08f,
-    -2.0323585708941168e-05f, 2.0271164350473616e-05f, -0.00023049093915590983f, -0.0014126442684985433f,
-    9.8320156918007327e-09f, 1.8036174004927643e-07f, -2.8117221269035137e-06f, -1.6211058964025161e-05f,
-    2.4510656799051375e-05f, -0.0001925826609995243f, -0.00031796371275271605f, -0.00065387268608539434f,
-    -6.2250923193614351e-05f, 0.0014886530181675536f, 0.0059025451770987275f, 0.0015509039413611682f,
-    0.010842304528909025f, -0.088545131795850704f, 1.032611091845439e-07f, -6.4750879653021429e-06f,
-    -0.00033823487710318959f, -0.00021285382534999789f, 0.00075877158241314895f, 0.0016131548645547829f,
-    0.0016131548645547827f, 0.0049397593518102981f, -0.0076768731979673542f, -0.015353746395934712f,
-    -0.029745638892833527f, -0.0076768731979673542f, -0.029745638892833527f, 0.20745827775895709f,
-};
 
 const char* const kn_g1_0_w03_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w03_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w03_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w03_coef[160] = {
-    -0.00019274161790099119f, 0.0016694004139162877f, -0.00038548323580198237f, 0.00084308720164993542f,
-    0.0041888934050803772f, 0.0035772707052515893f, -0.036091734901571526f, 0.0024957136261826397f,
-    0.00501200674210761f, -0.11945539613317836f, -0.091687328850144606f, 0.20876642904391796f,
-    -0.00019274161790099119f, 0.00084308720164993542f, -0.00021149063719844879f, 0.007977654747530415f,
-    -0.036091734901571526f, -0.10841109864216783f, -0.052874964076100324f, 0.029209922573585317f,
-    0.38448864009134026f, 0.44263411796011687f, 0.47750967757612656f, 0.058145477868776982f,
-    0.54164476911886839f, -9.9523401676815642f, 0.00082631321226635203f, -0.00378876134245004f,
-    -0.038812364774044289f, -0.066580432057078059f, 0.17955650647033258f, 0.32634316222256327f,
-    0.32634316222256327f, -0.064135091542742079f, -1.0012474147537667f, -2.0024948295075315f,
-    -2.3148870511137458f, -1.0012474147537667f, -2.3148870511137458f, 34.614893178614935f,
-    -0.00019274161790099119f, 0.00084308720164993542f, -0.00038548323580198237f, 0.0024957136261826397f,
-    0.007977654747530415f, -0.00021149063719844925f, -0.036091734901571526f, 0.00084308720164993542f,
-    0.00501200674210761f, -0.052874964076100324f, -0.10841109864216783f, 0.029209922573585317f,
-    -0.00019274161790099119f, 0.0016694004139162877f, 0.0035772707052515893f, 0.0041888934050803772f,
-    -0.036091734901571526f, -0.091687328850144606f, -0.11945539613317836f, 0.20876642904391796f,
-    0.058145477868776982f, 0.44263411796011687f, 0.54164476911886839f, 0.38448864009134026f,
-    0.47750967757612656f, -9.9523401676815642f, 0.00082631321226635203f, -0.00378876134245004f,
-    -0.066580432057078059f, -0.038812364774044289f, 0.17955650647033258f, 0.32634316222256327f,
-    0.32634316222256327f, -0.064135091542742079f, -1.0012474147537667f, -2.0024948295075315f,
-    -2.3148870511137458f, -1.0012474147537667f, -2.3148870511137458f, 34.614893178614935f,
-    9.8350589321157809e-09f, 1.7796643968879438e-07f, 1.9670117864231562e-08f, 7.5791723563544806e-08f,
-    -1.6211485469688264e-05f, -2.809946466939178e-06f, 2.4482222240042555e-05f, 2.8014115581404427e-07f,
-    -2.0335371112818194e-05f, -0.00031689431877369594f, -0.00019128231920254819f, -0.0006533213627181023f,
-    9.8350589321157809e-09f, 7.579172356354478e-08f, -9.2776533596191565e-06f, -9.7437785770082843e-06f,
-    2.4482222240042555e-05f, -0.00023054034593486463f, 2.0683653207431028e-05f, -0.0014125574582354286f,
-    0.0015574891139249485f, 0.0014962100418872142f, 0.010858108253383859f, -6.1279072037735363e-05f,
-    0.0059072395339499215f, -0.088421736451872526f, 1.0217471612524972e-07f, -6.4677068926799844e-06f,
-    -0.00021196597240997919f, -0.00033757797198112702f, 0.00075923609551732608f, 0.0016187681859626841f,
-    0.0016187681859626841f, 0.0049508687194339358f, -0.0077229475261878545f, -0.0154458950523757f,
-    -0.029843540002372288f, -0.0077229475261878545f, -0.029843540002372288f, 0.20705772986347387f,
-    9.8350589321157809e-09f, 7.579172356354478e-08f, 1.9670117864231562e-08f, 2.8014115581404416e-07f,
-    -9.7437785770082843e-06f, -9.2776533596191616e-06f, 2.4482222240042555e-05f, 7.5791723563544886e-08f,
-    -2.0335371112818194e-05f, 2.0683653207431028e-05f, -0.00023054034593486463f, -0.0014125574582354286f,
-    9.8350589321157809e-09f, 1.7796643968879438e-07f, -2.809946466939178e-06f, -1.6211485469688264e-05f,
-    2.4482222240042555e-05f, -0.00019128231920254819f, -0.00031689431877369594f, -0.0006533213627181023f,
-    -6.1279072037735363e-05f, 0.0014962100418872142f, 0.0059072395339499215f, 0.0015574891139249485f,
-    0.010858108253383859f, -0.088421736451872526f, 1.0217471612524972e-07f, -6.4677068926799844e-06f,
-    -0.00033757797198112702f, -0.00021196597240997919f, 0.00075923609551732608f, 0.0016187681859626841f,
-    0.0016187681859626841f, 0.0049508687194339358f, -0.0077229475261878545f, -0.0154458950523757f,
-    -0.029843540002372288f, -0.0077229475261878545f, -0.029843540002372288f, 0.20705772986347387f,
-};
 
 const char* const kn_g1_0_w04_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w04_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w04_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w04_coef[160] = {
-    -0.00019147722053702824f, 0.0016553133989266418f, -0.00038295444107405648f, 0.00083295603695960241f,
-    0.0042427249839072506f, 0.0035849559253400428f, -0.035954137097864054f, 0.0024776707608936814f,
-    0.0050727148314646843f, -0.11946608572594827f, -0.091635825347406982f, 0.20773584948078672f,
-    -0.00019147722053702824f, 0.00083295603695960241f, -0.00017222078899023865f, 0.0079999016982375323f,
-    -0.035954137097864054f, -0.10852977329383651f, -0.052869252536753945f, 0.028491760333590146f,
-    0.38528622639645993f, 0.44361319585588427f, 0.48178012683541677f, 0.058326969459424553f,
-    0.54337328780829819f, -9.94034065971986f, 0.00082235736196703947f, -0.0037571767143302816f,
-    -0.03876657281065303f, -0.066596833189194335f, 0.17924408914719661f, 0.32695925693703526f,
-    0.32695925693703526f, -0.06159316097288145f, -1.0055501352760363f, -2.0111002705520722f,
-    -2.325238890850065f, -1.0055501352760363f, -2.325238890850065f, 34.590945699744651f,
-    -0.00019147722053702824f, 0.00083295603695960241f, -0.00038295444107405648f, 0.0024776707608936814f,
-    0.0079999016982375323f, -0.00017222078899023822f, -0.035954137097864054f, 0.00083295603695960241f,
-    0.0050727148314646843f, -0.052869252536753945f, -0.10852977329383651f, 0.028491760333590146f,
-    -0.00019147722053702824f, 0.0016553133989266418f, 0.0035849559253400428f, 0.0042427249839072506f,
-    -0.035954137097864054f, -0.091635825347406982f, -0.11946608572594827f, 0.20773584948078672f,
-    0.058326969459424553f, 0.44361319585588427f, 0.54337328780829819f, 0.38528622639645993f,
-    0.48178012683541677f, -9.94034065971986f, 0.00082235736196703947f, -0.0037571767143302816f,
-    -0.066596833189194335f, -0.03876657281065303f, 0.17924408914719661f, 0.32695925693703526f,
-    0.32695925693703526f, -0.06159316097288145f, -1.0055501352760363f, -2.0111002705520722f,
-    -2.325238890850065f, -1.0055501352760363f, -2.325238890850065f, 34.590945699744651f,
-    9.836788963644333e-09f, 1.7590425424385534e-07f, 1.9673577927288659e-08f, 7.4660916624811732e-08f,
-    -1.6211386813479841e-05f, -2.8079808766508776e-06f, 2.4457030035370217e-05f, 2.7714759186289879e-07f,
-    -2.0345538465659488e-05f, -0.00031595832754824436f, -0.00019014114573655838f, -0.00065280942054787405f,
-    9.836788963644333e-09f, 7.4660916624811732e-08f, -9.2692542846493051e-06f, -9.7501134054814148e-06f,
-    2.4457030035370217e-05f, -0.00023058927406953739f, 2.1045089553834504e-05f, -0.0014124711925435486f,
-    0.0015632885513266212f, 0.0015028595896929614f, 0.010871997706981816f, -6.0428961633659371e-05f,
-    0.005911508212223731f, -0.088313196263215515f, 1.0124333761904349e-07f, -6.46127340799843e-06f,
-    -0.00021118623529039284f, -0.00033700341710207884f, 0.00075966177199567476f, 0.0016237175129602806f,
-    0.0016237175129602806f, 0.0049604894947580845f, -0.0077636274933615542f, -0.015527254986723105f,
-    -0.029929503978333612f, -0.0077636274933615542f, -0.029929503978333612f, 0.20671695738138715f,
-    9.836788963644333e-09f, 7.4660916624811732e-08f, 1.9673577927288659e-08f, 2.7714759186289879e-07f,
-    -9.7501134054814148e-06f, -9.2692542846493051e-06f, 2.4457030035370217e-05f, 7.4660916624811665e-08f,
-    -2.0345538465659491e-05f, 2.1045089553834504e-05f, -0.00023058927406953739f, -0.0014124711925435486f,
-    9.836788963644333e-09f, 1.7590425424385534e-07f, -2.8079808766508776e-06f, -1.6211386813479841e-05f,
-    2.4457030035370217e-05f, -0.00019014114573655838f, -0.00031595832754824436f, -0.00065280942054787405f,
-    -6.0428961633659371e-05f, 0.0015028595896929614f, 0.005911508212223731f, 0.0015632885513266212f,
-    0.010871997706981816f, -0.088313196263215515f, 1.0124333761904349e-07f, -6.46127340799843e-06f,
-    -0.00033700341710207884f, -0.00021118623529039284f, 0.00075966177199567476f, 0.0016237175129602806f,
-    0.0016237175129602806f, 0.0049604894947580845f, -0.0077636274933615542f, -0.015527254986723105f,
-    -0.029929503978333612f, -0.0077636274933615542f, -0.029929503978333612f, 0.20671695738138715f,
-};
 
 const char* const kn_g1_0_w05_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w05_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w05_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w05_coef[160] = {
-    -0.0001903628763910329f, 0.001643042070217972f, -0.00038072575278206574f, 0.00082414585405331698f,
-    0.0042890402924232809f, 0.0035915604896572342f, -0.035832539385000306f, 0.0024619382863826267f,
-    0.0051248674176515296f, -0.11947359541762277f, -0.0915891438532591f, 0.20683937353575468f,
-    -0.0001903628763910329f, 0.00082414585405331698f, -0.00013834732246220322f, 0.0080189481045427197f,
-    -0.035832539385000306f, -0.10863288363806914f, -0.052863980509341831f, 0.027865912311282749f,
-    0.38599799224160808f, 0.44448760209316673f, 0.48550125513659054f, 0.058489609851558322f,
-    0.54489808652649274f, -9.9297052933106595f, 0.00081889621616465481f, -0.0037299078121194379f,
-    -0.038725163343917263f, -0.066609614908280948f, 0.17897346122447194f, 0.3275083823900497f,
-    0.3275083823900497f, -0.059396831389902177f, -1.0093831016442598f, -2.0187662032885219f,
-    -2.334315598008303f, -1.0093831016442598f, -2.334315598008303f, 34.570749327545627f,
-    -0.0001903628763910329f, 0.00082414585405331698f, -0.00038072575278206574f, 0.0024619382863826267f,
-    0.0080189481045427197f, -0.00013834732246220408f, -0.035832539385000306f, 0.00082414585405331698f,
-    0.0051248674176515296f, -0.052863980509341831f, -0.10863288363806914f, 0.027865912311282749f,
-    -0.0001903628763910329f, 0.001643042070217972f, 0.0035915604896572342f, 0.0042890402924232809f,
-    -0.035832539385000306f, -0.0915891438532591f, -0.11947359541762277f, 0.20683937353575468f,
-    0.058489609851558322f, 0.44448760209316673f, 0.54489808652649274f, 0.38599799224160808f,
-    0.48550125513659054f, -9.9297052933106595f, 0.00081889621616465481f, -0.0037299078121194379f,
-    -0.066609614908280948f, -0.038725163343917263f, 0.17897346122447194f, 0.3275083823900497f,
-    0.3275083823900497f, -0.059396831389902177f, -1.0093831016442598f, -2.0187662032885219f,
-    -2.334315598008303f, -1.0093831016442598f, -2.334315598008303f, 34.570749327545627f,
-    9.8375953687103467e-09f, 1.7411244489040753e-07f, 1.9675190737420693e-08f, 7.3675206122800569e-08f,
-    -1.6210932260481651e-05f, -2.805926185503e-06f, 2.4434577820543644e-05f, 2.7454968365801479e-07f,
-    -2.0354391199588977e-05f, -0.00031513284074992978f, -0.00018913231384001995f, -0.00065233505633217762f,
-    9.8375953687103467e-09f, 7.367520612280049e-08f, -9.2615471358713247e-06f, -9.7553113101133205e-06f,
-    2.4434577820543644e-05f, -0.00023063686741614891f, 2.1364186403670556e-05f, -0.0014123871233277067f,
-    0.0015684314537875318f, 0.0015087519905096387f, 0.01088429235489153f, -5.9679463277891129e-05f,
-    0.0059153975297524626f, -0.08821705298417902f, 1.0043723876760698e-07f, -6.4556209503683319e-06f,
-    -0.00021049650024369042f, -0.00033649702715360039f, 0.00076005206699552913f, 0.001628110917065422f,
-    0.001628110917065422f, 0.0049688948251390671f, -0.0077997815879567176f, -0.015599563175913446f,
-    -0.030005534795534607f, -0.0077997815879567176f, -0.030005534795534607f, 0.20642401406532215f,
-    9.8375953687103467e-09f, 7.367520612280049e-08f, 1.9675190737420693e-08f, 2.7454968365801479e-07f,
-    -9.7553113101133205e-06f, -9.2615471358713281e-06f, 2.4434577820543644e-05f, 7.3675206122800569e-08f,
-    -2.0354391199588977e-05f, 2.1364186403670556e-05f, -0.00023063686741614891f, -0.0014123871233277067f,
-    9.8375953687103467e-09f, 1.7411244489040753e-07f, -2.805926185503e-06f, -1.6210932260481651e-05f,
-    2.4434577820543644e-05f, -0.00018913231384001995f, -0.00031513284074992978f, -0.00065233505633217762f,
-    -5.9679463277891129e-05f, 0.0015087519905096387f, 0.0059153975297524626f, 0.0015684314537875318f,
-    0.01088429235489153f, -0.08821705298417902f, 1.0043723876760698e-07f, -6.4556209503683319e-06f,
-    -0.00033649702715360039f, -0.00021049650024369042f, 0.00076005206699552913f, 0.001628110917065422f,
-    0.001628110917065422f, 0.0049688948251390671f, -0.0077997815879567176f, -0.015599563175913446f,
-    -0.030005534795534607f, -0.0077997815879567176f, -0.030005534795534607f, 0.20642401406532215f,
-};
 
 const char* const kn_g1_0_w06_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w06_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w06_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w06_coef[160] = {
-    -0.00018937392264203309f, 0.0016322648617943935f, -0.00037874784528406618f, 0.00081642045097204106f,
-    0.0043292591134418204f, 0.0035972904472139919f, -0.035724363510519434f, 0.0024481092726167464f,
-    0.0051700912402298732f, -0.11947878916718091f, -0.091546717100154829f, 0.20605311725977096f,
-    -0.00018937392264203309f, 0.00081642045097204106f, -0.00010886346056021887f, 0.0080354130212160323f,
-    -0.035724363510519434f, -0.10872327347398479f, -0.052859129339932705f, 0.027316093870904969f,
-    0.38663680344997364f, 0.44527292556849801f, 0.48877015153014747f, 0.058636122118524266f,
-    0.54625258552126676f, -9.9202191258447705f, 0.0008158444108223524f, -0.0037061539077742102f,
-    -0.038687587760222138f, -0.066619659827248198f, 0.17873702338886599f, 0.32800068133144938f,
-    0.32800068133144938f, -0.057482433991119269f, -1.0128172970064271f, -2.0256345940128546f,
-    -2.3423339460425119f, -1.0128172970064271f, -2.3423339460425119f, 34.553549092178827f,
-    -0.00018937392264203309f, 0.00081642045097204106f, -0.00037874784528406618f, 0.0024481092726167464f,
-    0.0080354130212160323f, -0.00010886346056021929f, -0.035724363510519434f, 0.00081642045097204106f,
-    0.0051700912402298732f, -0.052859129339932705f, -0.10872327347398479f, 0.027316093870904969f,
-    -0.00018937392264203309f, 0.0016322648617943935f, 0.0035972904472139919f, 0.0043292591134418204f,
-    -0.035724363510519434f, -0.091546717100154829f, -0.11947878916718091f, 0.20605311725977096f,
-    0.058636122118524266f, 0.44527292556849807f, 0.54625258552126676f, 0.38663680344997364f,
-    0.48877015153014747f, -9.9202191258447705f, 0.0008158444108223524f, -0.0037061539077742102f,
-    -0.066619659827248198f, -0.038687587760222138f, 0.17873702338886599f, 0.32800068133144938f,
-    0.32800068133144938f, -0.057482433991119269f, -1.0128172970064271f, -2.0256345940128546f,
-    -2.3423339460425119f, -1.0128172970064271f, -2.3423339460425119f, 34.553549092178827f,
-    9.8377432928672756e-09f, 1.7254297613058286e-07f, 1.9675486585734544e-08f, 7.2809197136783526e-08f,
-    -1.621023522571517e-05f, -2.8038445995763952e-06f, 2.4414455471302669e-05f, 2.7227675512438206e-07f,
-    -2.0362162011623117e-05f, -0.00031439981878578856f, -0.00018823456537312114f, -0.00065189557868463048f,
-    9.8377432928672756e-09f, 7.2809197136783566e-08f, -9.2544638402308201e-06f, -9.7596159850607437e-06f,
-    2.4414455471302669e-05f, -0.00023068269267028353f, 2.1647814155051242e-05f, -0.0014123061087848946f,
-    0.0015730209843533292f, 0.0015140070070750362f, 0.01089524623551664f, -5.9013977278293249e-05f,
-    0.0059189508126626829f, -0.088131344358424665f, 9.9733778993799299e-08f, -6.4506192406544253e-06f,
-    -0.00020988237952817239f, -0.00033604763294083973f, 0.00076041053010026402f, 0.0016320349616316223f,
-    0.0016320349616316223f, 0.0049762954228539562f, -0.0078321071287664364f, -0.015664214257532873f,
-    -0.030073221586800172f, -0.0078321071287664364f, -0.030073221586800172f, 0.20616991498908835f,
-    9.8377432928672756e-09f, 7.2809197136783566e-08f, 1.9675486585734544e-08f, 2.7227675512438227e-07f,
-    -9.7596159850607437e-06f, -9.2544638402308201e-06f, 2.4414455471302669e-05f, 7.280919713678346e-08f,
-    -2.0362162011623117e-05f, 2.1647814155051242e-05f, -0.00023068269267028347f, -0.0014123061087848946f,
-    9.8377432928672756e-09f, 1.7254297613058286e-07f, -2.8038445995763952e-06f, -1.621023522571517e-05f,
-    2.4414455471302669e-05f, -0.00018823456537312114f, -0.00031439981878578856f, -0.00065189557868463048f,
-    -5.9013977278293249e-05f, 0.0015140070070750362f, 0.0059189508126626829f, 0.0015730209843533292f,
-    0.01089524623551664f, -0.088131344358424665f, 9.9733778993799299e-08f, -6.4506192406544253e-06f,
-    -0.00033604763294083973f, -0.00020988237952817239f, 0.00076041053010026402f, 0.0016320349616316223f,
-    0.0016320349616316223f, 0.0049762954228539562f, -0.0078321071287664364f, -0.015664214257532873f,
-    -0.030073221586800172f, -0.0078321071287664364f, -0.030073221586800172f, 0.20616991498908835f,
-};
 
 const char* const kn_g1_0_w07_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w07_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w07_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w07_coef[160] = {
-    -0.00018849064104269533f, 0.0016227306205695313f, -0.00037698128208539072f, 0.00080959585063257596f,
-    0.0043644694332045895f, 0.0036023033368003414f, -0.035627537274001142f, 0.0024358653905064871f,
-    0.0052096306313459545f, -0.11948227374312133f, -0.091508038786769746f, 0.20535847078845898f,
-    -0.00018849064104269533f, 0.00080959585063257607f, -8.2995101737103023e-05f, 0.0080497678717420355f,
-    -0.035627537274001142f, -0.10880314217170295f, -0.052854672258999903f, 0.026829580574477221f,
-    0.38721321428973648f, 0.44598198233946684f, 0.49166257739655767f, 0.058768768049730698f,
-    0.54746345114545614f, -9.9117083529536796f, 0.00081313476993695531f, -0.0036852984385374443f,
-    -0.038653366527769892f, -0.066627601484121418f, 0.17852889021398169f, 0.32844444624000557f,
-    0.32844444624000563f, -0.055800873748898555f, -1.0159107271400993f, -2.0318214542801987f,
-    -2.3494649206606617f, -1.0159107271400993f, -2.3494649206606617f, 34.53877686645172f,
-    -0.00018849064104269533f, 0.00080959585063257607f, -0.00037698128208539072f, 0.0024358653905064871f,
-    0.0080497678717420355f, -8.2995101737103023e-05f, -0.035627537274001142f, 0.00080959585063257596f,
-    0.0052096306313459545f, -0.052854672258999903f, -0.10880314217170295f, 0.026829580574477221f,
-    -0.00018849064104269533f, 0.0016227306205695313f, 0.0036023033368003414f, 0.0043644694332045895f,
-    -0.035627537274001142f, -0.091508038786769746f, -0.11948227374312133f, 0.20535847078845898f,
-    0.058768768049730698f, 0.44598198233946684f, 0.54746345114545614f, 0.38721321428973648f,
-    0.49166257739655767f, -9.9117083529536796f, 0.00081313476993695531f, -0.0036852984385374443f,
-    -0.066627601484121418f, -0.038653366527769892f, 0.17852889021398169f, 0.32844444624000563f,
-    0.32844444624000557f, -0.055800873748898555f, -1.0159107271400993f, -2.0318214542801987f,
-    -2.3494649206606617f, -1.0159107271400993f, -2.3494649206606617f, 34.53877686645172f,
-    9.8374163672180145e-09f, 1.7115842416539799e-07f, 1.9674832734436032e-08f, 7.2043016393199018e-08f,
-    -1.6209372771756012e-05f, -2.8017741116139759e-06f, 2.4396325797234034e-05f, 2.7027383193759699e-07f,
-    -2.0369032465322969e-05f, -0.00031374485055075637f, -0.0001874308336516941f, -0.00065148797946539146f,
-    9.8374163672180145e-09f, 7.2043016393199044e-08f, -9.247938966575072e-06f, -9.7632079167949136e-06f,
-    2.4396325797234034e-05f, -0.00023072656670897985f, 2.1901467089144895e-05f, -0.0014122285345761676f,
-    0.0015771405063915644f, 0.0015187212317873218f, 0.010905063886490292f, -5.8419274604240928e-05f,
-    0.0059222072945153458f, -0.088054485971771998f, 9.9115407772199008e-08f, -6.4461648549610969e-06f,
-    -0.00020933230074083892f, -0.0003356463176399013f, 0.00076074055511077591f, 0.0016355597809958038f,
-    0.0016355597809958038f, 0.0049828565919749464f, -0.0078611703833396645f, -0.015722340766679329f,
-    -0.030133841114213293f, -0.0078611703833396645f, -0.030133841114213293f, 0.20594777109849408f,
-    9.8374163672180145e-09f, 7.2043016393199044e-08f, 1.9674832734436032e-08f, 2.7027383193759699e-07f,
-    -9.7632079167949136e-06f, -9.247938966575072e-06f, 2.4396325797234034e-05f, 7.2043016393199044e-08f,
-    -2.0369032465322969e-05f, 2.1901467089144895e-05f, -0.00023072656670897985f, -0.0014122285345761676f,
-    9.8374163672180145e-09f, 1.7115842416539799e-07f, -2.8017741116139759e-06f, -1.6209372771756012e-05f,
-    2.4396325797234034e-05f, -0.0001874308336516941f, -0.00031374485055075637f, -0.00065148797946539146f,
-    -5.8419274604240928e-05f, 0.0015187212317873218f, 0.0059222072945153458f, 0.0015771405063915644f,
-    0.010905063886490292f, -0.088054485971771998f, 9.9115407772199008e-08f, -6.4461648549610969e-06f,
-    -0.0003356463176399013f, -0.00020933230074083892f, 0.00076074055511077591f, 0.0016355597809958038f,
-    0.0016355597809958038f, 0.0049828565919749464f, -0.0078611703833396645f, -0.015722340766679329f,
-    -0.030133841114213293f, -0.0078611703833396645f, -0.030133841114213293f, 0.20594777109849408f,
-};
 
 const char* const kn_g1_0_w08_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w08_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w08_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w08_coef[160] = {
-    -0.00018769708806852127f, 0.0016142403066539198f, -0.00037539417613704243f, 0.00080352660707543608f,
-    0.0043955189663537012f, 0.0036067216494724214f, -0.035540377293544256f, 0.0024249540062324039f,
-    0.0052444535051963427f, -0.11948448251811028f, -0.091472662966021898f, 0.20474071456838278f,
-    -0.00018769708806852127f, 0.00080352660707543608f, -6.0137221961364575e-05f, 0.0080623778377874877f,
-    -0.035540377293544256f, -0.10887421850940586f, -0.052850579405229144f, 0.026396282657078638f,
-    0.38773595271227235f, 0.44662538963649639f, 0.49423854999558081f, 0.05888943692422411f,
-    0.5485522245847243f, -9.9040310252954011f, 0.00081071369957848392f, -0.0036668588714337869f,
-    -0.038622083560792761f, -0.066633903112881115f, 0.17834443191130417f, 0.32884651578804819f,
-    0.32884651578804819f, -0.054313674589143518f, -1.0187112163782324f, -2.0374224327564647f,
-    -2.3558452886554857f, -1.0187112163782324f, -2.3558452886554857f, 34.525997467310489f,
-    -0.00018769708806852127f, 0.00080352660707543608f, -0.00037539417613704243f, 0.0024249540062324039f,
-    0.0080623778377874877f, -6.013722196136505e-05f, -0.035540377293544256f, 0.00080352660707543619f,
-    0.0052444535051963427f, -0.052850579405229144f, -0.10887421850940586f, 0.026396282657078638f,
-    -0.00018769708806852127f, 0.0016142403066539198f, 0.0036067216494724214f, 0.0043955189663537012f,
-    -0.035540377293544256f, -0.091472662966021898f, -0.11948448251811028f, 0.20474071456838278f,
-    0.05888943692422411f, 0.44662538963649639f, 0.5485522245847243f, 0.38773595271227235f,
-    0.49423854999558081f, -9.9040310252954011f, 0.00081071369957848392f, -0.0036668588714337869f,
-    -0.066633903112881115f, -0.038622083560792761f, 0.17834443191130417f, 0.32884651578804819f,
-    0.32884651578804819f, -0.054313674589143518f, -1.0187112163782324f, -2.0374224327564647f,
-    -2.3558452886554857f, -1.0187112163782324f, -2.3558452886554857f, 34.525997467310489f,
-    9.8367436452123043e-09f, 1.6992919041134992e-07f, 1.9673487290424609e-08f, 7.1360882928543571e-08f,
-    -1.6208397819944397e-05f, -2.7997373271816683e-06f, 2.4379909643469186e-05f, 2.6849749789415633e-07f,
-    -2.0375146358365244e-05f, -0.00031315628345209354f, -0.00018670726003459391f, -0.00065110923446343638f,
-    9.8367436452123043e-09f, 7.1360882928543571e-08f, -9.2419119543418764e-06f, -9.7662231927841882e-06f,
-    2.4379909643469186e-05f, -0.00023076845400072309f, 2.2129592834276079e-05f, -0.0014121545052135451f,
-    0.001580858094935035f, 0.0015229734138833403f, 0.010913911796500361f, -5.7884681051694637e-05f,
-    0.0059252018912078798f, -0.087985185364815366f, 9.8568307482806346e-08f, -6.442174627160209e-06f,
-    -0.00020883685286887004f, -0.00033528587628636958f, 0.00076104527075010887f, 0.0016387427759867292f,
-    0.0016387427759867292f, 0.0049887099052924799f, -0.00788743580791979f, -0.01577487161583958f,
-    -0.030188430928802228f, -0.00788743580791979f, -0.030188430928802228f, 0.20575221158555287f,
-    9.8367436452123043e-09f, 7.1360882928543571e-08f, 1.9673487290424609e-08f, 2.6849749789415633e-07f,
-    -9.7662231927841882e-06f, -9.2419119543418781e-06f, 2.4379909643469186e-05f, 7.1360882928543598e-08f,
-    -2.0375146358365244e-05f, 2.2129592834276079e-05f, -0.00023076845400072309f, -0.0014121545052135451f,
-    9.8367436452123043e-09f, 1.6992919041134992e-07f, -2.7997373271816683e-06f, -1.6208397819944397e-05f,
-    2.4379909643469186e-05f, -0.00018670726003459391f, -0.00031315628345209354f, -0.00065110923446343638f,
-    -5.7884681051694637e-05f, 0.0015229734138833403f, 0.0059252018912078798f, 0.001580858094935035f,
-    0.010913911796500361f, -0.087985185364815366f, 9.8568307482806346e-08f, -6.442174627160209e-06f,
-    -0.00033528587628636958f, -0.00020883685286887004f, 0.00076104527075010887f, 0.0016387427759867292f,
-    0.0016387427759867292f, 0.0049887099052924799f, -0.00788743580791979f, -0.01577487161583958f,
-    -0.030188430928802228f, -0.00788743580791979f, -0.030188430928802228f, 0.20575221158555287f,
-};
 
 const char* const kn_g1_0_w09_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w09_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w09_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w09_coef[160] = {
-    -0.00018698024189617375f, 0.0016066341530809002f, -0.0003739604837923475f, 0.00079809622921034936f,
-    0.0044230778883278359f, 0.0036106420351344677f, -0.035461502884809683f, 0.002415172076951451f,
-    0.0052753238789236883f, -0.11948572954709594f, -0.091440199526795107f, 0.2041880525479482f,
-    -0.00018698024189617375f, 0.00079809622921034936f, -3.9810137402482987e-05f, 0.0080735300608647861f,
-    -0.035461502884809683f, -0.10893788060537817f, -0.052846820564776478f, 0.026008096120900694f,
-    0.38821228994749735f, 0.44721200567393443f, 0.49654624275972403f, 0.058999715726436898f,
-    0.54953649593239795f, -9.8970701641794641f, 0.00080853792387055082f, -0.003650452172536948f,
-    -0.038593378962018636f, -0.066638908982319486f, 0.17817995642704751f, 0.32921257422106043f,
-    0.32921257422106043f, -0.052990253172673585f, -1.0212585128092724f, -2.0425170256185474f,
-    -2.3615857840815804f, -1.0212585128092724f, -2.3615857840815804f, 34.514872303296286f,
-    -0.00018698024189617375f, 0.00079809622921034936f, -0.0003739604837923475f, 0.002415172076951451f,
-    0.0080735300608647861f, -3.9810137402482147e-05f, -0.035461502884809683f, 0.00079809622921034958f,
-    0.0052753238789236866f, -0.052846820564776478f, -0.10893788060537817f, 0.026008096120900694f,
-    -0.00018698024189617375f, 0.0016066341530809002f, 0.0036106420351344677f, 0.0044230778883278359f,
-    -0.035461502884809683f, -0.091440199526795107f, -0.11948572954709594f, 0.2041880525479482f,
-    0.058999715726436898f, 0.44721200567393443f, 0.54953649593239795f, 0.38821228994749735f,
-    0.49654624275972403f, -9.8970701641794641f, 0.00080853792387055082f, -0.003650452172536948f,
-    -0.066638908982319486f, -0.038593378962018636f, 0.17817995642704751f, 0.32921257422106043f,
-    0.32921257422106043f, -0.052990253172673585f, -1.0212585128092724f, -2.0425170256185474f,
-    -2.3615857840815804f, -1.0212585128092724f, -2.3615857840815804f, 34.514872303296286f,
-    9.8358169414263093e-09f, 1.6883155533527807e-07f, 1.9671633882852619e-08f, 7.0750104584016685e-08f,
-    -1.6207346984676728e-05f, -2.7977469865860472e-06f, 2.4364974355818084e-05f, 2.6691300608653966e-07f,
-    -2.0380619072428078e-05f, -0.00031262459462390953f, -0.00018605247711031f, -0.00065075645611446277f,
-    9.8358169414263093e-09f, 7.0750104584016699e-08f, -9.2363279103393347e-06f, -9.7687660609234435e-06f,
-    2.4364974355818084e-05f, -0.00023080840467202624f, 2.2335830355172817e-05f, -0.0014120839600351898f,
-    0.0015842298617091508f, 0.0015268283720439421f, 0.010921926801330887f, -5.7401489665206706e-05f,
-    0.0059279653842445063f, -0.087922378529205855f, 9.8081450751261454e-08f, -6.438580923753285e-06f,
-    -0.00020838830746548279f, -0.00033496042497908239f, 0.00076132750392072688f, 0.0016416313513743569f,
-    0.0016416313513743571f, 0.0049939614170863827f, -0.0079112877500895455f, -0.015822575500179105f,
-    -0.030237842702928376f, -0.0079112877500895455f, -0.030237842702928376f, 0.20557898790104251f,
-    9.8358169414263093e-09f, 7.0750104584016699e-08f, 1.9671633882852619e-08f, 2.6691300608653955e-07f,
-    -9.7687660609234435e-06f, -9.2363279103393364e-06f, 2.4364974355818084e-05f, 7.0750104584016712e-08f,
-    -2.0380619072428078e-05f, 2.2335830355172817e-05f, -0.00023080840467202624f, -0.0014120839600351898f,
-    9.8358169414263093e-09f, 1.6883155533527807e-07f, -2.7977469865860472e-06f, -1.6207346984676728e-05f,
-    2.4364974355818084e-05f, -0.00018605247711031f, -0.00031262459462390953f, -0.00065075645611446277f,
-    -5.7401489665206706e-05f, 0.0015268283720439421f, 0.0059279653842445063f, 0.0015842298617091508f,
-    0.010921926801330887f, -0.087922378529205855f, 9.8081450751261454e-08f, -6.438580923753285e-06f,
-    -0.00033496042497908239f, -0.00020838830746548279f, 0.00076132750392072688f, 0.0016416313513743571f,
-    0.0016416313513743569f, 0.0049939614170863827f, -0.0079112877500895455f, -0.015822575500179105f,
-    -0.030237842702928376f, -0.0079112877500895455f, -0.030237842702928376f, 0.20557898790104251f,
-};
 
 const char* const kn_g1_0_w10_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w10_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w10_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w10_coef[160] = {
-    -0.00018632937018179689f, 0.0015997824613818864f, -0.00037265874036359389f, 0.00079321033734630576f,
-    0.0044476828502261869f, 0.0036141417484107838f, -0.035389771801180865f, 0.0024063545854174674f,
-    0.0053028526706619247f, -0.11948624530143356f, -0.09141030828239928f, 0.20369092166532779f,
-    -0.00018632937018179689f, 0.00079321033734630576f, -2.1628718620354002e-05f, 0.0080834533172573254f,
-    -0.035389771801180865f, -0.10899524066372375f, -0.052843366625655239f, 0.025658437778901248f,
-    0.38864832509426395f, 0.4477492698948855f, 0.4986247716516386f, 0.059100944800621821f,
-    0.55043076709895289f, -9.89072858143847f, 0.00080657212403558072f, -0.0036357704670311377f,
-    -0.038566941656744042f, -0.066642878675778353f, 0.17803248388642659f, 0.32954738029364211f,
-    0.32954738029364211f, -0.051805995447314068f, -1.0235858945310381f, -2.0471717890620749f,
-    -2.3667770272742996f, -1.0235858945310381f, -2.3667770272742996f, 34.505134267675359f,
-    -0.00018632937018179689f, 0.00079321033734630576f, -0.00037265874036359389f, 0.0024063545854174674f,
-    0.0080834533172573254f, -2.1628718620353955e-05f, -0.035389771801180865f, 0.00079321033734630565f,
-    0.0053028526706619247f, -0.052843366625655239f, -0.10899524066372375f, 0.025658437778901248f,
-    -0.00018632937018179689f, 0.0015997824613818864f, 0.0036141417484107838f, 0.0044476828502261869f,
-    -0.035389771801180865f, -0.09141030828239928f, -0.11948624530143356f, 0.20369092166532779f,
-    0.059100944800621821f, 0.4477492698948855f, 0.55043076709895289f, 0.38864832509426395f,
-    0.4986247716516386f, -9.89072858143847f, 0.00080657212403558072f, -0.0036357704670311377f,
-    -0.066642878675778353f, -0.038566941656744042f, 0.17803248388642659f, 0.32954738029364211f,
-    0.32954738029364211f, -0.051805995447314068f, -1.0235858945310381f, -2.0471717890620749f,
-    -2.3667770272742996f, -1.0235858945310381f, -2.3667770272742996f, 34.505134267675359f,
-    9.8347022416011706e-09f, 1.6784628898126924e-07f, 1.9669404483202338e-08f, 7.0200358022036285e-08f,
-    -1.6206245705551059e-05f, -2.7958094804704125e-06f, 2.43513248011712e-05f, 2.6549221994050195e-07f,
-    -2.0385544258369959e-05f, -0.00031214192781061766f, -0.00018545707683675569f, -0.00065042696465488815f,
-    9.8347022416011706e-09f, 7.0200358022036259e-08f, -9.2311376722617373e-06f, -9.7709175137597312e-06f,
-    2.43513248011712e-05f, -0.00023084651671834191f, 2.2523185229381733e-05f, -0.001412016744306253f,
-    0.0015873024462663766f, 0.0015303399169461895f, 0.010929222344230088f, -5.6962529320186689e-05f,
-    0.0059305247771787462f, -0.087865182243127324f, 9.7645930959232834e-08f, -6.4353281917913273e-06f,
-    -0.00020798026206613748f, -0.0003346651130399995f, 0.00076158977965136508f, 0.0016442649755865632f,
-    0.0016442649755865632f, 0.0049986975670513432f, -0.0079330468131341356f, -0.015866093626268261f,
-    -0.030282781814390158f, -0.0079330468131341356f, -0.030282781814390158f, 0.20542469586779177f,
-    9.8347022416011706e-09f, 7.0200358022036259e-08f, 1.9669404483202338e-08f, 2.6549221994050195e-07f,
-    -9.7709175137597312e-06f, -9.2311376722617356e-06f, 2.43513248011712e-05f, 7.0200358022036259e-08f,
-    -2.0385544258369955e-05f, 2.2523185229381733e-05f, -0.00023084651671834191f, -0.001412016744306253f,
-    9.8347022416011706e-09f, 1.6784628898126924e-07f, -2.7958094804704125e-06f, -1.6206245705551059e-05f,
-    2.43513248011712e-05f, -0.00018545707683675569f, -0.00031214192781061766f, -0.00065042696465488815f,
-    -5.6962529320186689e-05f, 0.0015303399169461895f, 0.0059305247771787462f, 0.0015873024462663766f,
-    0.010929222344230088f, -0.087865182243127324f, 9.7645930959232834e-08f, -6.4353281917913273e-06f,
-    -0.0003346651130399995f, -0.00020798026206613748f, 0.00076158977965136508f, 0.0016442649755865632f,
-    0.0016442649755865632f, 0.0049986975670513432f, -0.0079330468131341356f, -0.015866093626268261f,
-    -0.030282781814390158f, -0.0079330468131341356f, -0.030282781814390158f, 0.20542469586779177f,
-};
 
 const char* const kn_g1_0_w11_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g1_0_w11_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g1_0_w11_reflections[] = {1, 0};
-alignas(64) const float kn_g1_0_w11_coef[160] = {
-    -0.00018573555462058014f, 0.0015935788784862419f, -0.00037147110924116023f, 0.00078879167879189612f,
-    0.0044697685021113402f, 0.0036172832558627526f, -0.035324231613155219f, 0.0023983660781805873f,
-    0.0053275340228119356f, -0.11948620077529953f, -0.091382692867278875f, 0.20324148907112455f,
-    -0.00018573555462058014f, 0.00078879167879189612f, -5.2802744519965739e-06f, 0.0080923320324260903f,
-    -0.035324231613155219f, -0.10904720611738399f, -0.052840190301342606f, 0.025341905702753464f,
-    0.38904920646639418f, 0.44824346860179709f, 0.50050622516706134f, 0.059194262135403061f,
-    0.5512470968137223f, -9.8849249305267577f, 0.00080478719969434565f, -0.0036225635303147484f,
-    -0.038542502565936249f, -0.066646010473956907f, 0.17789958336837108f, 0.32985494433099111f,
-    0.32985494433099111f, -0.050740871646660746f, -1.0257214098351786f, -2.0514428196703562f,
-    -2.3714938857437975f, -1.0257214098351786f, -2.3714938857437975f, 34.496570030922037f,
-    -0.00018573555462058014f, 0.00078879167879189612f, -0.00037147110924116023f, 0.0023983660781805873f,
-    0.0080923320324260903f, -5.2802744519965739e-06f, -0.035324231613155219f, 0.00078879167879189612f,
-    0.0053275340228119356f, -0.052840190301342606f, -0.10904720611738399f, 0.025341905702753464f,
-    -0.00018573555462058014f, 0.0015935788784862419f, 0.0036172832558627526f, 0.0044697685021113402f,
-    -0.035324231613155219f, -0.091382692867278875f, -0.11948620077529953f, 0.20324148907112455f,
-    0.059194262135403061f, 0.44824346860179709f, 0.5512470968137223f, 0.38904920646639418f,
-    0.50050622516706134f, -9.8849249305267577f, 0.00080478719969434565f, -0.0036225635303147484f,
-    -0.066646010473956907f, -0.038542502565936249f, 0.17789958336837108f, 0.32985494433099111f,
-    0.32985494433099111f, -0.050740871646660746f, -1.0257214098351786f, -2.0514428196703562f,
-    -2.3714938857437975f, -1.0257214098351786f, -2.3714938857437975f, 34.496570030922037f,
-    9.8334473582905804e-09f, 1.6695763961572473e-07f, 1.9666894716581161e-08f, 6.9703162255782553e-08f,
-    -1.6205111670968674e-05f, -2.7939271199757848e-06f, 2.4338796331845588e-05f, 2.6421211697566682e-07f,
-    -2.0389998709181988e-05f, -0.00031170174660373262f, -0.0001849132097246193f, -0.00065011831439876569f,
-    9.8334473582905804e-09f, 6.9703162255782553e-08f, -9.2262975127795807e-06f, -9.7727412781648771e-06f,
-    2.4338796331845588e-05f, -0.00023088291282910949f, 2.2694160929117146e-05f, -0.0014119526530871585f,
-    0.0015901149093939795f, 0.0015335530668004773f, 0.01093589321352709f, -5.6561842593503443e-05f,
-    0.0059329037073142469f, -0.087812857811904788f, 9.7254477359942179e-08f, -6.4323703928037985e-06f,
-    -0.00020760737065373639f, -0.00033439590753284968f, 0.00076183433868839284f, 0.0016466767519874833f,
-    0.0016466767519874833f, 0.0050029895062128453f, -0.0079529823670829603f, -0.015905964734165917f,
-    -0.030323837191211993f, -0.0079529823670829603f, -0.030323837191211993f, 0.20528657661901301f,
-    9.8334473582905804e-09f, 6.9703162255782553e-08f, 1.9666894716581161e-08f, 2.6421211697566693e-07f,
-    -9.7727412781648771e-06f, -9.2262975127795807e-06f, 2.4338796331845588e-05f, 6.9703162255782527e-08f,
-    -2.0389998709181988e-05f, 2.2694160929117146e-05f, -0.00023088291282910949f, -0.0014119526530871585f,
-    9.8334473582905804e-09f, 1.6695763961572473e-07f, -2.7939271199757848e-06f, -1.6205111670968674e-05f,
-    2.4338796331845588e-05f, -0.0001849132097246193f, -0.00031170174660373262f, -0.00065011831439876569f,
-    -5.6561842593503443e-05f, 0.0015335530668004773f, 0.0059329037073142469f, 0.0015901149093939795f,
-    0.01093589321352709f, -0.087812857811904788f, 9.7254477359942179e-08f, -6.4323703928037985e-06f,
-    -0.00033439590753284968f, -0.00020760737065373639f, 0.00076183433868839284f, 0.0016466767519874833f,
-    0.0016466767519874833f, 0.0050029895062128453f, -0.0079529823670829603f, -0.015905964734165917f,
-    -0.030323837191211993f, -0.0079529823670829603f, -0.030323837191211993f, 0.20528657661901301f,
-};
 
 const char* const kn_g2_0_w00_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w00_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w00_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w00_coef[160] = {
-    -1.1256053101740075e-05f, 0.00020015052930101102f, -2.2512106203480154e-05f, 0.00011905260890305479f,
-    0.0010976747215695058f, 0.00082224879514701814f, -0.0064701850894698871f, 0.00028124844969896725f,
-    0.0012557002872684638f, -0.052151046097315232f, -0.035763276980247921f, 0.073296978252587616f,
-    -1.1256053101740075e-05f, 0.00011905260890305479f, 0.00011740036072352807f, 0.0018025231559929955f,
-    -0.0064701850894698871f, -0.052176170233605275f, -0.019400631999470667f, 0.022215383914119244f,
-    0.27711481542101857f, 0.32421780638316788f, 0.48489867698490496f, 0.047102990962149385f,
-    0.37369357851296092f, -5.1390057491069161f, 8.1097920397956227e-05f, -0.00070484843442348969f,
-    -0.01636264498077725f, -0.032750414097844557f, 0.051081594338468359f, 0.23001182445886917f,
-    0.230011824458869f, 0.11120509847194399f, 0.66096463465393984f, 1.3219292693078775f,
-    0.28885242215340901f, 0.66096463465393984f, 0.28885242215340901f, 40.893471260240041f,
-    -1.1256053101740075e-05f, 0.00011905260890305479f, -2.2512106203480154e-05f, 0.00028124844969896725f,
-    0.0018025231559929955f, 0.0001174003607235281f, -0.0064701850894698871f, 0.00011905260890305479f,
-    0.0012557002872684636f, -0.019400631999470667f, -0.052176170233605275f, 0.022215383914119244f,
-    -1.1256053101740075e-05f, 0.00020015052930101102f, 0.00082224879514701814f, 0.0010976747215695058f,
-    -0.0064701850894698871f, -0.035763276980247921f, -0.052151046097315232f, 0.073296978252587616f,
-    0.047102990962149385f, 0.32421780638316788f, 0.37369357851296092f, 0.27711481542101857f,
-    0.48489867698490496f, -5.1390057491069161f, 8.1097920397956227e-05f, -0.00070484843442348969f,
-    -0.032750414097844557f, -0.01636264498077725f, 0.051081594338468359f, 0.230011824458869f,
-    0.23001182445886917f, 0.11120509847194399f, 0.66096463465393984f, 1.3219292693078775f,
-    0.28885242215340901f, 0.66096463465393984f, 0.28885242215340901f, 40.893471260240041f,
-    1.9661226412523039e-09f, 4.6791641251866055e-08f, 3.9322452825046078e-09f, 2.2129103029343364e-08f,
-    -8.8496103069769693e-06f, -2.0122712869777208e-06f, 4.1189103410835714e-06f, 7.1454179474388756e-08f,
-    -9.6593741678183043e-06f, -0.00020006616194393533f, -0.00013046878498501998f, -0.0001561053015638927f,
-    1.9661226412523039e-09f, 2.2129103029343364e-08f, -6.0275751591579165e-06f, -4.8343064347967758e-06f,
-    4.1189103410835714e-06f, -0.00015155016428467072f, -1.2355410366840003e-05f, -0.00036437200774032505f,
-    0.0021696843080270165f, 0.0025421794539003261f, 0.0089002153680668977f, 0.00037249514587331091f,
-    0.0040289981789932514f, -0.050196218085953925f, 2.4662538222522688e-08f, -4.0153038721801927e-06f,
-    -0.00011811337461817995f, -0.00018771075157709527f, 0.00020826670617643233f, 0.0017971891621537054f,
-    0.0017971891621537046f, 0.0048712171890736462f, 0.0041000617147328288f, 0.008200123429465642f,
-    -0.014343496049652986f, 0.0041000617147328288f, -0.014343496049652986f, 0.20484460478637168f,
-    1.9661226412523039e-09f, 2.2129103029343364e-08f, 3.9322452825046078e-09f, 7.1454179474388756e-08f,
-    -4.8343064347967758e-06f, -6.0275751591579165e-06f, 4.1189103410835714e-06f, 2.2129103029343358e-08f,
-    -9.6593741678183077e-06f, -1.2355410366840003e-05f, -0.00015155016428467072f, -0.00036437200774032505f,
-    1.9661226412523039e-09f, 4.6791641251866055e-08f, -2.0122712869777208e-06f, -8.8496103069769693e-06f,
-    4.1189103410835714e-06f, -0.00013046878498501998f, -0.00020006616194393533f, -0.0001561053015638927f,
-    0.00037249514587331091f, 0.0025421794539003261f, 0.0040289981789932514f, 0.0021696843080270165f,
-    0.0089002153680668977f, -0.050196218085953925f, 2.4662538222522688e-08f, -4.0153038721801927e-06f,
-    -0.00018771075157709527f, -0.00011811337461817995f, 0.00020826670617643233f, 0.0017971891621537046f,
-    0.0017971891621537054f, 0.0048712171890736462f, 0.0041000617147328288f, 0.008200123429465642f,
-    -0.014343496049652986f, 0.0041000617147328288f, -0.014343496049652986f, 0.20484460478637168f,
-};
 
 const char* const kn_g2_0_w01_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w01_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w01_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w01_coef[160] = {
-    -1.1253115500752565e-05f, 0.00019663327749771435f, -2.2506231001505126e-05f, 0.0001161705854212582f,
-    0.001132151676532567f, 0.00082567476898018604f, -0.0064682282029865385f, 0.0002770959695741704f,
-    0.0012976953741131556f, -0.052284200783603511f, -0.035947523628068641f, 0.072267802996156608f,
-    -1.1253115500752565e-05f, 0.00011617058542125826f, 0.00014093320997179363f, 0.0018168932355409598f,
-    -0.0064682282029865385f, -0.052160395768197039f, -0.01948704145712727f, 0.021521038687410062f,
-    0.2781787633833786f, 0.3254003811750118f, 0.48918805488615175f, 0.047221617791633162f,
-    0.37421763096568372f, -5.138705144142766f, 8.0462692076456083e-05f, -0.00068474155900839296f,
-    -0.016460482170941364f, -0.032797159326476241f, 0.050746764308746528f, 0.23095714559174529f,
-    0.23095714559174529f, 0.11497042392046802f, 0.62659244809500014f, 1.2531848961900005f,
-    0.20368288265022616f, 0.62659244809500014f, 0.20368288265022616f, 40.70385984688069f,
-    -1.1253115500752565e-05f, 0.00011617058542125826f, -2.2506231001505126e-05f, 0.0002770959695741704f,
-    0.0018168932355409598f, 0.00014093320997179374f, -0.0064682282029865385f, 0.0001161705854212582f,
-    0.0012976953741131556f, -0.01948704145712727f, -0.052160395768197039f, 0.021521038687410062f,
-    -1.1253115500752565e-05f, 0.00019663327749771435f, 0.00082567476898018604f, 0.001132151676532567f,
-    -0.0064682282029865385f, -0.035947523628068641f, -0.052284200783603511f, 0.072267802996156608f,
-    0.047221617791633162f, 0.3254003811750118f, 0.37421763096568372f, 0.2781787633833786f,
-    0.48918805488615175f, -5.138705144142766f, 8.0462692076456083e-05f, -0.00068474155900839296f,
-    -0.032797159326476241f, -0.016460482170941364f, 0.050746764308746528f, 0.23095714559174529f,
-    0.23095714559174529f, 0.11497042392046802f, 0.62659244809500014f, 1.2531848961900005f,
-    0.20368288265022616f, 0.62659244809500014f, 0.20368288265022616f, 40.70385984688069f,
-    1.9330036883986081e-09f, 4.5166667448229229e-08f, 3.8660073767972161e-09f, 2.0963077478006886e-08f,
-    -8.8377088739602859e-06f, -2.0147519738409249e-06f, 4.0983543870549862e-06f, 6.9370257418451691e-08f,
-    -9.640481706426159e-06f, -0.00019972892599395839f, -0.00013021165440810724f, -0.00015783153134901282f,
-    1.9330036883986081e-09f, 2.0963077478006843e-08f, -6.0201840676534871e-06f, -4.8322767801477237e-06f,
-    4.0983543870549862e-06f, -0.00015130162066924693f, -1.2267077497544401e-05f, -0.00036555007809092465f,
-    0.0021679389973079774f, 0.0025363850110551511f, 0.0088809215844566081f, 0.00036844601374717286f,
-    0.0040128694781095603f, -0.050183041688327046f, 2.4203589970222396e-08f, -4.0054320938125639e-06f,
-    -0.0001179445769105628f, -0.00018746184849641399f, 0.00020771854674191169f, 0.0017994929835608035f,
-    0.0017994929835608035f, 0.0048680521063470469f, 0.0038122229607087826f, 0.0076244459214175643f,
-    -0.015021114188766341f, 0.0038122229607087826f, -0.015021114188766341f, 0.20290004316754154f,
-    1.9330036883986081e-09f, 2.0963077478006843e-08f, 3.8660073767972161e-09f, 6.9370257418451717e-08f,
-    -4.8322767801477237e-06f, -6.0201840676534854e-06f, 4.0983543870549862e-06f, 2.0963077478006876e-08f,
-    -9.640481706426159e-06f, -1.2267077497544401e-05f, -0.00015130162066924693f, -0.00036555007809092465f,
-    1.9330036883986081e-09f, 4.5166667448229229e-08f, -2.0147519738409249e-06f, -8.8377088739602859e-06f,
-    4.0983543870549862e-06f, -0.00013021165440810724f, -0.00019972892599395839f, -0.00015783153134901282f,
-    0.00036844601374717286f, 0.0025363850110551511f, 0.0040128694781095603f, 0.0021679389973079774f,
-    0.0088809215844566081f, -0.050183041688327046f, 2.4203589970222396e-08f, -4.0054320938125639e-06f,
-    -0.00018746184849641399f, -0.0001179445769105628f, 0.00020771854674191169f, 0.0017994929835608035f,
-    0.0017994929835608035f, 0.0048680521063470469f, 0.0038122229607087826f, 0.0076244459214175643f,
-    -0.015021114188766341f, 0.0038122229607087826f, -0.015021114188766341f, 0.20290004316754154f,
-};
 
 const char* const kn_g2_0_w02_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w02_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w02_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w02_coef[160] = {
-    -1.1245905540635699e-05f, 0.00019366702039650563f, -2.2491811081271396e-05f, 0.00011374783454807779f,
-    0.0011602653063935849f, 0.00082841704548206768f, -0.006465011840397163f, 0.00027358620624493338f,
-    0.0013318809479926348f, -0.052391369838256437f, -0.036097942960354124f, 0.071407272047196726f,
-    -1.1245905540635699e-05f, 0.00011374783454807781f, 0.00016023261931246842f, 0.0018284497325631852f,
-    -0.006465011840397163f, -0.052145322412511033f, -0.019558468656706435f, 0.020939540535422661f,
-    0.27908254670640892f, 0.32640759321392265f, 0.49276038563484204f, 0.047325046507513478f,
-    0.37468821552833176f, -5.1380224859815069f, 7.9919185848427812e-05f, -0.00066818442616959966f,
-    -0.016539474303647685f, -0.032832901181549988f, 0.050467731511774062f, 0.23175750019889552f,
-    0.23175750019889546f, 0.11807217010651017f, 0.59782219648592339f, 1.1956443929718459f,
-    0.13263891666670169f, 0.59782219648592339f, 0.13263891666670169f, 40.54776027789822f,
-    -1.1245905540635699e-05f, 0.00011374783454807781f, -2.2491811081271396e-05f, 0.00027358620624493338f,
-    0.0018284497325631852f, 0.00016023261931246837f, -0.006465011840397163f, 0.00011374783454807779f,
-    0.0013318809479926344f, -0.019558468656706435f, -0.052145322412511033f, 0.020939540535422661f,
-    -1.1245905540635699e-05f, 0.00019366702039650563f, 0.00082841704548206768f, 0.0011602653063935849f,
-    -0.006465011840397163f, -0.036097942960354124f, -0.052391369838256437f, 0.071407272047196726f,
-    0.047325046507513478f, 0.32640759321392265f, 0.37468821552833176f, 0.27908254670640892f,
-    0.49276038563484204f, -5.1380224859815069f, 7.9919185848427812e-05f, -0.00066818442616959966f,
-    -0.032832901181549988f, -0.016539474303647685f, 0.050467731511774062f, 0.23175750019889546f,
-    0.23175750019889552f, 0.11807217010651017f, 0.59782219648592339f, 1.1956443929718459f,
-    0.13263891666670169f, 0.59782219648592339f, 0.13263891666670169f, 40.54776027789822f,
-    1.9055445979314904e-09f, 4.3804301221774447e-08f, 3.8110891958629807e-09f, 1.9986909048307463e-08f,
-    -8.8274380535775598e-06f, -2.0165288362521991e-06f, 4.0815459849818456e-06f, 6.7621693395241475e-08f,
-    -9.624809591742739e-06f, -0.0001994234696132247f, -0.00012996746048468631f, -0.00015921814195518069f,
-    1.9055445979314904e-09f, 1.9986909048307427e-08f, -6.0135376791601664e-06f, -4.8304292106695874e-06f,
-    4.0815459849818456e-06f, -0.0001510953332352688f, -1.2183314978192068e-05f, -0.00036650919195394406f,
-    0.0021668021872429722f, 0.0025319371037443345f, 0.0088653262076285808f, 0.00036513491650136149f,
-    0.0039997456197059696f, -0.050168364796927364f, 2.3817392173467034e-08f, -3.9970088429079699e-06f,
-    -0.00011778414550649425f, -0.00018724015463503262f, 0.00020729104999876329f, 0.0018016672707416113f,
-    0.0018016672707416113f, 0.0048655805879226112f, 0.0035694627869842397f, 0.007138925573968476f,
-    -0.015590969154811982f, 0.0035694627869842397f, -0.015590969154811982f, 0.20128655180892904f,
-    1.9055445979314904e-09f, 1.9986909048307427e-08f, 3.8110891958629807e-09f, 6.7621693395241475e-08f,
-    -4.8304292106695874e-06f, -6.0135376791601673e-06f, 4.0815459849818456e-06f, 1.998690904830745e-08f,
-    -9.6248095917427406e-06f, -1.2183314978192068e-05f, -0.0001510953332352688f, -0.00036650919195394406f,
-    1.9055445979314904e-09f, 4.3804301221774447e-08f, -2.0165288362521991e-06f, -8.8274380535775598e-06f,
-    4.0815459849818456e-06f, -0.00012996746048468631f, -0.0001994234696132247f, -0.00015921814195518069f,
-    0.00036513491650136149f, 0.0025319371037443345f, 0.0039997456197059696f, 0.0021668021872429722f,
-    0.0088653262076285808f, -0.050168364796927364f, 2.3817392173467034e-08f, -3.9970088429079699e-06f,
-    -0.00018724015463503262f, -0.00011778414550649425f, 0.00020729104999876329f, 0.0018016672707416113f,
-    0.0018016672707416113f, 0.0048655805879226112f, 0.0035694627869842397f, 0.007138925573968476f,
-    -0.015590969154811982f, 0.0035694627869842397f, -0.015590969154811982f, 0.20128655180892904f,
-};
 
 const char* const kn_g2_0_w03_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w03_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w03_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w03_coef[160] = {
-    -1.1236255184327554e-05f, 0.00019113606804490498f, -2.2472510368655105e-05f, 0.00011168632574233178f,
-    0.0011835671112272791f, 0.00083065188524445008f, -0.0064611072615596643f, 0.00027058581034747819f,
-    0.0013601712697026527f, -0.052479128779615823f, -0.03622266840625947f, 0.070678259127732068f,
-    -1.1236255184327554e-05f, 0.00011168632574233178f, 0.00017631106750745786f, 0.0018379079289642718f,
-    -0.0064611072615596643f, -0.052131291192455215f, -0.019618370445742488f, 0.02044618553297315f,
-    0.27986037117292173f, 0.32727669795006198f, 0.49577925203881518f, 0.047416326777140236f,
-    0.37511211236791048f, -5.1371211719155907f, 7.94497423025732e-05f, -0.00065434081773699216f,
-    -0.016604297960516993f, -0.032860758333873336f, 0.050232073594758911f, 0.23244404439578142f,
-    0.23244404439578148f, 0.12066713967090476f, 0.57341900719299221f, 1.1468380143859829f,
-    0.07255980648780036f, 0.57341900719299221f, 0.07255980648780036f, 40.417313358942849f,
-    -1.1236255184327554e-05f, 0.00011168632574233178f, -2.2472510368655105e-05f, 0.00027058581034747819f,
-    0.0018379079289642718f, 0.00017631106750745786f, -0.0064611072615596643f, 0.00011168632574233178f,
-    0.0013601712697026527f, -0.019618370445742488f, -0.052131291192455208f, 0.02044618553297315f,
-    -1.1236255184327554e-05f, 0.00019113606804490498f, 0.00083065188524445008f, 0.0011835671112272791f,
-    -0.0064611072615596643f, -0.03622266840625947f, -0.052479128779615823f, 0.070678259127732068f,
-    0.047416326777140236f, 0.32727669795006198f, 0.37511211236791048f, 0.27986037117292173f,
-    0.49577925203881518f, -5.1371211719155907f, 7.94497423025732e-05f, -0.00065434081773699216f,
-    -0.032860758333873336f, -0.016604297960516993f, 0.050232073594758911f, 0.23244404439578148f,
-    0.23244404439578142f, 0.12066713967090476f, 0.57341900719299221f, 1.1468380143859829f,
-    0.07255980648780036f, 0.57341900719299221f, 0.07255980648780036f, 40.417313358942849f,
-    1.8824441154638082e-09f, 4.2647519234827247e-08f, 3.7648882309276156e-09f, 1.9158982235087523e-08f,
-    -8.8184894699745438e-06f, -2.0178115180297622e-06f, 4.0675714558400027e-06f, 6.6136056234566977e-08f,
-    -9.6116148481372101e-06f, -0.00019914698875919619f, -0.00012973851944681351f, -0.00016035054398603758f,
-    1.8824441154638082e-09f, 1.9158982235087523e-08f, -6.0075525737821169e-06f, -4.8287484142221874e-06f,
-    4.0675714558400027e-06f, -0.00015092189959468386f, -1.2104960969918337e-05f, -0.00036730275867810213f,
-    0.0021660836140885756f, 0.0025284692003980998f, 0.0088525166203585522f, 0.0003623855863095234f,
-    0.0039888959401421197f, -0.050153189388558964f, 2.3488536999739733e-08f, -3.9897410557523538e-06f,
-    -0.00011763355847689519f, -0.00018704202778927783f, 0.00020695221469206452f, 0.0018036980277790517f,
-    0.0018036980277790521f, 0.0048636206802164326f, 0.0033622297375465668f, 0.0067244594750931188f,
-    -0.016076267059878399f, 0.0033622297375465668f, -0.016076267059878399f, 0.19992854696180229f,
-    1.8824441154638082e-09f, 1.9158982235087523e-08f, 3.7648882309276156e-09f, 6.6136056234566977e-08f,
-    -4.8287484142221874e-06f, -6.0075525737821169e-06f, 4.0675714558400027e-06f, 1.9158982235087513e-08f,
-    -9.6116148481372101e-06f, -1.2104960969918337e-05f, -0.00015092189959468386f, -0.00036730275867810213f,
-    1.8824441154638082e-09f, 4.2647519234827247e-08f, -2.0178115180297622e-06f, -8.8184894699745438e-06f,
-    4.0675714558400027e-06f, -0.00012973851944681351f, -0.00019914698875919619f, -0.00016035054398603758f,
-    0.0003623855863095234f, 0.0025284692003980998f, 0.0039888959401421197f, 0.0021660836140885756f,
-    0.0088525166203585522f, -0.050153189388558964f, 2.3488536999739733e-08f, -3.9897410557523538e-06f,
-    -0.00018704202778927783f, -0.00011763355847689519f, 0.00020695221469206452f, 0.0018036980277790521f,
-    0.0018036980277790517f, 0.0048636206802164326f, 0.0033622297375465668f, 0.0067244594750931188f,
-    -0.016076267059878399f, 0.0033622297375465668f, -0.016076267059878399f, 0.19992854696180229f,
-};
 
 const char* const kn_g2_0_w04_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w04_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w04_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w04_coef[160] = {
-    -1.1225275303828329e-05f, 0.00018895460699284582f, -2.2450550607656661e-05f, 0.00010991377976938105f,
-    0.0012031476255145964f, 0.00083250112266698663f, -0.0064568570157383254f, 0.00026799543421631068f,
-    0.0013839094040168714f, -0.05255203632457172f, -0.036327441609838126f, 0.070053741155672603f,
-    -1.1225275303828329e-05f, 0.000109913779769381f, 0.00018988472434533396f, 0.0018457640238362493f,
-    -0.0064568570157383254f, -0.052118409391155786f, -0.019669219961688602f, 0.020022962632221256f,
-    0.28053728686765239f, 0.3280350340271983f, 0.49836201970371924f, 0.0474977471595453f,
-    0.37549545328540934f, -5.1361004824162375f, 7.9040827223464833e-05f, -0.00064261639832165326f,
-    -0.016658221648149514f, -0.032882816362883122f, 0.050030778523451336f, 0.23303953970810726f,
-    0.23303953970810715f, 0.12286656641830945f, 0.55248872676559069f, 1.1049774535311765f,
-    0.02116471251723695f, 0.55248872676559069f, 0.02116471251723695f, 40.30692630307999f,
-    -1.1225275303828329e-05f, 0.000109913779769381f, -2.2450550607656661e-05f, 0.00026799543421631073f,
-    0.0018457640238362493f, 0.00018988472434533347f, -0.0064568570157383254f, 0.00010991377976938101f,
-    0.0013839094040168716f, -0.019669219961688602f, -0.052118409391155786f, 0.020022962632221256f,
-    -1.1225275303828329e-05f, 0.00018895460699284582f, 0.00083250112266698663f, 0.0012031476255145964f,
-    -0.0064568570157383254f, -0.036327441609838126f, -0.05255203632457172f, 0.070053741155672603f,
-    0.0474977471595453f, 0.3280350340271983f, 0.37549545328540934f, 0.28053728686765239f,
-    0.49836201970371924f, -5.1361004824162375f, 7.9040827223464833e-05f, -0.00064261639832165326f,
-    -0.032882816362883122f, -0.016658221648149514f, 0.050030778523451336f, 0.23303953970810715f,
-    0.23303953970810726f, 0.12286656641830945f, 0.55248872676559069f, 1.1049774535311765f,
-    0.02116471251723695f, 0.55248872676559069f, 0.02116471251723695f, 40.30692630307999f,
-    1.8627711013692595e-09f, 4.1654651044618588e-08f, 3.725542202738519e-09f, 1.8449001435297285e-08f,
-    -8.8106272221665189e-06f, -2.0187388068172494e-06f, 4.0557908747454787e-06f, 6.4860300653939905e-08f,
-    -9.6003666471634099e-06f, -0.00019889640063887641f, -0.0001295252459933818f, -0.0001612881834726382f,
-    1.8627711013692595e-09f, 1.8449001435297288e-08f, -6.0021489903523722e-06f, -4.8272170386313956e-06f,
-    4.0557908747454787e-06f, -0.00015077446226270525f, -1.2032152971716263e-05f, -0.00036796826664871665f,
-    0.0021656593459663063f, 0.0025257330973670607f, 0.008841854267689353f, 0.00036007375140075437f,
-    0.0039798069989874004f, -0.050138078648282791f, 2.3205649609321297e-08f, -3.9834101835351216e-06f,
-    -0.00011749309302166553f, -0.00018686424766716018f, 0.00020668008317607843f, 0.0018055855945655532f,
-    0.0018055855945655526f, 0.0048620472687019483f, 0.0031835092880367218f, 0.0063670185760734202f,
-    -0.016493978187290762f, 0.0031835092880367218f, -0.016493978187290762f, 0.19877178114982738f,
-    1.8627711013692595e-09f, 1.8449001435297288e-08f, 3.725542202738519e-09f, 6.4860300653939892e-08f,
-    -4.8272170386313956e-06f, -6.0021489903523739e-06f, 4.0557908747454787e-06f, 1.8449001435297328e-08f,
-    -9.6003666471634082e-06f, -1.2032152971716263e-05f, -0.00015077446226270525f, -0.00036796826664871665f,
-    1.8627711013692595e-09f, 4.1654651044618588e-08f, -2.0187388068172494e-06f, -8.8106272221665189e-06f,
-    4.0557908747454787e-06f, -0.0001295252459933818f, -0.00019889640063887641f, -0.0001612881834726382f,
-    0.00036007375140075437f, 0.0025257330973670607f, 0.0039798069989874004f, 0.0021656593459663063f,
-    0.008841854267689353f, -0.050138078648282791f, 2.3205649609321297e-08f, -3.9834101835351216e-06f,
-    -0.00018686424766716018f, -0.00011749309302166553f, 0.00020668008317607843f, 0.0018055855945655526f,
-    0.0018055855945655532f, 0.0048620472687019483f, 0.0031835092880367218f, 0.0063670185760734202f,
-    -0.016493978187290762f, 0.0031835092880367218f, -0.016493978187290762f, 0.19877178114982738f,
-};
 
 const char* const kn_g2_0_w05_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w05_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w05_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w05_coef[160] = {
-    -1.1213647390192994e-05f, 0.00018705765671034482f, -2.2427294780385988e-05f, 0.00010837574041415507f,
-    0.0012197950893371044f, 0.00083405141233021006f, -0.006452468206383408f, 0.00026573957300653455f,
-    0.001404064499629798f, -0.052613347153417714f, -0.036416428488848754f, 0.069513567998215064f,
-    -1.1213647390192994e-05f, 0.00010837574041415507f, 0.00020147426671420404f, 0.0018523722349531107f,
-    -0.006452468206383408f, -0.052106671375470995f, -0.019712834046333092f, 0.019656420171407157f,
-    0.28113212927784842f, 0.32870319919160873f, 0.50059520598460638f, 0.047571069913760575f,
-    0.37584362772485169f, -5.1350214625533503f, 7.8681916296189722e-05f, -0.00063257714561600553f,
-    -0.016703594442515683f, -0.032900513107084625f, 0.04985714782680789f, 0.23356105936408778f,
-    0.23356105936408783f, 0.12475157825975497f, 0.5343665926041572f, 1.0687331852083166f,
-    -0.023236099908980457f, 0.5343665926041572f, -0.023236099908980457f, 40.212510494688729f,
-    -1.1213647390192994e-05f, 0.00010837574041415507f, -2.2427294780385988e-05f, 0.00026573957300653455f,
-    0.0018523722349531107f, 0.00020147426671420402f, -0.006452468206383408f, 0.00010837574041415508f,
-    0.0014040644996297983f, -0.019712834046333092f, -0.052106671375470995f, 0.019656420171407157f,
-    -1.1213647390192994e-05f, 0.00018705765671034482f, 0.00083405141233021006f, 0.0012197950893371044f,
-    -0.006452468206383408f, -0.036416428488848754f, -0.052613347153417714f, 0.069513567998215064f,
-    0.047571069913760575f, 0.32870319919160873f, 0.37584362772485169f, 0.28113212927784842f,
-    0.50059520598460638f, -5.1350214625533503f, 7.8681916296189722e-05f, -0.00063257714561600553f,
-    -0.032900513107084625f, -0.016703594442515683f, 0.04985714782680789f, 0.23356105936408783f,
-    0.23356105936408778f, 0.12475157825975497f, 0.5343665926041572f, 1.0687331852083166f,
-    -0.023236099908980457f, 0.5343665926041572f, -0.023236099908980457f, 40.212510494688729f,
-    1.8458410391118901e-09f, 4.0794511014580562e-08f, 3.6916820782237802e-09f, 1.7834362858874169e-08f,
-    -8.8036674472852988e-06f, -2.0194051422790566e-06f, 4.0457425432041052e-06f, 6.3754659170286986e-08f,
-    -9.5906751893607607e-06f, -0.00019866871729738278f, -0.00012932710446734866f, -0.00016207361290611179f,
-    1.8458410391118901e-09f, 1.7834362858874169e-08f, -5.9972545629307785e-06f, -4.8258180266335751e-06f,
-    4.0457425432041052e-06f, -0.00015064791171858592f, -1.1964686058517557e-05f, -0.0003685327852693048f,
-    0.0021654465059745419f, 0.0025235557745641166f, 0.0088328796894048718f, 0.00035810926858957496f,
-    0.0039721077454762162f, -0.050123342647984695f, 2.2960148155706393e-08f, -3.9778494206517228e-06f,
-    -0.00011736241840883113f, -0.00018670403123886525f, 0.00020645917236319282f, 0.0018073372373849665f,
-    0.0018073372373849665f, 0.0048607719439286582f, 0.0030280231059124445f, 0.0060560462118249064f,
-    -0.01685682163166867f, 0.0030280231059124445f, -0.01685682163166867f, 0.19777627993709915f,
-    1.8458410391118901e-09f, 1.7834362858874169e-08f, 3.6916820782237802e-09f, 6.3754659170286986e-08f,
-    -4.8258180266335751e-06f, -5.9972545629307802e-06f, 4.0457425432041052e-06f, 1.7834362858874215e-08f,
-    -9.590675189360759e-06f, -1.1964686058517557e-05f, -0.00015064791171858592f, -0.0003685327852693048f,
-    1.8458410391118901e-09f, 4.0794511014580562e-08f, -2.0194051422790566e-06f, -8.8036674472852988e-06f,
-    4.0457425432041052e-06f, -0.00012932710446734866f, -0.00019866871729738278f, -0.00016207361290611179f,
-    0.00035810926858957496f, 0.0025235557745641166f, 0.0039721077454762162f, 0.0021654465059745419f,
-    0.0088328796894048718f, -0.050123342647984695f, 2.2960148155706393e-08f, -3.9778494206517228e-06f,
-    -0.00018670403123886525f, -0.00011736241840883113f, 0.00020645917236319282f, 0.0018073372373849665f,
-    0.0018073372373849665f, 0.0048607719439286582f, 0.0030280231059124445f, 0.0060560462118249064f,
-    -0.01685682163166867f, 0.0030280231059124445f, -0.01685682163166867f, 0.19777627993709915f,
-};
 
 const char* const kn_g2_0_w06_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w06_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w06_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w06_coef[160] = {
-    -1.1201790825971084e-05f, 0.0001853951248357476f, -2.2403581651942169e-05f, 0.0001070304090300718f,
-    0.0012340929184055179f, 0.00083536590636676693f, -0.00644806576522258f, 0.00026375984064142335f,
-    0.0014213527698840669f, -0.052665443512219669f, -0.036492722933914507f, 0.069042402886981422f,
-    -1.1201790825971084e-05f, 0.0001070304090300718f, 0.00021146716056020455f, 0.0018579916642120803f,
-    -0.00644806576522258f, -0.05209601880647214f, -0.019750577649861753f, 0.01933630423190151f,
-    0.28165937051087003f, 0.32929704985967123f, 0.50254405326564999f, 0.047637679348800581f,
-    0.37616130601973763f, -5.133921771144375f, 7.8364715805675811e-05f, -0.00062389874580656137f,
-    -0.016742145284052747f, -0.032914865862357923f, 0.049706098655079918f, 0.23402169116206969f,
-    0.23402169116206956f, 0.12638274724591289f, 0.51854732746970655f, 1.0370946549394118f,
-    -0.061922437471524372f, 0.51854732746970655f, -0.061922437471524372f, 40.131007919577513f,
-    -1.1201790825971084e-05f, 0.0001070304090300718f, -2.2403581651942169e-05f, 0.00026375984064142335f,
-    0.0018579916642120803f, 0.00021146716056020447f, -0.00644806576522258f, 0.0001070304090300718f,
-    0.0014213527698840669f, -0.019750577649861753f, -0.052096018806472147f, 0.01933630423190151f,
-    -1.1201790825971084e-05f, 0.0001853951248357476f, 0.00083536590636676693f, 0.0012340929184055179f,
-    -0.00644806576522258f, -0.036492722933914507f, -0.052665443512219669f, 0.069042402886981422f,
-    0.047637679348800581f, 0.32929704985967123f, 0.37616130601973763f, 0.28165937051087003f,
-    0.50254405326564999f, -5.133921771144375f, 7.8364715805675811e-05f, -0.00062389874580656137f,
-    -0.032914865862357923f, -0.016742145284052747f, 0.049706098655079918f, 0.23402169116206956f,
-    0.23402169116206969f, 0.12638274724591289f, 0.51854732746970655f, 1.0370946549394118f,
-    -0.061922437471524372f, 0.51854732746970655f, -0.061922437471524372f, 40.131007919577513f,
-    1.8311391359954804e-09f, 4.004328299833176e-08f, 3.6622782719909599e-09f, 1.7297847155337919e-08f,
-    -8.7974645804493492e-06f, -2.0198763078918898e-06f, 4.0370849206880976e-06f, 6.278871884132559e-08f,
-    -9.5822475558823425e-06f, -0.00019846119665171207f, -0.00012914311146235079f, -0.00016273803074326151f,
-    1.8311391359954804e-09f, 1.7297847155337929e-08f, -5.9928052971244635e-06f, -4.8245355912167737e-06f,
-    4.0370849206880976e-06f, -0.00015053836873197917f, -1.1902198353256575e-05f, -0.00036901633586210343f,
-    0.0021653884249459672f, 0.002521813578718887f, 0.0088252543139073995f, 0.00035642515377291883f,
-    0.0039655235680712336f, -0.050109142832758594f, 2.274543584299385e-08f, -3.9729289892325721e-06f,
-    -0.00011724091310909426f, -0.00018655899829845548f, 0.00020627830511884196f, 0.0018089632711730493f,
-    0.0018089632711730484f, 0.0048597307458361702f, 0.0028917171897960277f, 0.0057834343795920545f,
-    -0.017174529692687714f, 0.0028917171897960277f, -0.017174529692687714f, 0.19691192287866421f,
-    1.8311391359954804e-09f, 1.7297847155337929e-08f, 3.6622782719909599e-09f, 6.2788718841325616e-08f,
-    -4.8245355912167737e-06f, -5.9928052971244635e-06f, 4.0370849206880976e-06f, 1.7297847155337919e-08f,
-    -9.5822475558823425e-06f, -1.1902198353256575e-05f, -0.00015053836873197917f, -0.00036901633586210343f,
-    1.8311391359954804e-09f, 4.004328299833176e-08f, -2.0198763078918898e-06f, -8.7974645804493492e-06f,
-    4.0370849206880976e-06f, -0.00012914311146235079f, -0.00019846119665171207f, -0.00016273803074326151f,
-    0.00035642515377291883f, 0.002521813578718887f, 0.0039655235680712336f, 0.0021653884249459672f,
-    0.0088252543139073995f, -0.050109142832758594f, 2.274543584299385e-08f, -3.9729289892325721e-06f,
-    -0.00018655899829845548f, -0.00011724091310909426f, 0.00020627830511884196f, 0.0018089632711730484f,
-    0.0018089632711730493f, 0.0048597307458361702f, 0.0028917171897960277f, 0.0057834343795920545f,
-    -0.017174529692687714f, 0.0028917171897960277f, -0.017174529692687714f, 0.19691192287866421f,
-};
 
 const char* const kn_g2_0_w07_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w07_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w07_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w07_coef[160] = {
-    -1.1189961858502779e-05f, 0.00018392778920594573f, -2.2379923717005558e-05f, 0.00010584517917968483f,
-    0.0012464818206740843f, 0.00083649160615930718f, -0.0064437238528742688f, 0.00026201039923220667f,
-    0.0014363144702393951f, -0.052710106757284464f, -0.036558669185216386f, 0.068628364782470475f,
-    -1.1189961858502779e-05f, 0.00010584517917968482f, 0.00022015756494946838f, 0.001862815861883923f,
-    -0.0064437238528742688f, -0.052086371250993829f, -0.01978349610685767f, 0.019054660036716638f,
-    0.28213033260999298f, 0.32982901299407091f, 0.50425872031172592f, 0.047698680384077555f,
-    0.37645250808774283f, -5.132824478055789f, 7.8082610026260939e-05f, -0.00061633404120983888f,
-    -0.016775173078358716f, -0.032926610650426784f, 0.04957370474575383f, 0.23443165222591544f,
-    0.23443165222591536f, 0.12780621222398317f, 0.50463959133894754f, 1.0092791826778906f,
-    -0.095882066963028922f, 0.50463959133894754f, -0.095882066963028922f, 40.060086137219464f,
-    -1.1189961858502779e-05f, 0.00010584517917968482f, -2.2379923717005558e-05f, 0.00026201039923220667f,
-    0.001862815861883923f, 0.00022015756494946838f, -0.0064437238528742688f, 0.00010584517917968483f,
-    0.0014363144702393951f, -0.01978349610685767f, -0.052086371250993836f, 0.019054660036716638f,
-    -1.1189961858502779e-05f, 0.00018392778920594573f, 0.00083649160615930718f, 0.0012464818206740843f,
-    -0.0064437238528742688f, -0.036558669185216386f, -0.052710106757284464f, 0.068628364782470475f,
-    0.047698680384077555f, 0.32982901299407091f, 0.37645250808774283f, 0.28213033260999298f,
-    0.50425872031172592f, -5.132824478055789f, 7.8082610026260939e-05f, -0.00061633404120983888f,
-    -0.032926610650426784f, -0.016775173078358716f, 0.04957370474575383f, 0.23443165222591536f,
-    0.23443165222591544f, 0.12780621222398317f, 0.50463959133894754f, 1.0092791826778906f,
-    -0.095882066963028922f, 0.50463959133894754f, -0.095882066963028922f, 40.060086137219464f,
-    1.818270645402215e-09f, 3.9382459706100137e-08f, 3.6365412908044291e-09f, 1.6826100906242297e-08f,
-    -8.7919018266775553e-06f, -2.0201990592199548e-06f, 4.0295599111159345e-06f, 6.1938818505957897e-08f,
-    -9.5748592586207174e-06f, -0.00019827138974933665f, -0.00012897210434308857f, -0.00016330478926602658f,
-    1.818270645402215e-09f, 1.6826100906242311e-08f, -5.9887453355144435e-06f, -4.8233555503830666e-06f,
-    4.0295599111159345e-06f, -0.00015044283900379483f, -1.1844268191298759e-05f, -0.00036943403531443863f,
-    0.0021654456109627728f, 0.0025204162026588551f, 0.0088187234673803242f, 0.00035497059169608289f,
-    0.0039598470243989801f, -0.050095552547794568f, 2.2556358799857793e-08f, -3.9685462762944896e-06f,
-    -0.00011712783615178981f, -0.00018642712155803783f, 0.00020612924604841205f, 0.0018104750192666896f,
-    0.0018104750192666891f, 0.0048588764429813441f, 0.0027714231143870205f, 0.0055428462287740168f,
-    -0.017454681966196959f, 0.0027714231143870205f, -0.017454681966196959f, 0.19615557758905128f,
-    1.818270645402215e-09f, 1.6826100906242311e-08f, 3.6365412908044291e-09f, 6.193881850595791e-08f,
-    -4.8233555503830666e-06f, -5.9887453355144435e-06f, 4.0295599111159345e-06f, 1.6826100906242287e-08f,
-    -9.5748592586207174e-06f, -1.1844268191298759e-05f, -0.00015044283900379486f, -0.00036943403531443863f,
-    1.818270645402215e-09f, 3.9382459706100137e-08f, -2.0201990592199548e-06f, -8.7919018266775553e-06f,
-    4.0295599111159345e-06f, -0.00012897210434308857f, -0.00019827138974933665f, -0.00016330478926602658f,
-    0.00035497059169608289f, 0.0025204162026588551f, 0.0039598470243989801f, 0.0021654456109627728f,
-    0.0088187234673803242f, -0.050095552547794568f, 2.2556358799857793e-08f, -3.9685462762944896e-06f,
-    -0.00018642712155803783f, -0.00011712783615178981f, 0.00020612924604841205f, 0.0018104750192666891f,
-    0.0018104750192666896f, 0.0048588764429813441f, 0.0027714231143870205f, 0.0055428462287740168f,
-    -0.017454681966196959f, 0.0027714231143870205f, -0.017454681966196959f, 0.19615557758905128f,
-};
 
 const char* const kn_g2_0_w08_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w08_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w08_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w08_coef[160] = {
-    -1.1178313714351863e-05f, 0.00018262451485226934f, -2.2356627428703726e-05f, 0.00010479425158217932f,
-    0.0012573006510827062f, 0.00083746413989055986f, -0.0064394848531237024f, 0.00026045477812235932f,
-    0.0014493644518843458f, -0.052748693881975887f, -0.036616074677725756f, 0.068262107455623999f,
-    -1.1178313714351863e-05f, 0.0001047942515821793f, 0.00022777271039051272f, 0.0018669920805827534f,
-    -0.0064394848531237024f, -0.052077641815854614f, -0.019812403407354261f, 0.018805221648812164f,
-    0.28255400997378899f, 0.33030897662789305f, 0.50577841633062992f, 0.047754966654103864f,
-    0.37672068489529614f, -5.131743416909579f, 7.7830263270090019e-05f, -0.00060969142950004641f,
-    -0.016803671270371474f, -0.032936290474621627f, 0.049456885806811846f, 0.23479904331968537f,
-    0.23479904331968512f, 0.12905773143533464f, 0.49233535400000839f, 0.98467070800001688f,
-    -0.12588984484516486f, 0.49233535400000839f, -0.12588984484516486f, 39.997935640616511f,
-    -1.1178313714351863e-05f, 0.0001047942515821793f, -2.2356627428703726e-05f, 0.00026045477812235938f,
-    0.0018669920805827534f, 0.00022777271039051242f, -0.0064394848531237024f, 0.0001047942515821793f,
-    0.001449364451884346f, -0.019812403407354261f, -0.052077641815854614f, 0.018805221648812164f,
-    -1.1178313714351863e-05f, 0.00018262451485226934f, 0.00083746413989055986f, 0.0012573006510827062f,
-    -0.0064394848531237024f, -0.036616074677725756f, -0.052748693881975887f, 0.068262107455623999f,
-    0.047754966654103864f, 0.33030897662789294f, 0.37672068489529614f, 0.28255400997378899f,
-    0.50577841633062992f, -5.131743416909579f, 7.7830263270090019e-05f, -0.00060969142950004641f,
-    -0.032936290474621627f, -0.016803671270371474f, 0.049456885806811846f, 0.23479904331968512f,
-    0.23479904331968537f, 0.12905773143533464f, 0.49233535400000839f, 0.98467070800001688f,
-    -0.12588984484516486f, 0.49233535400000839f, -0.12588984484516486f, 39.997935640616511f,
-    1.8069277506160357e-09f, 3.8797440376185008e-08f, 3.6138555012320698e-09f, 1.6408607546889263e-08f,
-    -8.7868843817662926e-06f, -2.0204072161304012e-06f, 4.0229688586078416e-06f, 6.118627320548081e-08f,
-    -9.5683353120199177e-06f, -0.0001980971403476278f, -0.00012881288415978717f, -0.00016379168635037296f,
-    1.8069277506160357e-09f, 1.6408607546889263e-08f, -5.9850262353822726e-06f, -4.8222653625144233e-06f,
-    4.0229688586078416e-06f, -0.0001503589771600791f, -1.1790464784398017e-05f, -0.00036979750351900947f,
-    0.0021655900899770633f, 0.0025192964263804074f, 0.0088130921206570692f, 0.00035370633640334216f,
-    0.0039549185991252268f, -0.050082592909696307f, 2.2388832829295742e-08f, -3.9646190192518726e-06f,
-    -0.00011702241937538921f, -0.00018630667556322975f, 0.00020600581716863651f, 0.0018118837535737223f,
-    0.0018118837535737217f, 0.0048581735215318502f, 0.002664627086343681f, 0.0053292541726873508f,
-    -0.017703272193085207f, 0.002664627086343681f, -0.017703272193085207f, 0.19548918299609247f,
-    1.8069277506160357e-09f, 1.6408607546889263e-08f, 3.6138555012320698e-09f, 6.1186273205480783e-08f,
-    -4.8222653625144233e-06f, -5.9850262353822726e-06f, 4.0229688586078416e-06f, 1.6408607546889293e-08f,
-    -9.5683353120199177e-06f, -1.1790464784398017e-05f, -0.0001503589771600791f, -0.00036979750351900947f,
-    1.8069277506160357e-09f, 3.8797440376185008e-08f, -2.0204072161304012e-06f, -8.7868843817662926e-06f,
-    4.0229688586078416e-06f, -0.00012881288415978717f, -0.0001980971403476278f, -0.00016379168635037296f,
-    0.00035370633640334216f, 0.0025192964263804065f, 0.0039549185991252268f, 0.0021655900899770633f,
-    0.0088130921206570692f, -0.050082592909696307f, 2.2388832829295742e-08f, -3.9646190192518726e-06f,
-    -0.00018630667556322975f, -0.00011702241937538921f, 0.00020600581716863651f, 0.0018118837535737217f,
-    0.0018118837535737223f, 0.0048581735215318502f, 0.002664627086343681f, 0.0053292541726873508f,
-    -0.017703272193085207f, 0.002664627086343681f, -0.017703272193085207f, 0.19548918299609247f,
-};
 
 const char* const kn_g2_0_w09_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w09_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w09_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w09_coef[160] = {
-    -1.1166933917880862e-05f, 0.00018146028422021701f, -2.2333867835761727e-05f, 0.00010385695525268231f,
-    0.001266814027306328f, 0.00083831095393112505f, -0.006435371110851424f, 0.00025906361318775168f,
-    0.0014608262856086883f, -0.052782255570033854f, -0.036666354413040531f, 0.067936179083014372f,
-    -1.1166933917880862e-05f, 0.00010385695525268231f, 0.00023449081507284181f, 0.0018706341661646113f,
-    -0.006435371110851424f, -0.05206974500309703f, -0.019837942689110391f, 0.018582987024334835f,
-    0.28293764281041928f, 0.33074491186081589f, 0.50713423817292613f, 0.047807269050396596f,
-    0.37696879828100432f, -5.1306865149258307f, 7.7603328967534686e-05f, -0.00060382013885828373f,
-    -0.016828411723930143f, -0.032944312880923469f, 0.049353192058679538f, 0.23513037376002277f,
-    0.23513037376002283f, 0.13016543989192139f, 0.48138873443313468f, 0.96277746886626914f,
-    -0.15256227443022063f, 0.48138873443313468f, -0.15256227443022063f, 39.943131578629234f,
-    -1.1166933917880862e-05f, 0.00010385695525268231f, -2.2333867835761727e-05f, 0.00025906361318775168f,
-    0.0018706341661646113f, 0.00023449081507284181f, -0.006435371110851424f, 0.00010385695525268231f,
-    0.0014608262856086879f, -0.019837942689110391f, -0.052069745003097023f, 0.018582987024334835f,
-    -1.1166933917880862e-05f, 0.00018146028422021701f, 0.00083831095393112505f, 0.001266814027306328f,
-    -0.006435371110851424f, -0.036666354413040531f, -0.052782255570033854f, 0.067936179083014372f,
-    0.047807269050396596f, 0.33074491186081589f, 0.37696879828100432f, 0.28293764281041928f,
-    0.50713423817292613f, -5.1306865149258307f, 7.7603328967534686e-05f, -0.00060382013885828373f,
-    -0.032944312880923469f, -0.016828411723930143f, 0.049353192058679538f, 0.23513037376002283f,
-    0.23513037376002277f, 0.13016543989192139f, 0.48138873443313468f, 0.96277746886626914f,
-    -0.15256227443022063f, 0.48138873443313468f, -0.15256227443022063f, 39.943131578629234f,
-    1.7968668818803664e-09f, 3.8276552586064606e-08f, 3.5937337637607336e-09f, 1.6036972047540546e-08f,
-    -8.7823345033813538e-06f, -2.0205256216830881e-06f, 4.017156391643093e-06f, 6.0516133124588611e-08f,
-    -9.5625372881484756e-06f, -0.00019793656386483092f, -0.00012866428983122322f, -0.0001642125039478467f,
-    1.7968668818803664e-09f, 1.6036972047540552e-08f, -5.9816060969311346e-06f, -4.8212540281333056e-06f,
-    4.017156391643093e-06f, -0.00015028492195371399f, -1.1740373886498557e-05f, -0.00037011581338028301f,
-    0.0021658017658472868f, 0.0025184033651323369f, 0.0088082085499597545f, 0.00035260159928505032f,
-    0.0039506137030295941f, -0.050070254437420858f, 2.2239580538524057e-08f, -3.9610804752480465e-06f,
-    -0.00011692391594472468f, -0.00018619618997833243f, 0.00020590330943243631f, 0.0018132001665622363f,
-    0.0018132001665622371f, 0.0048575948469301569f, 0.0025693084158326207f, 0.0051386168316652396f,
-    -0.017925103506398036f, 0.0025693084158326207f, -0.017925103506398036f, 0.19489843284330946f,
-    1.7968668818803664e-09f, 1.6036972047540552e-08f, 3.5937337637607336e-09f, 6.0516133124588637e-08f,
-    -4.8212540281333056e-06f, -5.9816060969311346e-06f, 4.017156391643093e-06f, 1.6036972047540569e-08f,
-    -9.5625372881484773e-06f, -1.1740373886498557e-05f, -0.00015028492195371399f, -0.00037011581338028301f,
-    1.7968668818803664e-09f, 3.8276552586064606e-08f, -2.0205256216830881e-06f, -8.7823345033813538e-06f,
-    4.017156391643093e-06f, -0.00012866428983122322f, -0.00019793656386483092f, -0.0001642125039478467f,
-    0.00035260159928505032f, 0.0025184033651323369f, 0.0039506137030295941f, 0.0021658017658472868f,
-    0.0088082085499597545f, -0.050070254437420858f, 2.2239580538524057e-08f, -3.9610804752480465e-06f,
-    -0.00018619618997833243f, -0.00011692391594472468f, 0.00020590330943243631f, 0.0018132001665622371f,
-    0.0018132001665622363f, 0.0048575948469301569f, 0.0025693084158326207f, 0.0051386168316652396f,
-    -0.017925103506398036f, 0.0025693084158326207f, -0.017925103506398036f, 0.19489843284330946f,
-};
 
 const char* const kn_g2_0_w10_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w10_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w10_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w10_coef[160] = {
-    -1.1155867881739661e-05f, 0.00018041477593897171f, -2.2311735763479321e-05f, 0.00010301654199336014f,
-    0.0012752314489688419f, 0.00083905349674185282f, -0.0064313923132162934f, 0.00025781300988458324f,
-    0.0014709558555707179f, -0.052811617122768897f, -0.03671063122759459f, 0.067644567111148829f,
-    -1.1155867881739661e-05f, 0.00010301654199336016f, 0.00024045354562511601f, 0.0018738314000855791f,
-    -0.0064313923132162934f, -0.052062600457024086f, -0.019860628666675522f, 0.018383915614136721f,
-    0.283287126738127f, 0.33114331792925195f, 0.50835116445501916f, 0.047856191191124942f,
-    0.37719939333877756f, -5.1296579027002309f, 7.7398233945611533e-05f, -0.00059859995111673735f,
-    -0.016850002560919088f, -0.032950988456093379f, 0.049260651497012108f, 0.23543093554700181f,
-    0.23543093554700192f, 0.1311517711162416f, 0.47160103224412608f, 0.94320206448824673f,
-    -0.17639600941095712f, 0.47160103224412608f, -0.17639600941095712f, 39.894537159702509f,
-    -1.1155867881739661e-05f, 0.00010301654199336016f, -2.2311735763479321e-05f, 0.00025781300988458324f,
-    0.0018738314000855791f, 0.00024045354562511601f, -0.0064313923132162934f, 0.00010301654199336014f,
-    0.0014709558555707177f, -0.019860628666675522f, -0.052062600457024086f, 0.018383915614136721f,
-    -1.1155867881739661e-05f, 0.00018041477593897171f, 0.00083905349674185282f, 0.0012752314489688419f,
-    -0.0064313923132162934f, -0.03671063122759459f, -0.052811617122768897f, 0.067644567111148829f,
-    0.047856191191124942f, 0.33114331792925195f, 0.37719939333877756f, 0.283287126738127f,
-    0.50835116445501916f, -5.1296579027002309f, 7.7398233945611533e-05f, -0.00059859995111673735f,
-    -0.032950988456093379f, -0.016850002560919088f, 0.049260651497012108f, 0.23543093554700192f,
-    0.23543093554700181f, 0.1311517711162416f, 0.47160103224412608f, 0.94320206448824673f,
-    -0.17639600941095712f, 0.47160103224412608f, -0.17639600941095712f, 39.894537159702509f,
-    1.7878928078895293e-09f, 3.7810355008140102e-08f, 3.5757856157790579e-09f, 1.5704412551178138e-08f,
-    -8.7781878602978503e-06f, -2.0205727754385871e-06f, 4.0119992716096912e-06f, 5.9916297465102043e-08f,
-    -9.5573542488220508e-06f, -0.00019778801882443424f, -0.0001285252342900906f, -0.00016457806580017561f,
-    1.7878928078895293e-09f, 1.5704412551178115e-08f, -5.9784486963350556e-06f, -4.8203119394013814e-06f,
-    4.0119992716096912e-06f, -0.00015021917893346561f, -1.1693609864778217e-05f, -0.00037039614777379867f,
-    0.0021660660254051046f, 0.0025176979169850774f, 0.0088039530635700899f, 0.00035163189157997498f,
-    0.0039468336756151891f, -0.050058510255271749f, 2.2105942456961994e-08f, -3.9578759208964714e-06f,
-    -0.00011683162442531231f, -0.00018609440895965605f, 0.00020581808197362301f, 0.0018144341338251282f,
-    0.0018144341338251289f, 0.0048571193879549009f, 0.0024838239933568157f, 0.0049676479867135966f,
-    -0.018124070251820553f, 0.0024838239933568157f, -0.018124070251820553f, 0.1943718502189862f,
-    1.7878928078895293e-09f, 1.5704412551178115e-08f, 3.5757856157790579e-09f, 5.9916297465102056e-08f,
-    -4.8203119394013814e-06f, -5.9784486963350556e-06f, 4.0119992716096912e-06f, 1.5704412551178138e-08f,
-    -9.5573542488220525e-06f, -1.1693609864778217e-05f, -0.00015021917893346561f, -0.00037039614777379867f,
-    1.7878928078895293e-09f, 3.7810355008140102e-08f, -2.0205727754385871e-06f, -8.7781878602978503e-06f,
-    4.0119992716096912e-06f, -0.0001285252342900906f, -0.00019778801882443424f, -0.00016457806580017561f,
-    0.00035163189157997498f, 0.0025176979169850774f, 0.0039468336756151891f, 0.0021660660254051046f,
-    0.0088039530635700899f, -0.050058510255271749f, 2.2105942456961994e-08f, -3.9578759208964714e-06f,
-    -0.00018609440895965605f, -0.00011683162442531231f, 0.00020581808197362301f, 0.0018144341338251289f,
-    0.0018144341338251282f, 0.0048571193879549009f, 0.0024838239933568157f, 0.0049676479867135966f,
-    -0.018124070251820553f, 0.0024838239933568157f, -0.018124070251820553f, 0.1943718502189862f,
-};
 
 const char* const kn_g2_0_w11_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_0_w11_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_0_w11_reflections[] = {2, 0};
-alignas(64) const float kn_g2_0_w11_coef[160] = {
-    -1.1145134041447786e-05f, 0.0001794713216489385f, -2.2290268082895572e-05f, 0.0001022593053177764f,
-    0.0012827208171430067f, 0.00083970874556015104f, -0.0064275501958644893f, 0.00025668333798010068f,
-    0.0014799580219706742f, -0.052837435159737225f, -0.036749806898525521f, 0.067382368518887056f,
-    -1.1145134041447786e-05f, 0.00010225930531777638f, 0.00024577486675519326f, 0.0018766546959479646f,
-    -0.0064275501958644893f, -0.052056134528073145f, -0.019880878005649704f, 0.018204709003332965f,
-    0.28360731147336427f, 0.33150954734446092f, 0.50944948668108903f, 0.047902235871096939f,
-    0.37741466159263637f, -5.1286592710858088f, 7.7212016331162136e-05f, -0.00059393387880495778f,
-    -0.01686892889287581f, -0.032956557154087525f, 0.049177659515554084f, 0.2357050756022675f,
-    0.23570507560226739f, 0.13203482508845274f, 0.4628099184241582f, 0.92561983684832327f,
-    -0.19779558984700252f, 0.4628099184241582f, -0.19779558984700252f, 39.851234763386167f,
-    -1.1145134041447786e-05f, 0.00010225930531777638f, -2.2290268082895572e-05f, 0.00025668333798010068f,
-    0.0018766546959479646f, 0.00024577486675519294f, -0.0064275501958644893f, 0.00010225930531777638f,
-    0.0014799580219706744f, -0.019880878005649704f, -0.052056134528073145f, 0.018204709003332965f,
-    -1.1145134041447786e-05f, 0.0001794713216489385f, 0.00083970874556015104f, 0.0012827208171430067f,
-    -0.0064275501958644893f, -0.036749806898525521f, -0.052837435159737225f, 0.067382368518887056f,
-    0.047902235871096939f, 0.33150954734446092f, 0.37741466159263637f, 0.28360731147336427f,
-    0.50944948668108903f, -5.1286592710858088f, 7.7212016331162136e-05f, -0.00059393387880495778f,
-    -0.032956557154087525f, -0.01686892889287581f, 0.049177659515554084f, 0.23570507560226739f,
-    0.2357050756022675f, 0.13203482508845274f, 0.4628099184241582f, 0.92561983684832327f,
-    -0.19779558984700252f, 0.4628099184241582f, -0.19779558984700252f, 39.851234763386167f,
-    1.7798472441229344e-09f, 3.7391130851007367e-08f, 3.5596944882458689e-09f, 1.5405391976392289e-08f,
-    -8.7743907844906581e-06f, -2.0205626214926983e-06f, 4.0073985230306056e-06f, 5.9376869725622518e-08f,
-    -9.5526962584453833e-06f, -0.00019765007706879065f, -0.00012839471953677672f, -0.0001648969801359347f,
-    1.7798472441229344e-09f, 1.5405391976392256e-08f, -5.9755226890432371e-06f, -4.8194307169401202e-06f,
-    4.0073985230306056e-06f, -0.00015016053543401815f, -1.1649820369990425e-05f, -0.00037064426366155938f,
-    0.0021663721307779199f, 0.0025171496267878996f, 0.0088002300578464282f, 0.00035077749600997819f,
-    0.0039434994250020514f, -0.050047324206532941f, 2.1985738874615121e-08f, -3.9549600675505396e-06f,
-    -0.00011674489916678629f, -0.0001860002566988002f, 0.00020574728352562463f, 0.0018155946347679418f,
-    0.0018155946347679414f, 0.0048567306328443777f, 0.0024068240385869319f, 0.0048136480771739055f,
-    -0.01830336290989797f, 0.0024068240385869319f, -0.01830336290989797f, 0.1939001235352695f,
-    1.7798472441229344e-09f, 1.5405391976392256e-08f, 3.5596944882458689e-09f, 5.9376869725622518e-08f,
-    -4.8194307169401202e-06f, -5.9755226890432387e-06f, 4.0073985230306056e-06f, 1.5405391976392282e-08f,
-    -9.5526962584453833e-06f, -1.1649820369990425e-05f, -0.00015016053543401815f, -0.00037064426366155938f,
-    1.7798472441229344e-09f, 3.7391130851007367e-08f, -2.0205626214926983e-06f, -8.7743907844906581e-06f,
-    4.0073985230306056e-06f, -0.00012839471953677672f, -0.00019765007706879065f, -0.0001648969801359347f,
-    0.00035077749600997819f, 0.0025171496267878996f, 0.0039434994250020514f, 0.0021663721307779199f,
-    0.0088002300578464282f, -0.050047324206532941f, 2.1985738874615121e-08f, -3.9549600675505396e-06f,
-    -0.0001860002566988002f, -0.00011674489916678629f, 0.00020574728352562463f, 0.0018155946347679414f,
-    0.0018155946347679418f, 0.0048567306328443777f, 0.0024068240385869319f, 0.0048136480771739055f,
-    -0.01830336290989797f, 0.0024068240385869319f, -0.01830336290989797f, 0.1939001235352695f,
-};
 
 const char* const kn_g2_1_w00_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w00_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w00_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w00_coef[160] = {
-    3.9362169869092019e-06f, 0.00071859791276195669f, 7.8724339738184038e-06f, 0.00054108557402158023f,
-    0.053572176308913942f, 0.0092889954104681677f, 0.0035808946281130623f, 0.00089611025150233327f,
-    0.063177102419670353f, 2.0518244148019718f, 1.1679494429753496f, 0.3998777920567344f,
-    3.9362169869092019e-06f, 0.00054108557402158023f, 0.034678254787689343f, 0.028182916931692767f,
-    0.0035808946281130623f, 2.4594493169145273f, 0.69169937326128383f, 0.22490780616339728f,
-    42.230676395831132f, 49.251951291567657f, 14.571283894742168f, 7.0212748957365276f,
-    3.4002942731060752f, 5.4424374656774352f, 0.00017751233874037644f, 0.025389259377221172f,
-    0.47625006971406586f, 1.3601250415406878f, 0.17496998589333712f, 35.2094015000946f,
-    35.2094015000946f, 11.170989621636091f, 400.74869299091051f, 801.49738598182103f,
-    221.5285731220186f, 400.74869299091051f, 221.5285731220186f, 190.2361239154294f,
-    3.9362169869092019e-06f, 0.00054108557402158023f, 7.8724339738184038e-06f, 0.00089611025150233327f,
-    0.028182916931692767f, 0.034678254787689343f, 0.0035808946281130623f, 0.00054108557402158034f,
-    0.063177102419670367f, 0.69169937326128383f, 2.4594493169145273f, 0.22490780616339728f,
-    3.9362169869092019e-06f, 0.00071859791276195669f, 0.0092889954104681677f, 0.053572176308913942f,
-    0.0035808946281130623f, 1.1679494429753496f, 2.0518244148019718f, 0.3998777920567344f,
-    7.0212748957365276f, 49.251951291567657f, 3.4002942731060752f, 42.230676395831132f,
-    14.571283894742168f, 5.4424374656774352f, 0.00017751233874037644f, 0.025389259377221172f,
-    1.3601250415406878f, 0.47625006971406586f, 0.17496998589333712f, 35.2094015000946f,
-    35.2094015000946f, 11.170989621636091f, 400.74869299091051f, 801.49738598182103f,
-    221.5285731220186f, 400.74869299091051f, 221.5285731220186f, 190.2361239154294f,
-    2.7581818353573932e-11f, -9.4484227539338029e-08f, 5.5163636707147864e-11f, -7.9648449960362052e-08f,
-    -1.2249373158641509e-06f, -9.4131927493094705e-07f, -1.6552174194435596e-06f, -1.0932000511831405e-07f,
-    -1.1839950353127516e-08f, -3.3800923364053039e-05f, -2.6219061506692166e-05f, -0.00035678428761103684f,
-    2.7581818353573932e-11f, -7.9648449960362052e-08f, -1.4967154064442281e-06f, -6.6954118435087049e-07f,
-    -1.6552174194435596e-06f, -2.7210871864201121e-05f, -1.2047148149479194e-05f, -0.0005447091409004945f,
-    -0.0062914683646570144f, -0.011023315538059568f, -0.021598907248532136f, -0.0047318471734025536f,
-    -0.019332502600061485f, 0.040070360582077767f, -1.4835777578975997e-08f, -5.5539613151328042e-07f,
-    -1.4171913357212936e-05f, -2.1753775214573883e-05f, 0.0001879248532894576f, -0.0015596211912544606f,
-    -0.0015596211912544606f, -0.0022664046484706549f, -0.024134744265603594f, -0.048269488531207161f,
-    -0.034604337054166587f, -0.024134744265603594f, -0.034604337054166587f, 1.5843691609518156f,
-    2.7581818353573932e-11f, -7.9648449960362052e-08f, 5.5163636707147864e-11f, -1.0932000511831403e-07f,
-    -6.6954118435087049e-07f, -1.4967154064442283e-06f, -1.6552174194435596e-06f, -7.9648449960362039e-08f,
-    -1.1839950353127516e-08f, -1.2047148149479194e-05f, -2.7210871864201093e-05f, -0.0005447091409004945f,
-    2.7581818353573932e-11f, -9.4484227539338029e-08f, -9.4131927493094705e-07f, -1.2249373158641509e-06f,
-    -1.6552174194435596e-06f, -2.6219061506692166e-05f, -3.3800923364053039e-05f, -0.00035678428761103684f,
-    -0.0047318471734025536f, -0.011023315538059568f, -0.019332502600061485f, -0.0062914683646570144f,
-    -0.021598907248532136f, 0.040070360582077767f, -1.4835777578975997e-08f, -5.5539613151328042e-07f,
-    -2.1753775214573883e-05f, -1.4171913357212936e-05f, 0.0001879248532894576f, -0.0015596211912544606f,
-    -0.0015596211912544606f, -0.0022664046484706549f, -0.024134744265603594f, -0.048269488531207161f,
-    -0.034604337054166587f, -0.024134744265603594f, -0.034604337054166587f, 1.5843691609518156f,
-};
 
 const char* const kn_g2_1_w01_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w01_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w01_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w01_coef[160] = {
-    3.8300510592363684e-06f, 0.00070315001337255625f, 7.6601021184727367e-06f, 0.00052924380152960331f,
-    0.052658780243591052f, 0.0091110654761774549f, 0.0035258588690669323f, 0.00087705622521550908f,
-    0.062103737599054985f, 2.0251023361849305f, 1.152032144179163f, 0.39584016759864676f,
-    3.8300510592363684e-06f, 0.00052924380152960331f, 0.034102757411949652f, 0.02766708830781885f,
-    0.0035258588690669323f, 2.4275279139398869f, 0.68138752992835205f, 0.22226307514131846f,
-    41.858074742245527f, 48.800380471690815f, 14.471912307240423f, 6.9423057294452848f,
-    3.363615126284357f, 5.4210521668776659f, 0.00017390621184295289f, 0.024991691935772203f,
-    0.47064461425081106f, 1.3437148062565785f, 0.17357709245732833f, 34.91576901280024f,
-    34.91576901280024f, 11.108297180956066f, 399.31428756643498f, 798.62857513286997f,
-    221.1097132788058f, 399.31428756643498f, 221.1097132788058f, 190.1655963220573f,
-    3.8300510592363684e-06f, 0.00052924380152960331f, 7.6601021184727367e-06f, 0.00087705622521550908f,
-    0.02766708830781885f, 0.034102757411949652f, 0.0035258588690669323f, 0.00052924380152960331f,
-    0.062103737599054985f, 0.68138752992835205f, 2.4275279139398869f, 0.22226307514131846f,
-    3.8300510592363684e-06f, 0.00070315001337255625f, 0.0091110654761774549f, 0.052658780243591052f,
-    0.0035258588690669323f, 1.152032144179163f, 2.0251023361849305f, 0.39584016759864676f,
-    6.9423057294452848f, 48.800380471690815f, 3.363615126284357f, 41.858074742245527f,
-    14.471912307240423f, 5.4210521668776659f, 0.00017390621184295289f, 0.024991691935772203f,
-    1.3437148062565785f, 0.47064461425081106f, 0.17357709245732833f, 34.91576901280024f,
-    34.91576901280024f, 11.108297180956066f, 399.31428756643498f, 798.62857513286997f,
-    221.1097132788058f, 399.31428756643498f, 221.1097132788058f, 190.1655963220573f,
-    2.5412589803551353e-11f, -9.2958015754797603e-08f, 5.0825179607102706e-11f, -7.830256799331395e-08f,
-    -1.2334551167052512e-06f, -9.5244571654685072e-07f, -1.682876380923989e-06f, -1.0761346351628131e-07f,
-    -3.0755081025101599e-09f, -3.3918618636661358e-05f, -2.6183407728856638e-05f, -0.00035468194677245799f,
-    2.5412589803551353e-11f, -7.8302567993313923e-08f, -1.5113890087611461e-06f, -6.7451182449095551e-07f,
-    -1.682876380923989e-06f, -2.6884468693542353e-05f, -1.1414046877933009e-05f, -0.0005426993030511199f,
-    -0.0062869848953450175f, -0.011025325243814105f, -0.021599221884164858f, -0.0047383403484690884f,
-    -0.019359112628639728f, 0.039878779483482653f, -1.465544776148366e-08f, -5.5894329221429561e-07f,
-    -1.4769360850923673e-05f, -2.2504571758728335e-05f, 0.00018801735627866199f, -0.00154864454687593f,
-    -0.00154864454687593f, -0.0022401092555251294f, -0.024342617614285383f, -0.048685235228570767f,
-    -0.034997655953090401f, -0.024342617614285383f, -0.034997655953090401f, 1.5833774730148253f,
-    2.5412589803551353e-11f, -7.8302567993313923e-08f, 5.0825179607102706e-11f, -1.076134635162813e-07f,
-    -6.7451182449095551e-07f, -1.5113890087611465e-06f, -1.682876380923989e-06f, -7.830256799331395e-08f,
-    -3.0755081025101599e-09f, -1.1414046877933009e-05f, -2.688446869354236e-05f, -0.0005426993030511199f,
-    2.5412589803551353e-11f, -9.2958015754797603e-08f, -9.5244571654685072e-07f, -1.2334551167052512e-06f,
-    -1.682876380923989e-06f, -2.6183407728856638e-05f, -3.3918618636661358e-05f, -0.00035468194677245799f,
-    -0.0047383403484690884f, -0.011025325243814105f, -0.019359112628639728f, -0.0062869848953450175f,
-    -0.021599221884164858f, 0.039878779483482653f, -1.465544776148366e-08f, -5.5894329221429561e-07f,
-    -2.2504571758728335e-05f, -1.4769360850923673e-05f, 0.00018801735627866199f, -0.00154864454687593f,
-    -0.00154864454687593f, -0.0022401092555251294f, -0.024342617614285383f, -0.048685235228570767f,
-    -0.034997655953090401f, -0.024342617614285383f, -0.034997655953090401f, 1.5833774730148253f,
-};
 
 const char* const kn_g2_1_w02_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w02_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w02_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w02_coef[160] = {
-    3.7432054829165081e-06f, 0.00069047022607941115f, 7.4864109658330161e-06f, 0.00051952635850899883f,
-    0.051906422412369049f, 0.0089645221122436579f, 0.0034804153013937278f, 0.00086141409364982348f,
-    0.061219721653373645f, 2.0030212776728091f, 1.1388793303775204f, 0.39249819800465557f,
-    3.7432054829165081e-06f, 0.00051952635850899883f, 0.0336286010591208f, 0.027242343465491918f,
-    0.0034804153013937278f, 2.4011511776077286f, 0.6728672830171506f, 0.22007372874408107f,
-    41.549220145836188f, 48.425992884060022f, 14.389421409446756f, 6.8767727382238357f,
-    3.3331125525884522f, 5.4032679752866013f, 0.00017094386757041238f, 0.024664078946877135f,
-    0.46601204736036977f, 1.3301539946556589f, 0.17242446926057459f, 34.672447407612353f,
-    34.672447407612353f, 11.056308856858303f, 398.12634573239126f, 796.25269146478263f,
-    220.76359702084261f, 398.12634573239126f, 220.76359702084261f, 190.1082673927566f,
-    3.7432054829165081e-06f, 0.00051952635850899883f, 7.4864109658330161e-06f, 0.00086141409364982348f,
-    0.027242343465491918f, 0.0336286010591208f, 0.0034804153013937278f, 0.00051952635850899883f,
-    0.061219721653373645f, 0.6728672830171506f, 2.4011511776077286f, 0.22007372874408107f,
-    3.7432054829165081e-06f, 0.00069047022607941115f, 0.0089645221122436579f, 0.051906422412369049f,
-    0.0034804153013937278f, 1.1388793303775204f, 2.0030212776728091f, 0.39249819800465557f,
-    6.8767727382238357f, 48.425992884060022f, 3.3331125525884522f, 41.549220145836188f,
-    14.389421409446756f, 5.4032679752866013f, 0.00017094386757041238f, 0.024664078946877135f,
-    1.3301539946556589f, 0.46601204736036977f, 0.17242446926057459f, 34.672447407612353f,
-    34.672447407612353f, 11.056308856858303f, 398.12634573239126f, 796.25269146478263f,
-    220.76359702084261f, 398.12634573239126f, 220.76359702084261f, 190.1082673927566f,
-    2.3466044943553643e-11f, -9.1694611325501189e-08f, 4.6932089887107286e-11f, -7.7186632744392754e-08f,
-    -1.2411357550412548e-06f, -9.6185459229657152e-07f, -1.7060715316962177e-06f, -1.0620258990660966e-07f,
-    3.5036691994704554e-09f, -3.4034087896773322e-05f, -2.6167995806376678e-05f, -0.00035295374376535565f,
-    2.3466044943553643e-11f, -7.7186632744392727e-08f, -1.5239205869854132e-06f, -6.7906976035241333e-07f,
-    -1.7060715316962177e-06f, -2.6627547488454143e-05f, -1.089536330766095e-05f, -0.00054104261718824847f,
-    -0.0062838053049771424f, -0.011027900214862645f, -0.021600176826664843f, -0.0047440949098855028f,
-    -0.019381805266579864f, 0.039719327485968736f, -1.4507978581108458e-08f, -5.6206599468884211e-07f,
-    -1.5272632498715799e-05f, -2.3138724589112406e-05f, 0.00018808887342289308f, -0.0015397103950916394f,
-    -0.0015397103950916394f, -0.0022183715600849791f, -0.024521434114206812f, -0.049042868228413639f,
-    -0.035329744750750985f, -0.024521434114206812f, -0.035329744750750985f, 1.5825556995272752f,
-    2.3466044943553643e-11f, -7.7186632744392727e-08f, 4.6932089887107286e-11f, -1.0620258990660966e-07f,
-    -6.7906976035241333e-07f, -1.5239205869854132e-06f, -1.7060715316962177e-06f, -7.7186632744392754e-08f,
-    3.5036691994708789e-09f, -1.089536330766095e-05f, -2.662754748845415e-05f, -0.00054104261718824847f,
-    2.3466044943553643e-11f, -9.1694611325501189e-08f, -9.6185459229657152e-07f, -1.2411357550412548e-06f,
-    -1.7060715316962177e-06f, -2.6167995806376678e-05f, -3.4034087896773322e-05f, -0.00035295374376535565f,
-    -0.0047440949098855028f, -0.011027900214862645f, -0.019381805266579864f, -0.0062838053049771424f,
-    -0.021600176826664843f, 0.039719327485968736f, -1.4507978581108458e-08f, -5.6206599468884211e-07f,
-    -2.3138724589112406e-05f, -1.5272632498715799e-05f, 0.00018808887342289308f, -0.0015397103950916394f,
-    -0.0015397103950916394f, -0.0022183715600849791f, -0.024521434114206812f, -0.049042868228413639f,
-    -0.035329744750750985f, -0.024521434114206812f, -0.035329744750750985f, 1.5825556995272752f,
-};
 
 const char* const kn_g2_1_w03_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w03_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w03_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w03_coef[160] = {
-    3.670962672381539e-06f, 0.00067989189543305286f, 7.3419253447630763e-06f, 0.00051142105348567571f,
-    0.051276893174579903f, 0.0088419148168754364f, 0.0034423142389612958f, 0.00084836273738043001f,
-    0.060480100350699825f, 1.9844956826960598f, 1.1278442868618805f, 0.38969044313274365f,
-    3.670962672381539e-06f, 0.00051142105348567571f, 0.033231771181584546f, 0.026887036809870792f,
-    0.0034423142389612958f, 2.3790221014314534f, 0.66571930976309435f, 0.21823411288705408f,
-    41.289422621846491f, 48.111015748553243f, 14.319949873120624f, 6.8215931267067518f,
-    3.3073837878506542f, 5.3882684337655551f, 0.00016847084194737721f, 0.024389856364709108f,
-    0.46212497709878608f, 1.3187763729329656f, 0.17145633024568954f, 34.467829495139739f,
-    34.467829495139739f, 11.012566085269968f, 397.12801666500235f, 794.2560333300047f,
-    220.47333611506917f, 397.12801666500235f, 220.47333611506917f, 190.06091538997023f,
-    3.670962672381539e-06f, 0.00051142105348567571f, 7.3419253447630763e-06f, 0.00084836273738043001f,
-    0.026887036809870792f, 0.033231771181584546f, 0.0034423142389612958f, 0.00051142105348567571f,
-    0.060480100350699825f, 0.66571930976309435f, 2.3790221014314534f, 0.21823411288705408f,
-    3.670962672381539e-06f, 0.00067989189543305286f, 0.0088419148168754364f, 0.051276893174579903f,
-    0.0034423142389612958f, 1.1278442868618805f, 1.9844956826960598f, 0.38969044313274365f,
-    6.8215931267067518f, 48.111015748553243f, 3.3073837878506542f, 41.289422621846491f,
-    14.319949873120624f, 5.3882684337655551f, 0.00016847084194737721f, 0.024389856364709108f,
-    1.3187763729329656f, 0.46212497709878608f, 0.17145633024568954f, 34.467829495139739f,
-    34.467829495139739f, 11.012566085269968f, 397.12801666500235f, 794.2560333300047f,
-    220.47333611506917f, 397.12801666500235f, 220.47333611506917f, 190.06091538997023f,
-    2.1724908680312336e-11f, -9.0633372704435521e-08f, 4.3449817360624982e-11f, -7.6247942637027761e-08f,
-    -1.2480500205672774e-06f, -9.6990279298785894e-07f, -1.7257756133329623e-06f, -1.0501880277184332e-07f,
-    8.5351654069963463e-09f, -3.4144861329246002e-05f, -2.6165933175960568e-05f, -0.00035151167337201569f,
-    2.1724908680312336e-11f, -7.6247942637027761e-08f, -1.5347324135536949e-06f, -6.8322040000144257e-07f,
-    -1.7257756133329623e-06f, -2.6421848524730138e-05f, -1.0463992218159277e-05f, -0.00053965677229203979f,
-    -0.0062815420586129888f, -0.011030758662201545f, -0.021601506131961736f, -0.0047492166035885573f,
-    -0.019401367155800219f, 0.039584742050642295f, -1.4385430067407791e-08f, -5.6482962056583564e-07f,
-    -1.5701940957801291e-05f, -2.3680869111086712e-05f, 0.0001881450989200241f, -0.0015323254550244311f,
-    -0.0015323254550244311f, -0.0022001389761615192f, -0.024676746914131471f, -0.049353493828262936f,
-    -0.035613582632046024f, -0.024676746914131471f, -0.035613582632046024f, 1.5818648262229063f,
-    2.1724908680312336e-11f, -7.6247942637027761e-08f, 4.3449817360624982e-11f, -1.0501880277184332e-07f,
-    -6.8322040000144257e-07f, -1.5347324135536936e-06f, -1.7257756133329623e-06f, -7.6247942637027761e-08f,
-    8.5351654069963463e-09f, -1.0463992218159277e-05f, -2.6421848524730138e-05f, -0.00053965677229203979f,
-    2.1724908680312336e-11f, -9.0633372704435521e-08f, -9.6990279298785894e-07f, -1.2480500205672774e-06f,
-    -1.7257756133329623e-06f, -2.6165933175960568e-05f, -3.4144861329246002e-05f, -0.00035151167337201569f,
-    -0.0047492166035885573f, -0.011030758662201545f, -0.019401367155800219f, -0.0062815420586129888f,
-    -0.021601506131961736f, 0.039584742050642295f, -1.4385430067407791e-08f, -5.6482962056583564e-07f,
-    -2.3680869111086712e-05f, -1.5701940957801291e-05f, 0.0001881450989200241f, -0.0015323254550244311f,
-    -0.0015323254550244311f, -0.0022001389761615192f, -0.024676746914131471f, -0.049353493828262936f,
-    -0.035613582632046024f, -0.024676746914131471f, -0.035613582632046024f, 1.5818648262229063f,
-};
 
 const char* const kn_g2_1_w04_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w04_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w04_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w04_coef[160] = {
-    3.610020272898115e-06f, 0.00067094597604590452f, 7.2200405457962308e-06f, 0.00050456767563427166f,
-    0.050743161800679913f, 0.0087379738332484767f, 0.0034099571056515391f, 0.00083732427645753739f,
-    0.059853079039495161f, 1.9687535722680811f, 1.1184671457298676f, 0.38730175059510991f,
-    3.610020272898115e-06f, 0.00050456767563427166f, 0.032895270728616172f, 0.026585864905312208f,
-    0.0034099571056515391f, 2.3602183533932943f, 0.65964550031686797f, 0.21666886485142503f,
-    41.068179107010351f, 47.842738829904945f, 14.26072899188344f, 6.774559722894586f,
-    3.2854206623364535f, 5.3754661386195943f, 0.00016637830041163286f, 0.024157296895367698f,
-    0.45882164541299975f, 1.3091080719512131f, 0.17063288574368485f, 34.293619384115765f,
-    34.293619384115765f, 10.975308329546987f, 396.27866238289317f, 792.55732476578646f,
-    220.22687907051193f, 396.27866238289317f, 220.22687907051193f, 190.02127647154296f,
-    3.610020272898115e-06f, 0.00050456767563427166f, 7.2200405457962308e-06f, 0.00083732427645753739f,
-    0.026585864905312208f, 0.032895270728616172f, 0.0034099571056515391f, 0.00050456767563427166f,
-    0.059853079039495161f, 0.65964550031686797f, 2.3602183533932943f, 0.21666886485142503f,
-    3.610020272898115e-06f, 0.00067094597604590452f, 0.0087379738332484767f, 0.050743161800679913f,
-    0.0034099571056515391f, 1.1184671457298676f, 1.9687535722680811f, 0.38730175059510991f,
-    6.774559722894586f, 47.842738829904945f, 3.2854206623364535f, 41.068179107010351f,
-    14.26072899188344f, 5.3754661386195943f, 0.00016637830041163286f, 0.024157296895367698f,
-    1.3091080719512131f, 0.45882164541299975f, 0.17063288574368485f, 34.293619384115765f,
-    34.293619384115765f, 10.975308329546987f, 396.27866238289317f, 792.55732476578646f,
-    220.22687907051193f, 396.27866238289317f, 220.22687907051193f, 190.02127647154296f,
-    2.0167421184936463e-11f, -8.9730946779935828e-08f, 4.033484236987272e-11f, -7.5448729485349918e-08f,
-    -1.2542778778132566e-06f, -9.7685506241365464e-07f, -1.7426990962595357e-06f, -1.0401316407452175e-07f,
-    1.2442744540022175e-08f, -3.4249851262898357e-05f, -2.6172791401689847e-05f, -0.00035029316116930978f,
-    2.0167421184936463e-11f, -7.5448729485349904e-08f, -1.5441434377528815e-06f, -6.8698950247403043e-07f,
-    -1.7426990962595357e-06f, -2.6254807216467907e-05f, -1.0100687494050805e-05f, -0.00053848304872681368f,
-    -0.0062799372413401763f, -0.011033732671689464f, -0.021603046493641882f, -0.0047537954303492882f,
-    -0.019418387672042313f, 0.039469793141918029f, -1.4282217294585904e-08f, -5.6728837533922592e-07f,
-    -1.6072103907639022e-05f, -2.4149163768847538e-05f, 0.00018818988755750366f, -0.0015261418109908885f,
-    -0.0015261418109908888f, -0.0021846588215995643f, -0.024812781335254545f, -0.049625562670509084f,
-    -0.035858709329232782f, -0.024812781335254545f, -0.035858709329232782f, 1.5812769080297508f,
-    2.0167421184936463e-11f, -7.5448729485349904e-08f, 4.033484236987272e-11f, -1.0401316407452173e-07f,
-    -6.8698950247403043e-07f, -1.5441434377528807e-06f, -1.7426990962595357e-06f, -7.5448729485349957e-08f,
-    1.2442744540020904e-08f, -1.0100687494050805e-05f, -2.6254807216467907e-05f, -0.00053848304872681368f,
-    2.0167421184936463e-11f, -8.9730946779935828e-08f, -9.7685506241365464e-07f, -1.2542778778132566e-06f,
-    -1.7426990962595357e-06f, -2.6172791401689847e-05f, -3.4249851262898357e-05f, -0.00035029316116930978f,
-    -0.0047537954303492882f, -0.011033732671689464f, -0.019418387672042313f, -0.0062799372413401763f,
-    -0.021603046493641882f, 0.039469793141918029f, -1.4282217294585904e-08f, -5.6728837533922592e-07f,
-    -2.4149163768847538e-05f, -1.6072103907639022e-05f, 0.00018818988755750366f, -0.0015261418109908888f,
-    -0.0015261418109908885f, -0.0021846588215995643f, -0.024812781335254545f, -0.049625562670509084f,
-    -0.035858709329232782f, -0.024812781335254545f, -0.035858709329232782f, 1.5812769080297508f,
-};
 
 const char* const kn_g2_1_w05_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w05_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w05_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w05_coef[160] = {
-    3.5579964240317555e-06f, 0.00066329265319468682f, 7.115992848063511e-06f, 0.00049870535604117777f,
-    0.050285551509829877f, 0.0086488636885387674f, 0.0033821758301398864f, 0.00082787995034819587f,
-    0.059315517662991424f, 1.9552304402428446f, 1.1104116490755738f, 0.38524769974367001f,
-    3.5579964240317555e-06f, 0.00049870535604117777f, 0.03260672166812955f, 0.026327693530239095f,
-    0.0033821758301398864f, 2.3440654948532131f, 0.65442791251867238f, 0.21532273205792674f,
-    40.877773411663966f, 47.611822353500337f, 14.209719796401028f, 6.7340489418363854f,
-    3.2664791535990245f, 5.3644272721814588f, 0.00016458729715350902f, 0.023957857979590783f,
-    0.45598373655690155f, 1.3008025277241722f, 0.16992496768574325f, 34.143724469827568f,
-    34.143724469827575f, 10.943240642802005f, 395.54843763476697f, 791.09687526953394f,
-    220.01539057174983f, 395.54843763476697f, 220.01539057174983f, 189.98771521080016f,
-    3.5579964240317555e-06f, 0.00049870535604117777f, 7.115992848063511e-06f, 0.00082787995034819587f,
-    0.026327693530239095f, 0.03260672166812955f, 0.0033821758301398864f, 0.00049870535604117777f,
-    0.059315517662991424f, 0.65442791251867238f, 2.3440654948532131f, 0.21532273205792674f,
-    3.5579964240317555e-06f, 0.00066329265319468682f, 0.0086488636885387674f, 0.050285551509829877f,
-    0.0033821758301398864f, 1.1104116490755738f, 1.9552304402428446f, 0.38524769974367001f,
-    6.7340489418363854f, 47.611822353500337f, 3.2664791535990245f, 40.877773411663966f,
-    14.209719796401028f, 5.3644272721814588f, 0.00016458729715350902f, 0.023957857979590783f,
-    1.3008025277241722f, 0.45598373655690155f, 0.16992496768574325f, 34.143724469827575f,
-    34.143724469827568f, 10.943240642802005f, 395.54843763476697f, 791.09687526953394f,
-    220.01539057174983f, 395.54843763476697f, 220.01539057174983f, 189.98771521080016f,
-    1.8771747755862946e-11f, -8.8955493871895912e-08f, 3.7543495511725685e-11f, -7.4761196229632974e-08f,
-    -1.2598974081521156e-06f, -9.8291211433328697e-07f, -1.757373418098795e-06f, -1.0314979151415885e-07f,
-    1.5516544243197962e-08f, -3.4348722879291965e-05f, -2.6185663361392527e-05f, -0.00034925250285558864f,
-    1.8771747755862946e-11f, -7.4761196229632948e-08f, -1.5523992462141407e-06f, -6.904102762712623e-07f,
-    -1.757373418098795e-06f, -2.6117533822782908e-05f, -9.7914147869841295e-06f, -0.00053747843058663241f,
-    -0.0062788146988675938f, -0.011036722080203055f, -0.021604696315305361f, -0.0047579073813354619f,
-    -0.019433317939641759f, 0.039370614780509558f, -1.4194297642262951e-08f, -5.6948713188085351e-07f,
-    -1.6394248574408425e-05f, -2.4557308092307799e-05f, 0.00018822592773104374f, -0.0015209073175321305f,
-    -0.0015209073175321305f, -0.0021713783756636034f, -0.024932816057455107f, -0.049865632114910227f,
-    -0.036072308242795982f, -0.024932816057455107f, -0.036072308242795982f, 1.5807713886938728f,
-    1.8771747755862946e-11f, -7.4761196229632948e-08f, 3.7543495511725685e-11f, -1.0314979151415888e-07f,
-    -6.904102762712623e-07f, -1.5523992462141399e-06f, -1.757373418098795e-06f, -7.4761196229632974e-08f,
-    1.5516544243197962e-08f, -9.7914147869841295e-06f, -2.6117533822782881e-05f, -0.00053747843058663241f,
-    1.8771747755862946e-11f, -8.8955493871895912e-08f, -9.8291211433328697e-07f, -1.2598974081521156e-06f,
-    -1.757373418098795e-06f, -2.6185663361392527e-05f, -3.4348722879291965e-05f, -0.00034925250285558864f,
-    -0.0047579073813354619f, -0.011036722080203055f, -0.019433317939641759f, -0.0062788146988675938f,
-    -0.021604696315305361f, 0.039370614780509558f, -1.4194297642262951e-08f, -5.6948713188085351e-07f,
-    -2.4557308092307799e-05f, -1.6394248574408425e-05f, 0.00018822592773104374f, -0.0015209073175321305f,
-    -0.0015209073175321305f, -0.0021713783756636034f, -0.024932816057455107f, -0.049865632114910227f,
-    -0.036072308242795982f, -0.024932816057455107f, -0.036072308242795982f, 1.5807713886938728f,
-};
 
 const char* const kn_g2_1_w06_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w06_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w06_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w06_coef[160] = {
-    3.5131294907279421e-06f, 0.00065667960786079834f, 7.026258981455886e-06f, 0.00049364045682486249f,
-    0.049889390529511302f, 0.0085717248888912707f, 0.0033580966195723085f, 0.00081971875889673418f,
-    0.058850165021652634f, 1.9435036968288546f, 1.103426083901178f, 0.38346495396036051f,
-    3.5131294907279421e-06f, 0.00049364045682486249f, 0.032356891148478693f, 0.026104224269923877f,
-    0.0033580966195723085f, 2.3300586497043931f, 0.64990342384903987f, 0.21415425859472897f,
-    40.712405646426383f, 47.411244625288333f, 14.165386548480866f, 6.6988389788619402f,
-    3.2499977868329504f, 5.3548242895690779f, 0.00016303915103593584f, 0.023785166259587428f,
-    0.45352266005213798f, 1.2936002729798146f, 0.16931069536563151f, 34.01356666756444f,
-    34.01356666756444f, 10.915388761647916f, 394.91491778466064f, 789.8298355693214f,
-    219.83224371670636f, 394.91491778466064f, 219.83224371670636f, 189.9590219935979f,
-    3.5131294907279421e-06f, 0.00049364045682486249f, 7.026258981455886e-06f, 0.00081971875889673418f,
-    0.026104224269923877f, 0.032356891148478693f, 0.0033580966195723085f, 0.00049364045682486249f,
-    0.058850165021652634f, 0.64990342384903987f, 2.3300586497043931f, 0.21415425859472897f,
-    3.5131294907279421e-06f, 0.00065667960786079834f, 0.0085717248888912707f, 0.049889390529511302f,
-    0.0033580966195723085f, 1.103426083901178f, 1.9435036968288546f, 0.38346495396036051f,
-    6.6988389788619402f, 47.411244625288333f, 3.2499977868329504f, 40.712405646426383f,
-    14.165386548480866f, 5.3548242895690779f, 0.00016303915103593584f, 0.023785166259587428f,
-    1.2936002729798146f, 0.45352266005213798f, 0.16931069536563151f, 34.01356666756444f,
-    34.01356666756444f, 10.915388761647916f, 394.91491778466064f, 789.8298355693214f,
-    219.83224371670636f, 394.91491778466064f, 219.83224371670636f, 189.9590219935979f,
-    1.7517720583507147e-11f, -8.8283092541151893e-08f, 3.5035441167014811e-11f, -7.4164419387614664e-08f,
-    -1.2649803940404795e-06f, -9.8822897564749283e-07f, -1.7702042254505216e-06f, -1.0240176569468908e-07f,
-    1.7960277882651406e-08f, -3.4441548621381171e-05f, -2.6202607885526673e-05f, -0.00034835554576603968f,
-    1.7517720583507147e-11f, -7.4164419387614664e-08f, -1.5596920903161177e-06f, -6.9351727937185552e-07f,
-    -1.7702042254505216e-06f, -2.600358741028687e-05f, -9.5257059385779063e-06f, -0.00053661068859928846f,
-    -0.0062780514414293668f, -0.011039667922540138f, -0.021606392058687231f, -0.004761616481110769f,
-    -0.019446509537642653f, 0.039284285645384401f, -1.4118673153537234e-08f, -5.7146311466862364e-07f,
-    -1.6676901946948746e-05f, -2.4915842682803272e-05f, 0.00018825514283324858f, -0.001516434960318598f,
-    -0.001516434960318598f, -0.00215988252104458f, -0.025039437454764987f, -0.050078874909529975f,
-    -0.036259899397909544f, -0.025039437454764987f, -0.036259899397909544f, 1.5803328033374848f,
-    1.7517720583507147e-11f, -7.4164419387614664e-08f, 3.5035441167014811e-11f, -1.0240176569468912e-07f,
-    -6.9351727937185552e-07f, -1.5596920903161167e-06f, -1.7702042254505216e-06f, -7.4164419387614651e-08f,
-    1.7960277882651406e-08f, -9.5257059385779063e-06f, -2.6003587410286863e-05f, -0.00053661068859928846f,
-    1.7517720583507147e-11f, -8.8283092541151893e-08f, -9.8822897564749283e-07f, -1.2649803940404795e-06f,
-    -1.7702042254505216e-06f, -2.6202607885526673e-05f, -3.4441548621381171e-05f, -0.00034835554576603968f,
-    -0.004761616481110769f, -0.011039667922540138f, -0.019446509537642653f, -0.0062780514414293668f,
-    -0.021606392058687231f, 0.039284285645384401f, -1.4118673153537234e-08f, -5.7146311466862364e-07f,
-    -2.4915842682803272e-05f, -1.6676901946948746e-05f, 0.00018825514283324858f, -0.001516434960318598f,
-    -0.001516434960318598f, -0.00215988252104458f, -0.025039437454764987f, -0.050078874909529975f,
-    -0.036259899397909544f, -0.025039437454764987f, -0.036259899397909544f, 1.5803328033374848f,
-};
 
 const char* const kn_g2_1_w07_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w07_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w07_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w07_coef[160] = {
-    3.4740884078075018e-06f, 0.00065091552382065434f, 6.9481768156150036e-06f, 0.00048922619683957605f,
-    0.049543512844942218f, 0.0085043814563821197f, 0.0033370525925481777f, 0.00081260485080173275f,
-    0.058443893943048886f, 1.9332506013866209f, 1.0973182171566542f, 0.38190504937735192f,
-    3.4740884078075018e-06f, 0.00048922619683957605f, 0.032138750290453412f, 0.025909144010870921f,
-    0.0033370525925481777f, 2.3178122403880717f, 0.64594747192813862f, 0.21313172088853438f,
-    40.567630428977104f, 47.235622782643205f, 14.126550095855182f, 6.6679923536661008f,
-    3.2355446969034314f, 5.3464051704230853f, 0.00016168932698107838f, 0.023634368834071297f,
-    0.45137074522851556f, 1.2873031294584825f, 0.1687733284888176f, 33.899638075310996f,
-    33.899638075310996f, 10.89100539895175f, 394.36092221907211f, 788.72184443814433f,
-    219.67237003271484f, 394.36092221907211f, 219.67237003271484f, 189.9342838211893f,
-    3.4740884078075018e-06f, 0.00048922619683957605f, 6.9481768156150036e-06f, 0.00081260485080173275f,
-    0.025909144010870921f, 0.032138750290453412f, 0.0033370525925481777f, 0.00048922619683957605f,
-    0.058443893943048886f, 0.64594747192813862f, 2.3178122403880717f, 0.21313172088853438f,
-    3.4740884078075018e-06f, 0.00065091552382065434f, 0.0085043814563821197f, 0.049543512844942218f,
-    0.0033370525925481777f, 1.0973182171566542f, 1.9332506013866209f, 0.38190504937735192f,
-    6.6679923536661008f, 47.235622782643205f, 3.2355446969034314f, 40.567630428977104f,
-    14.126550095855182f, 5.3464051704230853f, 0.00016168932698107838f, 0.023634368834071297f,
-    1.2873031294584825f, 0.45137074522851556f, 0.1687733284888176f, 33.899638075310996f,
-    33.899638075310996f, 10.89100539895175f, 394.36092221907211f, 788.72184443814433f,
-    219.67237003271484f, 394.36092221907211f, 219.67237003271484f, 189.9342838211893f,
-    1.6387401799893708e-11f, -8.7695417867780698e-08f, 3.2774803599787726e-11f, -7.364234383191716e-08f,
-    -1.2695909294930108e-06f, -9.9292732341020108e-07f, -1.7815065792597821e-06f, -1.0174849190364424e-07f,
-    1.9920109247686417e-08f, -3.4528614287598496e-05f, -2.6222311692968122e-05f, -0.00034757626414549795f,
-    1.6387401799893708e-11f, -7.364234383191716e-08f, -1.5661746448235075e-06f, -6.963436080797055e-07f,
-    -1.7815065792597821e-06f, -2.5908204392704737e-05f, -9.2955992034438802e-06f, -0.00053585520388547481f,
-    -0.0062775599582267352f, -0.011042536677154643f, -0.021608094131407969f, -0.00476497671892791f,
-    -0.019458240715669504f, 0.039208556302059161f, -1.4053074035863544e-08f, -5.7324732141330517e-07f,
-    -1.6926712489524218e-05f, -2.5233015084154659e-05f, 0.00018827893973997695f, -0.0015125832392988243f,
-    -0.0015125832392988243f, -0.0021498534157384638f, -0.025134714657278179f, -0.05026942931455633f,
-    -0.036425798547698063f, -0.025134714657278179f, -0.036425798547698063f, 1.5799492914649287f,
-    1.6387401799893708e-11f, -7.364234383191716e-08f, 3.2774803599787726e-11f, -1.0174849190364424e-07f,
-    -6.963436080797055e-07f, -1.5661746448235077e-06f, -1.7815065792597821e-06f, -7.3642343831917147e-08f,
-    1.9920109247686417e-08f, -9.2955992034438802e-06f, -2.5908204392704737e-05f, -0.00053585520388547481f,
-    1.6387401799893708e-11f, -8.7695417867780698e-08f, -9.9292732341020108e-07f, -1.2695909294930108e-06f,
-    -1.7815065792597821e-06f, -2.6222311692968122e-05f, -3.4528614287598496e-05f, -0.00034757626414549795f,
-    -0.00476497671892791f, -0.011042536677154643f, -0.019458240715669504f, -0.0062775599582267352f,
-    -0.021608094131407969f, 0.039208556302059161f, -1.4053074035863544e-08f, -5.7324732141330517e-07f,
-    -2.5233015084154659e-05f, -1.6926712489524218e-05f, 0.00018827893973997695f, -0.0015125832392988243f,
-    -0.0015125832392988243f, -0.0021498534157384638f, -0.025134714657278179f, -0.05026942931455633f,
-    -0.036425798547698063f, -0.025134714657278179f, -0.036425798547698063f, 1.5799492914649287f,
-};
 
 const char* const kn_g2_1_w08_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w08_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w08_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w08_coef[160] = {
-    3.4398487557931663e-06f, 0.00064585269855728898f, 6.8796975115863335e-06f, 0.00048534928405542918f,
-    0.049239269307186459f, 0.0084451480569153175f, 0.0033185259096407639f, 0.00080635611305914867f,
-    0.058086537474650299f, 1.9242203825785891f, 1.0919386855786819f, 0.38053026648452415f,
-    3.4398487557931663e-06f, 0.00048534928405542918f, 0.031946853082807293f, 0.025737564281294489f,
-    0.0033185259096407639f, 2.3070266760279448f, 0.64246328202813041f, 0.21223042642828069f,
-    40.43998269462368f, 47.080760286126676f, 14.092289920150035f, 6.6407775915029914f,
-    3.2227821996747279f, 5.3389728124483655f, 0.00016050341450185972f, 0.02350170502589197f,
-    0.44947540355055127f, 1.2817571005504587f, 0.16829984005624346f, 33.799205103120691f,
-    33.799205103120691f, 10.869507720475307f, 393.87306454911754f, 787.74612909823509f,
-    219.53182695087321f, 393.87306454911754f, 219.53182695087321f, 189.91279931032398f,
-    3.4398487557931663e-06f, 0.00048534928405542918f, 6.8796975115863335e-06f, 0.00080635611305914867f,
-    0.025737564281294489f, 0.031946853082807293f, 0.0033185259096407639f, 0.00048534928405542918f,
-    0.058086537474650299f, 0.64246328202813041f, 2.3070266760279448f, 0.21223042642828069f,
-    3.4398487557931663e-06f, 0.00064585269855728898f, 0.0084451480569153175f, 0.049239269307186459f,
-    0.0033185259096407639f, 1.0919386855786819f, 1.9242203825785891f, 0.38053026648452415f,
-    6.6407775915029914f, 47.080760286126676f, 3.2227821996747279f, 40.43998269462368f,
-    14.092289920150035f, 5.3389728124483655f, 0.00016050341450185972f, 0.02350170502589197f,
-    1.2817571005504587f, 0.44947540355055127f, 0.16829984005624346f, 33.799205103120691f,
-    33.799205103120691f, 10.869507720475307f, 393.87306454911754f, 787.74612909823509f,
-    219.53182695087321f, 393.87306454911754f, 219.53182695087321f, 189.91279931032398f,
-    1.5365131289195042e-11f, -8.7178194422977738e-08f, 3.0730262578391221e-11f, -7.3182443700287552e-08f,
-    -1.27378539387928e-06f, -9.9710400458802729e-07f, -1.7915289072072847e-06f, -1.0117394514566802e-07f,
-    2.1502905825292977e-08f, -3.4610308855750222e-05f, -2.6243877776738894e-05f, -0.00034689448497339048f,
-    1.5365131289195042e-11f, -7.3182443700287552e-08f, -1.5719696889958277e-06f, -6.9891970947147994e-07f,
-    -1.7915289072072847e-06f, -2.5827797813055185e-05f, -9.094935655032583e-06f, -0.00053519285264117965f,
-    -0.0062772769518458366f, -0.011045310686531383f, -0.021609778239624632f, -0.0047680337346855482f,
-    -0.019468734641858193f, 0.039141666261358302f, -1.3995750722690171e-08f, -5.7486568440780001e-07f,
-    -1.7148942121706362e-05f, -2.551537320071766e-05f, 0.00018829836766778916f, -0.0015092432171602873f,
-    -0.0015092432171602878f, -0.0021410435977664414f, -0.025220323251780835f, -0.050440646503561636f,
-    -0.036573430521512636f, -0.025220323251780835f, -0.036573430521512636f, 1.5796116042586761f,
-    1.5365131289195042e-11f, -7.3182443700287552e-08f, 3.0730262578391221e-11f, -1.0117394514566792e-07f,
-    -6.9891970947147994e-07f, -1.5719696889958286e-06f, -1.7915289072072847e-06f, -7.3182443700287644e-08f,
-    2.1502905825292977e-08f, -9.094935655032583e-06f, -2.5827797813055185e-05f, -0.00053519285264117965f,
-    1.5365131289195042e-11f, -8.7178194422977738e-08f, -9.9710400458802729e-07f, -1.27378539387928e-06f,
-    -1.7915289072072847e-06f, -2.6243877776738894e-05f, -3.4610308855750222e-05f, -0.00034689448497339048f,
-    -0.0047680337346855482f, -0.011045310686531383f, -0.019468734641858193f, -0.0062772769518458366f,
-    -0.021609778239624632f, 0.039141666261358302f, -1.3995750722690171e-08f, -5.7486568440780001e-07f,
-    -2.551537320071766e-05f, -1.7148942121706362e-05f, 0.00018829836766778916f, -0.0015092432171602878f,
-    -0.0015092432171602873f, -0.0021410435977664414f, -0.025220323251780835f, -0.050440646503561636f,
-    -0.036573430521512636f, -0.025220323251780835f, -0.036573430521512636f, 1.5796116042586761f,
-};
 
 const char* const kn_g2_1_w09_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w09_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w09_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w09_coef[160] = {
-    3.4096093869675339e-06f, 0.00064137529634423649f, 6.8192187739350677e-06f, 0.00048192088852455709f,
-    0.048969856641190287f, 0.008392699151312558f, 0.0033021083609407267f, 0.00080082970416391595f,
-    0.057770099361304589f, 1.9162152398447132f, 1.0871696776522362f, 0.37931080968224062f,
-    3.4096093869675339e-06f, 0.00048192088852455709f, 0.031776914769763423f, 0.025585641022739417f,
-    0.0033021083609407267f, 2.2974656525783597f, 0.63937452819340534f, 0.21143086832880306f,
-    40.326721565786428f, 46.943337123635274f, 14.06187692279344f, 6.616615557848859f,
-    3.2114424364598784f, 5.3323708502095171f, 0.00015945440781967946f, 0.023384215618450867f,
-    0.44779514945883081f, 1.2768407116513079f, 0.16787994135343756f, 33.710106007937569f,
-    33.710106007937569f, 10.850434486333562f, 393.4407603362186f, 786.8815206724372f,
-    219.40750210555643f, 393.4407603362186f, 219.40750210555643f, 189.89402123490282f,
-    3.4096093869675339e-06f, 0.00048192088852455709f, 6.8192187739350677e-06f, 0.00080082970416391595f,
-    0.025585641022739417f, 0.031776914769763423f, 0.0033021083609407267f, 0.00048192088852455704f,
-    0.057770099361304589f, 0.63937452819340534f, 2.2974656525783597f, 0.21143086832880306f,
-    3.4096093869675339e-06f, 0.00064137529634423649f, 0.008392699151312558f, 0.048969856641190287f,
-    0.0033021083609407267f, 1.0871696776522362f, 1.9162152398447132f, 0.37931080968224062f,
-    6.616615557848859f, 46.943337123635274f, 3.2114424364598784f, 40.326721565786428f,
-    14.06187692279344f, 5.3323708502095171f, 0.00015945440781967946f, 0.023384215618450867f,
-    1.2768407116513079f, 0.44779514945883081f, 0.16787994135343756f, 33.710106007937569f,
-    33.710106007937569f, 10.850434486333562f, 393.4407603362186f, 786.8815206724372f,
-    219.40750210555643f, 393.4407603362186f, 219.40750210555643f, 189.89402123490282f,
-    1.4437361957760041e-11f, -8.6720137180465153e-08f, 2.8874723915520082e-11f, -7.2774803813820615e-08f,
-    -1.2776130055010957e-06f, -1.0008370571312857e-06f, -1.8004697078126924e-06f, -1.0066547054710968e-07f,
-    2.2788109503480596e-08f, -3.4687061697615111e-05f, -2.6266689734676209e-05f, -0.00034629433695564381f,
-    1.4437361957760041e-11f, -7.2774803813820615e-08f, -1.5771770633743882e-06f, -7.0127299925799359e-07f,
-    -1.8004697078126924e-06f, -2.5759623493097811e-05f, -8.9188795672198817e-06f, -0.00053460855957545282f,
-    -0.0062771559762418976f, -0.011047982215374138f, -0.021611429970339869f, -0.0047708262391322415f,
-    -0.01947817240608123f, 0.039082217987606756f, -1.3945333366644518e-08f, -5.763400062431019e-07f,
-    -1.7347810167456321e-05f, -2.576818213039526e-05f, 0.00018831422261980884f, -0.001506329737109655f,
-    -0.0015063297371096553f, -0.0021332575642586393f, -0.025297634668539577f, -0.050595269337079155f,
-    -0.036705548629496786f, -0.025297634668539577f, -0.036705548629496786f, 1.579312423875171f,
-    1.4437361957760041e-11f, -7.2774803813820615e-08f, 2.8874723915520082e-11f, -1.0066547054710969e-07f,
-    -7.0127299925799359e-07f, -1.5771770633743884e-06f, -1.8004697078126924e-06f, -7.2774803813820615e-08f,
-    2.2788109503480596e-08f, -8.9188795672198817e-06f, -2.5759623493097811e-05f, -0.00053460855957545282f,
-    1.4437361957760041e-11f, -8.6720137180465153e-08f, -1.0008370571312857e-06f, -1.2776130055010957e-06f,
-    -1.8004697078126924e-06f, -2.6266689734676209e-05f, -3.4687061697615111e-05f, -0.00034629433695564381f,
-    -0.0047708262391322415f, -0.011047982215374138f, -0.01947817240608123f, -0.0062771559762418976f,
-    -0.021611429970339869f, 0.039082217987606756f, -1.3945333366644518e-08f, -5.763400062431019e-07f,
-    -2.576818213039526e-05f, -1.7347810167456321e-05f, 0.00018831422261980884f, -0.0015063297371096553f,
-    -0.001506329737109655f, -0.0021332575642586393f, -0.025297634668539577f, -0.050595269337079155f,
-    -0.036705548629496786f, -0.025297634668539577f, -0.036705548629496786f, 1.579312423875171f,
-};
 
 const char* const kn_g2_1_w10_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w10_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w10_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w10_coef[160] = {
-    3.3827348903799764e-06f, 0.00063739121168599833f, 6.765469780759952e-06f, 0.00047887039177001742f,
-    0.048729850808076638f, 0.0083459780098428075f, 0.0032874738659840748f, 0.00079591203160197903f,
-    0.057488205071483001f, 1.9090770797136114f, 1.0829170324688675f, 0.37822283373283105f,
-    3.3827348903799764e-06f, 0.00047887039177001752f, 0.031625518534827472f, 0.025450310283091977f,
-    0.0032874738659840748f, 2.2889403052891755f, 0.63662021079968789f, 0.21071743401696297f,
-    40.225650814914232f, 46.820692618014597f, 14.034726207573497f, 6.5950418031003588f,
-    3.2013102347367686f, 5.3264736672631701f, 0.00015852081991598081f, 0.023279540524984672f,
-    0.44629682166917978f, 1.2724568689139235f, 0.16750539971586809f, 33.630609011813874f,
-    33.630609011813874f, 10.833415972836727f, 393.05553168669763f, 786.1110633733955f,
-    219.29690635268702f, 393.05553168669763f, 219.29690635268702f, 189.8775167518879f,
-    3.3827348903799764e-06f, 0.00047887039177001752f, 6.765469780759952e-06f, 0.00079591203160197903f,
-    0.025450310283091977f, 0.031625518534827472f, 0.0032874738659840748f, 0.00047887039177001742f,
-    0.057488205071483001f, 0.63662021079968789f, 2.2889403052891755f, 0.21071743401696297f,
-    3.3827348903799764e-06f, 0.00063739121168599833f, 0.0083459780098428075f, 0.048729850808076638f,
-    0.0032874738659840748f, 1.0829170324688675f, 1.9090770797136114f, 0.37822283373283105f,
-    6.5950418031003588f, 46.820692618014597f, 3.2013102347367686f, 40.225650814914232f,
-    14.034726207573497f, 5.3264736672631701f, 0.00015852081991598081f, 0.023279540524984672f,
-    1.2724568689139235f, 0.44629682166917978f, 0.16750539971586809f, 33.630609011813874f,
-    33.630609011813874f, 10.833415972836727f, 393.05553168669763f, 786.1110633733955f,
-    219.29690635268702f, 393.05553168669763f, 219.29690635268702f, 189.8775167518879f,
-    1.3592421555457284e-11f, -8.6312209168070808e-08f, 2.7184843110915085e-11f, -7.2411474628489604e-08f,
-    -1.2811165826181959e-06f, -1.0041900524461072e-06f, -1.8084894541969866e-06f, -1.0021294370765184e-07f,
-    2.3835649744803402e-08f, -3.475930712902921e-05f, -2.6290322974176867e-05f, -0.00034576316770984538f,
-    1.3592421555457284e-11f, -7.2411474628489683e-08f, -1.5818787625350888e-06f, -7.0342787252921221e-07f,
-    -1.8084894541969866e-06f, -2.570155213348523e-05f, -8.7635838237804652e-06f, -0.00053409028548307119f,
-    -0.0062771625168149114f, -0.011050549706865751f, -0.021613041333825186f, -0.0047733871900508427f,
-    -0.019486702476290505f, 0.039029088098787454f, -1.3900734539581105e-08f, -5.7768871008898347e-07f,
-    -1.7526739150396466e-05f, -2.5995723305248809e-05f, 0.00018832711777322584f, -0.0015037753267640678f,
-    -0.0015037753267640682f, -0.0021263388575346815f, -0.025367782031594177f, -0.05073556406318834f,
-    -0.036824391734108633f, -0.025367782031594177f, -0.036824391734108633f, 1.5790458856450149f,
-    1.3592421555457284e-11f, -7.2411474628489683e-08f, 2.7184843110915085e-11f, -1.0021294370765184e-07f,
-    -7.0342787252921221e-07f, -1.5818787625350888e-06f, -1.8084894541969866e-06f, -7.2411474628489604e-08f,
-    2.3835649744803402e-08f, -8.7635838237804652e-06f, -2.5701552133485216e-05f, -0.00053409028548307119f,
-    1.3592421555457284e-11f, -8.6312209168070808e-08f, -1.0041900524461072e-06f, -1.2811165826181959e-06f,
-    -1.8084894541969866e-06f, -2.6290322974176867e-05f, -3.475930712902921e-05f, -0.00034576316770984538f,
-    -0.0047733871900508427f, -0.011050549706865751f, -0.019486702476290505f, -0.0062771625168149114f,
-    -0.021613041333825186f, 0.039029088098787454f, -1.3900734539581105e-08f, -5.7768871008898347e-07f,
-    -2.5995723305248809e-05f, -1.7526739150396466e-05f, 0.00018832711777322584f, -0.0015037753267640682f,
-    -0.0015037753267640678f, -0.0021263388575346815f, -0.025367782031594177f, -0.05073556406318834f,
-    -0.036824391734108633f, -0.025367782031594177f, -0.036824391734108633f, 1.5790458856450149f,
-};
 
 const char* const kn_g2_1_w11_inputs[] = {"x", "y", "dx", "dy"};
 const char* const kn_g2_1_w11_outputs[] = {"x", "y", "dx", "dy"};
 const int kn_g2_1_w11_reflections[] = {2, 1};
-alignas(64) const float kn_g2_1_w11_coef[160] = {
-    3.3587149937646711e-06f, 0.00063382630838696959f, 6.7174299875293413e-06f, 0.00047614096244141878f,
-    0.048514875397061737f, 0.0083041320630366476f, 0.0032743588732856628f, 0.0007915116543325203f,
-    0.057235711738995124f, 1.9026780569633925f, 1.0791046053904476f, 0.37724703348845301f,
-    3.3587149937646711e-06f, 0.00047614096244141878f, 0.031489906992091705f, 0.025329100468006682f,
-    0.0032743588732856628f, 2.2812979073830526f, 0.63415100423716353f, 0.21007748245329166f,
-    40.134990361840892f, 46.710669946732466f, 14.010363219468255f, 6.5756795848915752f,
-    3.1922107968666618f, 5.321179217103789f, 0.00015768534594555082f, 0.023185774929055058f,
-    0.44495360115328408f, 1.2685270527262289f, 0.16716955103516129f, 33.55931077694931f,
-    33.55931077694931f, 10.818152422601594f, 392.71050964941264f, 785.42101929882529f,
-    219.19802585082147f, 392.71050964941264f, 219.19802585082147f, 189.86293928501672f,
-    3.3587149937646711e-06f, 0.00047614096244141878f, 6.7174299875293413e-06f, 0.0007915116543325203f,
-    0.025329100468006682f, 0.031489906992091705f, 0.0032743588732856628f, 0.00047614096244141878f,
-    0.057235711738995124f, 0.63415100423716353f, 2.2812979073830526f, 0.21007748245329166f,
-    3.3587149937646711e-06f, 0.00063382630838696959f, 0.0083041320630366476f, 0.048514875397061737f,
-    0.0032743588732856628f, 1.0791046053904476f, 1.9026780569633925f, 0.37724703348845301f,
-    6.5756795848915752f, 46.710669946732466f, 3.1922107968666618f, 40.134990361840892f,
-    14.010363219468255f, 5.321179217103789f, 0.00015768534594555082f, 0.023185774929055058f,
-    1.2685270527262289f, 0.44495360115328408f, 0.16716955103516129f, 33.55931077694931f,
-    33.55931077694931f, 10.818152422601594f, 392.71050964941264f, 785.42101929882529f,
-    219.19802585082147f, 392.71050964941264f, 219.19802585082147f, 189.86293928501672f,
-    1.2820263948876992e-11f, -8.5947090231648136e-08f, 2.5640527897753881e-11f, -7.2086009849370951e-08f,
-    -1.2843333372292341e-06f, -1.0072152839994764e-06f, -1.8157192401560139e-06f, -9.9808170613925335e-08f,
-    2.4691334700728824e-08f, -3.482746493480492e-05f, -2.6314485544645467e-05f, -0.00034529077205819558f,
-    1.2820263948876992e-11f, -7.2086009849370951e-08f, -1.586142725159718e-06f, -7.054058960689929e-07f,
-    -1.8157192401560139e-06f, -2.5651910465414157e-05f, -8.6259516850952514e-06f, -0.00053362830402340147f,
-    -0.0062772706369241173f, -0.011053015395748347f, -0.021614608523141579f, -0.0047757447588242302f,
-    -0.019494447698957976f, 0.038981363495374267f, -1.3861080382277212e-08f, -5.7892744116024126e-07f,
-    -1.7688533859550229e-05f, -2.6201513249709716e-05f, 0.00018833753196520586f, -0.0015015258780998876f,
-    -0.0015015258780998876f, -0.0021201608241836027f, -0.025431709492448398f, -0.050863418984896817f,
-    -0.03693179890157236f, -0.025431709492448398f, -0.03693179890157236f, 1.5788072357280931f,
-    1.2820263948876992e-11f, -7.2086009849370951e-08f, 2.5640527897753881e-11f, -9.9808170613925335e-08f,
-    -7.054058960689929e-07f, -1.5861427251597176e-06f, -1.8157192401560139e-06f, -7.2086009849370951e-08f,
-    2.4691334700727977e-08f, -8.6259516850952514e-06f, -2.5651910465414157e-05f, -0.00053362830402340147f,
-    1.2820263948876992e-11f, -8.5947090231648136e-08f, -1.0072152839994764e-06f, -1.2843333372292341e-06f,
-    -1.8157192401560139e-06f, -2.6314485544645467e-05f, -3.482746493480492e-05f, -0.00034529077205819558f,
-    -0.0047757447588242302f, -0.011053015395748348f, -0.019494447698957976f, -0.0062772706369241173f,
-    -0.021614608523141579f, 0.038981363495374267f, -1.3861080382277212e-08f, -5.7892744116024126e-07f,
-    -2.6201513249709716e-05f, -1.7688533859550229e-05f, 0.00018833753196520586f, -0.0015015258780998876f,
-    -0.0015015258780998876f, -0.0021201608241836027f, -0.025431709492448398f, -0.050863418984896817f,
-    -0.03693179890157236f, -0.025431709492448398f, -0.03693179890157236f, 1.5788072357280931f,
-};
 
 const fg_kernel_info fg_kernel_table[] = {
     {"p_w00", &fg_unit_table[0], kn_p_w00_inputs, kn_p_w00_outputs, 0,
-     kn_p_w00_reflections, 440.0, kn_p_w00_coef, nullptr},
+     kn_p_w00_reflections, 440.0, fg_coefficients + 0, nullptr},
     {"p_w01", &fg_unit_table[0], kn_p_w01_inputs, kn_p_w01_outputs, 0,
-     kn_p_w01_reflections, 460.0, kn_p_w01_coef, nullptr},
+     kn_p_w01_reflections, 460.0, fg_coefficients + 160, nullptr},
     {"p_w02", &fg_unit_table[0], kn_p_w02_inputs, kn_p_w02_outputs, 0,
-     kn_p_w02_reflections, 480.0, kn_p_w02_coef, nullptr},
+     kn_p_w02_reflections, 480.0, fg_coefficients + 320, nullptr},
     {"p_w03", &fg_unit_table[0], kn_p_w03_inputs, kn_p_w03_outputs, 0,
-     kn_p_w03_reflections, 500.0, kn_p_w03_coef, nullptr},
+     kn_p_w03_reflections, 500.0, fg_coefficients + 480, nullptr},
     {"p_w04", &fg_unit_table[0], kn_p_w04_inputs, kn_p_w04_outputs, 0,
-     kn_p_w04_reflections, 520.0, kn_p_w04_coef, nullptr},
+     kn_p_w04_reflections, 520.0, fg_coefficients + 640, nullptr},
     {"p_w05", &fg_unit_table[0], kn_p_w05_inputs, kn_p_w05_outputs, 0,
-     kn_p_w05_reflections, 540.0, kn_p_w05_coef, nullptr},
+     kn_p_w05_reflections, 540.0, fg_coefficients + 800, nullptr},
     {"p_w06", &fg_unit_table[0], kn_p_w06_inputs, kn_p_w06_outputs, 0,
-     kn_p_w06_reflections, 560.0, kn_p_w06_coef, nullptr},
+     kn_p_w06_reflections, 560.0, fg_coefficients + 960, nullptr},
     {"p_w07", &fg_unit_table[0], kn_p_w07_inputs, kn_p_w07_outputs, 0,
-     kn_p_w07_reflections, 580.0, kn_p_w07_coef, nullptr},
+     kn_p_w07_reflections, 580.0, fg_coefficients + 1120, nullptr},
     {"p_w08", &fg_unit_table[0], kn_p_w08_inputs, kn_p_w08_outputs, 0,
-     kn_p_w08_reflections, 600.0, kn_p_w08_coef, nullptr},
+     kn_p_w08_reflections, 600.0, fg_coefficients + 1280, nullptr},
     {"p_w09", &fg_unit_table[0], kn_p_w09_inputs, kn_p_w09_outputs, 0,
-     kn_p_w09_reflections, 620.0, kn_p_w09_coef, nullptr},
+     kn_p_w09_reflections, 620.0, fg_coefficients + 1440, nullptr},
     {"p_w10", &fg_unit_table[0], kn_p_w10_inputs, kn_p_w10_outputs, 0,
-     kn_p_w10_reflections, 640.0, kn_p_w10_coef, nullptr},
+     kn_p_w10_reflections, 640.0, fg_coefficients + 1600, nullptr},
     {"p_w11", &fg_unit_table[0], kn_p_w11_inputs, kn_p_w11_outputs, 0,
-     kn_p_w11_reflections, 660.0, kn_p_w11_coef, nullptr},
+     kn_p_w11_reflections, 660.0, fg_coefficients + 1760, nullptr},
     {"g1_0_w00", &fg_unit_table[0], kn_g1_0_w00_inputs, kn_g1_0_w00_outputs, 2,
-     kn_g1_0_w00_reflections, 440.0, kn_g1_0_w00_coef, nullptr},
+     kn_g1_0_w00_reflections, 440.0, fg_coefficients + 1920, nullptr},
     {"g1_0_w01", &fg_unit_table[0], kn_g1_0_w01_inputs, kn_g1_0_w01_outputs, 2,
-     kn_g1_0_w01_reflections, 460.0, kn_g1_0_w01_coef, nullptr},
+     kn_g1_0_w01_reflections, 460.0, fg_coefficients + 2080, nullptr},
     {"g1_0_w02", &fg_unit_table[0], kn_g1_0_w02_inputs, kn_g1_0_w02_outputs, 2,
-     kn_g1_0_w02_reflections, 480.0, kn_g1_0_w02_coef, nullptr},
+     kn_g1_0_w02_reflections, 480.0, fg_coefficients + 2240, nullptr},
     {"g1_0_w03", &fg_unit_table[0], kn_g1_0_w03_inputs, kn_g1_0_w03_outputs, 2,
-     kn_g1_0_w03_reflections, 500.0, kn_g1_0_w03_coef, nullptr},
+     kn_g1_0_w03_reflections, 500.0, fg_coefficients + 2400, nullptr},
     {"g1_0_w04", &fg_unit_table[0], kn_g1_0_w04_inputs, kn_g1_0_w04_outputs, 2,
-     kn_g1_0_w04_reflections, 520.0, kn_g1_0_w04_coef, nullptr},
+     kn_g1_0_w04_reflections, 520.0, fg_coefficients + 2560, nullptr},
     {"g1_0_w05", &fg_unit_table[0], kn_g1_0_w05_inputs, kn_g1_0_w05_outputs, 2,
-     kn_g1_0_w05_reflections, 540.0, kn_g1_0_w05_coef, nullptr},
+     kn_g1_0_w05_reflections, 540.0, fg_coefficients + 2720, nullptr},
     {"g1_0_w06", &fg_unit_table[0], kn_g1_0_w06_inputs, kn_g1_0_w06_outputs, 2,
-     kn_g1_0_w06_reflections, 560.0, kn_g1_0_w06_coef, nullptr},
+     kn_g1_0_w06_reflections, 560.0, fg_coefficients + 2880, nullptr},
     {"g1_0_w07", &fg_unit_table[0], kn_g1_0_w07_inputs, kn_g1_0_w07_outputs, 2,
-     kn_g1_0_w07_reflections, 580.0, kn_g1_0_w07_coef, nullptr},
+     kn_g1_0_w07_reflections, 580.0, fg_coefficients + 3040, nullptr},
     {"g1_0_w08", &fg_unit_table[0], kn_g1_0_w08_inputs, kn_g1_0_w08_outputs, 2,
-     kn_g1_0_w08_reflections, 600.0, kn_g1_0_w08_coef, nullptr},
+     kn_g1_0_w08_reflections, 600.0, fg_coefficients + 3200, nullptr},
     {"g1_0_w09", &fg_unit_table[0], kn_g1_0_w09_inputs, kn_g1_0_w09_outputs, 2,
-     kn_g1_0_w09_reflections, 620.0, kn_g1_0_w09_coef, nullptr},
+     kn_g1_0_w09_reflections, 620.0, fg_coefficients + 3360, nullptr},
     {"g1_0_w10", &fg_unit_table[0], kn_g1_0_w10_inputs, kn_g1_0_w10_outputs, 2,
-     kn_g1_0_w10_reflections, 640.0, kn_g1_0_w10_coef, nullptr},
+     kn_g1_0_w10_reflections, 640.0, fg_coefficients + 3520, nullptr},
     {"g1_0_w11", &fg_unit_table[0], kn_g1_0_w11_inputs, kn_g1_0_w11_outputs, 2,
-     kn_g1_0_w11_reflections, 660.0, kn_g1_0_w11_coef, nullptr},
+     kn_g1_0_w11_reflections, 660.0, fg_coefficients + 3680, nullptr},
     {"g2_0_w00", &fg_unit_table[0], kn_g2_0_w00_inputs, kn_g2_0_w00_outputs, 2,
-     kn_g2_0_w00_reflections, 440.0, kn_g2_0_w00_coef, nullptr},
+     kn_g2_0_w00_reflections, 440.0, fg_coefficients + 3840, nullptr},
     {"g2_0_w01", &fg_unit_table[0], kn_g2_0_w01_inputs, kn_g2_0_w01_outputs, 2,
-     kn_g2_0_w01_reflections, 460.0, kn_g2_0_w01_coef, nullptr},
+     kn_g2_0_w01_reflections, 460.0, fg_coefficients + 4000, nullptr},
     {"g2_0_w02", &fg_unit_table[0], kn_g2_0_w02_inputs, kn_g2_0_w02_outputs, 2,
-     kn_g2_0_w02_reflections, 480.0, kn_g2_0_w02_coef, nullptr},
+     kn_g2_0_w02_reflections, 480.0, fg_coefficients + 4160, nullptr},
     {"g2_0_w03", &fg_unit_table[0], kn_g2_0_w03_inputs, kn_g2_0_w03_outputs, 2,
-     kn_g2_0_w03_reflections, 500.0, kn_g2_0_w03_coef, nullptr},
+     kn_g2_0_w03_reflections, 500.0, fg_coefficients + 4320, nullptr},
     {"g2_0_w04", &fg_unit_table[0], kn_g2_0_w04_inputs, kn_g2_0_w04_outputs, 2,
-     kn_g2_0_w04_reflections, 520.0, kn_g2_0_w04_coef, nullptr},
+     kn_g2_0_w04_reflections, 520.0, fg_coefficients + 4480, nullptr},
     {"g2_0_w05", &fg_unit_table[0], kn_g2_0_w05_inputs, kn_g2_0_w05_outputs, 2,
-     kn_g2_0_w05_reflections, 540.0, kn_g2_0_w05_coef, nullptr},
+     kn_g2_0_w05_reflections, 540.0, fg_coefficients + 4640, nullptr},
     {"g2_0_w06", &fg_unit_table[0], kn_g2_0_w06_inputs, kn_g2_0_w06_outputs, 2,
-     kn_g2_0_w06_reflections, 560.0, kn_g2_0_w06_coef, nullptr},
+     kn_g2_0_w06_reflections, 560.0, fg_coefficients + 4800, nullptr},
     {"g2_0_w07", &fg_unit_table[0], kn_g2_0_w07_inputs, kn_g2_0_w07_outputs, 2,
-     kn_g2_0_w07_reflections, 580.0, kn_g2_0_w07_coef, nullptr},
+     kn_g2_0_w07_reflections, 580.0, fg_coefficients + 4960, nullptr},
     {"g2_0_w08", &fg_unit_table[0], kn_g2_0_w08_inputs, kn_g2_0_w08_outputs, 2,
-     kn_g2_0_w08_reflections, 600.0, kn_g2_0_w08_coef, nullptr},
+     kn_g2_0_w08_reflections, 600.0, fg_coefficients + 5120, nullptr},
     {"g2_0_w09", &fg_unit_table[0], kn_g2_0_w09_inputs, kn_g2_0_w09_outputs, 2,
-     kn_g2_0_w09_reflections, 620.0, kn_g2_0_w09_coef, nullptr},
+     kn_g2_0_w09_reflections, 620.0, fg_coefficients + 5280, nullptr},
     {"g2_0_w10", &fg_unit_table[0], kn_g2_0_w10_inputs, kn_g2_0_w10_outputs, 2,
-     kn_g2_0_w10_reflections, 640.0, kn_g2_0_w10_coef, nullptr},
+     kn_g2_0_w10_reflections, 640.0, fg_coefficients + 5440, nullptr},
     {"g2_0_w11", &fg_unit_table[0], kn_g2_0_w11_inputs, kn_g2_0_w11_outputs, 2,
-     kn_g2_0_w11_reflections, 660.0, kn_g2_0_w11_coef, nullptr},
+     kn_g2_0_w11_reflections, 660.0, fg_coefficients + 5600, nullptr},
     {"g2_1_w00", &fg_unit_table[0], kn_g2_1_w00_inputs, kn_g2_1_w00_outputs, 2,
-     kn_g2_1_w00_reflections, 440.0, kn_g2_1_w00_coef, nullptr},
+     kn_g2_1_w00_reflections, 440.0, fg_coefficients + 5760, nullptr},
     {"g2_1_w01", &fg_unit_table[0], kn_g2_1_w01_inputs, kn_g2_1_w01_outputs, 2,
-     kn_g2_1_w01_reflections, 460.0, kn_g2_1_w01_coef, nullptr},
+     kn_g2_1_w01_reflections, 460.0, fg_coefficients + 5920, nullptr},
     {"g2_1_w02", &fg_unit_table[0], kn_g2_1_w02_inputs, kn_g2_1_w02_outputs, 2,
-     kn_g2_1_w02_reflections, 480.0, kn_g2_1_w02_coef, nullptr},
+     kn_g2_1_w02_reflections, 480.0, fg_coefficients + 6080, nullptr},
     {"g2_1_w03", &fg_unit_table[0], kn_g2_1_w03_inputs, kn_g2_1_w03_outputs, 2,
-     kn_g2_1_w03_reflections, 500.0, kn_g2_1_w03_coef, nullptr},
+     kn_g2_1_w03_reflections, 500.0, fg_coefficients + 6240, nullptr},
     {"g2_1_w04", &fg_unit_table[0], kn_g2_1_w04_inputs, kn_g2_1_w04_outputs, 2,
-     kn_g2_1_w04_reflections, 520.0, kn_g2_1_w04_coef, nullptr},
+     kn_g2_1_w04_reflections, 520.0, fg_coefficients + 6400, nullptr},
     {"g2_1_w05", &fg_unit_table[0], kn_g2_1_w05_inputs, kn_g2_1_w05_outputs, 2,
-     kn_g2_1_w05_reflections, 540.0, kn_g2_1_w05_coef, nullptr},
+     kn_g2_1_w05_reflections, 540.0, fg_coefficients + 6560, nullptr},
     {"g2_1_w06", &fg_unit_table[0], kn_g2_1_w06_inputs, kn_g2_1_w06_outputs, 2,
-     kn_g2_1_w06_reflections, 560.0, kn_g2_1_w06_coef, nullptr},
+     kn_g2_1_w06_reflections, 560.0, fg_coefficients + 6720, nullptr},
     {"g2_1_w07", &fg_unit_table[0], kn_g2_1_w07_inputs, kn_g2_1_w07_outputs, 2,
-     kn_g2_1_w07_reflections, 580.0, kn_g2_1_w07_coef, nullptr},
+     kn_g2_1_w07_reflections, 580.0, fg_coefficients + 6880, nullptr},
     {"g2_1_w08", &fg_unit_table[0], kn_g2_1_w08_inputs, kn_g2_1_w08_outputs, 2,
-     kn_g2_1_w08_reflections, 600.0, kn_g2_1_w08_coef, nullptr},
+     kn_g2_1_w08_reflections, 600.0, fg_coefficients + 7040, nullptr},
     {"g2_1_w09", &fg_unit_table[0], kn_g2_1_w09_inputs, kn_g2_1_w09_outputs, 2,
-     kn_g2_1_w09_reflections, 620.0, kn_g2_1_w09_coef, nullptr},
+     kn_g2_1_w09_reflections, 620.0, fg_coefficients + 7200, nullptr},
     {"g2_1_w10", &fg_unit_table[0], kn_g2_1_w10_inputs, kn_g2_1_w10_outputs, 2,
-     kn_g2_1_w10_reflections, 640.0, kn_g2_1_w10_coef, nullptr},
+     kn_g2_1_w10_reflections, 640.0, fg_coefficients + 7360, nullptr},
     {"g2_1_w11", &fg_unit_table[0], kn_g2_1_w11_inputs, kn_g2_1_w11_outputs, 2,
-     kn_g2_1_w11_reflections, 660.0, kn_g2_1_w11_coef, nullptr},
+     kn_g2_1_w11_reflections, 660.0, fg_coefficients + 7520, nullptr},
 };
 
 }  // namespace

@@ -24,12 +24,20 @@ TINY = PolySystem.from_terms(("a", "b"), {
 })
 
 
-def test_literals_are_17_digit_and_suffixed():
-    assert format_literal(0.1, "float32") == "0.10000000000000001f"
+def test_literals_read_back_exactly_and_are_suffixed():
+    assert format_literal(0.1, "float32") == "0.1f"
     assert format_literal(2.0, "float64") == "2.0"
-    assert format_literal(-1.5e-20, "float64") == "-1.5000000000000001e-20"
+    assert format_literal(-1.5e-20, "float64") == "-1.5e-20"
+    assert format_literal(-2.1828342080211884, "float32") == "-2.1828341f"
+    rng = np.random.default_rng(4)
+    for v in rng.standard_normal(2000) * 10.0 ** rng.integers(-30, 30, 2000):
+        # the literal reads back as the value rounded to each dtype, bit for bit
+        assert np.float32(float(format_literal(v, "float32")[:-1])) == np.float32(v)
+        assert float(format_literal(v, "float64")) == v
     with pytest.raises(ValueError):
         format_literal(float("nan"), "float32")
+    with pytest.raises(ValueError, match="overflows float32"):
+        format_literal(1e39, "float32")
 
 
 def test_golden_horner_body_of_a_tiny_system():
@@ -115,7 +123,16 @@ def test_coefficients_live_in_a_packed_array(ghost5):
     assert "fg_launder(coef)" in text
     # the unit holds no floating literal: its coefficients are data in the registry
     assert not re.search(r"\d\.\d+e?-?\d*f", text)
-    assert f"kn_k_coef[{ghost5.terms}]" in sources.text("registry.cpp")
+    registry = sources.text("registry.cpp")
+    # the registry holds them as assembler data: the float32 bits of every value, in order
+    # of the unit's slots, the block padded to 64 bytes
+    words = [int(w, 16) for line in re.findall(r'"\.long ([0-9a-fx,]+)', registry)
+             for w in line.split(",")]
+    assert len(words) == -(-ghost5.terms // 16) * 16
+    values = np.array(words, dtype=np.uint32).view(np.float32)
+    packed = np.sort(np.abs(np.concatenate(ghost5.coefficients)).astype(np.float32))
+    np.testing.assert_array_equal(np.sort(np.abs(values[:ghost5.terms])), packed)
+    assert "fg_coefficients + 0" in registry
 
 
 def test_generation_is_deterministic(ghost5, tmp_path):

@@ -1,7 +1,8 @@
 """C++ printer of the kernel IR: one method per node type, deterministic literals.
 
-Floating literals have 17 significant digits (enough to round-trip a double) and an ``f``
-suffix for float32, so the same system always prints the same bytes. ``a * b + c`` is
+Floating literals are the shortest digits that read back as the value rounded to the dtype
+(float32 or float64) exactly, with an ``f`` suffix for float32, so the same system always
+prints the same bytes and the compiler does no second rounding. ``a * b + c`` is
 printed as such and contracted to an FMA by the compiler (``-ffp-contract=fast``); no ``pow``
 is ever printed (``Pow`` prints the runtime's compile-time ``fg_pow<E>(x)``). Unknown nodes
 raise ``TypeError`` (strict printing).
@@ -12,6 +13,8 @@ from __future__ import annotations
 import math
 from functools import singledispatchmethod
 
+import numpy as np
+
 from . import ir
 
 __all__ = ["CppPrinter", "format_literal"]
@@ -20,10 +23,19 @@ CTYPES = {"float32": "float", "float64": "double"}
 
 
 def format_literal(value: float, dtype: str) -> str:
-    """17-significant-digit C++ literal of ``value`` for ``dtype``."""
+    """The shortest C++ literal that reads back as ``value`` rounded to ``dtype`` exactly
+    (round-trip digits of the float32 or float64 value, ``f`` suffix for float32)."""
     if not math.isfinite(value):
         raise ValueError(f"cannot print non-finite coefficient {value!r}")
-    text = f"{value:.17g}"
+    if dtype == "float32":
+        single = np.float32(value)
+        if not np.isfinite(single):
+            raise ValueError(f"coefficient {value!r} overflows float32")
+        text = np.format_float_scientific(single, unique=True, trim="-") if (
+            single != 0 and not 1e-4 <= abs(single) < 1e16) else np.format_float_positional(
+            single, unique=True, trim="-")
+    else:
+        text = repr(float(value))
     if "e" not in text and "." not in text:
         text += ".0"
     return text + ("f" if dtype == "float32" else "")
