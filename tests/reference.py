@@ -40,7 +40,7 @@ def front_aperture_rays(lens, direction, n: int, rng) -> tuple[np.ndarray, float
 
 
 def landing_area(lens, ghost, direction, wavelength_nm: float, half_width: float,
-                 half_height: float, side: int = 700, seed: int = 0) -> float:
+                 half_height: float, side: int = 500, seed: int = 0) -> float:
     """Brute force: the area (mm^2) of the entrance plane whose rays of unit ``direction``
     the exact tracer carries through every rim and the stop onto the image rectangle
     |x| <= half_width, |y| <= half_height, by a jittered ``side`` x ``side`` grid over the

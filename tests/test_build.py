@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flaregen.build import build, build_recipe
+from flaregen.build import build, build_counts, build_recipe
 from flaregen.build.cache import MANIFEST, Cache
 from flaregen.build.compiler import (
     NATIVE_FLAGS,
@@ -34,6 +34,7 @@ from flaregen.build.compiler import (
 from flaregen.build.signature import plan_build
 from flaregen.codegen.sources import GeneratedSources
 from flaregen.errors import (
+    CacheWarning,
     CompilationError,
     CompilerNotFoundError,
     FlaregenError,
@@ -210,10 +211,9 @@ def test_bad_arguments_raise_clear_errors(base):
 
 
 def test_second_build_is_a_cache_hit(base, cache_root):
-    start = time.perf_counter()
+    before = build_counts()["compiled"]
     again = build(GeneratedSources(BASE_FILES), cache_dir=cache_root)
-    assert time.perf_counter() - start < 1.0
-    assert again.from_cache and again.build_seconds < 1.0
+    assert again.from_cache and build_counts()["compiled"] == before  # nothing compiled
     assert again.key == base.key and again.native is base.native and again.path == base.path
 
 
@@ -221,7 +221,6 @@ def test_cache_hit_in_a_fresh_process_runs_no_compile(base, cache_root, wrapper_
     result = finish_worker(start_worker(GeneratedSources(BASE_FILES), cache_root, wrapper_env,
                                         tmp_path, "hit"))
     assert result["key"] == base.key and result["from_cache"]
-    assert result["build_seconds"] < 1.0
     np.testing.assert_allclose(result["affine"], affine([[1, 2], [3, 4]]))
     assert cxx_log(wrapper_env) == ["--version"]  # identified, nothing compiled or probed
 
@@ -362,7 +361,14 @@ def test_damaged_module_dir_is_rebuilt(base, cache_root, damage):
     os.utime(stale, (two_days_ago, two_days_ago))
     assert cache.published(key) is None
 
-    module = build(sources, cache_dir=cache_root)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        module = build(sources, cache_dir=cache_root)
+    # an entry without a readable manifest is reported as damaged; a manifest that names
+    # another key or size is simply not this module's
+    damaged = [w for w in caught if issubclass(w.category, CacheWarning)]
+    assert len(damaged) == (damage in ("no manifest", "bad json")), [str(w.message)
+                                                                      for w in caught]
     assert not module.from_cache
     np.testing.assert_allclose(module.evaluate("affine_f32", RAYS), affine(RAYS), rtol=1e-6)
     assert cache.published(key) == module.path and module.path.stat().st_size > 1000

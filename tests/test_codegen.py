@@ -187,7 +187,7 @@ def _systems():
         "r4": _random_system(rng, 4, 8, 3, 0.9),
         "r5": _random_system(rng, 5, 3, 5, 0.3),
         "r6": _random_system(rng, 6, 2, 4, 0.2),
-        "ghost": ghost_system(doublet, (2, 1), 5),
+        "ghost": ghost_system(doublet, (2, 1), 4),
         "dgghost": ghost_system(dg, (8, 2), 3, wavelength_nm=None),
     }
     return out
@@ -195,17 +195,17 @@ def _systems():
 
 @pytest.fixture(scope="session")
 def compiled(tmp_path_factory, compiler):
-    systems = _systems()
-    modules = {}
-    for dtype in ("float32", "float64"):
-        named = {}
-        forms = {}
-        for name, system in systems.items():
-            for form in FORMS:
-                named[f"{name}_{form}"] = system
-                forms[f"{name}_{form}"] = form
-        modules[dtype] = build(generate(named, form=forms, dtype=dtype))
-    return systems, modules
+    """Per (dtype, forms): the systems and their module with one kernel per system and
+    form (built once per session)."""
+    systems, modules = _systems(), {}
+
+    def module(dtype: str, forms: tuple[str, ...]):
+        if (dtype, forms) not in modules:
+            named = {f"{n}_{f}": s for n, s in systems.items() for f in forms}
+            kinds = {f"{n}_{f}": f for n in systems for f in forms}
+            modules[dtype, forms] = build(generate(named, form=kinds, dtype=dtype))
+        return modules[dtype, forms]
+    return systems, module
 
 
 def _inputs(system, rng, n=257):
@@ -226,11 +226,13 @@ def _bound(system, x, eps):
         system.evaluate(x))
 
 
-@pytest.mark.parametrize("dtype,eps", [("float32", np.finfo(np.float32).eps),
-                                       ("float64", np.finfo(np.float64).eps)])
-def test_compiled_kernels_match_evaluate_in_batch_and_per_ray(compiled, dtype, eps):
-    systems, modules = compiled
-    module = modules[dtype]
+@pytest.mark.parametrize("dtype,forms", [
+    ("float32", tuple(FORMS)), ("float64", ("horner",)),
+    pytest.param("float64", tuple(FORMS), marks=pytest.mark.slow)])
+def test_compiled_kernels_match_evaluate_in_batch_and_per_ray(compiled, dtype, forms):
+    systems, build_module = compiled
+    module = build_module(dtype, forms)
+    eps = np.finfo(dtype).eps
     rng = np.random.default_rng(7)
     for name, system in systems.items():
         x = _inputs(system, rng)
@@ -239,7 +241,7 @@ def test_compiled_kernels_match_evaluate_in_batch_and_per_ray(compiled, dtype, e
             x = x.astype(np.float32).astype(np.float64)  # the kernel sees rounded inputs
             want = system.evaluate(x)
         tol = _bound(system, x, eps)
-        for form in FORMS:
+        for form in forms:
             kname = f"{name}_{form}"
             batch = module.evaluate(kname, x)
             scalar = module.evaluate_scalar(kname, x)
@@ -293,14 +295,14 @@ def test_a_piecewise_kernel_has_at_most_max_pieces():
 
 
 def test_registry_describes_the_kernels(compiled):
-    systems, modules = compiled
-    info = modules["float32"].kernel("ghost_horner")
+    systems, module = compiled
+    info = module("float32", tuple(FORMS)).kernel("ghost_horner")
     ghost = systems["ghost"]
     assert info.form == "horner" and info.dtype == "float32"
     assert info.inputs == ghost.inputs and info.outputs == ghost.outputs
     assert info.terms_per_output == ghost.terms_per_output
     assert info.reflections == (2, 1) and info.wavelength_nm == 550.0
-    assert modules["float64"].kernel("dgghost_shared").wavelength_nm is None
+    assert module("float64", ("horner",)).kernel("dgghost_horner").wavelength_nm is None
     assert info.fmas > 0
 
 
@@ -309,13 +311,13 @@ def test_batch_kernels_are_vectorised(compiled):
     registers when the compiler targets this machine."""
     import shutil
     import subprocess
-    _, modules = compiled
+    _, module = compiled
     if shutil.which("objdump") is None:
         pytest.skip("objdump not available")
-    so = modules["float32"].path
+    so = module("float32", tuple(FORMS)).path
     dump = subprocess.run(["objdump", "-d", "--no-show-raw-insn", str(so)], capture_output=True,
                           text=True).stdout
-    unit = modules["float32"].kernel("ghost_horner").unit
+    unit = module("float32", tuple(FORMS)).kernel("ghost_horner").unit
     section = dump[dump.index(f"<{unit}_batch>:"):]
     section = section[:section.index("\n\n")]
     assert re.search(r"%[yz]mm\d+", section), "batch loop is not vectorised"

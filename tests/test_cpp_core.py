@@ -36,6 +36,7 @@ def test_core_compiles_warning_free_and_passes(tmp_path):
     assert "ok: 0 failure(s)" in out
 
 
+@pytest.mark.slow
 def test_core_renders_under_sanitizers(tmp_path):
     probe = subprocess.run([*COMPILER.argv, "-fsanitize=address,undefined", "-x", "c++", "-",
                             "-o", str(tmp_path / "probe")], input="int main() { return 0; }\n",

@@ -105,16 +105,17 @@ def test_the_checked_plan_renders(prepared):
     assert sum(stats["evaluated"]) > 0
 
 
-def test_native_entry_survives_random_inconsistent_plans(prepared):
-    """1000 mutated plans straight into the native renderer (no Python checks): each is
-    refused with a ValueError or renders finite images; none crashes the process."""
-    rng = np.random.default_rng(12)
+@pytest.mark.parametrize("trials", [150, pytest.param(1000, marks=pytest.mark.slow)])
+def test_native_entry_survives_random_inconsistent_plans(prepared, trials):
+    """Mutated plans straight into the native renderer (no Python checks): each is refused
+    with a ValueError or renders finite images; none crashes the process."""
+    rng = np.random.default_rng(12 + trials)
     native = prepared.module.native
     base = prepared.plan
     int_fields = ["kernel", "n_inputs", "n_outputs", "lambda_index", "path_id", "layer", "method",
                   "out_x", "out_y", "out_dx", "out_dy", "jac", "n_stops", "n_rims", "n_reflect"]
     refused = rendered = 0
-    for trial in range(1000):
+    for trial in range(trials):
         config = base.config()
         jobs = base.jobs.copy()
         emitters = base.emitters.copy()
@@ -149,4 +150,4 @@ def test_native_entry_survives_random_inconsistent_plans(prepared):
             continue
         rendered += 1
         assert all(np.isfinite(layer).all() for layer in layers), trial
-    assert refused > 100 and rendered > 10, (refused, rendered)
+    assert refused > trials // 10 and rendered > trials // 100, (refused, rendered)

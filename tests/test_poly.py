@@ -52,7 +52,8 @@ def test_basis_sizes_and_order():
                                                             (1, 1), (0, 2)]
 
 
-@pytest.mark.parametrize("nvars,degree", [(3, 4), (4, 5), (6, 3)])
+@pytest.mark.parametrize("nvars,degree", [(3, 4), pytest.param(4, 5, marks=pytest.mark.slow),
+                                          (6, 3)])
 def test_product_matches_sympy_truncated(nvars, degree):
     b = basis(nvars, degree)
     rng = np.random.default_rng(nvars)

@@ -122,7 +122,10 @@ def test_killed_worker_mid_frame_still_gives_the_complete_sequence(dask_client, 
     killed = int(marker.read_text())
     with pytest.raises(ProcessLookupError):
         os.kill(killed, 0)  # that worker process is gone
-    assert result.rendered == [0, 1, 2, 3] and not result.failures
+    # every frame is there and right, whichever way the scheduler got there: the killed
+    # worker may have held a finished frame that was found done and skipped on the retry
+    assert sorted(result.rendered + result.skipped) == [0, 1, 2, 3] and not result.failures
+    assert 2 in result.rendered
     assert next(r for r in result.reports if r.number == 2).pid != killed  # retried elsewhere
     for k in range(4):
         _assert_same(_power(tmp_path / "out" / f"flare.{k:04d}.exr"), sequential[k])

@@ -28,7 +28,8 @@ def format_literal(value: float, dtype: str) -> str:
     if not math.isfinite(value):
         raise ValueError(f"cannot print non-finite coefficient {value!r}")
     if dtype == "float32":
-        single = np.float32(value)
+        with np.errstate(over="ignore"):
+            single = np.float32(value)
         if not np.isfinite(single):
             raise ValueError(f"coefficient {value!r} overflows float32")
         text = np.format_float_scientific(single, unique=True, trim="-") if (
