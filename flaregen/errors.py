@@ -14,6 +14,7 @@ single-line message and exit status 2. Errors about user input also derive from
     │   └── ShotError                   a malformed shot file (frame sequence)
     ├── FitError(ValueError)            a refit that cannot be done (too few valid samples)
     ├── CompilerNotFoundError           no C++ compiler
+    ├── MissingExtraError               an optional dependency (a pip extra) is not installed
     ├── CompilationError                the compiler failed; carries the command and log path
     └── CacheError                      the build cache cannot be used (unwritable, not a
                                         folder, a lock not obtained in time)
@@ -35,6 +36,7 @@ __all__ = [
     "ImageError",
     "InputError",
     "LensSpecError",
+    "MissingExtraError",
     "OptionError",
     "ShotError",
 ]
@@ -83,6 +85,11 @@ class FitWarning(UserWarning):
 
 class CompilerNotFoundError(FlaregenError):
     """No C++ compiler could be found."""
+
+
+class MissingExtraError(FlaregenError):
+    """A feature needs an optional dependency that is not installed; the message names the
+    feature and the pip extra that brings it."""
 
 
 class CompilationError(FlaregenError):

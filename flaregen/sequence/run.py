@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..build import build_counts
 from ..errors import FlaregenError, OptionError, ShotError
+from ..extras import require_extra
 from ..render.driver import prepare_render
 from .contact import contact_sheet
 from .frames import FrameReport, read_done, render_frame
@@ -141,6 +142,7 @@ def local_client(workers: int = 2):
     """A client of a local cluster of ``workers`` processes, one thread each, closed
     afterwards: no dashboard, no statistical profiler in the workers (it samples every
     task's stack every 10 ms), the scheduler on this machine only."""
+    require_extra("farm", "a local Dask cluster")
     import dask
     from distributed import Client, LocalCluster
 
@@ -195,6 +197,7 @@ def render_sequence(shot, *, scheduler: str | None = None, client=None, workers:
         raise_on_failure: raise a FlaregenError naming the failed frames (else they are in
             ``failures``).
     """
+    require_extra("farm", "rendering a shot on Dask")
     if modules not in MODULE_MODES:
         raise OptionError(f"modules must be one of {', '.join(MODULE_MODES)}, got {modules!r}")
     start = time.perf_counter()
