@@ -2,7 +2,8 @@
 
 Pipeline (each stage imports only earlier ones): lens -> trace -> ghosts -> poly -> passes ->
 codegen -> build -> render -> bench. See ``README.md`` for the conventions; the names below
-are the public API.
+are the public API. ``flaregen.render`` is the rendering package; its function that returns
+the image alone is :func:`render_image`.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from .kernels import lens_kernels
 from .lens import Lens, glass_index, load_lens
 from .passes import apply_passes, bake, prune, refit
 from .poly import PolySystem, ghost_system
-from .render import PointLight, RenderSettings, render, render_scene
+from .render import PointLight, RenderSettings, rank_ghosts, render_image, render_scene
 from .sequence import Shot, render_sequence
 from .trace import TraceResult, trace
 
@@ -48,8 +49,9 @@ __all__ = [
     "measure_accuracy",
     "path_transmission",
     "prune",
+    "rank_ghosts",
     "refit",
-    "render",
+    "render_image",
     "render_scene",
     "render_sequence",
     "trace",

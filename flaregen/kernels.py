@@ -27,8 +27,8 @@ from .poly.system import PolySystem
 from .poly.transfer import ghost_system, ghost_systems
 from .vignetting import clipping_events
 
-__all__ = ["LAYOUTS", "kernel_name", "lens_kernels", "lens_paths", "render_wavelengths",
-           "select_ghosts"]
+__all__ = ["LAYOUTS", "SELECTIONS", "kernel_name", "lens_kernels", "lens_paths",
+           "ranking_candidates", "render_wavelengths", "select_ghosts", "selection"]
 
 LAYOUTS = ("baked", "spectral")
 
@@ -46,11 +46,15 @@ def render_wavelengths(count: int, lo: float = SPECTRAL_RANGE_NM[0],
 def lens_paths(lens: Lens, primary: bool = True, bounces: Sequence[int] = (2,),
                ghosts: Sequence | None = None, select: str = "all") -> list:
     """The paths of a render, in order: the primary path (``None``) if asked for, then the
-    explicit ``ghosts`` (validated) or the ghosts of the ``bounces`` families that ``select``
-    keeps (see :func:`select_ghosts`). The one place paths are enumerated."""
+    explicit ``ghosts`` (validated; a ``select`` that names ghosts, such as ``10,8``, names
+    them too) or the ghosts of the ``bounces`` families that ``select`` keeps (see
+    :func:`select_ghosts`). The one place paths are enumerated."""
     from .path import validate_reflections
 
     paths: list = [None] if primary else []
+    word, named = selection(select)
+    if ghosts is None and word == "ghosts":
+        ghosts = named
     if ghosts is not None:
         paths.extend(validate_reflections(lens, reflections_of(g)) for g in ghosts)
         return paths
@@ -58,35 +62,73 @@ def lens_paths(lens: Lens, primary: bool = True, bounces: Sequence[int] = (2,),
     return paths + select_ghosts(lens, found, select)
 
 
+SELECTIONS = ("all, top:N (the N brightest ghosts, N >= 1), min:X (ghosts at least X times "
+              "as bright as the brightest, 0 < X <= 1) or ghosts by their surfaces, e.g. 10,8 "
+              "or '10,8 4,2'")
+SHORTLIST = 64  # ghosts a top:N / min:X ranking renders at least (the Fresnel brightest)
+
+
+def selection(select: str) -> tuple[str, object]:
+    """A ghost selection parsed: ``("all", None)``, ``("top", N)``, ``("min", X)`` or
+    ``("ghosts", [reflection tuples])`` (ghosts separated by spaces or semicolons)."""
+    from .errors import OptionError
+
+    text = select.strip().lower() if isinstance(select, str) else ""
+    word, _, value = text.partition(":")
+    if word == "all" and not value:
+        return "all", None
+    if word in ("top", "min"):
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if (word == "top" and 1 <= number < math.inf and number == int(number)) or (
+                word == "min" and 0 < number <= 1):
+            return word, int(number) if word == "top" else number
+    elif text and ":" not in text:
+        tokens = text.replace(";", " ").split()
+        try:
+            named = [tuple(int(v) for v in t.strip("()").split(",")) for t in tokens]
+        except ValueError:
+            named = []
+        if named and all(len(g) >= 2 for g in named):
+            return "ghosts", named
+    raise OptionError(f"ghost selection {select!r}: accepted are {SELECTIONS}")
+
+
+def ranking_candidates(select: str) -> str:
+    """The ghosts a ranking render sees for ``select``: for top:N the max(4 N,
+    :data:`SHORTLIST`) brightest by their Fresnel estimate, for min:X the
+    :data:`SHORTLIST` brightest (the ranking render then keeps those that reach the sensor
+    brightest); any other selection as it is."""
+    word, value = selection(select)
+    if word == "top":
+        return f"top:{max(4 * value, SHORTLIST)}"
+    return f"top:{SHORTLIST}" if word == "min" else select
+
+
 def select_ghosts(lens: Lens, ghosts: list, select: str) -> list:
     """``all``; ``top:N``, the N brightest; or ``min:X``, those at least X times as bright as
-    the brightest. Brightness is the Fresnel estimate of
-    :func:`flaregen.ghosts.path_transmission`: the product of the reflectances at the
-    ghost's bounces and the transmittances of every other interface it crosses, at normal
-    incidence, at 550 nm, with the lens's coatings (it does not count vignetting or how much
-    of the ghost reaches the sensor). The kept ghosts stay in enumeration order."""
-    from .errors import OptionError
+    the brightest, by the Fresnel estimate of :func:`flaregen.ghosts.path_transmission`: the
+    product of the reflectances at the ghost's bounces and the transmittances of every other
+    interface it crosses, at normal incidence, at 550 nm, with the lens's coatings (it does
+    not count vignetting or how much of the ghost reaches the sensor; a render ranks them by
+    that, :mod:`flaregen.render.ranking`). Ghosts named by their surfaces are those of
+    ``ghosts`` among them. The kept ghosts stay in enumeration order."""
     from .ghosts import path_transmission
 
-    word, _, value = select.strip().lower().partition(":")
-    if word == "all" and not value:
+    word, value = selection(select)
+    if word == "all":
         return list(ghosts)
-    try:
-        number = float(value)
-    except ValueError:
-        number = math.nan
-    if word not in ("top", "min") or not (
-            (word == "top" and 1 <= number < math.inf and number == int(number))
-            or (word == "min" and 0 < number <= 1)):
-        raise OptionError(f"ghost selection {select!r}: accepted are all, top:N (the N "
-                          "brightest ghosts, N >= 1) and min:X (ghosts at least X times as "
-                          "bright as the brightest, 0 < X <= 1)")
+    if word == "ghosts":
+        named = set(value)
+        return [g for g in ghosts if tuple(g) in named]
     brightness = {g: float(path_transmission(lens, g, 550.0)) for g in ghosts}
     if word == "top":
-        kept = set(sorted(ghosts, key=lambda g: -brightness[g])[:int(number)])
+        kept = set(sorted(ghosts, key=lambda g: -brightness[g])[:value])
     else:
         top = max(brightness.values(), default=0.0)
-        kept = {g for g in ghosts if brightness[g] >= number * top}
+        kept = {g for g in ghosts if brightness[g] >= value * top}
     return [g for g in ghosts if g in kept]
 
 

@@ -21,11 +21,14 @@ from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import parse_int_list
 from .poly.transfer import MAX_DEGREE
 
-__all__ = ["KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS", "RENDER_OPTIONS", "Option",
+__all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS",
+           "OUTPUT_OPTIONS", "RENDER_OPTIONS", "Option",
            "add_options", "check_values", "given_options", "kernel_passes",
            "values_from_args"]
 
 FORM_CHOICES = tuple(FORMS)
+COMPRESSIONS = ("zip", "piz", "dwaa", "none")  # EXR compressions (render.images)
+COLORSPACE_NAMES = ("rec709", "acescg")         # output colour spaces (render.colorspace)
 DTYPE_CHOICES = tuple(CTYPES)
 LAYOUT_CHOICES = LAYOUTS
 
@@ -162,11 +165,11 @@ def _check_optional_size(name: str):
 
 
 def _check_select(value):
-    from .kernels import select_ghosts
+    from .kernels import selection
 
     if not isinstance(value, str):
         raise OptionError(f"ghost selection must be text such as top:50, got {value!r}")
-    select_ghosts(None, [], value)  # the grammar only
+    selection(value)  # the grammar only
     return value
 
 
@@ -201,6 +204,13 @@ def _check_coating(value):
 def _check_texture(value):
     if value is not None and not isinstance(value, str | os.PathLike):
         raise OptionError(f"iris texture must be a file path, got {value!r}")
+    return value
+
+
+def _check_exposure(value):
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                              or not math.isfinite(value) or abs(value) > 200):
+        raise OptionError(f"exposure must be a finite number of EV within +-200, got {value!r}")
     return value
 
 
@@ -271,9 +281,11 @@ _TABLE = [
     Option("layers", "--layers", 0, "also write the primary image, the N brightest ghosts "
            f"and the rest as EXR layers (0: none; at most {MAX_LAYERS})",
            check=_checked_int("layers", 0, MAX_LAYERS)),
-    Option("select", "--ghosts", "all", "which ghosts: all, top:N (the N brightest by their "
-           "Fresnel estimate) or min:X (at least X times the brightest), e.g. top:50 with "
-           "--bounces 2,4", str, check=_check_select),
+    Option("select", "--ghosts", "all", "which ghosts: all, top:N (the N that put the most "
+           "energy on the sensor, ranked by a 160 px render of the 4N (at least 64) brightest "
+           "by their Fresnel estimate), min:X (at least X times the energy of the brightest) "
+           "or named by their surfaces: 10,8 or '10,8 4,2'", str, check=_check_select,
+           metavar="SEL"),
     Option("starburst", "--starburst", 0.0, "fraction of each point light's power in its "
            "starburst (the iris's diffraction pattern around the light's image; 0: none)",
            float, check=_check_fraction),
@@ -306,6 +318,20 @@ _TABLE = [
     Option("target_px", "--target-px", 0.1, "per-light and piecewise kernels: the error "
            "target in sensor pixels (default 0.1)", float,
            check=_check_positive("target-px")),
+]
+# how a render is written (``flaregen render`` and :meth:`RenderResult.save`)
+_OUTPUT_TABLE = [
+    Option("half", "--half", False, "write half floats (16-bit) for every layer they hold "
+           "(its peak within 65504, its energy kept to 1e-3); the others stay float and are "
+           "named in flaregen_float_layers", None),
+    Option("compression", "--compression", "zip", "EXR compression: zip, piz, dwaa (lossy) "
+           "or none", str, COMPRESSIONS),
+    Option("colorspace", "--colorspace", "rec709", "EXR colour space: rec709 (linear "
+           "Rec.709 / sRGB primaries, D65) or acescg (ACES AP1 primaries); the chromaticities "
+           "attribute matches", str, COLORSPACE_NAMES),
+    Option("exposure", "--exposure", None, "the preview's exposure in EV of the EXR's stored "
+           "pixels (display value = pixel x 2^EV); default: automatic, the ghosts visible and "
+           "the light blown out", float, check=_check_exposure, metavar="EV"),
 ]
 # options of single commands (benchmarks, accuracy, reports, sequences, the cache): the
 # parser keeps their defaults (``add_options(..., defaults=True)``)
@@ -353,7 +379,8 @@ _COMMAND_TABLE = [
     Option("older_than", "--older-than", None, "only entries last written more than DAYS "
            "days ago (0..1e6)", float, check=_check_days, metavar="DAYS"),
 ]
-OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_COMMAND_TABLE)}
+OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_OUTPUT_TABLE, *_COMMAND_TABLE)}
+OUTPUT_OPTIONS = tuple(o.name for o in _OUTPUT_TABLE)
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit", "fstop", "focus")
 RENDER_OPTIONS = (*KERNEL_OPTIONS, "samples", "width", "height", "blades", "iris_rotation_deg",

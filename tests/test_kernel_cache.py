@@ -40,7 +40,7 @@ def test_renamed_or_recoated_lens_derives_and_compiles_nothing(doublet, monkeypa
     def no_derivation(*args, **kwargs):
         raise AssertionError("the kernels were derived again")
 
-    driver = importlib.import_module("flaregen.render.driver")  # fg.render is the function
+    driver = importlib.import_module("flaregen.render.driver")
     monkeypatch.setattr(driver, "lens_kernels", no_derivation)
     again = render_scene(renamed, PointLight(1, 1), **OPTIONS)
     assert (again.image == first.image).all()

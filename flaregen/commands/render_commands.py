@@ -15,13 +15,16 @@ from ..render import (
     difference_image,
     read_exr,
     render_scene,
-    tone_map,
     write_exr,
-    write_png,
 )
 from ..render.default_source import DEFAULT_SCENE
-from ..render.exposure import auto_exposure_ev, pixel_scale
-from ..settings import RENDER_OPTIONS, add_options, given_options, values_from_args
+from ..settings import (
+    OUTPUT_OPTIONS,
+    RENDER_OPTIONS,
+    add_options,
+    given_options,
+    values_from_args,
+)
 
 __all__ = ["check_output_path", "register"]
 
@@ -34,16 +37,6 @@ def _light(text: str) -> PointLight:
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"--light: values must be finite, got {text!r}")
     return PointLight(*values)
-
-
-def _exposure(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--exposure: {text!r} is not a number of EV") from None
-    if not math.isfinite(value) or abs(value) > 200:
-        raise argparse.ArgumentTypeError(f"--exposure: {value} must be finite, within +-200 EV")
-    return value
 
 
 def check_output_path(text: str, what: str, suffix: str | None = None) -> Path:
@@ -77,26 +70,24 @@ def _render(args) -> int:
     out, png = _outputs(args)
     scene = DEFAULT_SCENE if args.lens is None else {}
     values = values_from_args(args, RENDER_OPTIONS, defaults=scene)
+    output = values_from_args(args, OUTPUT_OPTIONS)
     lens = scene["lens"] if args.lens is None else args.lens
     source = args.light if args.light else args.source
     result = render_scene(lens, source, progress=not args.quiet, lenient=args.lenient,
                           **values)
-    ev = args.exposure if args.exposure is not None else auto_exposure_ev(result.image,
-                                                                          result.ghost_image)
-    scale = pixel_scale(result.image, result.ghost_image)
-    metadata = {**result.metadata, "pixel_scale": scale, "exposure_ev": ev,
-                "pixel_units": "deposited power per pixel (light intensity 1) x pixel_scale"}
-    layers = {name: layer * scale for name, layer in result.layers.items()}
-    write_exr(out, result.image * scale, metadata, layers=layers, half=args.half)
-    write_png(png, tone_map(result.image, 2.0 ** ev))
+    saved = result.save(out, png, **output)
     s = result.stats
     given = sorted(given_options(args, RENDER_OPTIONS))
+    layers = len(result.layers)
     print(f"wrote {out} and {png}: {result.image.shape[1]}x{result.image.shape[0]}, "
           f"{result.metadata['lens']}, {len(result.metadata['paths'].split(';'))} paths x "
           f"{values['wavelengths']} wavelengths, {result.metadata['method']}"
-          f"{', ' + str(len(layers)) + ' layers' if layers else ''}; exposure {ev:+.2f} EV"
-          f"{' (auto)' if args.exposure is None else ''}, pixel scale 2^"
-          f"{round(math.log2(scale))}")
+          f"{', ' + str(layers) + ' layers' if layers else ''}; exposure "
+          f"{saved.exposure_ev:+.2f} EV{' (auto)' if args.exposure is None else ''}, "
+          f"pixel scale 2^{round(math.log2(saved.pixel_scale))}")
+    if output["half"]:
+        kept = ", ".join(saved.float_layers) or "none"
+        print(f"half floats; kept as float (beyond what half floats hold): {kept}")
     if args.lens is None and not given:
         print("scene: the default (" + ", ".join(f"{k} {v}" for k, v in scene.items()) + ")")
     print(f"time {s['wall_seconds']:.2f} s (setup {s['setup_seconds']:.2f} s, render "
@@ -131,10 +122,7 @@ def register(sub) -> None:
                    help="a point light at field angles (degrees) and intensity; repeatable; "
                         "replaces --source")
     add_options(p, RENDER_OPTIONS)
-    p.add_argument("--exposure", type=_exposure, default=None, metavar="EV",
-                   help="preview exposure in EV (display value = power x 2^EV); default: "
-                        "automatic, the ghosts visible and the light blown out")
-    p.add_argument("--half", action="store_true", help="write half floats (16-bit) to the EXR")
+    add_options(p, OUTPUT_OPTIONS)
     p.add_argument("--lenient", action="store_true",
                    help="clamp small inconsistencies of the lens file (with a warning) "
                         "instead of refusing it")

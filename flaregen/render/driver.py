@@ -31,7 +31,14 @@ import numpy as np
 from .._version import __version__
 from ..errors import OptionError
 from ..ghosts import path_transmission
-from ..kernels import kernel_name, lens_kernels, lens_paths, render_wavelengths
+from ..kernels import (
+    kernel_name,
+    lens_kernels,
+    lens_paths,
+    ranking_candidates,
+    render_wavelengths,
+    selection,
+)
 from ..lens import load_lens
 from ..lens.adjust import adjusted, pupil_radius
 from ..lens.coating import coating_from_text, mixed_coatings
@@ -68,8 +75,8 @@ from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
 from .texture import iris_texture
 
-__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "render",
-           "render_scene", "run_native"]
+__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "ranked_render",
+           "render_image", "render_scene", "run_native"]
 
 
 def _default(name: str):
@@ -137,15 +144,43 @@ class RenderSettings:
         return kernel_passes(self.prune, self.refit)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class RenderResult:
-    """The image (the sum of its layers), the named layers, metadata and statistics."""
+    """The image (the sum of its layers), the named layers, metadata and statistics.
+
+    :meth:`save` writes what ``flaregen render`` writes; in a notebook the result shows as
+    its preview (:meth:`preview`)."""
 
     image: np.ndarray
     metadata: dict
     stats: dict = field(default_factory=dict)
     layers: dict[str, np.ndarray] = field(default_factory=dict)
     ghost_image: np.ndarray | None = None  # every ghost, without the primary image
+
+    def save(self, path, png=True, **options):
+        """Write the EXR and its PNG preview as the CLI does; ``options``: half, compression,
+        colorspace, exposure (EV of the stored pixels), scale, metadata (see
+        :func:`flaregen.render.output.save_render`). Returns a ``SavedRender``."""
+        from .output import save_render
+        return save_render(self, path, png, **options)
+
+    def preview(self, exposure_ev: float | None = None) -> np.ndarray:
+        """The 8-bit sRGB preview (EV of the power; default automatic)."""
+        from .output import preview
+        return preview(self, exposure_ev)
+
+    def _repr_png_(self) -> bytes:
+        from .images import png_bytes
+        return png_bytes(self.preview())
+
+    def __repr__(self) -> str:
+        h, w = self.image.shape[:2]
+        paths = len(self.metadata.get("paths", "").split(";"))
+        layers = f", {len(self.layers)} layers" if self.layers else ""
+        seconds = self.stats.get("wall_seconds")
+        took = f", {seconds:.2f} s" if seconds is not None else ""
+        return (f"RenderResult({w}x{h}, {str(self.metadata.get('lens', '?'))[:40]}, "
+                f"{paths} paths{layers}{took})")
 
 
 def _with_coating(lens: Lens, coating: str | None) -> Lens:
@@ -214,15 +249,16 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
         return build_recipe(recipe, sources, stage=bar.stage, pipelined=True)
 
 
-def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[int]]:
-    """Layer names and each path's layer: ``primary``, then the ``count`` brightest ghosts
-    by their Fresnel estimate, then ``rest``; with count 0 just ``primary`` and ``ghosts``."""
+def _layer_names(paths: list, order: list, count: int) -> tuple[list[str], list[int]]:
+    """Layer names and each path's layer: ``primary``, then the first ``count`` ghosts of
+    ``order`` (brightest first) that ``paths`` holds, then ``rest``; with count 0 just
+    ``primary`` and ``ghosts``."""
     ghosts = [p for p in paths if p is not None]
     names = ["primary"]
     chosen: dict = {}
     if count > 0:
-        ranked = sorted(ghosts, key=lambda g: -path_transmission(lens, g, 550.0))
-        for g in ranked[:count]:
+        present = set(ghosts)
+        for g in [g for g in order if g in present][:count]:
             chosen[g] = len(names)
             names.append("ghost_" + "_".join(map(str, g)))
     rest = [g for g in ghosts if g not in chosen]
@@ -230,6 +266,34 @@ def _layer_names(paths: list, lens: Lens, count: int) -> tuple[list[str], list[i
         names.append("rest" if count > 0 else "ghosts")
     layer = [0 if p is None else chosen.get(p, len(names) - 1) for p in paths]
     return names, layer
+
+
+def _fresnel_order(lens: Lens, paths: list) -> list:
+    """The ghosts of ``paths`` by their Fresnel estimate, brightest first (the fallback
+    order of layers when no ranking render ran)."""
+    ghosts = [p for p in paths if p is not None]
+    return sorted(ghosts, key=lambda g: -path_transmission(lens, g, 550.0))
+
+
+def ranked_render(prepared: PreparedRender, order: list, keep: list | None = None,
+                  count: int = 0) -> PreparedRender:
+    """``prepared`` with its ghosts restricted to ``keep`` (None: all) and its layers named
+    from ``order`` (the ghosts brightest first, e.g. :class:`~.ranking.GhostRanking` paths):
+    the primary image, the ``count`` brightest, the rest."""
+    p = prepared
+    kept = set(p.paths if keep is None else keep)
+    new_paths = [q for q in p.paths if q is None or q in kept]
+    index = {q: i for i, q in enumerate(new_paths)}
+    old_to_new = np.array([index.get(q, -1) for q in p.paths])
+    jobs = p.plan.jobs[old_to_new[p.plan.jobs["path_id"]] >= 0].copy()
+    jobs["path_id"] = old_to_new[jobs["path_id"]]
+    names, layer_of = _layer_names(new_paths, order, count)
+    jobs["layer"] = np.array(layer_of)[jobs["path_id"]]
+    methods = {METHODS[m] for m in jobs["method"]}
+    plan = replace(p.plan, jobs=jobs, n_paths=len(new_paths), n_layers=len(names),
+                   method=methods.pop() if len(methods) == 1 else "mixed")
+    plan.check([(k.n_inputs, k.n_outputs) for k in p.module.kernels])
+    return replace(p, plan=plan, paths=new_paths, layer_names=names)
 
 
 def _kernel_outputs(index: dict, path, settings: RenderSettings, n_stop: int, n_events: int,
@@ -471,7 +535,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     lens = adjusted(lens, settings.fstop, settings.focus)
     wls = render_wavelengths(settings.wavelengths)
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
-                       settings.select)
+                       ranking_candidates(settings.select))
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
     emitters, source_text = _emitters(lens, source, settings)
@@ -480,7 +544,7 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     module = module if module is not None else _module(lens, settings, paths, jacobian,
                                                        progress, emitters)
     # layers are named from every path, so that the lights of a per-light render share them
-    names, layer_of = _layer_names(paths, lens, settings.layers)
+    names, layer_of = _layer_names(paths, _fresnel_order(lens, paths), settings.layers)
     if fitted_route(settings, emitters):  # paths no ray of the fit lands on have no kernel
         have = {k.name for k in module.kernels}
         kept = [i for i, p in enumerate(paths) if kernel_name(p, 0) in have]
@@ -534,13 +598,23 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     t_start = time.perf_counter()
     settings = _settings(settings, options)
     sources = _one_by_one(source, settings, module)
-    passes, t_setup, t_native = [], 0.0, 0.0
-    for one in sources:  # one pass, or per-light kernels for each of several point lights
-        t0 = time.perf_counter()
-        p = prepare_render(lens, one, settings, progress, lenient, module)
+    # one pass, or per-light kernels for each of several point lights
+    prepared = [prepare_render(lens, one, settings, progress, lenient, module)
+                for one in sources]
+    word, value = selection(settings.select)
+    t_rank = None
+    if settings.layers > 0 or word in ("top", "min"):  # ranked by the ranking render
+        from .ranking import rank_prepared
+
+        ranking = rank_prepared(prepared, progress=progress)
+        keep = ranking.chosen(word, value) if word in ("top", "min") else None
+        prepared = [ranked_render(p, ranking.paths, keep, settings.layers) for p in prepared]
+        t_rank = ranking.seconds
+    passes, t_setup, t_native = [], time.perf_counter() - t_start, 0.0
+    for p in prepared:
         t1 = time.perf_counter()
         layers, raw = run_native(p, progress=progress)
-        t_setup, t_native = t_setup + t1 - t0, t_native + time.perf_counter() - t1
+        t_native += time.perf_counter() - t1
         if settings.starburst > 0 and not settings.ghosts_only:
             add_starbursts(layers[0], p.lens, p.emitters, p.plan, settings)
         passes.append((p, layers, _stats(raw, p.plan.jobs, p.paths, {})))
@@ -554,7 +628,8 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         image += layer
     ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
     times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup,
-             "native_seconds": t_native}
+             "native_seconds": t_native,
+             **({"ranking_seconds": t_rank} if t_rank is not None else {})}
     stats = {**_merged_stats([q[2] for q in passes]), **times}
     wls = render_wavelengths(settings.wavelengths)
     paths = list(dict.fromkeys(path for q in passes for path in q[0].paths))
@@ -568,7 +643,7 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
-        "dust": settings.dust, "flaregen_version": __version__,
+        "dust": settings.dust, "version": __version__,
         **({"fitted_kernels": route, "target_px": settings.target_px}
            if (route := fitted_route(settings, p.emitters)) else {}),
     }
@@ -603,7 +678,7 @@ def _merged_stats(parts: list[dict]) -> dict:
     return merged
 
 
-def render(lens, source=None, **options) -> np.ndarray:
+def render_image(lens, source=None, **options) -> np.ndarray:
     """Render a flare and return the (H, W, 3) float32 linear-sRGB image.
 
     ``options`` are :class:`RenderSettings` fields (width, height, wavelengths, bounces,

@@ -1,6 +1,7 @@
 """Images in and out: OpenEXR (linear float RGB with metadata) and a tone-mapped PNG preview.
 
-OpenEXR (PyPI ``OpenEXR`` 3.x) takes C-contiguous float32 arrays only (it ignores strides), so
+OpenEXR (PyPI ``OpenEXR`` 3.4 or later: 3.3 cannot read a header alone) takes C-contiguous
+float32 or float16 arrays only (it ignores strides), so
 every array is made contiguous first, and channels are copied out inside the ``with``. The
 PNG writer is a few lines of zlib: 8-bit sRGB, one filter byte per row.
 """
@@ -20,13 +21,19 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ImageError
+from ..settings import COMPRESSIONS
+from .colorspace import COLORSPACES
 
-__all__ = ["CHROMATICITIES", "filmic", "read_exr", "read_exr_header", "read_exr_layers", "tone_map",
-           "write_exr", "write_png"]
+__all__ = ["CHROMATICITIES", "COMPRESSIONS", "exr_layout", "filmic", "half_holds", "png_bytes",
+           "read_exr", "read_exr_header", "read_exr_layers", "tone_map", "write_exr",
+           "write_exr_layers", "write_png"]
 
 
-CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)  # Rec.709 / sRGB, D65
+CHROMATICITIES = COLORSPACES["rec709"]  # the renderer's primaries: Rec.709 / sRGB, D65
 HALF_MAX = 65504.0
+HALF_ENERGY = 1e-3  # a layer goes out as half floats if they keep its energy to this fraction
+HALF_FAINT = 1e-3   # ... and every pixel above this fraction of its peak stays non-zero
+MAIN = "RGB"  # the name of the main image in :func:`exr_layout`
 
 
 def _header_value(value):
@@ -40,42 +47,90 @@ def _header_value(value):
     return str(value)
 
 
-def _pixels(image, half: bool, name: str) -> tuple[np.ndarray, int]:
+def _rgb(image, name: str) -> np.ndarray:
     arr = np.ascontiguousarray(image, dtype=np.float32)
     if arr.ndim != 3 or arr.shape[2] != 3:
         raise ImageError(f"write_exr needs (H, W, 3) images, got {arr.shape} for {name}")
-    if not half:
-        return arr, 0
-    clipped = int(np.count_nonzero(np.abs(arr) > HALF_MAX))
-    return np.ascontiguousarray(np.clip(arr, -HALF_MAX, HALF_MAX).astype(np.float16)), clipped
+    return arr
+
+
+def half_holds(image: np.ndarray) -> bool:
+    """Whether half floats hold ``image``: its peak within 65504, its energy (sum of
+    |values|) kept to :data:`HALF_ENERGY` and every pixel above :data:`HALF_FAINT` of its
+    peak non-zero."""
+    arr = np.asarray(image, dtype=np.float32)
+    peak = float(np.max(np.abs(arr))) if arr.size else 0.0
+    if not peak <= HALF_MAX:
+        return False
+    half = arr.astype(np.float16).astype(np.float64)
+    energy = float(np.abs(arr).sum(dtype=np.float64))
+    if abs(float(np.abs(half).sum()) - energy) > HALF_ENERGY * energy:
+        return False
+    return not np.any((np.abs(arr) > HALF_FAINT * peak) & (half == 0.0))
+
+
+def exr_layout(image: np.ndarray, layers: dict | None, half: bool) -> dict[str, str]:
+    """Each layer's pixel type in the file (``half`` or ``float``; the main image under
+    :data:`MAIN`): with ``half``, half floats for every layer they hold
+    (:func:`half_holds`), float for the others; else float throughout."""
+    named = {MAIN: image, **(layers or {})}
+    return {name: "half" if half and half_holds(layer) else "float"
+            for name, layer in named.items()}
 
 
 def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
-              layers: dict[str, np.ndarray] | None = None, half: bool = False) -> Path:
-    """Write an (H, W, 3) image (and named layers, as ``name.R/G/B`` channels) as a
-    ZIP-compressed EXR: float32, or half floats with ``half`` (values beyond the half range
-    are clipped, and the count recorded). Linear Rec.709 primaries, D65 (the
-    ``chromaticities`` attribute); metadata as ``flaregen_*`` attributes, numbers as numbers.
-    The file appears atomically (written beside it, then renamed)."""
+              layers: dict[str, np.ndarray] | None = None, half: bool = False,
+              compression: str = "zip", colorspace: str = "rec709") -> Path:
+    """Write an EXR (see :func:`write_exr_layers`); returns its path."""
+    write_exr_layers(path, image, metadata, layers, half, compression, colorspace)
+    return Path(path)
+
+
+def write_exr_layers(path: str | Path, image: np.ndarray, metadata: dict | None = None,
+                     layers: dict[str, np.ndarray] | None = None, half: bool = False,
+                     compression: str = "zip", colorspace: str = "rec709") -> dict[str, str]:
+    """Write an (H, W, 3) linear Rec.709 image (and named layers) as an EXR.
+
+    Channels: ``R, G, B`` for the image and ``name.R, name.G, name.B`` for each layer (the
+    layer.channel convention of compositing software). Pixels are float32, or with ``half``
+    half floats for every layer that half floats hold (:func:`exr_layout`; the others stay
+    float and are listed in ``flaregen_float_layers``). ``compression``: one of
+    :data:`COMPRESSIONS`; ``colorspace``: ``rec709`` or ``acescg`` (pixels converted, the
+    ``chromaticities`` attribute set to match). Metadata become ``flaregen_*`` attributes
+    (a key already so named keeps its name), numbers as numbers. The file appears
+    atomically (written beside it, then renamed). Returns each layer's pixel type."""
     import OpenEXR
 
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
-              "chromaticities": CHROMATICITIES}
-    channels, clipped = {}, 0
-    arr, n = _pixels(image, half, "the image")
-    channels["RGB"], clipped = arr, clipped + n
+    from .colorspace import chromaticities, to_colorspace
+
+    if compression not in COMPRESSIONS:
+        raise ImageError(f"EXR compression {compression!r}; accepted: {', '.join(COMPRESSIONS)}")
+    codes = {"zip": OpenEXR.ZIP_COMPRESSION, "piz": OpenEXR.PIZ_COMPRESSION,
+             "dwaa": OpenEXR.DWAA_COMPRESSION, "none": OpenEXR.NO_COMPRESSION}
+    header = {"compression": codes[compression], "type": OpenEXR.scanlineimage,
+              "chromaticities": chromaticities(colorspace)}
+    named = {MAIN: _rgb(image, "the image")}
     for name, layer in (layers or {}).items():
-        arr, n = _pixels(layer, half, f"layer {name!r}")
-        channels[f"{name}.RGB"], clipped = arr, clipped + n
+        if not name or name == MAIN or "." in name:
+            raise ImageError(f"EXR layer name {name!r}: give a non-empty name without dots, "
+                             f"not {MAIN!r}")
+        named[name] = _rgb(layer, f"layer {name!r}")
+    named = {name: to_colorspace(arr, colorspace) for name, arr in named.items()}
+    types = exr_layout(named[MAIN], {k: v for k, v in named.items() if k != MAIN}, half)
+    channels = {name: np.ascontiguousarray(arr.astype(np.float16) if types[name] == "half"
+                                           else arr) for name, arr in named.items()}
     for key, value in (metadata or {}).items():
-        header[f"flaregen_{key}"] = _header_value(value)
+        header[key if key.startswith("flaregen_") else f"flaregen_{key}"] = _header_value(value)
+    header["flaregen_colorspace"] = colorspace
     if half:
-        header["flaregen_half_clipped_values"] = clipped
+        header["flaregen_float_layers"] = ",".join(k for k, t in types.items() if t == "float")
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    # compress line blocks in parallel while writing; reading stays single-threaded (OpenEXR
-    # 3.x was seen to crash reading a malformed file after the pool was enabled)
-    OpenEXR.set_global_thread_count(os.cpu_count() or 1)
+    # compress line blocks in parallel while writing where the binding can (3.5 and later);
+    # reading stays single-threaded (OpenEXR 3.x was seen to crash reading a malformed file
+    # after the pool was enabled)
+    threads = getattr(OpenEXR, "set_global_thread_count", lambda count: None)
+    threads(os.cpu_count() or 1)
     try:
         with OpenEXR.File(header, channels) as f:
             f.write(str(tmp))
@@ -85,8 +140,8 @@ def write_exr(path: str | Path, image: np.ndarray, metadata: dict | None = None,
             tmp.unlink(missing_ok=True)
         raise ImageError(f"{out}: cannot write EXR: {exc}") from None
     finally:
-        OpenEXR.set_global_thread_count(0)
-    return out
+        threads(0)
+    return types
 
 
 MAX_EXR_PIXELS = 1 << 26  # 64 Mpixel (an 8K frame is 35): bounds what a header can claim
@@ -181,10 +236,11 @@ def _load(path: str | Path, max_size: int | None = None):
 
 
 def read_exr_layers(path: str | Path) -> dict[str, np.ndarray]:
-    """Every RGB layer of an EXR by name (``""`` for the unnamed main image), float32."""
+    """Every RGB layer of an EXR by name (``""`` for the main image, channels ``R, G, B``;
+    ``name`` for channels ``name.R, name.G, name.B``), float32."""
     _, channels = _load(path)
-    return {name[:-4].rstrip("."): array for name, array in channels.items()
-            if name == "RGB" or name.endswith(".RGB")}
+    return {"" if name == "RGB" else name: array for name, array in channels.items()
+            if array.ndim == 3 and array.shape[2] == 3 and not name.endswith(".RGB")}
 
 
 def read_exr(path: str | Path, max_size: int | None = None) -> np.ndarray:
@@ -231,8 +287,8 @@ def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
 
 
-def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 image as PNG."""
+def png_bytes(rgb8: np.ndarray) -> bytes:
+    """An (H, W, 3) uint8 image encoded as PNG."""
     arr = np.ascontiguousarray(rgb8, dtype=np.uint8)
     h, w, _ = arr.shape
     raw = b"".join(b"\x00" + arr[row].tobytes() for row in range(h))
@@ -241,8 +297,13 @@ def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(
             ">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
+
+
+def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 image as PNG (atomically: beside it, then renamed)."""
+    png = png_bytes(rgb8)
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:

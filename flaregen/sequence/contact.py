@@ -50,11 +50,12 @@ def _label(tile: np.ndarray, text: str, scale: int = 2) -> None:
 
 
 def contact_sheet(frames: list[tuple[int, Path]], out: Path, exposure_ev: float,
-                  pixel_scale: float = 1.0, columns: int = 6, tile_width: int = 240) -> Path:
-    """Write the contact sheet of ``frames`` ((number, EXR path) pairs) to ``out``."""
+                  columns: int = 6, tile_width: int = 240) -> Path:
+    """Write the contact sheet of ``frames`` ((number, EXR path) pairs) to ``out``;
+    ``exposure_ev`` is of the stored pixels (as the frames' ``flaregen_exposure_ev``)."""
     tiles = []
     for number, path in frames:
-        image = read_exr(path) / np.float32(pixel_scale)
+        image = read_exr(path)
         small = downsample(image, max(1, math.ceil(image.shape[1] / tile_width)))
         tile = tone_map(small, 2.0 ** exposure_ev)
         _label(tile, str(number))

@@ -4,8 +4,9 @@
 its settings hash is skipped (so a retried task whose first run got as far as writing does
 not render again); otherwise it renders with the shipped module (or looks the module up in
 the build cache), and writes the EXR through :func:`~flaregen.render.images.write_exr`
-(written beside it, then renamed) with the settings hash, the frame number, the pixel scale
-and the frame's automatic exposure in the metadata. It returns a :class:`FrameReport`,
+(written beside it, then renamed, by :meth:`RenderResult.save`) with the settings hash, the
+frame number, the pixel scale and the frame's automatic exposure (of the stored pixels) in
+the metadata. It returns a :class:`FrameReport`,
 including how many kernel sets this frame had to derive or compile (0 when shipped).
 """
 
@@ -22,8 +23,7 @@ from ..errors import FlaregenError, ImageError
 from ..lens.adjust import adjusted
 from ..lens.identity import optical_key
 from ..render.driver import render_scene
-from ..render.exposure import auto_exposure_ev
-from ..render.images import read_exr_header, write_exr
+from ..render.images import read_exr_header
 from .shot import Frame
 
 __all__ = ["FrameReport", "frame_done", "read_done", "render_frame"]
@@ -106,18 +106,14 @@ def render_frame(frame: Frame, module=None, local_directory: str | None = None,
                                 "other optics than this frame's")
         native = load_shipped(module, local_directory or get_worker().local_directory)
     result = render_scene(frame.lens, list(frame.lights), frame.settings, module=native)
-    ev = auto_exposure_ev(result.image, result.ghost_image)
     s = frame.settings
-    metadata = {**result.metadata, "frame": frame.number, "settings_hash": frame.settings_hash,
-                "pixel_scale": frame.pixel_scale, "exposure_ev": ev,
+    metadata = {"frame": frame.number, "settings_hash": frame.settings_hash,
                 "fstop": s.fstop if s.fstop is not None else "lens",
                 "focus_mm": "lens" if s.focus is None else
-                ("inf" if math.isinf(s.focus) else s.focus),
-                "pixel_units": "deposited power per pixel (light intensity 1) x pixel_scale"}
-    scale = frame.pixel_scale
-    layers = {name: layer * scale for name, layer in result.layers.items()}
+                ("inf" if math.isinf(s.focus) else s.focus)}
     frame.path.parent.mkdir(parents=True, exist_ok=True)
-    write_exr(frame.path, result.image * scale, metadata, layers=layers, half=frame.half)
+    ev = result.save(frame.path, png=False, half=frame.half, scale=frame.pixel_scale,
+                     metadata=metadata).exposure_ev
     after = build_counts()
     builds = {k: after[k] - before[k] for k in after}
     return _report(frame, "rendered", time.perf_counter() - start, builds, ev,

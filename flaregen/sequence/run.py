@@ -294,5 +294,5 @@ def _contact(shot: Shot, reports: list[FrameReport]) -> Path | None:
     if exposure is None:
         evs = [r.exposure_ev for r in reports if isinstance(r.exposure_ev, int | float)]
         exposure = statistics.median(evs) if evs else 0.0
-    return contact_sheet(chosen, spec.path, exposure, shot.pixel_scale, spec.columns,
+    return contact_sheet(chosen, spec.path, exposure, spec.columns,
                          spec.tile_width)

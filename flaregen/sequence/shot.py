@@ -32,7 +32,8 @@ the file, the key and what is accepted. The format::
 
 ``[render]`` takes ``threads`` too; its default here is 1 (frames render in parallel, one
 per worker thread). Top-level ``pixel_scale`` (default 1: EXR values are the deposited
-power), ``half`` (16-bit EXRs), ``exposure`` (EV of the contact sheet; default the median
+power), ``half`` (16-bit EXRs), ``exposure`` (EV of the contact sheet, of the stored pixels as
+the frames' ``flaregen_exposure_ev``; default the median
 of the frames' automatic exposures) and ``lenient`` (load the lens file leniently) are
 optional.
 """
