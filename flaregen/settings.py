@@ -210,7 +210,7 @@ def _check_texture(value):
 def _check_exposure(value):
     if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
                               or not math.isfinite(value) or abs(value) > 200):
-        raise OptionError(f"exposure must be a finite number of EV within +-200, got {value!r}")
+        raise OptionError(f"exposure must be a finite number, within +-200 EV, got {value!r}")
     return value
 
 

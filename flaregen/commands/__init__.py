@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from importlib import import_module
 
-__all__ = ["register_all"]
+__all__ = ["LENS_HELP", "register_all"]
+
+LENS_HELP = "bundled lens name, .toml / .fx / .zmx file or DATABASE.json#NAME"
 
 _MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands",
             "bench_commands", "report_commands", "cache_commands", "sequence_commands")

@@ -13,6 +13,7 @@ from ..lens import load_lens
 from ..lens.adjust import adjusted
 from ..progress import Progress
 from ..settings import KERNEL_OPTIONS, add_options, kernel_passes, values_from_args
+from . import LENS_HELP
 
 __all__ = ["register", "sources_for_lens"]
 
@@ -124,7 +125,7 @@ def _build(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("generate", help="emit the C++ kernels of a lens")
-    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    p.add_argument("lens", help=LENS_HELP)
     add_options(p, KERNEL_OPTIONS)
     p.add_argument("--out", default="generated", help="output folder (default: generated)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -133,8 +134,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("build", help="compile a lens's kernels (or a folder of generated "
                                      "sources) into a cached native module")
-    p.add_argument("lens", help="bundled lens name, .toml / .fx file, or a folder from "
-                                "flaregen generate")
+    p.add_argument("lens", help=LENS_HELP + ", or a folder from flaregen generate")
     add_options(p, KERNEL_OPTIONS)
     p.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE or "
                                                  "~/.cache/flaregen)")

@@ -10,7 +10,8 @@ from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens import bundled_lenses, load_lens
 from ..lens.adjust import f_number
 from ..lens.paraxial import efl_and_bfl
-from ..settings import add_options
+from ..settings import add_options, values_from_args
+from . import LENS_HELP
 
 __all__ = ["register"]
 
@@ -71,7 +72,54 @@ def _info(args) -> int:
     return 0
 
 
+RANK_OPTIONS = ("fstop", "focus", "coating", "blades", "fresnel", "wavelengths", "degree",
+                "select")
+
+
+def ranking_of(args):
+    """The ranking render of ``args.lens`` as a ``ghosts --sort`` / ``report ghosts`` command
+    line describes it (its lights, stop, coatings, ghosts), and the lens it used."""
+    from ..kernels import lens_paths, ranking_candidates
+    from ..render.ranking import rank_ghosts
+    from .lights import lights_from_args
+
+    values = values_from_args(args, RANK_OPTIONS)
+    lens = load_lens(args.lens)
+    count = len(lens_paths(lens, False, args.bounces, select=ranking_candidates(values["select"])))
+    if count > MAX_RANKED:
+        raise OptionError(f"{count} ghosts to rank (bounces {args.bounces}); accepted: at most "
+                          f"{MAX_RANKED}: choose some with --ghosts top:N or --bounces 2")
+    lights = lights_from_args(args, args.lens, values)
+    return rank_ghosts(lens, lights, bounces=tuple(args.bounces), progress=not args.quiet,
+                       **values), lens
+
+
+MAX_RANKED = 256
+
+
+def _sorted_ghosts(args) -> int:
+    from ..render.ghost_report import ranking_rows
+
+    ranking, lens = ranking_of(args)
+    rows = ranking_rows(lens, ranking)
+    dark = sum(1 for r in rows if r["energy"] <= 0)
+    print(f"{lens.name}: {len(rows)} ghosts by the energy each puts on the sensor (a 160 px "
+          f"render, {args.wavelengths or 12} wavelengths, {ranking.seconds:.2f} s); share of "
+          "the ghost energy, peak against the brightest ghost's, the Fresnel estimate and "
+          "its rank")
+    print(f"{'rank':>4} {'ghost':>12} {'share':>7} {'peak':>6} {'Fresnel':>9} {'(rank)':>6}  "
+          "reflects at")
+    for r in rows:
+        print(f"{r['rank']:4d} {r['ghost']!s:>12} {100 * r['share']:6.2f}% "
+              f"{r['peak']:6.3f} {r['fresnel']:9.2e} {'(' + str(r['fresnel_rank']) + ')':>6}  "
+              f"{r['surfaces']}")
+    print(f"{dark} of {len(rows)} ghosts put no energy on the sensor")
+    return 0
+
+
 def _ghosts(args) -> int:
+    if args.sort:
+        return _sorted_ghosts(args)
     lens = load_lens(args.lens)
     rows = []
     for bounces in args.bounces:
@@ -82,8 +130,10 @@ def _ghosts(args) -> int:
           f"at {args.wavelength:g} nm (normal incidence)")
     print(f"{'ghost':>16} {'bounces':>7} {'intensity':>11} {'relative':>9}")
     top = max((r[1] for r in rows), default=1.0)
-    for ghost, intensity in sorted(rows, key=lambda r: -r[1]) if args.sort else rows:
+    for ghost, intensity in rows:
         print(f"{ghost!s:>16} {ghost.bounces:7d} {intensity:11.4e} {intensity / top:9.4f}")
+    print("(Fresnel estimates at normal incidence; --sort ranks the ghosts by the energy each "
+          "puts on the sensor)")
     return 0
 
 
@@ -91,6 +141,18 @@ def _bounce_list(text: str) -> list[int]:
     from ..options import parse_int_list
     return parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4, 6),
                           accepted="2, 4 or 6, each once, e.g. 2 or 2,4", unique=True)
+
+
+def add_ranking_arguments(p) -> None:
+    """The lens and the scene of a ranking (``ghosts``, ``report ghosts``)."""
+    from .lights import add_light_arguments
+
+    p.add_argument("lens", help=LENS_HELP)
+    p.add_argument("--bounces", type=_bounce_list, default=[2],
+                   help="numbers of reflections, comma separated (default: 2)")
+    add_light_arguments(p)
+    add_options(p, RANK_OPTIONS)
+    p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
 def register(sub) -> None:
@@ -105,13 +167,14 @@ def register(sub) -> None:
     p.set_defaults(run=_convert)
 
     p = sub.add_parser("info", help="print a lens's prescription and first-order data")
-    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    p.add_argument("lens", help=LENS_HELP)
     p.set_defaults(run=_info)
 
-    p = sub.add_parser("ghosts", help="enumerate a lens's ghosts with intensity estimates")
-    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
-    p.add_argument("--bounces", type=_bounce_list, default=[2],
-                   help="numbers of reflections, comma separated (default 2)")
+    p = sub.add_parser("ghosts", help="a lens's ghosts with their Fresnel estimates, or ranked "
+                                      "by the energy each puts on the sensor (--sort)")
+    add_ranking_arguments(p)
     add_options(p, ("wavelength",), defaults=True)
-    p.add_argument("--sort", action="store_true", help="sort by intensity, brightest first")
+    p.add_argument("--sort", action="store_true", help="rank by the energy each ghost puts "
+                   "on the sensor (a 160 px render of every ghost), brightest first, with its "
+                   "surfaces and share of the ghost energy")
     p.set_defaults(run=_ghosts)

@@ -11,6 +11,7 @@ from ..passes import apply_passes, parse_pass
 from ..poly.transfer import MAX_DEGREE, ghost_system
 from ..progress import Progress
 from ..settings import add_options
+from . import LENS_HELP
 from .piecewise_commands import add_arguments as piecewise_arguments
 
 __all__ = ["register"]
@@ -69,7 +70,7 @@ def _accuracy(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("accuracy", help="sensor error of the ghost polynomials against the "
                                         "exact tracer")
-    p.add_argument("lens", help="bundled lens name or path to a .toml / .fx file")
+    p.add_argument("lens", help=LENS_HELP)
     p.add_argument("--degree", type=_degrees, default=[1, 3, 5, 7],
                    help="polynomial degrees, comma separated (default 1,3,5,7)")
     p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",

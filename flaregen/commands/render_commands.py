@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from pathlib import Path
 
 from ..errors import OptionError
-from ..options import parse_float_list
 from ..render import (
-    PointLight,
     compare_images,
     difference_image,
     read_exr,
@@ -25,18 +22,10 @@ from ..settings import (
     given_options,
     values_from_args,
 )
+from . import LENS_HELP
+from .lights import add_light_arguments, lights_from_args
 
 __all__ = ["check_output_path", "register"]
-
-
-def _light(text: str) -> PointLight:
-    values = parse_float_list(text, "--light")
-    if len(values) not in (2, 3):
-        raise argparse.ArgumentTypeError(f"--light: expected THETA_X,THETA_Y[,INTENSITY] in "
-                                         f"degrees, got {text!r}")
-    if not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"--light: values must be finite, got {text!r}")
-    return PointLight(*values)
 
 
 def check_output_path(text: str, what: str, suffix: str | None = None) -> Path:
@@ -72,7 +61,8 @@ def _render(args) -> int:
     values = values_from_args(args, RENDER_OPTIONS, defaults=scene)
     output = values_from_args(args, OUTPUT_OPTIONS)
     lens = scene["lens"] if args.lens is None else args.lens
-    source = args.light if args.light else args.source
+    lights = lights_from_args(args, lens, values, args.lenient)
+    source = lights if lights else args.source
     result = render_scene(lens, source, progress=not args.quiet, lenient=args.lenient,
                           **values)
     saved = result.save(out, png, **output)
@@ -115,12 +105,10 @@ def register(sub) -> None:
                        + ", a point light at (5, 2.5) deg. With --lens, that lens as its file "
                        "describes it; its default source is the bundled spot for the seed's "
                        "doublet, a point light otherwise.")
-    p.add_argument("--lens", default=None, help="bundled lens name or .toml / .fx file "
-                                                "(default: the default scene's double Gauss)")
+    p.add_argument("--lens", default=None, help=LENS_HELP + " (default: the default scene's "
+                   "double Gauss)")
     p.add_argument("--source", default=None, help="HDR source image (.exr)")
-    p.add_argument("--light", action="append", type=_light, metavar="TX,TY[,I]",
-                   help="a point light at field angles (degrees) and intensity; repeatable; "
-                        "replaces --source")
+    add_light_arguments(p)
     add_options(p, RENDER_OPTIONS)
     add_options(p, OUTPUT_OPTIONS)
     p.add_argument("--lenient", action="store_true",

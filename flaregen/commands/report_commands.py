@@ -1,4 +1,5 @@
-"""``flaregen report pruning|refit|coating LENS``: the README's tables, as markdown."""
+"""``flaregen report pruning|refit|coating|ghosts LENS``: the README's tables, as markdown, and
+a lens's ghosts ranked with a contact sheet."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from ..options import parse_ghost_selection, parse_int_list, unit_fraction
 from ..poly.transfer import MAX_DEGREE
 from ..reports import pruning_rows, refit_rows
 from ..settings import add_options
+from . import LENS_HELP
 
 __all__ = ["register"]
 
@@ -78,21 +80,64 @@ def _report(args) -> int:
     return 0
 
 
+def _ghost_report(args) -> int:
+    from ..render.ghost_report import ghost_sheet, ranking_rows
+    from .lens_commands import ranking_of
+    from .render_commands import check_output_path
+
+    out = check_output_path(args.png, "--png", ".png")
+    ranking, lens = ranking_of(args)
+    rows = ranking_rows(lens, ranking)
+    print(f"{lens.name}: ghosts by the energy each puts on the sensor (a 160 px render of "
+          f"every ghost, {ranking.seconds:.2f} s)")
+    print("| rank | ghost | reflects at | share of the ghost energy | peak vs brightest | "
+          "Fresnel estimate (rank) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['rank']} | {', '.join(map(str, r['ghost']))} | {r['surfaces']} | "
+              f"{100 * r['share']:.2f} % | {r['peak']:.3f} | {r['fresnel']:.2e} "
+              f"({r['fresnel_rank']}) |")
+    ghost_sheet(ranking, out, args.columns)
+    print(f"wrote {out}: every ghost's image, brightest first, at one exposure",
+          file=sys.stderr)
+    return 0
+
+
 def register(sub) -> None:
-    p = sub.add_parser("report", help="markdown tables: pruning methods at equal term "
-                                      "counts, Taylor against refit, coatings at normal "
-                                      "incidence against at the ray's angle")
-    p.add_argument("table", choices=("pruning", "refit", "coating"))
-    p.add_argument("lens", help="bundled lens name or path")
+    from .lens_commands import add_ranking_arguments
+
+    report = sub.add_parser("report", help="markdown tables: pruning methods at equal term "
+                            "counts, Taylor against refit, coatings at normal incidence against "
+                            "at the ray's angle, a lens's ghosts ranked with a contact sheet")
+    tables = report.add_subparsers(dest="table", metavar="TABLE", required=True)
+    for table, text in (("pruning", "pruning methods at equal term counts"),
+                        ("refit", "the Taylor polynomial against its refit"),
+                        ("coating", "coatings at normal incidence against at the ray's angle")):
+        p = tables.add_parser(table, help=text)
+        _table_arguments(p)
+    p = tables.add_parser("ghosts", help="every ghost ranked by the energy it puts on the "
+                          "sensor, with its surfaces, and a contact sheet of their images")
+    add_ranking_arguments(p)
+    p.add_argument("--png", default="ghosts.png", help="the contact sheet (default: ghosts.png)")
+    p.add_argument("--columns", type=lambda t: parse_int_list(t, "--columns",
+                                                              lambda v: 1 <= v <= 64,
+                                                              "1..64")[0],
+                   default=6, help="tiles per row (default: 6)")
+    p.set_defaults(run=_ghost_report)
+
+
+def _table_arguments(p) -> None:
+    p.add_argument("lens", help=LENS_HELP)
     p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree",
                                                              lambda v: 1 <= v <= MAX_DEGREE,
                                                              f"degrees 1..{MAX_DEGREE}"),
-                   default=[3, 5], help="degrees (default 3,5)")
+                   default=[3, 5], help="degrees (default: 3,5)")
     p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
                    help="paths as in flaregen accuracy (default: primary and 2-bounce ghosts)")
     p.add_argument("--keep", type=unit_fraction, default=0.6,
-                   help="pruning target: this fraction of the terms (default 0.6)")
+                   help="pruning target: this fraction of the terms (default: 0.6)")
     add_options(p, ("report_samples",), defaults=True)
-    p.add_argument("--png", default=None, help="coating: write the side-by-side images here")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--png", default=None, help="coating: write the side-by-side images here "
+                   "(default: none)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(run=_report)

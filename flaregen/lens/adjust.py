@@ -7,7 +7,8 @@ aperture (``Lens.domain_radius``) and the smaller stop clips it, as in a camera.
 without a stop (the seed's doublet) has its aperture at the entrance disc, which is scaled
 instead.
 :func:`with_focus` focuses on an object at a distance: the object plane moves there and the
-sensor to the paraxial image of its axial point at 550 nm.
+sensor to the paraxial image of its axial point at 550 nm. :func:`with_aspect` gives the
+sensor a plate's aspect.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..errors import OptionError
 from . import paraxial
 from .model import Lens
 
-__all__ = ["adjusted", "f_number", "pupil_radius", "with_focus", "with_fstop"]
+__all__ = ["adjusted", "f_number", "pupil_radius", "with_aspect", "with_focus", "with_fstop"]
 
 DESIGN_WAVELENGTH_NM = 550.0
 
@@ -76,6 +77,24 @@ def with_focus(lens: Lens, distance_mm: float) -> Lens:
                           f"(paraxial image at {image:.4g} mm); focus farther away")
     return replace(lens, object_distance=float(distance_mm),
                    sensor_z=float(sum(thick[:-1]) + image))
+
+
+def with_aspect(lens: Lens, width_px: int, height_px: int) -> Lens:
+    """``lens`` with a sensor of the same width (mm and pixels) and the aspect ``width_px`` :
+    ``height_px`` (a plate's); where its half-diagonal grows, the field angle grows with it
+    (tan(field) in proportion), so the taller frame's corners stay in the input domain."""
+    from .model import Sensor
+
+    s = lens.sensor
+    if width_px * s.height_px == height_px * s.width_px:
+        return lens
+    rows = max(1, round(s.width_px * height_px / width_px))
+    sensor = Sensor(s.width_mm, s.width_px, rows)
+    field = lens.field_angle_deg
+    if sensor.half_diagonal_mm > s.half_diagonal_mm:
+        tangent = math.tan(math.radians(field)) * sensor.half_diagonal_mm / s.half_diagonal_mm
+        field = math.degrees(math.atan(tangent))
+    return replace(lens, sensor=sensor, field_angle_deg=field)
 
 
 def adjusted(lens: Lens, fstop: float | None = None, focus: float | None = None) -> Lens:

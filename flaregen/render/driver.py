@@ -40,7 +40,7 @@ from ..kernels import (
     selection,
 )
 from ..lens import load_lens
-from ..lens.adjust import adjusted, pupil_radius
+from ..lens.adjust import adjusted, pupil_radius, with_aspect
 from ..lens.coating import coating_from_text, mixed_coatings
 from ..lens.identity import optical_key
 from ..lens.model import Lens
@@ -365,9 +365,28 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
     return jobs
 
 
-def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, str]:
-    from .images import read_exr
+def _plate(lens: Lens, source, settings: RenderSettings) -> tuple[Lens, object, str | None]:
+    """An image source (a plate: an EXR path is read) and the lens with a sensor of the
+    plate's aspect (:func:`~flaregen.lens.adjust.with_aspect`), its name; other sources as
+    they are. An explicit ``width`` and ``height`` must have the plate's aspect."""
+    name = None
+    if isinstance(source, str | os.PathLike):
+        from .images import read_exr
+        name, source = str(source), read_exr(source)
+    if isinstance(source, np.ndarray) and source.ndim == 3 and min(source.shape[:2]) > 0:
+        h, w = source.shape[:2]
+        if settings.width and settings.height and abs(
+                settings.width * h / (settings.height * w) - 1.0) > 0.02:
+            raise OptionError(f"{name or 'the source'} is {w}x{h} pixels; --width "
+                              f"{settings.width} --height {settings.height} have another "
+                              f"aspect; accepted: a height of {round(settings.width * h / w)} "
+                              "or no --height (the frame follows the plate)")
+        lens = with_aspect(lens, w, h)
+    return lens, source, name
 
+
+def _emitters(lens: Lens, source, settings: RenderSettings,
+              name: str | None = None) -> tuple[Emitters, str]:
     if source is None:
         from .default_source import default_scene_source
         source = default_scene_source(lens)
@@ -377,11 +396,9 @@ def _emitters(lens: Lens, source, settings: RenderSettings) -> tuple[Emitters, s
         text = "; ".join(f"light {s.theta_x_deg:g},{s.theta_y_deg:g},{s.intensity:g}"
                          for s in source)
         return emitters_from_lights(lens, list(source)), text
-    if isinstance(source, str | os.PathLike):
-        return emitters_from_image(lens, read_exr(source), settings.threshold,
-                                   str(source)), str(source)
     if isinstance(source, np.ndarray):
-        return emitters_from_image(lens, source, settings.threshold, "source array"), "array"
+        return emitters_from_image(lens, source, settings.threshold,
+                                   name or "source array"), name or "array"
     raise OptionError(f"source must be None, a PointLight (or list), an EXR path or an "
                       f"(H, W, 3) array; got {type(source).__name__}")
 
@@ -533,12 +550,13 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
     full_aperture = lens.entrance_radius
     lens = adjusted(lens, settings.fstop, settings.focus)
+    lens, source, source_name = _plate(lens, source, settings)
     wls = render_wavelengths(settings.wavelengths)
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
                        ranking_candidates(settings.select))
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
-    emitters, source_text = _emitters(lens, source, settings)
+    emitters, source_text = _emitters(lens, source, settings, source_name)
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
     module = module if module is not None else _module(lens, settings, paths, jacobian,

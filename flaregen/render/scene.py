@@ -28,7 +28,7 @@ from ..lens.model import Lens
 from ..trace import trace
 
 __all__ = ["Emitters", "PointLight", "clustered", "emitters_from_image", "emitters_from_lights",
-           "sample_counts", "sensor_directions"]
+           "light_at_pixel", "sample_counts", "sensor_directions"]
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])  # linear sRGB -> Y
 GROUP_TILE_PX = 32
@@ -124,6 +124,27 @@ def sensor_directions(lens: Lens, points: np.ndarray, iterations: int = 6):
     return d, jac
 
 
+def light_at_pixel(lens: Lens, x_px: float, y_px: float, width: int | None = None,
+                   height: int | None = None, intensity: float = 1.0,
+                   colour: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> PointLight:
+    """The point light whose image (the chief ray from the centre of the entrance plane, at
+    550 nm, where its starburst sits) lands at pixel column ``x_px``, row ``y_px`` of a
+    ``width`` x ``height`` render of ``lens`` (default: the sensor's; pixel centres at
+    integers, (0, 0) the top-left pixel; values outside the frame place the light off it,
+    within the lens's field)."""
+    width = width or lens.sensor.width_px
+    height = height or round(width * lens.sensor.height_px / lens.sensor.width_px)
+    if not all(math.isfinite(v) for v in (x_px, y_px)):
+        raise OptionError(f"light position must be finite pixels, got {(x_px, y_px)}")
+    pitch = lens.sensor.width_mm / width
+    point = np.array([[(x_px + 0.5 - 0.5 * width) * pitch, (0.5 * height - y_px - 0.5) * pitch]])
+    d = sensor_directions(lens, point)[0][0]
+    _check_in_field(lens, d[None, :], f"a light at pixel ({x_px:g}, {y_px:g})")
+    dz = math.sqrt(max(1.0 - d @ d, 0.0))
+    return PointLight(math.degrees(math.atan2(d[0], dz)), math.degrees(math.atan2(d[1], dz)),
+                      intensity, tuple(colour))
+
+
 def emitters_from_image(lens: Lens, pixels: np.ndarray, threshold: float = 1e-3,
                         name: str = "source") -> Emitters:
     """Emitters for every source pixel brighter than ``threshold`` x the brightest."""
@@ -138,7 +159,8 @@ def emitters_from_image(lens: Lens, pixels: np.ndarray, threshold: float = 1e-3,
     if abs(aspect / sensor_aspect - 1.0) > 0.02:
         raise ImageError(f"{name}: source aspect {w}x{h} ({aspect:.3f}) differs from the "
                          f"sensor's {lens.sensor.width_px}x{lens.sensor.height_px} "
-                         f"({sensor_aspect:.3f}); give a source of the sensor's shape")
+                         f"({sensor_aspect:.3f}); give the sensor the plate's aspect "
+                         "(flaregen.lens.adjust.with_aspect, as a render does)")
     lum = img @ LUMINANCE
     top = lum.max()
     if not top > 0.0:

@@ -14,17 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ..render.images import read_exr, tone_map, write_png
+from ..render.sheet import label, tile_sheet
 
 __all__ = ["contact_sheet", "downsample"]
-
-GAP = 4
-BACKGROUND = 32
-_DIGITS = {  # 3 x 5 bitmaps, rows top to bottom
-    "0": "111101101101111", "1": "010110010010111", "2": "111001111100111",
-    "3": "111001111001111", "4": "101101111001001", "5": "111100111001111",
-    "6": "111100111101111", "7": "111001001001001", "8": "111101111101111",
-    "9": "111101111001111",
-}
 
 
 def downsample(image: np.ndarray, factor: int) -> np.ndarray:
@@ -36,19 +28,6 @@ def downsample(image: np.ndarray, factor: int) -> np.ndarray:
     return blocks.mean(axis=(1, 3))
 
 
-def _label(tile: np.ndarray, text: str, scale: int = 2) -> None:
-    """Write ``text`` (digits) in the tile's top-left corner, white on a dark box."""
-    h, w = 5 * scale, (4 * len(text) - 1) * scale
-    if h + 4 > tile.shape[0] or w + 4 > tile.shape[1]:
-        return
-    tile[:h + 4, :w + 4] = 0
-    for i, ch in enumerate(text):
-        bits = np.array([int(b) for b in _DIGITS[ch]], dtype=bool).reshape(5, 3)
-        glyph = np.kron(bits, np.ones((scale, scale), dtype=bool))
-        x0 = 2 + 4 * i * scale
-        tile[2:2 + h, x0:x0 + 3 * scale][glyph] = 255
-
-
 def contact_sheet(frames: list[tuple[int, Path]], out: Path, exposure_ev: float,
                   columns: int = 6, tile_width: int = 240) -> Path:
     """Write the contact sheet of ``frames`` ((number, EXR path) pairs) to ``out``;
@@ -58,17 +37,8 @@ def contact_sheet(frames: list[tuple[int, Path]], out: Path, exposure_ev: float,
         image = read_exr(path)
         small = downsample(image, max(1, math.ceil(image.shape[1] / tile_width)))
         tile = tone_map(small, 2.0 ** exposure_ev)
-        _label(tile, str(number))
+        label(tile, str(number))
         tiles.append(tile)
-    th = max(t.shape[0] for t in tiles)
-    tw = max(t.shape[1] for t in tiles)
-    cols = min(columns, len(tiles))
-    rows = math.ceil(len(tiles) / cols)
-    sheet = np.full((rows * th + (rows + 1) * GAP, cols * tw + (cols + 1) * GAP, 3),
-                    BACKGROUND, dtype=np.uint8)
-    for i, tile in enumerate(tiles):
-        r, c = divmod(i, cols)
-        y, x = GAP + r * (th + GAP), GAP + c * (tw + GAP)
-        sheet[y:y + tile.shape[0], x:x + tile.shape[1]] = tile
+    sheet = tile_sheet(tiles, columns)
     out.parent.mkdir(parents=True, exist_ok=True)
     return write_png(out, sheet)
