@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import warnings
 
@@ -33,17 +34,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_VALUE_FLAGS = ("--light", "--iris-rotation", "--exposure")
+_NEGATIVE = re.compile(r"^-(\d|\.\d)[\d.,eE+-]*$")  # -5,2 / -8.5,-4.7 / -1e-3
 
 
-def _joined_negative_values(argv: list[str]) -> list[str]:
-    """``--light -8.5,-4.7`` as ``--light=-8.5,-4.7``: argparse takes a value that starts
-    with '-' for an option."""
+def _value_flags(parser: argparse.ArgumentParser) -> set[str]:
+    """Every option string of ``parser`` and its subcommands that takes a value."""
+    flags: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                flags |= _value_flags(sub)
+        elif action.option_strings and action.nargs != 0:
+            flags.update(action.option_strings)
+    return flags
+
+
+def _joined_negative_values(argv: list[str], flags: set[str]) -> list[str]:
+    """``--light -8.5,-4.7`` as ``--light=-8.5,-4.7`` for every option that takes a value
+    (``flags``): argparse takes a value that starts with '-' for an option."""
     out: list[str] = []
     i = 0
     while i < len(argv):
-        if argv[i] in _VALUE_FLAGS and i + 1 < len(argv) and argv[i + 1][:1] == "-" \
-                and argv[i + 1][1:2].isdigit() | (argv[i + 1][1:2] == "."):
+        if argv[i] in flags and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
             out.append(f"{argv[i]}={argv[i + 1]}")
             i += 2
             continue
@@ -57,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(_joined_negative_values(list(sys.argv[1:] if argv is None
-                                                          else argv)))
+                                                          else argv), _value_flags(parser)))
     try:
         result = args.run(args)
     except FlaregenError as exc:

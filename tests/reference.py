@@ -58,6 +58,25 @@ def landing_area(lens, ghost, direction, wavelength_nm: float, half_width: float
     return float(lands.sum()) * h * h
 
 
+def reference_power(lens, ghost, fstop: float, light, width: int, height: int,
+                    side: int = 700) -> float:
+    """The power that reaches a ``width`` x ``height`` image of the sensor's pixel pitch by
+    brute force at 550 nm: landing area over the full aperture's area, times cos(theta), the
+    normal-incidence Fresnel product and the light's spectrum (the power convention:
+    intensity x cos(theta) enters the lens file's entrance disc)."""
+    from flaregen.lens.adjust import with_fstop
+    from flaregen.render.spectrum import channel_weights, rgb_to_spectra
+
+    d = light_direction(light.theta_x_deg, light.theta_y_deg)
+    pixel = lens.sensor.width_mm / width
+    area = landing_area(with_fstop(lens, fstop), ghost, d, 550.0, width * pixel / 2,
+                        height * pixel / 2, side)
+    weights = channel_weights([550.0])
+    spectrum = rgb_to_spectra([[light.intensity] * 3], weights)[0, 0]
+    return (spectrum * weights[0].sum() * d[2] * float(fg.path_transmission(lens, ghost, 550.0))
+            * area / (math.pi * lens.entrance_radius**2))
+
+
 def _path(lens, ghost):
     """(surface, direction, reflect) in path order, derived here from the reflection tuple
     (independently of flaregen.path)."""

@@ -11,11 +11,9 @@ import numpy as np
 import pytest
 
 import flaregen as fg
-from flaregen.lens.adjust import with_fstop
 from flaregen.render import PointLight, render_scene
-from flaregen.render.spectrum import channel_weights, rgb_to_spectra
 
-from .reference import landing_area, light_direction
+from .reference import reference_power
 
 WIDTH, HEIGHT = 240, 135
 LIGHT = PointLight(5.0, 2.5)  # the default scene's light
@@ -33,17 +31,7 @@ def lens():
 
 
 def _reference_power(lens, ghost, fstop: float, light: PointLight) -> float:
-    """The power that reaches the image, by brute force: landing area over the full aperture's
-    area, times cos(theta), the normal-incidence Fresnel product and the light's spectrum (the
-    power convention: intensity x cos(theta) enters the lens file's entrance disc)."""
-    d = light_direction(light.theta_x_deg, light.theta_y_deg)
-    pixel = lens.sensor.width_mm / WIDTH
-    area = landing_area(with_fstop(lens, fstop), ghost, d, 550.0, WIDTH * pixel / 2,
-                        HEIGHT * pixel / 2)
-    weights = channel_weights([550.0])
-    spectrum = rgb_to_spectra([[light.intensity] * 3], weights)[0, 0]
-    return (spectrum * weights[0].sum() * d[2] * float(fg.path_transmission(lens, ghost, 550.0))
-            * area / (math.pi * lens.entrance_radius**2))
+    return reference_power(lens, ghost, fstop, light, WIDTH, HEIGHT)
 
 
 @pytest.fixture(scope="module")

@@ -73,19 +73,22 @@ class GhostRanking:
 
 def ranking_plan(prepared, width: int = RANK_WIDTH):
     """The plan of ``prepared`` at ``width`` pixels across the same sensor, its ghosts only,
-    each path in layer ``path_id``."""
+    ghost k of the returned list as path and layer k."""
     plan = prepared.plan
     g = plan.grid
     height = max(1, round(g.height * width / g.width))
     pixel = g.pixel_mm * g.width / width
     ghosts = [i for i, p in enumerate(prepared.paths) if p is not None]
-    jobs = plan.jobs[np.isin(plan.jobs["path_id"], ghosts)].copy()
-    jobs["layer"] = jobs["path_id"]
+    new_id = np.full(len(prepared.paths), -1)
+    new_id[ghosts] = np.arange(len(ghosts))
+    jobs = plan.jobs[new_id[plan.jobs["path_id"]] >= 0].copy()
+    jobs["path_id"] = jobs["layer"] = new_id[jobs["path_id"]]
     emitters = plan.emitters.copy()
     emitters["samples"] = np.minimum(emitters["samples"], RANK_SAMPLES)
-    return replace(plan, grid=SensorGrid(width, height, pixel), jobs=jobs, emitters=emitters,
-                   n_layers=len(prepared.paths),
+    plan = replace(plan, grid=SensorGrid(width, height, pixel), jobs=jobs, emitters=emitters,
+                   n_paths=len(ghosts), n_layers=max(len(ghosts), 1),
                    prepass=replace(plan.prepass, fine_margin_mm=4.0 * pixel))
+    return plan, [prepared.paths[i] for i in ghosts]
 
 
 def rank_prepared(passes, width: int = RANK_WIDTH, progress: bool = False) -> GhostRanking:
@@ -98,12 +101,13 @@ def rank_prepared(passes, width: int = RANK_WIDTH, progress: bool = False) -> Gh
     start = time.perf_counter()
     images: dict = {}
     for p in passes:
-        plan = ranking_plan(p, width)
+        plan, ghosts = ranking_plan(p, width)
+        if not ghosts:
+            continue
         plan.check([(k.n_inputs, k.n_outputs) for k in p.module.kernels])
         layers, _ = run_native(p, plan, progress=progress)
-        for path, layer in zip(p.paths, layers, strict=True):
-            if path is not None:
-                images[path] = images.get(path, 0) + layer
+        for path, layer in zip(ghosts, layers, strict=True):
+            images[path] = images.get(path, 0) + layer
     lens = passes[0].lens
     total = sum(float(im.sum(dtype=np.float64)) for im in images.values())
     rows = []
