@@ -22,7 +22,7 @@ from .options import parse_int_list
 from .poly.transfer import MAX_DEGREE
 
 __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS",
-           "OUTPUT_OPTIONS", "RENDER_OPTIONS", "Option",
+           "OUTPUT_OPTIONS", "RENDER_GROUPS", "RENDER_OPTIONS", "Option",
            "add_options", "check_values", "given_options", "kernel_passes",
            "values_from_args"]
 
@@ -49,6 +49,18 @@ class Option:
     metavar: str | None = None
     check: Callable[[object], object] | None = None
     dest: str | None = None  # the argparse attribute, where it differs from ``name``
+
+    @property
+    def cli_help(self) -> str:
+        """The help text, with the default where the text does not state it."""
+        if self.parse is None or "default" in self.help:
+            return self.help
+        if self.default is None or self.default == ():
+            return f"{self.help} (default: none)"
+        shown = self.default
+        if isinstance(shown, tuple | list):
+            shown = ",".join(map(str, shown))
+        return f"{self.help} (default: {shown})"
 
     def cli_type(self):
         """The argparse type: the parser, then the check."""
@@ -411,11 +423,24 @@ def add_options(parser, names: Iterable[str], defaults: bool = False) -> None:
             parser.add_argument(o.flag, dest=dest, action="store_true", help=o.help)
         elif o.append:
             parser.add_argument(o.flag, dest=dest, action="append", type=o.cli_type(),
-                                metavar=o.metavar, help=o.help)
+                                metavar=o.metavar, help=o.cli_help)
         else:
             parser.add_argument(o.flag, dest=dest, type=o.cli_type(), choices=o.choices,
                                 default=o.default if defaults else None, metavar=o.metavar,
-                                help=o.help)
+                                help=o.cli_help)
+
+
+#: the help groups of ``flaregen render`` and the table's options in each
+RENDER_GROUPS = {
+    "lens and optics": ("fstop", "focus", "bounces", "select", "ghosts_only"),
+    "light and scene": ("threshold",),
+    "iris and coatings": ("blades", "iris_rotation_deg", "iris_texture", "dust", "coating",
+                          "fresnel", "starburst"),
+    "kernels and sampling": ("degree", "form", "dtype", "wavelengths", "layout", "prune",
+                             "refit", "per_light", "piecewise", "target_px", "method",
+                             "samples", "seed", "threads", "exact"),
+    "output": ("width", "height", "layers", *OUTPUT_OPTIONS),
+}
 
 
 def given_options(args: argparse.Namespace, names: Iterable[str]) -> set[str]:

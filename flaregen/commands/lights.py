@@ -49,7 +49,8 @@ def add_light_arguments(group) -> None:
     group.add_argument("--light-px", action="append", type=_pixel, metavar="X,Y[,I]",
                        help="a point light whose image lands at pixel column X, row Y of "
                             "the rendered frame ((0, 0): the top-left pixel's centre; "
-                            "outside the frame allowed, within the lens's field); repeatable")
+                            "outside the frame allowed, within the lens's field); repeatable "
+                            "(default: none)")
     group.add_argument("--colour", "--color", action="append", type=_colour, dest="colour",
                        metavar="R,G,B", help="the lights' linear Rec.709 colour: one for "
                        "every light, or one per light in the order given (--light first, "

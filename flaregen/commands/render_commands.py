@@ -17,6 +17,7 @@ from ..render import (
 from ..render.default_source import DEFAULT_SCENE
 from ..settings import (
     OUTPUT_OPTIONS,
+    RENDER_GROUPS,
     RENDER_OPTIONS,
     add_options,
     given_options,
@@ -105,18 +106,24 @@ def register(sub) -> None:
                        + ", a point light at (5, 2.5) deg. With --lens, that lens as its file "
                        "describes it; its default source is the bundled spot for the seed's "
                        "doublet, a point light otherwise.")
-    p.add_argument("--lens", default=None, help=LENS_HELP + " (default: the default scene's "
-                   "double Gauss)")
-    p.add_argument("--source", default=None, help="HDR source image (.exr)")
-    add_light_arguments(p)
-    add_options(p, RENDER_OPTIONS)
-    add_options(p, OUTPUT_OPTIONS)
-    p.add_argument("--lenient", action="store_true",
-                   help="clamp small inconsistencies of the lens file (with a warning) "
-                        "instead of refusing it")
-    p.add_argument("--out", default="flare.exr", help="output EXR (default: flare.exr)")
-    p.add_argument("--png", default=None, help="preview PNG (default: the EXR's name .png)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    groups = {title: p.add_argument_group(title) for title in RENDER_GROUPS}
+    lens = groups["lens and optics"]
+    lens.add_argument("--lens", default=None, help=LENS_HELP + " (default: the default "
+                      "scene's double Gauss)")
+    lens.add_argument("--lenient", action="store_true",
+                      help="clamp small inconsistencies of the lens file (with a warning) "
+                           "instead of refusing it")
+    scene = groups["light and scene"]
+    scene.add_argument("--source", default=None, help="an HDR plate (.exr) whose bright "
+                       "pixels emit; the frame takes its aspect (default: the scene's light)")
+    add_light_arguments(scene)
+    for title, names in RENDER_GROUPS.items():
+        add_options(groups[title], names)
+    output = groups["output"]
+    output.add_argument("--out", default="flare.exr", help="output EXR (default: flare.exr)")
+    output.add_argument("--png", default=None, help="preview PNG (default: the EXR's name "
+                        "with .png)")
+    output.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(run=_render)
 
     p = sub.add_parser("compare", help="image metrics (L1, L2, L-infinity, cosine) of A "

@@ -1,0 +1,60 @@
+"""Help a person can scan: ``render --help`` in groups with every default shown, help texts
+that name every lens format, and negative numbers wherever a coordinate is."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from flaregen import cli
+
+
+def _subparser(name: str) -> argparse.ArgumentParser:
+    parser = cli.build_parser()
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return action.choices[name]
+
+
+def test_render_help_is_grouped_and_shows_every_default():
+    render = _subparser("render")
+    titles = [g.title for g in render._action_groups]
+    for title in ("lens and optics", "light and scene", "iris and coatings",
+                  "kernels and sampling", "output"):
+        assert title in titles
+    valued = [a for a in render._actions if a.option_strings and a.nargs != 0
+              and "-h" not in a.option_strings]
+    assert len(valued) > 30
+    missing = [a.option_strings[0] for a in valued if "default" not in (a.help or "")]
+    assert not missing, missing
+    grouped = {a.dest for g in render._action_groups if g.title != "options"
+               for a in g._group_actions}
+    assert {a.dest for a in valued} <= grouped  # nothing left in the flat list
+
+
+def test_help_texts_name_every_lens_format():
+    for name in ("render", "info", "ghosts", "accuracy", "generate", "build"):
+        text = _subparser(name).format_help()
+        assert ".toml / .fx file" not in text.replace("\n", " ")
+        assert ".zmx" in text, name
+
+
+@pytest.mark.parametrize("argv, dest, value", [
+    (["accuracy", "doublet", "--per-light", "-5,2"], "per_light", "-5,2"),
+    (["generate", "doublet", "--per-light", "-5,-2.5"], "per_light", "-5,-2.5"),
+    (["build", "doublet", "--per-light", "-.5,2"], "per_light", "-.5,2"),
+    (["render", "--light-px", "-12,30"], "light_px", [(-12.0, 30.0)]),
+    (["render", "--light", "-8.5,-4.7"], "light", None),
+    (["render", "--iris-rotation", "-15"], "iris_rotation_deg", -15.0),
+    (["render", "--exposure", "-1.5"], "exposure", -1.5),
+])
+def test_negative_numbers_are_values(argv, dest, value):
+    parser = cli.build_parser()
+    args = parser.parse_args(cli._joined_negative_values(argv, cli._value_flags(parser)))
+    got = getattr(args, dest)
+    if dest == "light":
+        assert (got[0].theta_x_deg, got[0].theta_y_deg) == (-8.5, -4.7)
+    elif dest == "per_light":
+        assert "-" in str(got)
+    else:
+        assert got == value
