@@ -43,6 +43,11 @@ class AccuracyReport:
     def path(self) -> str:
         return path_label(self.ghost)
 
+    def __repr__(self) -> str:
+        return (f"AccuracyReport({self.path}, degree {self.degree}, {self.terms} terms: max "
+                f"{self.max_um:.4g} um / {self.max_px:.3g} px, rms {self.rms_um:.3g} um / "
+                f"{self.rms_px:.3g} px over {self.samples} landing rays)")
+
 
 def sensor_error(system: PolySystem, inputs: np.ndarray, exact: np.ndarray,
                  outputs: np.ndarray | None = None) -> np.ndarray:

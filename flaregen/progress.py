@@ -1,4 +1,5 @@
-"""A small progress display on stderr (a bar on a terminal, sparse lines otherwise)."""
+"""Progress displays through ``tqdm.auto``: a widget in Jupyter, a bar on a terminal, sparse
+redraws otherwise; work shorter than :data:`DELAY` seconds shows nothing."""
 
 from __future__ import annotations
 
@@ -8,44 +9,49 @@ import time
 __all__ = ["Progress", "StageProgress"]
 
 
-class Progress:
-    """``with Progress(total, label) as bar: ... bar.advance()``."""
+DELAY = 2.0  # seconds of work before a bar shows: short work shows none
 
-    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
-        self.total = max(int(total), 1)
+
+def _bar(label: str, total, enabled: bool, stream, delay: float, bar_format=None):
+    """A ``tqdm.auto`` bar (a widget in Jupyter, a line on a terminal); off a terminal it
+    redraws at most every 5 s."""
+    from tqdm.auto import tqdm
+
+    stream = stream or sys.stderr
+    tty = hasattr(stream, "isatty") and stream.isatty()
+    return tqdm(total=total, desc=label, disable=not enabled, file=stream, delay=delay,
+                mininterval=0.1 if tty else 5.0, bar_format=bar_format, dynamic_ncols=True)
+
+
+class Progress:
+    """``with Progress(total, label) as bar: ... bar.advance()``: a ``tqdm.auto`` bar."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None,
+                 delay: float = DELAY):
         self.label = label
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
         self.done = 0
-        self.start = time.perf_counter()
-        self._last_line = -1.0
+        self._bar = _bar(label, max(int(total), 1), enabled, stream, delay)
+
+    @property
+    def total(self) -> int:
+        return self._bar.total
+
+    @total.setter
+    def total(self, value: int) -> None:
+        self._bar.total = max(int(value), 1)
 
     def __enter__(self) -> Progress:
         return self
 
     def advance(self, steps: int = 1, note: str = "") -> None:
-        self.done = min(self.done + steps, self.total)
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        frac = self.done / self.total
-        if self.tty:
-            width = 30
-            filled = int(width * frac)
-            bar = "#" * filled + "-" * (width - filled)
-            self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total} "
-                              f"{elapsed:5.1f}s {note[:30]:30s}")
-            self.stream.flush()
-        elif elapsed - self._last_line >= 5.0 or self.done == self.total:
-            self._last_line = elapsed
-            self.stream.write(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f}s)\n")
-            self.stream.flush()
+        steps = min(steps, self.total - self.done)
+        self.done += steps
+        if note:
+            self._bar.set_postfix_str(note[:30], refresh=False)
+        self._bar.update(steps)
 
     def __exit__(self, *exc) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()
 
 
 class StageProgress:
@@ -53,18 +59,20 @@ class StageProgress:
     u_1a2b | 8.1s``. ``stage(name, detail)`` is called (from any thread) as a step starts:
     ``derive`` / ``refit`` per path (``paths`` of them), ``generate``, ``compile`` and
     ``compiled`` per unit compiled ahead, ``final`` per unit of the final build, ``link``
-    and ``linked``. On a terminal the line is redrawn in
-    place; otherwise a line is written when a stage starts and at most every 5 s."""
+    and ``linked``. The line is a ``tqdm.auto`` bar's text (a widget in Jupyter), redrawn as
+    stages start (off a terminal: when a stage starts and at most every 5 s)."""
 
     ORDER = ("derive", "refit", "generate", "compile", "link")
 
-    def __init__(self, label: str, paths: int, enabled: bool = True, stream=None):
+    def __init__(self, label: str, paths: int, enabled: bool = True, stream=None,
+                 delay: float = DELAY):
         import threading
 
         self.label, self.paths = label, max(int(paths), 1)
         self.stream = stream or sys.stderr
         self.enabled = enabled
         self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._bar = _bar(label, None, enabled, self.stream, delay, "{desc}")
         self.start = time.perf_counter()
         self.counts = dict.fromkeys(self.ORDER, 0)
         self.detail = dict.fromkeys(self.ORDER, "")
@@ -134,15 +142,10 @@ class StageProgress:
             return
         elapsed = time.perf_counter() - self.start
         text = f"{self.label}: {self._text()} ({elapsed:.1f}s)"
-        if self.tty:
-            self.stream.write(f"\r{text[:100]:100s}")
-            self.stream.flush()
-        elif new or elapsed - self._last_line >= 5.0:
+        due = self.tty or new or elapsed - self._last_line >= 5.0
+        if due:
             self._last_line = elapsed
-            self.stream.write(text + "\n")
-            self.stream.flush()
+        self._bar.set_description_str(text[:100], refresh=due)
 
     def __exit__(self, *exc) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()

@@ -63,6 +63,10 @@ class TraceResult:
         events: the path's events.
     """
 
+    def __repr__(self) -> str:
+        n = len(self.valid)
+        return f"TraceResult({n} rays, {int(self.valid.sum())} valid, {len(self.events)} events)"
+
     rays: np.ndarray
     valid: np.ndarray
     status: np.ndarray

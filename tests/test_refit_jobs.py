@@ -99,7 +99,7 @@ def test_pipelined_build_compiles_units_ahead_and_shows_its_stages(doublet):
         pipe.stage("generate", "")
         return generate(systems, form=form, dtype=dtype)
 
-    with StageProgress("build", 4, stream=stream) as bar:
+    with StageProgress("build", 4, stream=stream, delay=0) as bar:
         def stage(name, detail):
             seen.append(name)
             bar.stage(name, detail)

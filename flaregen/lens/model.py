@@ -91,6 +91,13 @@ class Lens:
     source: str = ""
     vertex_z: tuple[float, ...] = field(default=(), compare=False)
 
+    def __repr__(self) -> str:
+        stop = self.stop_index
+        return (f"Lens({self.name[:40]!r}, {len(self.surfaces)} surfaces, EFL {self.efl:.4g} mm, "
+                f"{'no stop' if stop is None else f'stop at surface {stop}'}, sensor "
+                f"{self.sensor.width_mm:g} mm {self.sensor.width_px}x{self.sensor.height_px}, "
+                f"field {self.field_angle_deg:.3g} deg)")
+
     def __post_init__(self):
         if not self.vertex_z:
             z = np.concatenate([[0.0], np.cumsum([s.thickness for s in self.surfaces[:-1]])])

@@ -127,6 +127,13 @@ class RenderSettings:
     packet: int = 256
     cluster_px: int = 4  # image sources: rasterise ghosts per block of N x N source pixels
 
+    def __repr__(self) -> str:
+        changed = [f"{f.name}={getattr(self, f.name)!r}" for f in dataclasses.fields(self)
+                   if f.repr and getattr(self, f.name) != (
+                       f.default if f.default is not dataclasses.MISSING else f.default_factory())]
+        text = ", ".join(changed)
+        return f"RenderSettings({text if len(text) < 170 else text[:166] + ', ...'})"
+
     def validated(self) -> RenderSettings:
         from ..settings import check_values
 

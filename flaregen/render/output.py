@@ -36,6 +36,12 @@ class SavedRender:
     pixel_scale: float
     float_layers: tuple[str, ...] = ()
 
+    def __repr__(self) -> str:
+        floats = f", float: {','.join(self.float_layers)}" if self.float_layers else ""
+        return (f"SavedRender({self.exr.name}{' + ' + self.png.name if self.png else ''}, "
+                f"exposure {self.exposure_ev:+.2f} EV, scale 2^"
+                f"{round(math.log2(self.pixel_scale))}{floats})")
+
 
 def preview(result, exposure_ev: float | None = None) -> np.ndarray:
     """The 8-bit sRGB preview of ``result`` at ``exposure_ev`` (of the power, display = power
