@@ -117,3 +117,18 @@ def test_energy_ranking_differs_from_the_fresnel_one(ranking):
     assert by_fresnel[0].path != ranking.paths[0]
     assert np.isfinite([g.peak for g in ranking.ghosts]).all()
     assert len(repr(ranking)) < 200
+
+
+@pytest.mark.slow
+def test_the_default_scenes_most_visible_ghost_gets_its_layer(double_gauss):
+    from flaregen.render.default_source import DEFAULT_LIGHT, DEFAULT_SCENE
+
+    scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
+    ranking = rank_ghosts(double_gauss, DEFAULT_LIGHT, **scene)
+    peaks = sorted(ranking.ghosts, key=lambda g: -g.peak)
+    assert peaks[0].path == (10, 8) and peaks[0].peak > 5 * peaks[1].peak
+    assert (10, 8) in ranking.paths[:8]  # --layers 8 gives it a layer
+    by_fresnel = [g.path for g in sorted(ranking.ghosts, key=lambda g: -g.fresnel)]
+    assert (10, 8) not in by_fresnel[:8]  # the Fresnel order put it in rest
+    dark = {g.path for g in ranking.ghosts if g.energy == 0}
+    assert {(9, 4), (9, 0), (9, 6), (9, 2), (9, 1)} <= dark and len(dark) >= 10

@@ -163,7 +163,7 @@ def test_bad_render_input(tmp_path, doublet):
         render_scene(doublet, tmp_path / "missing.exr", **SMALL)
     square = tmp_path / "square.exr"
     write_exr(square, np.ones((50, 50, 3), np.float32))
-    with pytest.raises(ImageError, match="aspect"):
+    with pytest.raises(OptionError, match="another aspect"):  # the frame follows the plate
         render_scene(doublet, square, **SMALL)
     with pytest.raises(ImageError, match="RGB image"):
         render_scene(doublet, np.ones((10, 10)), **SMALL)
