@@ -59,3 +59,23 @@ def test_progress_is_tqdm_auto_and_short_work_shows_nothing():
     with StageProgress("build", 2, stream=stages, delay=0) as bar:
         bar.stage("derive", "g2_0")
     assert "derive 1/2 g2_0" in stages.getvalue()
+
+
+def test_a_notebook_shows_the_result_as_a_png_and_progress_as_tqdm(tmp_path, cache_root):
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    cells = [nbformat.v4.new_code_cell(
+        "import os\n"
+        f"os.environ['FLAREGEN_CACHE'] = {str(cache_root)!r}\n"
+        "import flaregen as fg\n"
+        "result = fg.render_scene('doublet', fg.PointLight(1.0, 1.0), width=96, "
+        "wavelengths=1, layers=2, progress=True)\n"
+        "result")]
+    book = nbformat.v4.new_notebook(cells=cells)
+    nbclient.NotebookClient(book, timeout=600, kernel_name="python3",
+                            resources={"metadata": {"path": str(tmp_path)}}).execute()
+    outputs = book.cells[0].outputs
+    shown = [o for o in outputs if o.get("output_type") == "execute_result"]
+    assert shown and "image/png" in shown[0]["data"]
+    assert "RenderResult(96x54" in shown[0]["data"]["text/plain"]

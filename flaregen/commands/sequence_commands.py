@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from ..errors import FlaregenError
+from ..extras import require_extra
 from ..sequence import Shot, render_sequence
 from ..settings import add_options
 
@@ -11,6 +12,7 @@ __all__ = ["register"]
 
 
 def _sequence(args) -> int:
+    require_extra("farm", "flaregen sequence (frames rendered on Dask)")
     shot = Shot.load(args.shot)
     result = render_sequence(shot, scheduler=args.scheduler, workers=args.workers,
                              modules=args.modules, force=args.force,
