@@ -3,9 +3,9 @@ ghost energy, and a contact sheet of every ghost's image.
 
 Takes a :class:`~.ranking.GhostRanking` and the lens it was rendered with; returns table rows
 (:func:`ranking_rows`) and writes the sheet (:func:`ghost_sheet`): one tile per ghost at the
-ranking resolution, brightest first, all at one exposure (that of the brightest ghost's
-bright pixels), so a tile's brightness is the ghost's; each tile is labelled with its rank,
-its surfaces and its share in percent.
+ranking resolution, brightest first, all at the exposure a render of them all gets (the
+ghosts' bright pixels near the tone curve's shoulder), so a tile's brightness is the
+ghost's; each tile is labelled with its rank, its surfaces and its share in percent.
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ def ranking_rows(lens: Lens, ranking) -> list[dict]:
 def ghost_sheet(ranking, out: str | Path, columns: int = 6) -> Path:
     """Write the contact sheet of every ranked ghost's image to ``out`` (PNG)."""
     images = list(ranking.images.values())
-    ev = auto_exposure_ev(images[0], images[0]) if images else 0.0
+    total = sum(images) if images else None
+    ev = auto_exposure_ev(total, total) if images else 0.0
     tiles = []
     for i, g in enumerate(ranking.ghosts):
         tile = tone_map(ranking.images[g.path], 2.0 ** ev)
