@@ -34,8 +34,8 @@ inline void corner_flags(Context& cx, ThreadState& st, int path, int group,
     for (int j : cx.probe_jobs[path]) {
         const Job& job = p.jobs[j];
         auto ev = cx.make_evaluator(job);
-        Packet pk;
-        pk.reset(job.n_inputs, job.n_outputs, p.packet);
+        Packet pk;  // no larger than the points: a call per refined cell must stay cheap
+        pk.reset(job.n_inputs, job.n_outputs, std::min(p.packet, std::max(n, 1L)));
         for (const Probe& pr : p.probes) {
             if (pr.group != group) continue;
             std::vector<char> flags(pts.size(), 0);
