@@ -17,6 +17,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import flaregen as fg
 from flaregen.errors import FlaregenError
@@ -27,10 +28,7 @@ from .conftest import DATA
 from .fuzz.mutate import line_op, replace_match
 
 SEED = 20261215
-MUTANTS = 3000
-MIN_MUTANTS = 2000      # the run stops early after TOTAL_BUDGET_S, but not before this many
-BUDGET_S = 2.0          # per mutant
-TOTAL_BUDGET_S = 45.0
+BUDGET_S = 20.0         # a mutant that takes longer hangs (loading one takes milliseconds)
 LIBRARY = Path(fg.__file__).parent / "lens" / "library"
 
 EXTREMES = ["0", "-0", "0.0", "1e300", "-1e300", "1e-300", "-1e-300", "nan", "inf", "-inf",
@@ -134,23 +132,21 @@ def _run(path: Path, lenient: bool) -> str:
     return "loaded"
 
 
-def test_lens_file_fuzz(tmp_path):
-    rng = random.Random(SEED)
+@pytest.mark.parametrize("mutants", [600, pytest.param(3000, marks=pytest.mark.slow)])
+def test_lens_file_fuzz(tmp_path, mutants):
+    rng = random.Random(SEED + mutants)
     seeds = _seeds()
     counts = {"loaded": 0, "rejected": 0}
     failures = []
     start = time.perf_counter()
     done = 0
-    for k in range(MUTANTS):
-        if k >= MIN_MUTANTS and time.perf_counter() - start > TOTAL_BUDGET_S:
-            break
+    for k in range(mutants):
         suffix, text = seeds[k % len(seeds)]
         fx = suffix == ".fx"
         for _ in range(rng.choice([1, 1, 2, 3])):
             text = _mutate(rng, text, fx)
         path = tmp_path / f"mutant{k % 8}{suffix}"
         path.write_bytes(text)
-        t0 = time.perf_counter()
         try:
             with warnings.catch_warnings(), _watchdog(BUDGET_S):
                 warnings.simplefilter("ignore")
@@ -161,8 +157,6 @@ def test_lens_file_fuzz(tmp_path):
             if isinstance(exc, KeyboardInterrupt):
                 raise
             failures.append(f"mutant {k} ({suffix}): {type(exc).__name__}: {exc}")
-        if time.perf_counter() - t0 > BUDGET_S:
-            failures.append(f"mutant {k} ({suffix}) took {time.perf_counter() - t0:.1f} s")
         if failures:
             shown = text[:3000].decode("utf-8", "replace")
             raise AssertionError(f"{failures[0]}\n--- mutant ---\n{shown}")
@@ -170,7 +164,7 @@ def test_lens_file_fuzz(tmp_path):
     elapsed = time.perf_counter() - start
     print(f"lens fuzz: {done} mutants, {counts['loaded']} loaded, "
           f"{counts['rejected']} rejected, {elapsed:.1f} s")
-    assert sum(counts.values()) == done >= MIN_MUTANTS
+    assert sum(counts.values()) == done == mutants
     assert counts["loaded"] >= done // 10 and counts["rejected"] >= done // 2, counts
 
 

@@ -36,6 +36,7 @@ def per_light_fits(double_gauss):
             for path in HARD}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", HARD, ids=str)
 def test_per_light_fits_are_sub_pixel_on_held_out_rays(double_gauss, per_light_fits, path):
     system, _ = per_light_fits[path]
@@ -56,6 +57,7 @@ def test_the_single_polynomial_of_a_hard_path_is_far_from_sub_pixel(double_gauss
     assert error_stats(sensor_errors_px(single, data, double_gauss)).max_px > 2.0
 
 
+@pytest.mark.slow
 def test_piece_lookup_equals_box_containment(per_light_fits):
     system, _ = per_light_fits[(10, 8)]
     assert system.n_pieces > 1
@@ -69,6 +71,7 @@ def test_piece_lookup_equals_box_containment(per_light_fits):
     np.testing.assert_array_equal(system.piece_of(x), inside.argmax(axis=1))
 
 
+@pytest.mark.slow
 def test_seams_are_below_twice_the_target(double_gauss, per_light_fits):
     """Pieces fitted on overlapping bands agree across their faces."""
     system, _ = per_light_fits[(10, 8)]
@@ -78,6 +81,7 @@ def test_seams_are_below_twice_the_target(double_gauss, per_light_fits):
     assert steps.max() <= 0.2
 
 
+@pytest.mark.slow
 def test_general_pieces_beat_one_polynomial_over_the_domain(double_gauss):
     """Positions and directions split: 6 pieces of degree 3 cut the held-out p99.9 (the
     max stays far from sub-pixel: the per-light fits are what get there)."""
@@ -108,6 +112,7 @@ def test_general_fit_splits_past_the_field_edge_shell(double_gauss):
     assert after.p999_px < 0.6 * before.p999_px and after.max_px < before.max_px, after
 
 
+@pytest.mark.slow
 def test_compiled_piecewise_kernel_matches_the_pieces(double_gauss, per_light_fits):
     """One piecewise unit (grid lookup, runs of one piece) against the NumPy evaluation of
     each ray's piece, on rays in random and in piece order, float64; the Python reference is
@@ -124,6 +129,7 @@ def test_compiled_piecewise_kernel_matches_the_pieces(double_gauss, per_light_fi
         np.testing.assert_allclose(module.evaluate("pw", rays), expected, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_compiled_piecewise_kernel_in_random_order_over_several_chunks(per_light_fits):
     """Rays in random order over the whole grid (every piece, several chunks of the unit's
     counting sort, a tail that fills no block): the compiled unit against each ray's piece
@@ -165,6 +171,7 @@ def seam_renders(double_gauss):
     return exact, per_light, taylor, prepared
 
 
+@pytest.mark.slow
 def test_per_light_render_matches_the_exact_render(seam_renders):
     exact, per_light, taylor, _ = seam_renders
     assert compare_images(per_light, exact).cosine >= 0.9995
@@ -172,6 +179,7 @@ def test_per_light_render_matches_the_exact_render(seam_renders):
     np.testing.assert_allclose(per_light.sum(), exact.sum(), rtol=2e-3)
 
 
+@pytest.mark.slow
 def test_no_seam_along_piece_boundaries(double_gauss, seam_renders):
     """Pixels where the pieces' faces land (exact trace of points on the faces) differ from
     the exact render no more than the other lit pixels do."""
@@ -205,6 +213,7 @@ def test_no_seam_along_piece_boundaries(double_gauss, seam_renders):
     assert np.median(relative[seam & lit]) <= 2.0 * np.median(relative[lit & ~seam]) + 1e-3
 
 
+@pytest.mark.slow
 def test_per_light_kernels_meet_the_target_at_every_wavelength(double_gauss):
     """The render's kernels of (2, 0) (once 0.107 px at 550 nm: a validation max of 0.079
     px on 10 000 rays was accepted) within 0.1 px on the held-out rays of every wavelength."""
@@ -279,6 +288,7 @@ def test_per_light_render_of_two_lights_matches_the_exact_render(double_gauss):
     assert both.stats["evaluated"] == sum(j["evaluated"] for j in both.stats["per_job"])
 
 
+@pytest.mark.slow
 def test_piecewise_render_of_an_image_source_matches_the_exact_render(doublet):
     """An image source takes pieces over positions and directions; its ghosts match an
     exact render."""

@@ -58,6 +58,7 @@ def dg_stopped():
     return {"fstop": 8.0, "blades": 6, "width": 160, "height": 90, "wavelengths": 1}
 
 
+@pytest.mark.slow
 def test_raster_matches_a_hundred_times_the_samples_splat(doublet, double_gauss, dg_stopped):
     raster = render_scene(doublet, PointLight(3, 2), method="raster", width=96, height=54,
                           wavelengths=1, ghosts_only=True).image

@@ -47,6 +47,7 @@ def test_per_light_kernels_are_the_same_in_workers(doublet):
             np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_per_light_fits_stops_every_process(tmp_path):
     """Ctrl-C reaches the whole process group (as from a terminal): the command says it was
     interrupted, once, without a traceback, and no worker outlives it."""
