@@ -19,7 +19,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from flaregen.cli import main
 from flaregen.errors import ShotError
 from flaregen.render.images import read_exr, read_exr_header, write_exr
-from flaregen.sequence import Shot, Track, render_sequence
+from flaregen.sequence import Shot, Track, load_shot, render_sequence
 from flaregen.sequence.run import local_client
 
 RENDER = {"width": 160, "height": 90, "degree": 3, "wavelengths": 3}
@@ -148,6 +148,17 @@ def test_rerun_renders_only_missing_or_stale_frames(dask_client, sequential, tmp
     brighter = _shot(tmp_path)
     brighter["light"][0]["keys"][0]["intensity"] = 2.0  # frames 0..2 change, 3 does not
     assert render_sequence(brighter, client=dask_client, progress=False).rendered == [0, 1, 2]
+
+
+def test_an_animated_fstop_shares_one_kernel_set(tmp_path):
+    """Stopping down changes only the stop: every frame of an f-stop track has the kernel
+    key of the lens at its full aperture (one kernel set for the whole shot)."""
+    shot = load_shot({**_shot(tmp_path, lens="double-gauss"),
+                      "fstop": {"interpolation": "step",
+                                "keys": [{"frame": 0, "value": 8.0}, {"frame": 2, "value": 16.0}]}})
+    frames = [shot.frame(k) for k in range(4)]
+    assert {f.settings.fstop for f in frames} == {8.0, 16.0}
+    assert len({f.kernel_key for f in frames}) == 1
 
 
 def test_focus_keyframes_build_each_kernel_set_once_and_ship_it(dask_client, tmp_path):
