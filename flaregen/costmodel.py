@@ -32,7 +32,7 @@ __all__ = ["PIECE_RUN_FLOPS", "Candidate", "candidates", "cheapest", "flops_per_
 
 # What a piecewise unit costs beyond one of its pieces alone, on rays in scan order, in
 # operations of that piece: (ns of the unit - ns of the piece) / ns of the piece x the
-# piece's operations (bench_piecewise --hard, (9, 7) and (10, 8) at 6,3 deg, d5 and d7
+# piece's operations (flaregen.bench.piecewise --hard, (9, 7) and (10, 8) at 6,3 deg, d5 and d7
 # pieces, one run on a 2-core AVX2 machine): 111-135 (114 and 111 on (9, 7)). In random
 # order 240-320. The former unit (runs of one piece, scalar tails) measured 171-211 in scan
 # order in the same session there, and 600 on the machine of the README's path table.

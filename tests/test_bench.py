@@ -7,7 +7,7 @@ import json
 import pytest
 
 import flaregen as fg
-from flaregen.bench import FORMS, run_bench
+from flaregen.bench.kernels import FORMS, run_bench
 from flaregen.cli import main
 from flaregen.poly import PolySystem, ghost_system
 

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 import flaregen as fg
-from flaregen.bench import dense_system, numba_kernel, run_bench, run_sweep
+from flaregen.bench.baselines import numba_kernel
+from flaregen.bench.kernels import dense_system, run_bench
+from flaregen.bench.sweep import run_sweep
 from flaregen.build import build
 from flaregen.build.cache import Cache
 from flaregen.build.compiler import find_compiler, portable_flags, requested_flags

@@ -6,7 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
+from ..bench.kernels import FORMS, brightest_ghost, dense_system, run_bench
+from ..bench.sweep import run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
@@ -115,7 +116,7 @@ def _plot(report, sweep, path: str) -> None:
 
 
 def _render_bench(args) -> int:
-    from ..bench_render import run_render_bench
+    from ..bench.render import run_render_bench
     from ..render.default_source import DEFAULT_LIGHT, DEFAULT_SCENE
 
     scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
@@ -154,7 +155,7 @@ RENDER_CASES = (
 
 
 def _build_bench(args, say) -> int:
-    from ..bench_build import layout_speed, render_runs
+    from ..bench.builds import layout_speed, render_runs
 
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
@@ -189,7 +190,7 @@ def _build_bench(args, say) -> int:
 
 
 def _refit_bench(args, say) -> int:
-    from ..bench_build import refit_table
+    from ..bench.builds import refit_table
 
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     for degree in args.degree:

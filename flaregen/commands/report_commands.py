@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import sys
 
+from ..bench.accuracy import pruning_rows, refit_rows
 from ..lens import load_lens
 from ..options import parse_ghost_selection, parse_int_list, unit_fraction
 from ..poly.transfer import MAX_DEGREE
-from ..reports import pruning_rows, refit_rows
 from ..settings import add_options
 
 __all__ = ["register"]
@@ -20,7 +20,7 @@ def _say(args):
 def _coating_report(args, lens) -> int:
     import numpy as np
 
-    from ..render.coating_report import coating_rows
+    from ..bench.coating import coating_rows
     from ..render.exposure import auto_exposure_ev
     from ..render.images import tone_map, write_png
 

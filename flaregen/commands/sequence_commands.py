@@ -32,7 +32,7 @@ def _sequence(args) -> int:
 
 
 def _bench(args) -> int:
-    from ..sequence.bench import bench_sequence
+    from ..bench.sequence import bench_sequence
 
     r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths,
                        args.cold)

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..render.driver import render_scene
+from ..render.hue import ghost_colours
+from ..render.scene import PointLight
 from ..settings import MAX_LAYERS
-from .driver import render_scene
-from .hue import ghost_colours
-from .scene import PointLight
 
 __all__ = ["SCENES", "CoatingScene", "coating_rows"]
 

@@ -92,7 +92,7 @@ class RenderBench:
 def run_render_bench(lens, light, options: dict, samples: int = 400_000, repeats: int = 3,
                      target_noise: float = 0.005, progress=None) -> RenderBench:
     """Raster and splat on one scene, timed in this run (see the module docstring)."""
-    from .render import compare_images, render_scene
+    from ..render import compare_images, render_scene
 
     say = progress or (lambda text: None)
     render_scene(lens, light, method="raster", **options)  # warm: kernels built

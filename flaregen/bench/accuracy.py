@@ -14,12 +14,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from .accuracy import measure_accuracy
-from .lens.model import Lens
-from .passes import prune, refit
-from .path import path_label
-from .poly.system import PolySystem
-from .poly.transfer import ghost_system
+from ..accuracy import measure_accuracy
+from ..lens.model import Lens
+from ..passes import prune, refit
+from ..path import path_label
+from ..poly.system import PolySystem
+from ..poly.transfer import ghost_system
 
 __all__ = ["prune_to_terms", "pruning_rows", "refit_rows"]
 

@@ -51,10 +51,10 @@ def layout_speed(lens, ghost, degrees=(3, 5), forms=("horner", "shared", "monomi
                  say=None) -> tuple[list[LayoutRow], dict]:
     """Time both coefficient layouts (see the module docstring); returns the rows and, per
     layout, ``{"units": n, "compile_s": recorded compile seconds of its units}``."""
-    from .bench import _inputs, _median
-    from .build import build, compile_seconds
-    from .codegen import generate
-    from .kernels import lens_kernels
+    from ..build import build, compile_seconds
+    from ..codegen import generate
+    from ..kernels import lens_kernels
+    from .timing import bench_inputs, median
 
     say = say or (lambda text: None)
     named, form_of = {}, {}
@@ -77,7 +77,7 @@ def layout_speed(lens, ghost, degrees=(3, 5), forms=("horner", "shared", "monomi
     rows = []
     for degree in degrees:
         first = next(s for k, s in named.items() if f"_d{degree}_" in k)
-        x = _inputs(first, lens, rays)
+        x = bench_inputs(first, lens, rays)
         soa = np.ascontiguousarray(x.T, dtype=np.float32)
         out = np.empty((first.n_outputs, rays), dtype=np.float32)
         for form in forms:
@@ -89,10 +89,10 @@ def layout_speed(lens, ghost, degrees=(3, 5), forms=("horner", "shared", "monomi
                 for _ in range(repeats):  # interleaved, so machine noise hits both alike
                     for layout, module in modules.items():
                         index = module.kernel(name).index
-                        got[layout].append(_median(module.native.time_batch(
+                        got[layout].append(median(module.native.time_batch(
                             index, soa, out, 3, 1)))
                 for layout in per:
-                    per[layout].append(_median(got[layout]))
+                    per[layout].append(median(got[layout]))
             rows.append(LayoutRow(form, degree, len(names), float(np.median(per["data"])),
                                   float(np.median(per["inline"]))))
     return rows, facts
@@ -158,7 +158,7 @@ def render_runs(cases, cold: int = 3, warm: int = 3, say=None,
                 extra_env: dict | None = None) -> list[RenderRun]:
     """Cold and warm wall times of ``cases`` ((label, args) pairs); see the module
     docstring. ``extra_env`` is added to every run's environment."""
-    from .build.compiler import find_compiler
+    from ..build.compiler import find_compiler
 
     say = say or (lambda text: None)
     compiler = find_compiler()
@@ -220,7 +220,7 @@ def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
         import concurrent.futures as cf
         import multiprocessing
 
-        from .workers import main_hidden
+        from ..workers import main_hidden
 
         if say is not None:
             say(f"refitting {paths} paths of {lens.name} at degree {degree} in a worker")
@@ -228,15 +228,15 @@ def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
         with main_hidden(), cf.ProcessPoolExecutor(1, mp_context=context) as pool:
             return pool.submit(refit_table, lens, degree, wavelengths, paths,
                                samples).result()
-    from .accuracy import measure_accuracy
-    from .domain import _landing_samples
-    from .kernels import _shared_structure, kernel_name, lens_paths, render_wavelengths
-    from .passes.refit import refit, refit_wavelengths
-    from .passes.refit_jobs import JOINT_SAMPLES_FACTOR
-    from .path import path_label
-    from .poly.transfer import ghost_systems
-    from .trace import TRACE_COUNTS as counts
-    from .vignetting import clipping_events
+    from ..accuracy import measure_accuracy
+    from ..domain import _landing_samples
+    from ..kernels import _shared_structure, kernel_name, lens_paths, render_wavelengths
+    from ..passes.refit import refit, refit_wavelengths
+    from ..passes.refit_jobs import JOINT_SAMPLES_FACTOR
+    from ..path import path_label
+    from ..poly.transfer import ghost_systems
+    from ..trace import TRACE_COUNTS as counts
+    from ..vignetting import clipping_events
 
     say = say or (lambda text: None)
     wls = render_wavelengths(wavelengths)

@@ -9,7 +9,7 @@ repeats taken in turn. A piecewise kernel is its compiled piecewise unit (grid l
 blocks of one piece in place and the other rays grouped by piece) on the rays in a pupil
 grid's scan order, as the renderer calls it.
 
-Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
+Run: ``python -m flaregen.bench.piecewise [LENS] [--light TX,TY] [--ghosts ...]
 [--target-px X] [--json FILE]``; prints a Markdown table.
 """
 
@@ -22,12 +22,12 @@ import sys
 
 import numpy as np
 
-from .build import build
-from .codegen import generate
-from .costmodel import Candidate, candidates, cheapest
-from .fitdata import heldout
-from .lens import load_lens
-from .path import path_label, path_name
+from ..build import build
+from ..codegen import generate
+from ..costmodel import Candidate, candidates, cheapest
+from ..fitdata import heldout
+from ..lens import load_lens
+from ..path import path_label, path_name
 
 __all__ = ["main", "path_rows", "time_kernels"]
 
@@ -122,12 +122,12 @@ def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
     of its pieces alone as a plain kernel on the same rays in scan order), the
     per-light single polynomial of the lowest degree within the target, and the refit single
     polynomials over the whole domain; ns/ray next to held-out max and p99.9."""
-    from .errormap import error_stats, sensor_errors_px
-    from .fitdata import light_direction
-    from .passes.piecewise_fit import fit_piecewise
-    from .passes.refit import refit
-    from .perlight import DEGREES
-    from .poly.transfer import ghost_system
+    from ..errormap import error_stats, sensor_errors_px
+    from ..fitdata import light_direction
+    from ..passes.piecewise_fit import fit_piecewise
+    from ..passes.refit import refit
+    from ..perlight import DEGREES
+    from ..poly.transfer import ghost_system
 
     d = light_direction(lens, light)
     entries = []  # (path, label, system)
@@ -185,9 +185,9 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    from .options import parse_float_list, parse_ghost_selection
+    from ..options import parse_float_list, parse_ghost_selection
 
-    p = argparse.ArgumentParser(prog="python -m flaregen.bench_piecewise")
+    p = argparse.ArgumentParser(prog="python -m flaregen.bench.piecewise")
     p.add_argument("lens", nargs="?", default="double-gauss")
     p.add_argument("--light", default="6,3")
     p.add_argument("--ghosts", nargs="+", default=["all"])

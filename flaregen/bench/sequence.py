@@ -22,9 +22,9 @@ from pathlib import Path
 
 from ..build import build_counts
 from ..render.default_source import DEFAULT_SCENE
-from .frames import render_frame
-from .run import local_client, render_sequence
-from .shot import Shot
+from ..sequence.frames import render_frame
+from ..sequence.run import local_client, render_sequence
+from ..sequence.shot import Shot
 
 __all__ = ["bench_sequence", "bench_shot"]
 

@@ -1,0 +1,119 @@
+"""The alternatives a kernel is timed against, on the same rays as the kernel.
+
+Takes a system, its lens (or None) and rays; returns ns per ray of NumPy
+(``PolySystem.evaluate``, the monomial-chain + GEMM fast path, in the bench's dtype), numba
+(``@njit(fastmath=True)`` nested Horner on one thread; only when numba is installed) and the
+exact tracer (``flaregen.trace``, float64; lens systems only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..codegen import ir, lower
+from ..lens.model import Lens
+from ..poly.system import PolySystem
+from ..trace import trace
+from .timing import wall_ns
+
+__all__ = ["Baselines", "measure_baselines", "numba_kernel"]
+
+NUMPY_RAYS = 16384
+TRACE_RAYS = 8192
+
+
+@dataclass(frozen=True)
+class Baselines:
+    """One system's alternatives, ns per ray (None: not measured)."""
+
+    numpy: float
+    numba: float | None
+    trace: float | None
+
+
+def _py_expr(node, dtype: str) -> str:
+    """Python text of an IR expression of the straight-line forms (for numba)."""
+    if isinstance(node, ir.Var):
+        return node.name
+    if isinstance(node, ir.Coef):
+        return f"c{node.index}"
+    if isinstance(node, ir.Num):
+        return f"np.{dtype}({float(node.value)!r})"
+    if isinstance(node, ir.Index) and node.array == "in" and isinstance(node.index, ir.Int):
+        return f"x{node.index.value}[r]"
+    if isinstance(node, ir.Mul):
+        return f"({_py_expr(node.a, dtype)} * {_py_expr(node.b, dtype)})"
+    if isinstance(node, ir.Add):
+        return f"({_py_expr(node.a, dtype)} + {_py_expr(node.b, dtype)})"
+    if isinstance(node, ir.Fma):
+        return (f"({_py_expr(node.a, dtype)} * {_py_expr(node.b, dtype)} + "
+                f"{_py_expr(node.c, dtype)})")
+    raise TypeError(f"no Python form of IR node {node!r}")
+
+
+def _py_loop_source(lowered, n_inputs: int, n_outputs: int, dtype: str) -> str:
+    """``def kernel(X, Y, C)``: the lowered statements in a loop over the rays r of
+    (inputs, N) ``X`` into (outputs, N) ``Y``. Rows and coefficients are bound to locals
+    before the loop, so that LLVM sees unit-stride arrays and invariant coefficients (4x
+    faster than indexing the 2-D arrays and ``C`` in the loop, measured)."""
+    lines = ["def kernel(X, Y, C):"]
+    lines += [f"    x{v} = X[{v}]" for v in range(n_inputs)]
+    lines += [f"    y{k} = Y[{k}]" for k in range(n_outputs)]
+    lines += [f"    c{i} = C[{i}]" for i in range(len(lowered.coefficients))]
+    lines.append("    for r in range(X.shape[1]):")
+    for s in lowered.statements:
+        if isinstance(s, ir.Let):
+            lines.append(f"        {s.name} = {_py_expr(s.expr, dtype)}")
+        elif isinstance(s, ir.Out):
+            lines.append(f"        y{s.index}[r] = {_py_expr(s.expr, dtype)}")
+        else:
+            raise TypeError(f"no Python form of IR statement {s!r}")
+    return "\n".join(lines) + "\n"
+
+
+def numba_kernel(system: PolySystem, dtype: str):
+    """``kernel(X, Y, C)`` over (n_inputs, N) -> (n_outputs, N) arrays, nested Horner compiled
+    by numba with ``fastmath``, and its coefficients ``C``; None when numba is not installed."""
+    try:
+        import numba
+    except ImportError:
+        return None
+    lowered = lower(system, "horner")
+    source = _py_loop_source(lowered, system.n_inputs, system.n_outputs, dtype)
+    namespace = {"np": np}
+    exec(compile(source, f"<numba horner of {system!r}>", "exec"), namespace)
+    kernel = numba.njit(fastmath=True)(namespace["kernel"])
+    return kernel, lowered.coefficients.astype(dtype)
+
+
+def _numba_ns(system: PolySystem, soa: np.ndarray, dtype: str, repeats: int) -> float | None:
+    made = numba_kernel(system, dtype)
+    if made is None:
+        return None
+    kernel, coefs = made
+    out = np.empty((system.n_outputs, soa.shape[1]), dtype=soa.dtype)
+    return wall_ns(lambda: kernel(soa, out, coefs), soa.shape[1], repeats)
+
+
+def _trace_ns(system: PolySystem, lens: Lens | None, x: np.ndarray,
+              repeats: int) -> float | None:
+    """The exact tracer on the same rays (lens systems of inputs x, y, dx, dy [, lambda])."""
+    if lens is None or system.info.lens is None or system.inputs[:4] != ("x", "y", "dx", "dy"):
+        return None
+    wl = system.info.wavelength_nm
+    if wl is None:
+        wl = x[:, system.inputs.index("lambda")]
+    rays = np.ascontiguousarray(x[:, :4])
+    return wall_ns(lambda: trace(lens, rays, wl, ghost=system.info.ghost), len(rays), repeats)
+
+
+def measure_baselines(system: PolySystem, lens, x: np.ndarray, soa: np.ndarray, dtype: str,
+                      repeats: int) -> Baselines:
+    """The three baselines of ``system`` on rays ``x`` (row-major) and ``soa`` (its
+    structure-of-arrays copy in ``dtype``)."""
+    xn = x[:NUMPY_RAYS]
+    numpy_ns = wall_ns(lambda: system.evaluate(xn, dtype), len(xn), repeats)
+    return Baselines(numpy=numpy_ns, numba=_numba_ns(system, soa, dtype, repeats),
+                     trace=_trace_ns(system, lens, x[:TRACE_RAYS], repeats))
