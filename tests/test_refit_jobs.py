@@ -1,7 +1,6 @@
 """Refits per path: joint accuracy against per-wavelength refits (both measured with the
 exact tracer), the refit cache (a hit traces nothing, a damaged entry heals), results
-independent of the number of worker processes; pipelined builds and their stage display;
-the former per-kernel coefficient layout still builds and agrees."""
+independent of the number of worker processes; pipelined builds and their stage display."""
 
 from __future__ import annotations
 
@@ -13,7 +12,7 @@ import pytest
 
 import flaregen as fg
 from flaregen.accuracy import measure_accuracy
-from flaregen.build import build, build_recipe
+from flaregen.build import build_recipe
 from flaregen.codegen import generate
 from flaregen.domain import _landing_samples
 from flaregen.errors import CacheWarning
@@ -113,16 +112,3 @@ def test_pipelined_build_compiles_units_ahead_and_shows_its_stages(doublet):
     x = np.array([[1.0, 0.5, 0.01, 0.02]])
     reference = fg.lens_kernels(doublet, degree=2, wavelengths=2)["p_w00"].evaluate(x)
     assert np.allclose(module.evaluate("p_w00", x), reference, rtol=1e-9, atol=1e-9)
-
-
-def test_inline_layout_builds_a_unit_per_kernel_with_the_same_results(doublet):
-    systems = fg.lens_kernels(doublet, degree=1, wavelengths=2, ghosts=[(2, 0)],
-                              primary=False)
-    data = generate(systems)
-    inline = generate(systems, coefficients="inline")
-    assert len(data.units) == 1 and len(inline.units) == 2
-    assert "fg_coef[" in inline.text(f"{inline.units[0].name}.cpp")
-    x = np.array([[1.0, -2.0, 0.01, 0.03], [4.0, 1.0, -0.02, 0.0]])
-    a, b = build(data), build(inline)
-    for name in systems:
-        assert np.array_equal(a.evaluate(name, x), b.evaluate(name, x))

@@ -1,10 +1,5 @@
 """Build-side benchmarks, measured side by side in one run (a command, not a timed test).
 
-- :func:`layout_speed`: ns/ray of one path's kernels (all its wavelengths) per form and
-  degree in the two coefficient layouts: ``data`` (one unit per structure, coefficient
-  blocks passed as data: now) and ``inline`` (one unit per kernel with its own coefficient
-  literals: the former layout), timed interleaved in one process, with each layout's unit
-  count and compile seconds.
 - :func:`render_runs`: wall time of cold (a fresh ``FLAREGEN_CACHE`` per run) and warm
   ``flaregen render`` commands, and the CPU-seconds of every compiler run of the cold ones
   (the compiler is run under GNU ``time``), split into kernel units, registry, ABI stamp
@@ -27,75 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LayoutRow", "RefitRow", "RenderRun", "layout_speed", "refit_table", "render_runs"]
-
-
-@dataclass(frozen=True)
-class LayoutRow:
-    """ns/ray (median over repeats, median over the path's kernels) in both layouts."""
-
-    form: str
-    degree: int
-    kernels: int
-    data_ns: float
-    inline_ns: float
-
-    @property
-    def ratio(self) -> float:
-        """inline / data: above 1 when the data layout is faster."""
-        return self.inline_ns / self.data_ns
-
-
-def layout_speed(lens, ghost, degrees=(3, 5), forms=("horner", "shared", "monomial"),
-                 wavelengths: int = 12, rays: int = 1 << 16, repeats: int = 7,
-                 say=None) -> tuple[list[LayoutRow], dict]:
-    """Time both coefficient layouts (see the module docstring); returns the rows and, per
-    layout, ``{"units": n, "compile_s": recorded compile seconds of its units}``."""
-    from ..build import build, compile_seconds
-    from ..codegen import generate
-    from ..kernels import lens_kernels
-    from .timing import bench_inputs, median
-
-    say = say or (lambda text: None)
-    named, form_of = {}, {}
-    for degree in degrees:
-        systems = lens_kernels(lens, degree=degree, wavelengths=wavelengths, ghosts=[ghost],
-                               primary=False)
-        for form in forms:
-            for name, system in systems.items():
-                named[f"{form}_d{degree}_{name}"] = system
-                form_of[f"{form}_d{degree}_{name}"] = form
-    modules, facts = {}, {}
-    for layout in ("data", "inline"):
-        say(f"building {len(named)} kernels, {layout} layout")
-        sources = generate(named, form=form_of, coefficients=layout)
-        modules[layout] = build(sources)
-        seconds = compile_seconds(sources)
-        facts[layout] = {"units": len(sources.units),
-                         "compile_s": sum(v or 0.0 for k, v in seconds.items()
-                                          if k != "registry.cpp")}
-    rows = []
-    for degree in degrees:
-        first = next(s for k, s in named.items() if f"_d{degree}_" in k)
-        x = bench_inputs(first, lens, rays)
-        soa = np.ascontiguousarray(x.T, dtype=np.float32)
-        out = np.empty((first.n_outputs, rays), dtype=np.float32)
-        for form in forms:
-            say(f"timing {form} degree {degree}")
-            names = [k for k in named if k.startswith(f"{form}_d{degree}_")]
-            per = {"data": [], "inline": []}
-            for name in names:
-                got = {layout: [] for layout in per}
-                for _ in range(repeats):  # interleaved, so machine noise hits both alike
-                    for layout, module in modules.items():
-                        index = module.kernel(name).index
-                        got[layout].append(median(module.native.time_batch(
-                            index, soa, out, 3, 1)))
-                for layout in per:
-                    per[layout].append(median(got[layout]))
-            rows.append(LayoutRow(form, degree, len(names), float(np.median(per["data"])),
-                                  float(np.median(per["inline"]))))
-    return rows, facts
+__all__ = ["RefitRow", "RenderRun", "refit_table", "render_runs"]
 
 
 @dataclass(frozen=True)

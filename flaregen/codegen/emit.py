@@ -209,9 +209,8 @@ def _piecewise_text(env, unit: _Unit) -> str:
         scalar_loads=", ".join(f"(in[{i}] - B[{i}]) * B[{n + i}]" for i in range(n)))
 
 
-def _unit_text(env, unit: _Unit, inline: np.ndarray | None = None) -> str:
-    """The unit's C++; with ``inline`` (a coefficient block) the unit carries that block
-    itself and ignores the pointer it is passed (the per-kernel layout)."""
+def _unit_text(env, unit: _Unit) -> str:
+    """The unit's C++: its code reads the coefficient block it is passed."""
     s = unit.spec
     n = s.n_inputs
     header = 2 * n if s.normalised else 0
@@ -235,11 +234,7 @@ def _unit_text(env, unit: _Unit, inline: np.ndarray | None = None) -> str:
         ctype=CTYPES[s.dtype], int_tables=list(unit.int_tables), n_inputs=n,
         n_outputs=s.n_outputs, body=list(unit.body), symbol=s.name, header=header,
         n_terms=sum(s.terms_per_output), ray_loads=", ".join(loads),
-        block_loads=", ".join(blocks), scalar_loads=", ".join(scalar),
-        inline_lines=[] if inline is None else _wrap(
-            [format_literal(float(v), s.dtype) for v in inline] or ["0"], 4),
-        inline_size=0 if inline is None else max(len(inline), 1),
-        coef_source="coef" if inline is None else "fg_coef")
+        block_loads=", ".join(blocks), scalar_loads=", ".join(scalar))
 
 
 def _quoted(names) -> str:
@@ -324,12 +319,8 @@ def _checked(name, system, form, dtype, input_bounds) -> PolySystem:
     return system
 
 
-COEFFICIENT_LAYOUTS = ("data", "inline")
-
-
 def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str = "float32",
-             out: str | Path | None = None, input_bounds=None,
-             coefficients: str = "data") -> GeneratedSources:
+             out: str | Path | None = None, input_bounds=None) -> GeneratedSources:
     """Emit the C++ units of a module holding one kernel per named system.
 
     Args:
@@ -340,19 +331,15 @@ def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str
         out: if given, also write the files into this folder (see :func:`write_sources`).
         input_bounds: max |raw input| per input for the range check of systems that do not
             name a lens (optional).
-        coefficients: ``data`` (a unit per structure, coefficient blocks in the registry)
-            or ``inline`` (the former layout, kept for comparisons: a unit per kernel
-            holding its own coefficient literals).
+
+    Kernels with the same exponent structure, form and dtype share one unit; each kernel's
+    coefficients are a block of the registry, passed to its unit as data.
     """
     if dtype not in CTYPES:
         raise OptionError(f"unknown dtype {dtype!r}; accepted: {', '.join(CTYPES)}")
     if not systems:
         raise OptionError("generate needs at least one system")
-    if coefficients not in COEFFICIENT_LAYOUTS:
-        raise OptionError(f"unknown coefficient layout {coefficients!r}; accepted: "
-                          f"{', '.join(COEFFICIENT_LAYOUTS)}")
     env = environment()
-    inline: dict[str, np.ndarray] = {}
     units: dict[str, _Unit] = {}
     kernels: list[tuple[KernelSpec, np.ndarray]] = []
     for name, system in systems.items():
@@ -362,16 +349,11 @@ def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str
         shape = units.get(unit_name) or _lower_unit(unit_name, system, kernel_form, dtype,
                                                     normalised)
         block = pack_coefficients(system, shape.exponents, shape.order, normalised)
-        if coefficients == "inline":
-            digest = hashlib.sha256(unit_name.encode() + block.astype(dtype).tobytes())
-            unit_name = "u_" + digest.hexdigest()[:20]
-            shape = replace(shape, spec=replace(shape.spec, name=unit_name))
-            inline[unit_name] = block
         units.setdefault(unit_name, shape)
         unit = units[unit_name]
         kernels.append((_kernel_spec(name, system, unit.spec), block))
     ordered = sorted(units.values(), key=lambda u: u.spec.name)
-    files = [(f"{u.spec.name}.cpp", _unit_text(env, u, inline.get(u.spec.name)))
+    files = [(f"{u.spec.name}.cpp", _unit_text(env, u))
              for u in ordered]
     files.append(("registry.cpp", _registry_text(env, [u.spec for u in ordered], kernels,
                                                  dtype)))

@@ -155,24 +155,8 @@ RENDER_CASES = (
 
 
 def _build_bench(args, say) -> int:
-    from ..bench.builds import layout_speed, render_runs
+    from ..bench.builds import render_runs
 
-    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
-    ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
-                                                                                  args.ghost)
-    degrees = [d for d in args.degree if d <= 5] or args.degree[:1]
-    forms = [f for f in args.forms if f not in ("naive", "table")] or args.forms
-    rows, facts = layout_speed(lens, ghost, degrees, forms, rays=args.rays,
-                               repeats=args.repeats, say=say)
-    print(f"kernel speed, {lens.name} ghost {ghost} at 12 wavelengths, ns/ray (one thread, "
-          "median over repeats and kernels, layouts timed interleaved)")
-    print(f"{'form':>9} {'deg':>3} {'kernels':>7} {'data (now)':>11} {'inline (old)':>12} "
-          f"{'old/now':>8}")
-    for r in rows:
-        print(f"{r.form:>9} {r.degree:3d} {r.kernels:7d} {r.data_ns:11.2f} {r.inline_ns:12.2f} "
-              f"{r.ratio:8.3f}")
-    for layout, f in facts.items():
-        print(f"{layout} layout: {f['units']} units, {f['compile_s']:.1f} s of unit compiles")
     runs = render_runs(RENDER_CASES, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
     print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, ABI stamp "
           "included; compiler CPU-s of the cold runs, median)")
@@ -291,9 +275,8 @@ def register(sub) -> None:
                         "method, times at equal noise")
     add_options(p, ("bench_width",), defaults=True)
     p.add_argument("--build", action="store_true",
-                   help="instead: kernel speed of the coefficient layouts (data: a unit per "
-                        "structure, now; inline: a unit per kernel, before) side by side, "
-                        "then cold and warm renders of four scenes with compiler CPU-s")
+                   help="instead: cold and warm renders of four scenes, each a new process, "
+                        "with the compilers' CPU-seconds")
     add_options(p, ("repeats_cold",), defaults=True)
     p.add_argument("--refit", action="store_true",
                    help="instead: refit accuracy and cost, one refit per wavelength "
