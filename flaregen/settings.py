@@ -321,8 +321,6 @@ _COMMAND_TABLE = [
            dest="threads"),
     Option("bench_width", "--width", 1920, f"--render: image width (default 1920; at most "
            f"{MAX_SIZE})", check=_checked_int("width", 16, MAX_SIZE), dest="width"),
-    Option("paths", "--paths", 4, "--refit: how many paths (default 4; at most 64)",
-           check=_checked_int("paths", 1, 64)),
     Option("accuracy_samples", "--samples", 20000, f"landing rays per row (default 20000; "
            f"at most {MAX_LANDING})", check=_checked_int("samples", 1, MAX_LANDING),
            dest="samples"),

@@ -1,11 +1,10 @@
-"""Build-side benchmarks, measured side by side in one run (a command, not a timed test).
+"""Cold and warm renders, each a new ``flaregen render`` process (``flaregen bench --build``).
 
-- :func:`render_runs`: wall time of cold (a fresh ``FLAREGEN_CACHE`` per run) and warm
-  ``flaregen render`` commands, and the CPU-seconds of every compiler run of the cold ones
-  (the compiler is run under GNU ``time``), split into kernel units, registry, ABI stamp
-  (``stamp``; the pybind11 core is built at install, not here) and link.
-- :func:`refit_table`: per path, the max sensor error on held-out rays and the rays traced
-  of one refit per wavelength (before) and of the joint refit per path (now).
+Takes render commands (label, arguments); :func:`render_runs` returns per command the wall
+time of its cold runs (each in a fresh, empty ``FLAREGEN_CACHE``) and warm runs (the cache
+the last cold run filled), and the CPU-seconds of every compiler run of the cold ones (the
+compiler runs under GNU ``time``), split into kernel units, registry, ABI stamp (``stamp``;
+the renderer core is built at install, not here) and link.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RefitRow", "RenderRun", "refit_table", "render_runs"]
+__all__ = ["RenderRun", "render_runs"]
 
 
 @dataclass(frozen=True)
@@ -120,71 +119,3 @@ def render_runs(cases, cold: int = 3, warm: int = 3, say=None,
                 shutil.rmtree(root / f"{label}-cache-{i}".replace(" ", "_").replace("/", "_"),
                               ignore_errors=True)
     return results
-
-
-@dataclass(frozen=True)
-class RefitRow:
-    """One path: max sensor px error (held-out rays, worst wavelength), rays traced and
-    seconds of the per-wavelength refits (``old``) and of the joint refit (``new``)."""
-
-    path: str
-    terms: int
-    old_px: float
-    new_px: float
-    old_rays: int
-    new_rays: int
-    old_s: float
-    new_s: float
-
-
-def refit_table(lens, degree: int = 3, wavelengths: int = 12, paths: int = 4,
-                samples: int = 20000, say=None, isolated: bool = False) -> list[RefitRow]:
-    """Refit the first ``paths`` paths both ways (uncached) and measure both against the
-    exact tracer on held-out rays (:func:`flaregen.measure_accuracy`). ``isolated`` runs it
-    all in one worker process with one BLAS thread (as the renderer's refits run), so that
-    a busy machine's BLAS threads do not distort the times."""
-    if isolated:
-        import concurrent.futures as cf
-        import multiprocessing
-
-        from ..workers import main_hidden
-
-        if say is not None:
-            say(f"refitting {paths} paths of {lens.name} at degree {degree} in a worker")
-        context = multiprocessing.get_context("spawn")
-        with main_hidden(), cf.ProcessPoolExecutor(1, mp_context=context) as pool:
-            return pool.submit(refit_table, lens, degree, wavelengths, paths,
-                               samples).result()
-    from ..accuracy import measure_accuracy
-    from ..domain import _landing_samples
-    from ..kernels import _shared_structure, kernel_name, lens_paths, render_wavelengths
-    from ..passes.refit import refit, refit_wavelengths
-    from ..passes.refit_jobs import JOINT_SAMPLES_FACTOR
-    from ..path import path_label
-    from ..poly.transfer import ghost_systems
-    from ..trace import TRACE_COUNTS as counts
-    from ..vignetting import clipping_events
-
-    say = say or (lambda text: None)
-    wls = render_wavelengths(wavelengths)
-    rows = []
-    for path in lens_paths(lens, True, (2,))[:paths]:
-        say(f"refitting {path_label(path)}")
-        per = {kernel_name(path, k): s for k, s in enumerate(
-            ghost_systems(lens, path, degree, wls, rims=clipping_events(lens, path)))}
-        base = list(_shared_structure(per, [], lens, unite=True).values())
-        _landing_samples.cache_clear()
-        rays0, t0 = counts["rays"], time.perf_counter()
-        old = [refit(s, lens, samples=samples) for s in base]
-        old_rays, old_s = counts["rays"] - rays0, time.perf_counter() - t0
-        _landing_samples.cache_clear()
-        rays0, t0 = counts["rays"], time.perf_counter()
-        new = refit_wavelengths(base, lens, samples=round(JOINT_SAMPLES_FACTOR * samples))
-        new_rays, new_s = counts["rays"] - rays0, time.perf_counter() - t0
-
-        def worst(systems):
-            return max(measure_accuracy(s, lens, samples=5000).max_px for s in systems)
-
-        rows.append(RefitRow(path_label(path), max(base[0].terms_per_output), worst(old),
-                             worst(new), old_rays, new_rays, old_s, new_s))
-    return rows

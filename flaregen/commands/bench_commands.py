@@ -173,30 +173,6 @@ def _build_bench(args, say) -> int:
     return 0
 
 
-def _refit_bench(args, say) -> int:
-    from ..bench.builds import refit_table
-
-    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
-    for degree in args.degree:
-        rows = refit_table(lens, degree=degree, paths=args.paths, say=say, isolated=True)
-        print(f"refit of {lens.name} at degree {degree}, 12 wavelengths: max px on 5000 "
-              "held-out landing rays per wavelength (worst wavelength); rays traced; seconds "
-              "(both ways in one worker process with one BLAS thread)")
-        print(f"{'path':>10} {'terms':>5} {'old px':>8} {'new px':>8} {'old rays':>10} "
-              f"{'new rays':>10} {'rays x':>7} {'old s':>7} {'new s':>7} {'time x':>7}")
-        for r in rows:
-            print(f"{r.path:>10} {r.terms:5d} {r.old_px:8.3f} {r.new_px:8.3f} {r.old_rays:10d} "
-                  f"{r.new_rays:10d} {r.old_rays / r.new_rays:7.1f} {r.old_s:7.2f} "
-                  f"{r.new_s:7.2f} {r.old_s / r.new_s:7.1f}")
-        old = sum(r.old_rays for r in rows)
-        new = sum(r.new_rays for r in rows)
-        print(f"{'all':>10} {'':5} {max(r.old_px for r in rows):8.3f} "
-              f"{max(r.new_px for r in rows):8.3f} {old:10d} {new:10d} {old / new:7.1f} "
-              f"{sum(r.old_s for r in rows):7.2f} {sum(r.new_s for r in rows):7.2f} "
-              f"{sum(r.old_s for r in rows) / sum(r.new_s for r in rows):7.1f}")
-    return 0
-
-
 def _bench(args) -> int:
     from .render_commands import check_output_path
 
@@ -208,8 +184,6 @@ def _bench(args) -> int:
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
     if args.build:
         return _build_bench(args, say)
-    if args.refit:
-        return _refit_bench(args, say)
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)
@@ -278,8 +252,4 @@ def register(sub) -> None:
                    help="instead: cold and warm renders of four scenes, each a new process, "
                         "with the compilers' CPU-seconds")
     add_options(p, ("repeats_cold",), defaults=True)
-    p.add_argument("--refit", action="store_true",
-                   help="instead: refit accuracy and cost, one refit per wavelength "
-                        "(before) against one joint refit per path (now)")
-    add_options(p, ("paths",), defaults=True)
     p.set_defaults(run=_bench)
