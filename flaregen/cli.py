@@ -56,8 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     warnings.showwarning = _show_warning
     parser = build_parser()
-    args = parser.parse_args(_joined_negative_values(list(sys.argv[1:] if argv is None
-                                                          else argv)))
+    raw = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_joined_negative_values(raw))
+    args.argv = ["flaregen", *raw]  # the command as given, for the stamp of measurement files
     try:
         result = args.run(args)
     except FlaregenError as exc:

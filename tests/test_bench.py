@@ -50,3 +50,17 @@ def test_bench_command_writes_json(tmp_path, capsys):
             "max_error_px", "terms", "compile_s", "form", "degree"}
     assert len(data["rows"]) == 2 and all(keys <= set(row) for row in data["rows"])
     assert "horner" in capsys.readouterr().out
+    stamp = data["stamp"]  # every measurement file says where and when it was measured
+    assert {"cpu", "cores", "flags", "os"} <= set(stamp["machine"])
+    assert stamp["flaregen"] == fg.__version__ and len(stamp["date"]) == 10
+    assert stamp["command"][:2] == ["flaregen", "bench"]
+
+
+def test_report_command_writes_stamped_json(tmp_path, capsys):
+    out = tmp_path / "report.json"
+    code = main(["report", "refit", "doublet", "--degree", "1", "--ghosts", "primary",
+                 "--samples", "200", "--json", str(out), "--quiet"])
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert data["table"] == "refit" and data["rows"][0]["path"] == "primary"
+    assert data["stamp"]["machine"]["cores"] >= 1

@@ -68,11 +68,20 @@ def stamp(command: Sequence[str] | None = None) -> dict:
             "flaregen": __version__, "command": argv}
 
 
+def _plain(value):
+    """JSON for numpy scalars, arrays and tuples-as-keys' values."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
 def write_json(path: str | Path, payload: dict, command: Sequence[str] | None = None) -> Path:
     """Write ``payload`` with its :func:`stamp` (key ``stamp``) as indented JSON."""
     path = Path(path)
-    path.write_text(json.dumps({"stamp": stamp(command), **payload}, indent=1) + "\n",
-                    "utf-8")
+    text = json.dumps({"stamp": stamp(command), **payload}, indent=1, default=_plain)
+    path.write_text(text + "\n", "utf-8")
     return path
 
 

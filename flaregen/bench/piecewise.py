@@ -16,7 +16,6 @@ Run: ``python -m flaregen.bench.piecewise [LENS] [--light TX,TY] [--ghosts ...]
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 
@@ -28,6 +27,7 @@ from ..costmodel import Candidate, candidates, cheapest
 from ..fitdata import heldout
 from ..lens import load_lens
 from ..path import path_label, path_name
+from .machine import write_json
 
 __all__ = ["main", "path_rows", "time_kernels"]
 
@@ -192,7 +192,7 @@ def main(argv=None) -> int:
     p.add_argument("--light", default="6,3")
     p.add_argument("--ghosts", nargs="+", default=["all"])
     p.add_argument("--target-px", type=float, default=0.1)
-    p.add_argument("--json")
+    p.add_argument("--json", help="also write the rows as JSON, stamped with the machine")
     p.add_argument("--hard", action="store_true",
                    help="the piecewise kernels of the paths against single polynomials")
     args = p.parse_args(argv)
@@ -202,8 +202,9 @@ def main(argv=None) -> int:
     if args.hard:
         rows = hard_bench(lens, light, paths, args.target_px)
         if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1)
+            write_json(args.json, {"kind": "hard", "lens": lens.name, "light": list(light),
+                                   "target_px": args.target_px, "rows": rows},
+                       ["python", "-m", "flaregen.bench.piecewise", *sys.argv[1:]])
         print("| path | kernel | pieces | terms | ns/ray (scan order) | ns/ray (random) | "
               "ns/ray (one piece alone) | max px | p99.9 px |\n"
               "|---|---|---|---|---|---|---|---|---|")
@@ -215,8 +216,9 @@ def main(argv=None) -> int:
     rows = path_rows(lens, light, paths, args.target_px,
                      progress=lambda t: print(t, file=sys.stderr, flush=True))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        write_json(args.json, {"kind": "paths", "lens": lens.name, "light": list(light),
+                               "target_px": args.target_px, "rows": rows},
+                   ["python", "-m", "flaregen.bench.piecewise", *sys.argv[1:]])
     print(markdown(rows))
     return 0
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
+from dataclasses import asdict
 
 from ..bench.kernels import FORMS, brightest_ghost, dense_system, run_bench
+from ..bench.machine import write_json
 from ..bench.sweep import run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
@@ -140,7 +140,10 @@ def _render_bench(args) -> int:
           f"{r.exact_over_poly:.1f}x the raster render; kernels against it: cosine "
           f"{r.exact_cosine:.6f}, energy {r.exact_energy_ratio:.5f}")
     if args.json:
-        Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
+        write_json(args.json, {"scene": {"lens": DEFAULT_SCENE["lens"],
+                                         "light": asdict(DEFAULT_LIGHT), **options},
+                               "repeats": args.repeats, "render": r.as_dict()},
+                   command=args.argv)
         print(f"wrote {args.json}")
     return 0
 
@@ -157,7 +160,8 @@ RENDER_CASES = (
 def _build_bench(args, say) -> int:
     from ..bench.builds import render_runs
 
-    runs = render_runs(RENDER_CASES, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
+    cases = [(label, (*case, "--width", str(args.width))) for label, case in RENDER_CASES]
+    runs = render_runs(cases, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
     print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, ABI stamp "
           "included; compiler CPU-s of the cold runs, median)")
     print(f"{'case':>30} {'cold':>7} {'(runs)':>22} {'warm':>6} {'units':>6} {'registry':>8} "
@@ -170,6 +174,11 @@ def _build_bench(args, say) -> int:
               f"{' '.join(f'{t:.1f}' for t in run.cold_s):>22} {run.median(run.warm_s):6.2f} "
               f"{cpu['units']:6.1f} {cpu['registry']:8.1f} {cpu['stamp']:8.1f} "
               f"{cpu['link']:5.1f} {total:6.1f}")
+    if args.json:
+        write_json(args.json, {"width": args.width, "repeats": args.repeats_cold,
+                               "runs": [asdict(run) for run in runs]},
+                   command=args.argv)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -213,7 +222,7 @@ def _bench(args) -> int:
           "4-output system")
     _print(report, sweep)
     if args.json:
-        Path(args.json).write_text(json.dumps(report.as_dict(), indent=2) + "\n", "utf-8")
+        write_json(args.json, report.as_dict(), command=args.argv)
         print(f"wrote {args.json}")
     if args.plot:
         _plot(report, sweep, args.plot)
@@ -240,7 +249,8 @@ def register(sub) -> None:
     add_options(p, ("rays", "repeats"), defaults=True)
     p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
     p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
-    p.add_argument("--json", default=None, help="write the report as JSON")
+    p.add_argument("--json", default=None, help="write the report as JSON (with every mode), "
+                                                "stamped with the machine and the date")
     p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     add_options(p, ("fstop", "focus"))

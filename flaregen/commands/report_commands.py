@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from ..bench.accuracy import pruning_rows, refit_rows
+from ..bench.machine import write_json
 from ..lens import load_lens
 from ..options import parse_ghost_selection, parse_int_list, unit_fraction
 from ..poly.transfer import MAX_DEGREE
@@ -37,6 +38,7 @@ def _coating_report(args, lens) -> int:
         print(f"| {r['scene']} | {r['model']} | {r['ghosts']} | {r['across_std_deg']:.1f} deg | "
               f"{r['within_median_deg']:.1f} deg | {r['median_saturation']:.2f} | "
               f"{r['power'] / base[r['scene']]:.3f} |")
+    _write(args, lens, rows)
     if args.png:
         strips = []
         for normal, angle in images:
@@ -49,7 +51,21 @@ def _coating_report(args, lens) -> int:
     return 0
 
 
+def _write(args, lens, rows) -> None:
+    if args.json:
+        write_json(args.json, {"table": args.table, "lens": lens.name, "rows": rows,
+                               "settings": {"degrees": getattr(args, "degree", None),
+                                            "samples": args.samples, "keep": args.keep}},
+                   command=args.argv)
+        print(f"wrote {args.json}", file=sys.stderr)
+
+
 def _report(args) -> int:
+    from .render_commands import check_output_path
+
+    for flag, value, suffix in (("--json", args.json, ".json"), ("--png", args.png, ".png")):
+        if value is not None:  # checked before the report runs, not after
+            check_output_path(value, flag, suffix)
     lens = load_lens(args.lens)
     if args.table == "coating":
         return _coating_report(args, lens)
@@ -64,6 +80,7 @@ def _report(args) -> int:
         for r in rows:
             print(f"| {r['path']} | {r['degree']} | {r['method']} | {r['level']} | "
                   f"{r['terms']} | {r['max_px']:.3f} | {r['refit_max_px']:.3f} |")
+        _write(args, lens, rows)
         return 0
     rows = refit_rows(lens, paths, args.degree, samples=args.samples, progress=_say(args))
     print(f"{lens.name}: max sensor error (px) of the Taylor polynomial and of its refit, "
@@ -75,6 +92,7 @@ def _report(args) -> int:
         cells = " | ".join(f"{r[f'taylor{d}']:.3f} | {r[f'refit{d}']:.3f} | "
                            f"{r[f'gain{d}']:.0f}x" for d in args.degree)
         print(f"| {r['path']} | {cells} |")
+    _write(args, lens, rows)
     return 0
 
 
@@ -94,5 +112,7 @@ def register(sub) -> None:
                    help="pruning target: this fraction of the terms (default 0.6)")
     add_options(p, ("report_samples",), defaults=True)
     p.add_argument("--png", default=None, help="coating: write the side-by-side images here")
+    p.add_argument("--json", default=None, help="also write the rows as JSON, stamped with the "
+                                                "machine and the date")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(run=_report)

@@ -32,8 +32,12 @@ def _sequence(args) -> int:
 
 
 def _bench(args) -> int:
+    from ..bench.machine import write_json
     from ..bench.sequence import bench_sequence
+    from .render_commands import check_output_path
 
+    if args.json is not None:
+        check_output_path(args.json, "--json", ".json")
     r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths,
                        args.cold)
     print(f"{r['frames']} frames, {r['width']} px wide, {r['wavelengths']} wavelengths, "
@@ -52,6 +56,9 @@ def _bench(args) -> int:
           f"{r['worker_builds_first_run']}")
     print("  load average (1 min) before and after: "
           + ", ".join(f"{v:.2f}" for v in r["load_average"]))
+    if args.json:
+        write_json(args.json, r, command=args.argv)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -80,4 +87,6 @@ def register(sub) -> None:
                     "sequence_wavelengths"), defaults=True)
     p.add_argument("--cold", action="store_true",
                    help="start from an empty build cache (the first run builds everything)")
+    p.add_argument("--json", default=None, help="also write the results as JSON, stamped with "
+                                                "the machine and the date")
     p.set_defaults(run=_bench)
