@@ -1,8 +1,8 @@
 """flaregen: a code-generating compiler of polynomial-optics evaluators for lens flares.
 
 Pipeline (each stage imports only earlier ones): lens -> trace -> ghosts -> poly -> passes ->
-codegen -> build -> render -> bench. See ``README.md`` for the conventions; the names below
-are the public API.
+codegen -> build -> render -> bench. The conventions are in the documentation
+(``docs/src/reference/conventions.md``); the names below are the public API.
 """
 
 from __future__ import annotations

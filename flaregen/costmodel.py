@@ -11,7 +11,7 @@ an FMA counted as two) plus, for pieces, the piece selection
 (:attr:`~flaregen.poly.piecewise.PiecewiseSystem.select_ops`) and the run overhead of a
 piecewise unit (:data:`PIECE_RUN_FLOPS`: the lookup pass, and the grouping by piece of the
 rays that do not come in blocks of one piece, on rays in a pupil grid's scan order, in
-operation equivalents; measured, see the README).
+operation equivalents; measured, see docs/src/CHANGELOG.md).
 Every candidate has the same outputs (x, y, dx, dy), so the counts compare.
 """
 
@@ -35,7 +35,8 @@ __all__ = ["PIECE_RUN_FLOPS", "Candidate", "candidates", "cheapest", "flops_per_
 # piece's operations (flaregen.bench.piecewise --hard, (9, 7) and (10, 8) at 6,3 deg, d5 and d7
 # pieces, one run on a 2-core AVX2 machine): 111-135 (114 and 111 on (9, 7)). In random
 # order 240-320. The former unit (runs of one piece, scalar tails) measured 171-211 in scan
-# order in the same session there, and 600 on the machine of the README's path table.
+# order in the same session there, and 600 on the machine of the first per-light path
+# table (2026-12-15).
 PIECE_RUN_FLOPS = 120
 
 

@@ -1,7 +1,7 @@
 """Reproducible accuracy tables: pruning methods at comparable term counts, Taylor vs refit.
 
 Takes a lens, paths and degrees; returns rows (dictionaries) that ``flaregen report`` prints
-as markdown, the tables of the README.
+as markdown (the documentation's accuracy tables).
 
 - :func:`pruning_rows`: for each path and degree, ``coefficient``, ``bound`` and ``budget``
   pruning each tuned (by bisection of its threshold) to keep about the same number of terms,

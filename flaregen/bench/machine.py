@@ -59,13 +59,18 @@ def machine() -> dict:
 
 
 def stamp(command: Sequence[str] | None = None) -> dict:
-    """``{"machine": ..., "date": ISO date, "flaregen": version, "command": argv}``: the
-    stamp of every measurement file (``command`` defaults to this process's arguments)."""
+    """``{"machine": ..., "date": ISO date, "flaregen": version, "command": argv,
+    "load_average": 1-minute load when written}``: the stamp of every measurement file
+    (``command`` defaults to this process's arguments)."""
     argv = list(sys.argv if command is None else command)
     if argv and argv[0].endswith(("flaregen", "cli.py", "__main__.py")):
         argv[0] = "flaregen"
+    try:
+        load = round(os.getloadavg()[0], 2)  # others' work on a shared machine shows here
+    except OSError:
+        load = None
     return {"machine": machine(), "date": datetime.date.today().isoformat(),
-            "flaregen": __version__, "command": argv}
+            "flaregen": __version__, "command": argv, "load_average": load}
 
 
 def _plain(value):

@@ -1,4 +1,5 @@
-"""``flaregen report pruning|refit|coating LENS``: the README's tables, as markdown."""
+"""``flaregen report pruning|refit|coating LENS``: accuracy and coating tables, as markdown
+(and, with ``--json``, the rows for the documentation's measurement pages)."""
 
 from __future__ import annotations
 

@@ -68,7 +68,7 @@ def register(sub) -> None:
                        description="Render every frame of a shot file on Dask: a local "
                        "cluster by default, or the scheduler given by --scheduler. Frames "
                        "already written with the same settings are skipped.")
-    p.add_argument("shot", help="the shot file (.toml); see the README's 'Shots' section")
+    p.add_argument("shot", help="the shot file (.toml); see the documentation's 'Shots' tutorial")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
                         "(default: start a local cluster)")

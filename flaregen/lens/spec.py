@@ -1,6 +1,6 @@
 """Lens specs in, validated :class:`~flaregen.lens.model.Lens` out.
 
-Reads the TOML lens format (documented in ``flaregen/lens/library/README.md``), Hanika's
+Reads the TOML lens format (documented in ``docs/src/reference/lens-format.md``), Hanika's
 ``.fx`` text format (via :mod:`flaregen.lens.fx`), a bundled lens by name, or a plain
 dictionary. Every problem raises :class:`~flaregen.errors.LensSpecError` (or ``GlassError``)
 with the file, the surface and the field, the bad value and what is accepted.
