@@ -61,6 +61,8 @@ def _default(action) -> str:
 
 def _name(action) -> str:
     if not action.option_strings:
+        if action.choices is not None and action.metavar is None:
+            return f"`{{{','.join(map(str, action.choices))}}}`"
         return f"`{action.metavar or action.dest}`"
     flags = ", ".join(action.option_strings)
     if action.nargs == 0:
@@ -76,7 +78,8 @@ def _name(action) -> str:
 def _options_table(parser, formatter, actions) -> list[str]:
     lines = ["| option | default | what it does |", "|---|---|---|"]
     for action in actions:
-        if action.help == argparse.SUPPRESS or isinstance(action, argparse._HelpAction):
+        skipped = isinstance(action, argparse._HelpAction | argparse._SubParsersAction)
+        if action.help == argparse.SUPPRESS or skipped:
             continue
         helptext = formatter._expand_help(action) if action.help else ""
         lines.append(f"| {_name(action)} | {_default(action)} | {_cell(helptext)} |")
@@ -85,7 +88,7 @@ def _options_table(parser, formatter, actions) -> list[str]:
 
 def _command(name: str, parser: argparse.ArgumentParser, summary: str | None) -> list[str]:
     formatter = parser._get_formatter()
-    out = [f"## `flaregen {name}`", ""]
+    out = [f"{'##' if ' ' not in name else '###'} `flaregen {name}`", ""]
     if summary:
         out += [summary[0].upper() + summary[1:] + ".", ""]
     if parser.description and parser.description != summary:
@@ -105,6 +108,11 @@ def _command(name: str, parser: argparse.ArgumentParser, summary: str | None) ->
         if group.description:
             out += [group.description, ""]
         out += [*_options_table(parser, formatter, actions), ""]
+    for action in parser._actions:  # sub-commands of a command (flaregen cache info|clean)
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {a.dest: a.help for a in action._choices_actions}
+            for sub_name, sub_parser in action.choices.items():
+                out += _command(f"{name} {sub_name}", sub_parser, helps.get(sub_name))
     return out
 
 
@@ -296,8 +304,9 @@ def _sequence(d):
          f"{_num(d['cluster_startup_seconds'])} s apart)"],
         ["CPU seconds of the frames: one-thread loop / workers",
          f"{_num(d['cpu_seconds_one_thread_loop'])} / {_num(d['cpu_seconds_dask_frames'])} s"],
-        ["kernel sets built in the client / on the workers",
-         f"{d['client_builds_first_run']} / {d['worker_builds_first_run']}"],
+        ["kernel sets built in the client (first run, its seconds) / on the workers",
+         f"{d['client_builds_first_run']['compiled']} ({_num(d['build_seconds_first_run'])} s) / "
+         f"{d['worker_builds_first_run']['compiled']}"],
         ["load average (1 min) before, after",
          ", ".join(f"{v:.2f}" for v in d["load_average"])]])
 
