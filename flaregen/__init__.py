@@ -1,9 +1,10 @@
 """flaregen: a code-generating compiler of polynomial-optics evaluators for lens flares.
 
 Pipeline (each stage imports only earlier ones): lens -> trace -> ghosts -> poly -> passes ->
-codegen -> build -> render -> bench. See ``README.md`` for the conventions; the names below
-are the public API. ``flaregen.render`` is the rendering package; its function that returns
-the image alone is :func:`render_image`.
+codegen -> build -> render -> bench. The conventions are in the documentation
+(``docs/src/reference/conventions.md``); the names below are the public API.
+``flaregen.render`` is the rendering package; its function that returns the image alone is
+:func:`render_image`.
 """
 
 from __future__ import annotations

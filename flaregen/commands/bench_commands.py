@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
+from dataclasses import asdict
 
-from ..bench import FORMS, brightest_ghost, dense_system, run_bench, run_sweep
+from ..bench.kernels import FORMS, brightest_ghost, dense_system, run_bench
+from ..bench.machine import write_json
+from ..bench.sweep import run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
@@ -115,7 +116,7 @@ def _plot(report, sweep, path: str) -> None:
 
 
 def _render_bench(args) -> int:
-    from ..bench_render import run_render_bench
+    from ..bench.render import run_render_bench
     from ..render.default_source import DEFAULT_LIGHT, DEFAULT_SCENE
 
     scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
@@ -139,7 +140,10 @@ def _render_bench(args) -> int:
           f"{r.exact_over_poly:.1f}x the raster render; kernels against it: cosine "
           f"{r.exact_cosine:.6f}, energy {r.exact_energy_ratio:.5f}")
     if args.json:
-        Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
+        write_json(args.json, {"scene": {"lens": DEFAULT_SCENE["lens"],
+                                         "light": asdict(DEFAULT_LIGHT), **options},
+                               "repeats": args.repeats, "render": r.as_dict()},
+                   command=args.argv)
         print(f"wrote {args.json}")
     return 0
 
@@ -154,25 +158,10 @@ RENDER_CASES = (
 
 
 def _build_bench(args, say) -> int:
-    from ..bench_build import layout_speed, render_runs
+    from ..bench.builds import render_runs
 
-    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
-    ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
-                                                                                  args.ghost)
-    degrees = [d for d in args.degree if d <= 5] or args.degree[:1]
-    forms = [f for f in args.forms if f not in ("naive", "table")] or args.forms
-    rows, facts = layout_speed(lens, ghost, degrees, forms, rays=args.rays,
-                               repeats=args.repeats, say=say)
-    print(f"kernel speed, {lens.name} ghost {ghost} at 12 wavelengths, ns/ray (one thread, "
-          "median over repeats and kernels, layouts timed interleaved)")
-    print(f"{'form':>9} {'deg':>3} {'kernels':>7} {'data (now)':>11} {'inline (old)':>12} "
-          f"{'old/now':>8}")
-    for r in rows:
-        print(f"{r.form:>9} {r.degree:3d} {r.kernels:7d} {r.data_ns:11.2f} {r.inline_ns:12.2f} "
-              f"{r.ratio:8.3f}")
-    for layout, f in facts.items():
-        print(f"{layout} layout: {f['units']} units, {f['compile_s']:.1f} s of unit compiles")
-    runs = render_runs(RENDER_CASES, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
+    cases = [(label, (*case, "--width", str(args.width))) for label, case in RENDER_CASES]
+    runs = render_runs(cases, cold=args.repeats_cold, warm=args.repeats_cold, say=say)
     print("flaregen render, wall seconds (cold: fresh FLAREGEN_CACHE per run, ABI stamp "
           "included; compiler CPU-s of the cold runs, median)")
     print(f"{'case':>30} {'cold':>7} {'(runs)':>22} {'warm':>6} {'units':>6} {'registry':>8} "
@@ -185,30 +174,11 @@ def _build_bench(args, say) -> int:
               f"{' '.join(f'{t:.1f}' for t in run.cold_s):>22} {run.median(run.warm_s):6.2f} "
               f"{cpu['units']:6.1f} {cpu['registry']:8.1f} {cpu['stamp']:8.1f} "
               f"{cpu['link']:5.1f} {total:6.1f}")
-    return 0
-
-
-def _refit_bench(args, say) -> int:
-    from ..bench_build import refit_table
-
-    lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
-    for degree in args.degree:
-        rows = refit_table(lens, degree=degree, paths=args.paths, say=say, isolated=True)
-        print(f"refit of {lens.name} at degree {degree}, 12 wavelengths: max px on 5000 "
-              "held-out landing rays per wavelength (worst wavelength); rays traced; seconds "
-              "(both ways in one worker process with one BLAS thread)")
-        print(f"{'path':>10} {'terms':>5} {'old px':>8} {'new px':>8} {'old rays':>10} "
-              f"{'new rays':>10} {'rays x':>7} {'old s':>7} {'new s':>7} {'time x':>7}")
-        for r in rows:
-            print(f"{r.path:>10} {r.terms:5d} {r.old_px:8.3f} {r.new_px:8.3f} {r.old_rays:10d} "
-                  f"{r.new_rays:10d} {r.old_rays / r.new_rays:7.1f} {r.old_s:7.2f} "
-                  f"{r.new_s:7.2f} {r.old_s / r.new_s:7.1f}")
-        old = sum(r.old_rays for r in rows)
-        new = sum(r.new_rays for r in rows)
-        print(f"{'all':>10} {'':5} {max(r.old_px for r in rows):8.3f} "
-              f"{max(r.new_px for r in rows):8.3f} {old:10d} {new:10d} {old / new:7.1f} "
-              f"{sum(r.old_s for r in rows):7.2f} {sum(r.new_s for r in rows):7.2f} "
-              f"{sum(r.old_s for r in rows) / sum(r.new_s for r in rows):7.1f}")
+    if args.json:
+        write_json(args.json, {"width": args.width, "repeats": args.repeats_cold,
+                               "runs": [asdict(run) for run in runs]},
+                   command=args.argv)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -223,8 +193,6 @@ def _bench(args) -> int:
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
     if args.build:
         return _build_bench(args, say)
-    if args.refit:
-        return _refit_bench(args, say)
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
     ghost = brightest_ghost(lens) if args.ghost is None else validate_reflections(lens,
                                                                                   args.ghost)
@@ -254,7 +222,7 @@ def _bench(args) -> int:
           "4-output system")
     _print(report, sweep)
     if args.json:
-        Path(args.json).write_text(json.dumps(report.as_dict(), indent=2) + "\n", "utf-8")
+        write_json(args.json, report.as_dict(), command=args.argv)
         print(f"wrote {args.json}")
     if args.plot:
         _plot(report, sweep, args.plot)
@@ -281,7 +249,8 @@ def register(sub) -> None:
     add_options(p, ("rays", "repeats"), defaults=True)
     p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
     p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
-    p.add_argument("--json", default=None, help="write the report as JSON")
+    p.add_argument("--json", default=None, help="write the report as JSON (with every mode), "
+                                                "stamped with the machine and the date")
     p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     add_options(p, ("fstop", "focus"))
@@ -290,12 +259,7 @@ def register(sub) -> None:
                         "method, times at equal noise")
     add_options(p, ("bench_width",), defaults=True)
     p.add_argument("--build", action="store_true",
-                   help="instead: kernel speed of the coefficient layouts (data: a unit per "
-                        "structure, now; inline: a unit per kernel, before) side by side, "
-                        "then cold and warm renders of four scenes with compiler CPU-s")
+                   help="instead: cold and warm renders of four scenes, each a new process, "
+                        "with the compilers' CPU-seconds")
     add_options(p, ("repeats_cold",), defaults=True)
-    p.add_argument("--refit", action="store_true",
-                   help="instead: refit accuracy and cost, one refit per wavelength "
-                        "(before) against one joint refit per path (now)")
-    add_options(p, ("paths",), defaults=True)
     p.set_defaults(run=_bench)

@@ -34,8 +34,12 @@ def _sequence(args) -> int:
 
 
 def _bench(args) -> int:
-    from ..sequence.bench import bench_sequence
+    from ..bench.machine import write_json
+    from ..bench.sequence import bench_sequence
+    from .render_commands import check_output_path
 
+    if args.json is not None:
+        check_output_path(args.json, "--json", ".json")
     r = bench_sequence(args.frames, args.repeats, args.workers, args.width, args.wavelengths,
                        args.cold)
     print(f"{r['frames']} frames, {r['width']} px wide, {r['wavelengths']} wavelengths, "
@@ -54,6 +58,9 @@ def _bench(args) -> int:
           f"{r['worker_builds_first_run']}")
     print("  load average (1 min) before and after: "
           + ", ".join(f"{v:.2f}" for v in r["load_average"]))
+    if args.json:
+        write_json(args.json, r, command=args.argv)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -63,7 +70,7 @@ def register(sub) -> None:
                        description="Render every frame of a shot file on Dask: a local "
                        "cluster by default, or the scheduler given by --scheduler. Frames "
                        "already written with the same settings are skipped.")
-    p.add_argument("shot", help="the shot file (.toml); see the README's 'Shots' section")
+    p.add_argument("shot", help="the shot file (.toml); see the documentation's 'Shots' tutorial")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
                         "(default: start a local cluster)")
@@ -82,4 +89,6 @@ def register(sub) -> None:
                     "sequence_wavelengths"), defaults=True)
     p.add_argument("--cold", action="store_true",
                    help="start from an empty build cache (the first run builds everything)")
+    p.add_argument("--json", default=None, help="also write the results as JSON, stamped with "
+                                                "the machine and the date")
     p.set_defaults(run=_bench)

@@ -9,25 +9,25 @@ repeats taken in turn. A piecewise kernel is its compiled piecewise unit (grid l
 blocks of one piece in place and the other rays grouped by piece) on the rays in a pupil
 grid's scan order, as the renderer calls it.
 
-Run: ``python -m flaregen.bench_piecewise [LENS] [--light TX,TY] [--ghosts ...]
+Run: ``python -m flaregen.bench.piecewise [LENS] [--light TX,TY] [--ghosts ...]
 [--target-px X] [--json FILE]``; prints a Markdown table.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 
 import numpy as np
 
-from .build import build
-from .codegen import generate
-from .costmodel import Candidate, candidates, cheapest
-from .fitdata import heldout
-from .lens import load_lens
-from .path import path_label, path_name
+from ..build import build
+from ..codegen import generate
+from ..costmodel import Candidate, candidates, cheapest
+from ..fitdata import heldout
+from ..lens import load_lens
+from ..path import path_label, path_name
+from .machine import write_json
 
 __all__ = ["main", "path_rows", "time_kernels"]
 
@@ -122,12 +122,12 @@ def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
     of its pieces alone as a plain kernel on the same rays in scan order), the
     per-light single polynomial of the lowest degree within the target, and the refit single
     polynomials over the whole domain; ns/ray next to held-out max and p99.9."""
-    from .errormap import error_stats, sensor_errors_px
-    from .fitdata import light_direction
-    from .passes.piecewise_fit import fit_piecewise
-    from .passes.refit import refit
-    from .perlight import DEGREES
-    from .poly.transfer import ghost_system
+    from ..errormap import error_stats, sensor_errors_px
+    from ..fitdata import light_direction
+    from ..passes.piecewise_fit import fit_piecewise
+    from ..passes.refit import refit
+    from ..perlight import DEGREES
+    from ..poly.transfer import ghost_system
 
     d = light_direction(lens, light)
     entries = []  # (path, label, system)
@@ -185,14 +185,14 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    from .options import parse_float_list, parse_ghost_selection
+    from ..options import parse_float_list, parse_ghost_selection
 
-    p = argparse.ArgumentParser(prog="python -m flaregen.bench_piecewise")
+    p = argparse.ArgumentParser(prog="python -m flaregen.bench.piecewise")
     p.add_argument("lens", nargs="?", default="double-gauss")
     p.add_argument("--light", default="6,3")
     p.add_argument("--ghosts", nargs="+", default=["all"])
     p.add_argument("--target-px", type=float, default=0.1)
-    p.add_argument("--json")
+    p.add_argument("--json", help="also write the rows as JSON, stamped with the machine")
     p.add_argument("--hard", action="store_true",
                    help="the piecewise kernels of the paths against single polynomials")
     args = p.parse_args(argv)
@@ -202,8 +202,9 @@ def main(argv=None) -> int:
     if args.hard:
         rows = hard_bench(lens, light, paths, args.target_px)
         if args.json:
-            with open(args.json, "w") as f:
-                json.dump(rows, f, indent=1)
+            write_json(args.json, {"kind": "hard", "lens": lens.name, "light": list(light),
+                                   "target_px": args.target_px, "rows": rows},
+                       ["python", "-m", "flaregen.bench.piecewise", *sys.argv[1:]])
         print("| path | kernel | pieces | terms | ns/ray (scan order) | ns/ray (random) | "
               "ns/ray (one piece alone) | max px | p99.9 px |\n"
               "|---|---|---|---|---|---|---|---|---|")
@@ -215,8 +216,9 @@ def main(argv=None) -> int:
     rows = path_rows(lens, light, paths, args.target_px,
                      progress=lambda t: print(t, file=sys.stderr, flush=True))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+        write_json(args.json, {"kind": "paths", "lens": lens.name, "light": list(light),
+                               "target_px": args.target_px, "rows": rows},
+                   ["python", "-m", "flaregen.bench.piecewise", *sys.argv[1:]])
     print(markdown(rows))
     return 0
 

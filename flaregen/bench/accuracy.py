@@ -1,7 +1,7 @@
 """Reproducible accuracy tables: pruning methods at comparable term counts, Taylor vs refit.
 
 Takes a lens, paths and degrees; returns rows (dictionaries) that ``flaregen report`` prints
-as markdown, the tables of the README.
+as markdown (the documentation's accuracy tables).
 
 - :func:`pruning_rows`: for each path and degree, ``coefficient``, ``bound`` and ``budget``
   pruning each tuned (by bisection of its threshold) to keep about the same number of terms,
@@ -14,12 +14,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from .accuracy import measure_accuracy
-from .lens.model import Lens
-from .passes import prune, refit
-from .path import path_label
-from .poly.system import PolySystem
-from .poly.transfer import ghost_system
+from ..accuracy import measure_accuracy
+from ..lens.model import Lens
+from ..passes import prune, refit
+from ..path import path_label
+from ..poly.system import PolySystem
+from ..poly.transfer import ghost_system
 
 __all__ = ["prune_to_terms", "pruning_rows", "refit_rows"]
 
