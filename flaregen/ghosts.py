@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import OptionError
-from .lens.coating import reflectance
 from .lens.glass import checked_wavelengths
 from .lens.model import Lens
+from .lens.thinfilm import normal_reflectance as reflectance
 from .path import path_events, path_label, path_name, reflections_of, validate_reflections
 
 __all__ = ["MAX_BOUNCES", "Ghost", "enumerate_ghosts", "path_transmission"]

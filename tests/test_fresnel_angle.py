@@ -13,7 +13,7 @@ import flaregen as fg
 from flaregen.domain import landing_samples
 from flaregen.kernels import lens_kernels
 from flaregen.lens.adjust import with_fstop
-from flaregen.lens.coating import reflectance as normal_reflectance
+from flaregen.lens.thinfilm import normal_reflectance
 from flaregen.path import path_events, reflection_events
 from flaregen.render import PointLight, render_scene
 from flaregen.render.reflectance import SAMPLES, reflectance_tables
@@ -140,7 +140,7 @@ def test_rendered_ghost_energy_weights_each_ray_by_its_angle(coated, method):
 
 
 def test_lens_files_give_film_stacks_per_surface(tmp_path, double_gauss):
-    from flaregen.lens.writer import lens_to_spec, spec_to_toml
+    from flaregen.lens.formats.writer import lens_to_spec, spec_to_toml
 
     spec = lens_to_spec(double_gauss)
     stack = [[1.38, 99.6], [2.05, 134.1], [1.63, 84.4]]
@@ -167,7 +167,7 @@ def test_lens_files_give_film_stacks_per_surface(tmp_path, double_gauss):
                                      {"n": 1.38, "thickness": -5}, {"layers": [["x", 9]]}])
 def test_bad_film_stacks_are_refused_with_the_field(tmp_path, double_gauss, coating):
     from flaregen.errors import LensSpecError
-    from flaregen.lens.writer import lens_to_spec, spec_to_toml
+    from flaregen.lens.formats.writer import lens_to_spec, spec_to_toml
 
     spec = lens_to_spec(double_gauss)
     spec["surfaces"][2]["coating"] = coating

@@ -57,7 +57,8 @@ def test_intensity_is_fresnel_product(doublet):
 
 
 def test_quarter_wave_coating_cancels_at_design_wavelength():
-    from flaregen.lens.coating import Coating, reflectance
+    from flaregen.lens.coating import Coating
+    from flaregen.lens.thinfilm import normal_reflectance as reflectance
     glass = 1.38**2  # the ideal substrate for an MgF2 quarter-wave layer
     assert reflectance(1.0, glass, Coating(1.38, 550.0), 550.0) == pytest.approx(0.0, abs=1e-15)
     bare = reflectance(1.0, 1.52, None, 550.0)

@@ -10,7 +10,7 @@ import pytest
 
 import flaregen as fg
 from flaregen.errors import GlassError, LensSpecError
-from flaregen.lens.fx import FxWarning
+from flaregen.lens.formats.fx import FxWarning
 from flaregen.lens.paraxial import efl_and_bfl
 
 from .conftest import DATA

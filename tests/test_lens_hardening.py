@@ -15,8 +15,8 @@ import pytest
 import flaregen as fg
 from flaregen.errors import GlassError, LensSpecError
 from flaregen.lens import Surface, lens_from_dict
+from flaregen.lens.formats.files import MAX_FILE_BYTES
 from flaregen.lens.glass import AIR
-from flaregen.lens.spec import MAX_FILE_BYTES
 from flaregen.lens.validate import LensWarning, edge_gap, sag
 
 from .conftest import DATA

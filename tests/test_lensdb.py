@@ -9,8 +9,8 @@ import pytest
 
 from flaregen.cli import main
 from flaregen.errors import LensSpecError
+from flaregen.lens.formats.lensdb import LensDbEntry, LensDbWarning, read_lensdb
 from flaregen.lens.glass import CauchyGlass, catalogue
-from flaregen.lens.lensdb import LensDbEntry, LensDbWarning, read_lensdb
 from flaregen.lens.spec import lens_from_dict
 
 from .conftest import DATA

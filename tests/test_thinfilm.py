@@ -16,6 +16,7 @@ from flaregen.errors import InputError
 from flaregen.lens import coating
 from flaregen.lens.thinfilm import (
     FilmStack,
+    normal_reflectance,
     reflectance,
     reflectance_from_substrate,
     response,
@@ -86,8 +87,8 @@ def test_normal_incidence_equals_lens_coating():
     glass = 1.5 + 0.004 * (550.0 / wl) ** 2  # a dispersive substrate, one index per wavelength
     for coat in (None, coating.Coating(), coating.Coating(1.45, 500.0)):
         stack = FilmStack.from_coating(coat)
-        today_out = coating.reflectance(1.0, glass, coat, wl)
-        today_in = coating.reflectance(glass, 1.0, coat, wl)
+        today_out = normal_reflectance(1.0, glass, coat, wl)
+        today_in = normal_reflectance(glass, 1.0, coat, wl)
         ours_out = unpolarised(*reflectance(1.0, glass, stack, wl, 1.0))
         ours_in = unpolarised(*reflectance_from_substrate(1.0, glass, stack, wl, 1.0))
         assert np.max(np.abs(ours_out - today_out)) < 1e-12

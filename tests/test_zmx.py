@@ -18,10 +18,10 @@ import pytest
 
 from flaregen.errors import LensSpecError
 from flaregen.lens import vendor
+from flaregen.lens.formats.writer import lens_to_spec, lens_to_zmx, spec_to_toml, zmx_to_toml
+from flaregen.lens.formats.zmx import DIAM_MARGIN, ZmxWarning, decode_zmx, parse_zmx
 from flaregen.lens.glass import CauchyGlass
 from flaregen.lens.spec import lens_from_dict
-from flaregen.lens.writer import lens_to_spec, lens_to_zmx, spec_to_toml, zmx_to_toml
-from flaregen.lens.zmx import DIAM_MARGIN, ZmxWarning, decode_zmx, parse_zmx
 
 from .conftest import DATA
 

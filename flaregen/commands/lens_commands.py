@@ -21,7 +21,7 @@ def _lenses(args) -> int:
         for name, description in bundled_lenses().items():
             print(f"{name:16s} {description}")
         return 0
-    from ..lens.lensdb import read_lensdb
+    from ..lens.formats.lensdb import read_lensdb
 
     entries = read_lensdb(Path(args.db))
     for e in entries:
@@ -33,15 +33,15 @@ def _lenses(args) -> int:
 
 
 def _convert(args) -> int:
-    from ..lens.spec import _read_bytes
-    from ..lens.writer import zmx_to_toml
+    from ..lens.formats.files import read_bytes
+    from ..lens.formats.writer import zmx_to_toml
     from .render_commands import check_output_path
 
     source = Path(args.file)
     if source.suffix.lower() != ".zmx":
         raise OptionError(f"{source}: convert reads Zemax .zmx files")
     out = check_output_path(args.out, "-o/--out", ".toml")
-    text = zmx_to_toml(_read_bytes(source), str(source))
+    text = zmx_to_toml(read_bytes(source), str(source))
     out.write_text(text, "utf-8")
     lens = load_lens(str(out))
     print(f"wrote {out}: {len(lens.surfaces)} surfaces, EFL {lens.efl:.4f} mm, "

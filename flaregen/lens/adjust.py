@@ -18,7 +18,7 @@ from dataclasses import replace
 
 from ..errors import OptionError
 from . import paraxial
-from .model import Lens
+from .model import Lens, Sensor
 
 __all__ = ["adjusted", "f_number", "kernel_lens", "pupil_radius", "with_aspect", "with_focus",
            "with_fstop"]
@@ -91,8 +91,6 @@ def with_aspect(lens: Lens, width_px: int, height_px: int) -> Lens:
     """``lens`` with a sensor of the same width (mm and pixels) and the aspect ``width_px`` :
     ``height_px`` (a plate's); where its half-diagonal grows, the field angle grows with it
     (tan(field) in proportion), so the taller frame's corners stay in the input domain."""
-    from .model import Sensor
-
     s = lens.sensor
     if width_px * s.height_px == height_px * s.width_px:
         return lens

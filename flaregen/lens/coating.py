@@ -1,13 +1,10 @@
-"""Reflectance of an interface at normal incidence, bare or with an anti-reflection coating.
+"""The anti-reflection coatings a lens file can name, and how they are written.
 
-Takes the indices on both sides, an optional coating (a quarter-wave :class:`Coating`, or a
-:class:`~flaregen.lens.thinfilm.FilmStack` of layers given by index and thickness) and a
-wavelength; returns the power reflectance R (the transmittance is 1 - R; the films are
-lossless so R is the same from either side). Bare interface: R = ((n1 - n2) / (n1 + n2))^2.
-Quarter-wave coating: a film of index n_c and thickness lambda0 / (4 n_c) between the outer
-medium (air) and the glass, by the thin-film (Airy) formula
-r = (r01 + r12 e^{-2 i delta}) / (1 + r01 r12 e^{-2 i delta}) with delta = 2 pi n_c d / lambda.
-A film stack: :func:`flaregen.lens.thinfilm.reflectance` at normal incidence.
+A coating is a single quarter-wave film (:class:`Coating`, index and design wavelength) or a
+:class:`FilmStack` of layers given by index and thickness (outer side first);
+:func:`parse_coating` reads a lens file's coating field, :func:`coating_from_text` the
+command line's, :func:`mixed_coatings` gives a lens coated element by element. Their optics
+(reflectance at normal incidence and at any angle) is :mod:`flaregen.lens.thinfilm`'s.
 """
 
 from __future__ import annotations
@@ -15,13 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..errors import LensSpecError
+from ..errors import InputError, LensSpecError
 from .glass import show_value
 
-__all__ = ["MIXED_DESIGN_NM", "Coating", "coating_from_text", "mixed_coatings",
-           "parse_coating", "reflectance"]
+__all__ = ["MIXED_DESIGN_NM", "Coating", "FilmStack", "coating_from_text", "mixed_coatings",
+           "parse_coating"]
 
 MGF2_INDEX = 1.38
 
@@ -40,6 +35,67 @@ class Coating:
         if not 200.0 <= self.design_wavelength_nm <= 2500.0:
             raise LensSpecError(f"coating wavelength {self.design_wavelength_nm} nm is outside "
                                 "the accepted range 200-2500 nm")
+
+
+@dataclass(frozen=True)
+class FilmStack:
+    """An immutable stack of lossless homogeneous films.
+
+    ``layers`` holds ``(index, thickness_nm)`` pairs ordered from the outer medium towards the
+    substrate. Indices must be finite and >= 1, thicknesses finite and >= 0 nm. An empty stack
+    is a bare interface.
+    """
+
+    layers: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self):
+        try:
+            pairs = tuple((float(n), float(d)) for n, d in self.layers)
+        except (TypeError, ValueError):
+            raise InputError(
+                f"film layers must be (index, thickness_nm) pairs, got {self.layers!r}") from None
+        for k, (n, d) in enumerate(pairs):
+            if not (math.isfinite(n) and n >= 1.0):
+                raise InputError(f"film layer {k}: index must be finite and >= 1, got {n!r}")
+            if not (math.isfinite(d) and d >= 0.0):
+                raise InputError(
+                    f"film layer {k}: thickness must be finite and >= 0 nm, got {d!r}")
+        object.__setattr__(self, "layers", pairs)
+
+    @classmethod
+    def quarter_wave(cls, index: float = 1.38, design_wavelength_nm: float = 550.0) -> FilmStack:
+        """One film of optical thickness lambda0 / 4 at normal incidence: d = lambda0 / (4 n)."""
+        lam = float(design_wavelength_nm)
+        if not (math.isfinite(lam) and lam > 0.0):
+            raise InputError(f"design wavelength must be finite and > 0 nm, got {lam!r}")
+        n = float(index)
+        if not (math.isfinite(n) and n >= 1.0):
+            raise InputError(f"film index must be finite and >= 1, got {n!r}")
+        return cls(((n, lam / (4.0 * n)),))
+
+    @classmethod
+    def from_layers(cls, layers) -> FilmStack:
+        """A stack from an iterable of ``(index, thickness_nm)``, outer side first."""
+        return cls(tuple(tuple(layer) for layer in layers))
+
+    @staticmethod
+    def from_coating(coating: Coating | FilmStack | None) -> FilmStack | None:
+        """The stack of a lens-file coating: a quarter-wave
+        :class:`~flaregen.lens.coating.Coating`, a stack as it is, None (bare).
+
+        Like :func:`flaregen.lens.thinfilm.normal_reflectance`, a caller should apply it only
+        between air and glass.
+        """
+        if coating is None or isinstance(coating, FilmStack):
+            return coating
+        return FilmStack.quarter_wave(coating.index, coating.design_wavelength_nm)
+
+    def reversed(self) -> FilmStack:
+        """The same films listed from the substrate side."""
+        return FilmStack(self.layers[::-1])
+
+    def __len__(self) -> int:
+        return len(self.layers)
 
 
 _ACCEPTED = ("'none', 'MgF2', {n = 1.38, wavelength = 550} (quarter-wave), {n = 1.38, "
@@ -78,8 +134,6 @@ def _layer(entry, k: int) -> tuple[float, float]:
 
 
 def _stack(layers):
-    from .thinfilm import FilmStack
-
     if not isinstance(layers, list | tuple) or not 1 <= len(layers) <= MAX_LAYERS:
         raise LensSpecError(f"coating layers must be a list of 1..{MAX_LAYERS} [index, "
                             f"thickness_nm] pairs, got {show_value(layers)}")
@@ -105,36 +159,6 @@ def parse_coating(spec):
     if isinstance(spec, dict) and set(spec) == {"layers"}:
         return _stack(spec["layers"])
     raise LensSpecError(f"coating must be {_ACCEPTED}; got {show_value(spec)}")
-
-
-def reflectance(n1, n2, coating, wavelength_nm):
-    """Power reflectance at normal incidence between indices ``n1`` and ``n2``.
-
-    A coating applies only between air (n = 1) and glass; cemented (glass-glass) interfaces are
-    bare whatever the spec says.
-    """
-    n1 = np.asarray(n1, dtype=float)
-    n2 = np.asarray(n2, dtype=float)
-    bare = ((n1 - n2) / (n1 + n2)) ** 2
-    if coating is None:
-        return bare
-    outer = np.minimum(n1, n2)
-    glass = np.maximum(n1, n2)
-    if not isinstance(coating, Coating):  # a film stack: thin-film optics at cos = 1
-        from .thinfilm import reflectance as stack_reflectance
-
-        rs, _ = stack_reflectance(outer, glass, coating, wavelength_nm, 1.0)
-        return np.where(np.isclose(outer, 1.0), rs, bare)
-    nc = coating.index
-    r01 = (outer - nc) / (outer + nc)
-    r12 = (nc - glass) / (nc + glass)
-    delta = 2.0 * np.pi * nc * (coating.design_wavelength_nm / (4.0 * nc)) / np.asarray(
-        wavelength_nm, dtype=float)
-    phase = np.exp(-2j * delta)
-    r = (r01 + r12 * phase) / (1.0 + r01 * r12 * phase)
-    coated = np.abs(r) ** 2
-    is_air_glass = np.isclose(outer, 1.0)
-    return np.where(is_air_glass, coated, bare)
 
 
 MIXED_DESIGN_NM = (460.0, 520.0, 580.0, 640.0)

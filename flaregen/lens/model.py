@@ -5,8 +5,9 @@ first vertex lies at z = 0 and light travels +z; a radius R > 0 puts the centre 
 behind the vertex (+z), ``math.inf`` is flat. Surface ``i``'s ``medium`` fills the space after
 it (towards the sensor); the space before surface 0 is air.
 
-A :class:`Lens` is built by :mod:`flaregen.lens.spec`, which validates the input and fixes the
-sensor plane (the paraxial focus of the primary path at 550 nm unless the spec gives it).
+A :class:`Lens` is built by :mod:`flaregen.lens.spec` from what a lens format reads
+(:mod:`flaregen.lens.formats`); the builder validates the input and fixes the sensor plane (the
+paraxial focus of the primary path at 550 nm unless the spec gives it).
 """
 
 from __future__ import annotations

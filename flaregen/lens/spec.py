@@ -1,12 +1,12 @@
-"""Lens specs in, validated :class:`~flaregen.lens.model.Lens` out.
+"""A lens spec dictionary in, a validated :class:`~flaregen.lens.model.Lens` out.
 
-Reads the TOML lens format (documented in ``docs/src/reference/lens-format.md``), Hanika's
-``.fx`` text format (via :mod:`flaregen.lens.fx`), a bundled lens by name, or a plain
-dictionary. Every problem raises :class:`~flaregen.errors.LensSpecError` (or ``GlassError``)
-with the file, the surface and the field, the bad value and what is accepted.
+The spec is what the lens formats (:mod:`flaregen.lens.formats`: TOML, ``.fx``, ``.zmx``, lens
+databases) read a file into, and what the TOML format writes (documented in
+``docs/src/reference/lens-format.md``). Every problem raises
+:class:`~flaregen.errors.LensSpecError` (or ``GlassError``) with the source, the surface and
+the field, the bad value and what is accepted.
 
-Files: only a regular file (no FIFO, directory or device) of at most :data:`MAX_FILE_BYTES`
-of UTF-8 text is read. Fields: numbers are ints or floats (not booleans) and finite (a radius
+Fields: numbers are ints or floats (not booleans) and finite (a radius
 may be ``inf``); lengths lie within :data:`MIN_LENGTH_MM` - :data:`MAX_LENGTH_MM` (a
 thickness may be 0); a lens has at most
 :data:`MAX_SURFACES` surfaces. The built lens then goes through the physics checks of
@@ -17,29 +17,23 @@ inconsistencies of real lens databases with a :class:`LensWarning` instead of fa
 from __future__ import annotations
 
 import math
-import os
-import stat
-import tomllib
 import warnings
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import GlassError, LensSpecError
-from ..parsing import parse_toml
 from . import paraxial, validate
 from .coating import parse_coating
-from .glass import resolve_medium, show_value
+from .glass import show_value
+from .media import resolve_medium
 from .model import Lens, Sensor, Surface
 from .validate import LensWarning, surface_label
 
-__all__ = ["MAX_FILE_BYTES", "MAX_LENGTH_MM", "MAX_SURFACES", "MIN_LENGTH_MM", "LensWarning",
-           "bundled_lenses", "lens_from_dict", "load_lens"]
+__all__ = ["MAX_LENGTH_MM", "MAX_SURFACES", "MIN_LENGTH_MM", "LensWarning", "lens_from_dict"]
 
 DESIGN_WAVELENGTH_NM = 550.0
-MAX_FILE_BYTES = 10 * 1024 * 1024
 MAX_LENGTH_MM = 1e6
 MIN_LENGTH_MM = 1e-6
 MAX_SURFACES = 500
@@ -273,137 +267,3 @@ def lens_from_dict(data: dict, source: str = "<dict>", *, lenient: bool = False)
                 efl=float(efl), description=_text(data, "description", "", where),
                 source=source)
     return validate.check_lens(lens, source, field_derived="field_angle" not in data)
-
-
-def _library():
-    return resources.files("flaregen.lens").joinpath("library")
-
-
-def bundled_lenses() -> dict[str, str]:
-    """Names of the bundled lenses and their descriptions."""
-    out = {}
-    for entry in sorted(_library().iterdir(), key=lambda p: p.name):
-        if entry.name.endswith(".toml"):
-            data = tomllib.loads(entry.read_text("utf-8"))
-            out[entry.name[:-5]] = data.get("description", "")
-    return out
-
-
-def _read_toml(text: str, source: str, lenient: bool = False) -> Lens:
-    return lens_from_dict(parse_toml(text, source, LensSpecError), source, lenient=lenient)
-
-
-def _read_regular(fd: int, path: Path) -> bytes:
-    """Up to MAX_FILE_BYTES + 1 bytes of the open file ``fd`` if it is a regular file."""
-    info = os.fstat(fd)
-    if not stat.S_ISREG(info.st_mode):
-        raise LensSpecError(f"{path}: not a regular file (a directory, FIFO or device); a "
-                            "lens file must be a .toml or .fx file")
-    if info.st_size > MAX_FILE_BYTES:
-        raise LensSpecError(f"{path}: {info.st_size} bytes; a lens file may have at most "
-                            f"{MAX_FILE_BYTES} bytes")
-    try:
-        with os.fdopen(fd, "rb", closefd=False) as handle:
-            return handle.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise LensSpecError(f"{path}: cannot read: {exc}") from None
-
-
-def _read_bytes(path: Path) -> bytes:
-    """The bytes of a regular file of at most MAX_FILE_BYTES; LensSpecError otherwise.
-
-    Opens without blocking (a FIFO would otherwise wait for a writer) and checks the opened
-    file itself, so that a FIFO, directory or device is refused rather than read.
-    """
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
-    try:
-        fd = os.open(path, flags)
-    except FileNotFoundError:
-        names = ", ".join(bundled_lenses())
-        raise LensSpecError(f"{path}: no such file, and not a bundled lens ({names})") from None
-    except (OSError, ValueError) as exc:
-        raise LensSpecError(f"{path}: cannot read: {exc}") from None
-    try:
-        raw = _read_regular(fd, path)
-    finally:
-        os.close(fd)
-    if len(raw) > MAX_FILE_BYTES:
-        raise LensSpecError(f"{path}: more than {MAX_FILE_BYTES} bytes; too large for a lens")
-    return raw
-
-
-def _read_file(path: Path) -> str:
-    """The UTF-8 text of a lens file (see :func:`_read_bytes`); LensSpecError otherwise."""
-    raw = _read_bytes(path)
-    try:
-        return raw.decode("utf-8-sig")  # a leading byte-order mark is dropped
-    except UnicodeDecodeError as exc:
-        raise LensSpecError(f"{path}: not UTF-8 text: {exc}") from None
-
-
-def _bundled(name: str):
-    """The bundled lens file called ``name``, or None."""
-    if "/" in name or "\\" in name or "\0" in name or name.endswith((".toml", ".fx")):
-        return None
-    entry = _library().joinpath(f"{name}.toml")
-    try:
-        return entry if entry.is_file() else None
-    except (OSError, ValueError):
-        return None
-
-
-def load_lens(name_or_path: str | Path | Lens, *, lenient: bool = False) -> Lens:
-    """Load a lens: a bundled name (``flaregen lenses``), a ``.toml``, ``.fx`` or Zemax ``.zmx``
-    file, or ``DATABASE.json#NAME`` (a lens of a patent lens database).
-
-    Only a regular file of at most :data:`MAX_FILE_BYTES` (10 MiB) of UTF-8 text is read.
-    ``lenient`` is passed to :func:`lens_from_dict`: strict (the default) refuses any
-    inconsistency; lenient clamps an over-wide semi-aperture and a negative edge thickness,
-    with a :class:`LensWarning` each.
-    """
-    if isinstance(name_or_path, Lens):
-        return name_or_path
-    text_name = str(name_or_path)
-    if not text_name.strip():
-        raise LensSpecError("the lens name is empty; accepted: a bundled lens name (flaregen "
-                            "lenses), a .toml, .fx or .zmx file, or DATABASE.json#NAME")
-    bundled = _bundled(text_name)
-    if bundled is not None:
-        return _read_toml(bundled.read_text("utf-8"), f"{text_name} (bundled)", lenient)
-    path_text, sep, entry = text_name.rpartition("#")
-    if not (sep and path_text.lower().endswith(".json")):  # '#' selects a database entry only
-        path_text, entry = text_name, ""
-    path = Path(path_text)
-    suffix = path.suffix.lower()
-    if suffix == ".zmx":
-        from .zmx import parse_zmx
-        return lens_from_dict(parse_zmx(_read_bytes(path), str(path)), str(path),
-                              lenient=lenient)
-    if suffix == ".json":
-        return _from_database(path, entry, lenient)
-    text = _read_file(path)
-    if suffix == ".fx":
-        from .fx import parse_fx
-        return lens_from_dict(parse_fx(text, str(path)), str(path), lenient=lenient)
-    return _read_toml(text, str(path), lenient)
-
-
-def _from_database(path: Path, entry: str, lenient: bool) -> Lens:
-    """The lens ``entry`` (``FILE.json#NAME``; may be left out when the file holds one lens)
-    of a lens database (see :mod:`flaregen.lens.lensdb`)."""
-    from .lensdb import read_lensdb
-
-    entries = read_lensdb(path)
-    names = [e.name for e in entries]
-    if not entry:
-        if len(entries) != 1:
-            raise LensSpecError(f"{path}: a database of {len(entries)} lenses; name one as "
-                                f"{path}#NAME, one of: {', '.join(names[:20])}")
-        entry = names[0]
-    chosen = next((e for e in entries if e.name == entry), None)
-    if chosen is None:
-        raise LensSpecError(f"{path}: no lens {entry!r}; the database holds: "
-                            f"{', '.join(names[:20])}")
-    if chosen.error is not None:
-        raise LensSpecError(f"{path}#{entry}: {chosen.error}")
-    return lens_from_dict(chosen.spec, f"{path}#{entry}", lenient=lenient)

@@ -1,8 +1,12 @@
 """Angle-dependent reflectance of an interface carrying a lossless thin-film stack.
 
-Takes the indices of the two media, an optional :class:`FilmStack`, wavelengths (nm) and
-incidence cosines, all numpy-broadcast together; returns the s- and p-polarised power
-reflectances (and, from :func:`response`, the amplitude coefficients and transmittances).
+Takes the indices of the two media, an optional
+:class:`~flaregen.lens.coating.FilmStack`, wavelengths (nm) and incidence cosines, all
+numpy-broadcast together; returns the s- and p-polarised power reflectances (and, from
+:func:`response`, the amplitude coefficients and transmittances). :func:`normal_reflectance`
+is the power reflectance at normal incidence of a lens file's coating (a quarter-wave
+:class:`~flaregen.lens.coating.Coating` by the Airy formula, or a stack), bare where it is
+not between air and glass.
 
 Geometry and direction. A stack's layers are listed from the *outer* medium (the side the
 coating faces, normally air) towards the *substrate* (the glass). :func:`reflectance` takes
@@ -38,78 +42,15 @@ exit medium gives |r| = 1 and T = 0 (set exactly). Film indices are non-dispersi
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import InputError
-from .coating import Coating
+from .coating import Coating, FilmStack
 
-__all__ = ["FilmStack", "Response", "reflectance", "reflectance_from_substrate", "response",
-           "unpolarised"]
-
-
-@dataclass(frozen=True)
-class FilmStack:
-    """An immutable stack of lossless homogeneous films.
-
-    ``layers`` holds ``(index, thickness_nm)`` pairs ordered from the outer medium towards the
-    substrate. Indices must be finite and >= 1, thicknesses finite and >= 0 nm. An empty stack
-    is a bare interface.
-    """
-
-    layers: tuple[tuple[float, float], ...] = ()
-
-    def __post_init__(self):
-        try:
-            pairs = tuple((float(n), float(d)) for n, d in self.layers)
-        except (TypeError, ValueError):
-            raise InputError(
-                f"film layers must be (index, thickness_nm) pairs, got {self.layers!r}") from None
-        for k, (n, d) in enumerate(pairs):
-            if not (math.isfinite(n) and n >= 1.0):
-                raise InputError(f"film layer {k}: index must be finite and >= 1, got {n!r}")
-            if not (math.isfinite(d) and d >= 0.0):
-                raise InputError(
-                    f"film layer {k}: thickness must be finite and >= 0 nm, got {d!r}")
-        object.__setattr__(self, "layers", pairs)
-
-    @classmethod
-    def quarter_wave(cls, index: float = 1.38, design_wavelength_nm: float = 550.0) -> FilmStack:
-        """One film of optical thickness lambda0 / 4 at normal incidence: d = lambda0 / (4 n)."""
-        lam = float(design_wavelength_nm)
-        if not (math.isfinite(lam) and lam > 0.0):
-            raise InputError(f"design wavelength must be finite and > 0 nm, got {lam!r}")
-        n = float(index)
-        if not (math.isfinite(n) and n >= 1.0):
-            raise InputError(f"film index must be finite and >= 1, got {n!r}")
-        return cls(((n, lam / (4.0 * n)),))
-
-    @classmethod
-    def from_layers(cls, layers) -> FilmStack:
-        """A stack from an iterable of ``(index, thickness_nm)``, outer side first."""
-        return cls(tuple(tuple(layer) for layer in layers))
-
-    @staticmethod
-    def from_coating(coating: Coating | FilmStack | None) -> FilmStack | None:
-        """The stack of a lens-file coating: a quarter-wave
-        :class:`~flaregen.lens.coating.Coating`, a stack as it is, None (bare).
-
-        Like :func:`flaregen.lens.coating.reflectance`, a caller should apply it only between
-        air and glass.
-        """
-        if coating is None or isinstance(coating, FilmStack):
-            return coating
-        return FilmStack.quarter_wave(coating.index, coating.design_wavelength_nm)
-
-    def reversed(self) -> FilmStack:
-        """The same films listed from the substrate side."""
-        return FilmStack(self.layers[::-1])
-
-    def __len__(self) -> int:
-        return len(self.layers)
+__all__ = ["FilmStack", "Response", "normal_reflectance", "reflectance",
+           "reflectance_from_substrate", "response", "unpolarised"]
 
 
 class Response(NamedTuple):
@@ -256,3 +197,31 @@ def reflectance_from_substrate(n_outer, n_substrate, stack: FilmStack | None, wa
 def unpolarised(Rs, Rp) -> np.ndarray:
     """Reflectance (or transmittance) of unpolarised light: 0.5 (Rs + Rp)."""
     return 0.5 * (np.asarray(Rs) + np.asarray(Rp))
+
+
+def normal_reflectance(n1, n2, coating, wavelength_nm):
+    """Power reflectance at normal incidence between indices ``n1`` and ``n2``.
+
+    A coating applies only between air (n = 1) and glass; cemented (glass-glass) interfaces are
+    bare whatever the spec says.
+    """
+    n1 = np.asarray(n1, dtype=float)
+    n2 = np.asarray(n2, dtype=float)
+    bare = ((n1 - n2) / (n1 + n2)) ** 2
+    if coating is None:
+        return bare
+    outer = np.minimum(n1, n2)
+    glass = np.maximum(n1, n2)
+    if not isinstance(coating, Coating):  # a film stack: thin-film optics at cos = 1
+        rs, _ = reflectance(outer, glass, coating, wavelength_nm, 1.0)
+        return np.where(np.isclose(outer, 1.0), rs, bare)
+    nc = coating.index
+    r01 = (outer - nc) / (outer + nc)
+    r12 = (nc - glass) / (nc + glass)
+    delta = 2.0 * np.pi * nc * (coating.design_wavelength_nm / (4.0 * nc)) / np.asarray(
+        wavelength_nm, dtype=float)
+    phase = np.exp(-2j * delta)
+    r = (r01 + r12 * phase) / (1.0 + r01 * r12 * phase)
+    coated = np.abs(r) ** 2
+    is_air_glass = np.isclose(outer, 1.0)
+    return np.where(is_air_glass, coated, bare)

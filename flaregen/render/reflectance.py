@@ -9,7 +9,7 @@ of the path (its refractions, at normal incidence).
 Physics: :mod:`flaregen.lens.thinfilm` (Abelès' recursion, s and p). An air-glass surface
 carries its coating's film stack (the layers face the air; light from inside the glass meets
 them in reverse); a glass-glass (cemented) interface is bare, as at normal incidence
-(:func:`flaregen.lens.coating.reflectance`), so at cos = 1 the table equals today's
+(:func:`flaregen.lens.thinfilm.normal_reflectance`), so at cos = 1 the table equals today's
 normal-incidence factor. Linear interpolation in the cosine over 4097 samples is within
 4e-6 of the exact reflectance where R < 0.1 and within 1 % on the steep rise to total
 internal reflection (light from the glass near its critical angle; tests/test_fresnel_angle.py).

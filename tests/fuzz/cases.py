@@ -218,7 +218,7 @@ def _lens(case: Case, path: Path) -> str:
 
 
 def _lensdb(case: Case, path: Path) -> str:
-    from flaregen.lens.lensdb import read_lensdb
+    from flaregen.lens.formats.lensdb import read_lensdb
 
     verdict = _judge_cli(*_cli(["lenses", "--db", str(path)]))
     if verdict:

@@ -1,12 +1,13 @@
 """Writers of lens prescriptions: flaregen's TOML lens format and a minimal sequential .zmx.
 
-- :func:`spec_to_toml` takes a lens spec dictionary (what :func:`~flaregen.lens.spec.lens_from_dict`
-  accepts, e.g. from :func:`~flaregen.lens.zmx.parse_zmx`) and returns TOML text that reads back
+- :func:`spec_to_toml` takes a lens spec dictionary (what
+  :func:`~flaregen.lens.spec.lens_from_dict` accepts, e.g. from
+  :func:`~flaregen.lens.formats.zmx.parse_zmx`) and returns TOML text that reads back
   (``tomllib`` + ``lens_from_dict``) to the same :class:`~flaregen.lens.model.Lens`.
 - :func:`zmx_to_toml` is ``flaregen convert``: a .zmx file's bytes in, validated TOML out.
 - :func:`lens_to_spec` turns a validated :class:`Lens` back into such a dictionary.
 - :func:`lens_to_zmx` writes a :class:`Lens` as a sequential Zemax file (UTF-8 text) that
-  :func:`~flaregen.lens.zmx.parse_zmx` reads back to the same radii, thicknesses,
+  :func:`~flaregen.lens.formats.zmx.parse_zmx` reads back to the same radii, thicknesses,
   semi-apertures (fixed DIAMs), media and entrance radius (ENPD).
 
 Floats are written with ``repr`` (shortest round-tripping form), lengths in mm.
@@ -18,11 +19,11 @@ import json
 import math
 from typing import Any
 
-from ..errors import LensSpecError
-from .coating import Coating
-from .glass import CauchyGlass, ConstantMedium, Medium, SellmeierGlass, catalogue
-from .model import Lens
-from .spec import lens_from_dict
+from ...errors import LensSpecError
+from ..coating import Coating
+from ..glass import CauchyGlass, ConstantMedium, Medium, SellmeierGlass, catalogue
+from ..model import Lens
+from ..spec import lens_from_dict
 from .zmx import entrance_pupil_z, parse_zmx
 
 __all__ = ["lens_to_spec", "lens_to_zmx", "spec_to_toml", "zmx_to_toml"]

@@ -1,7 +1,8 @@
 """Reader of sequential Zemax OpticStudio ``.zmx`` lens files.
 
 Takes the file's bytes (or text) and returns the lens spec dictionary that
-:func:`flaregen.lens.spec.lens_from_dict` validates, like :func:`flaregen.lens.fx.parse_fx`.
+:func:`flaregen.lens.spec.lens_from_dict` validates, like
+:func:`flaregen.lens.formats.fx.parse_fx`.
 Lengths come out in millimetres. Every refusal raises :class:`~flaregen.errors.LensSpecError`
 naming the file, the surface (Zemax numbering: 0 is the object, the last is the image) and the
 operand.
@@ -41,11 +42,12 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
-from ..errors import GlassError, LensSpecError
-from . import paraxial
-from .glass import ConstantMedium, Medium, resolve_medium
-from .model import Sensor
-from .vendor import match_glass
+from ...errors import GlassError, LensSpecError
+from .. import paraxial
+from ..glass import ConstantMedium, Medium
+from ..media import resolve_medium
+from ..model import Sensor
+from ..vendor import match_glass
 
 __all__ = ["DIAM_MARGIN", "ZmxWarning", "decode_zmx", "entrance_pupil_z", "parse_zmx",
            "pupil_to_vertex_radius", "solve_semi_apertures"]

@@ -38,11 +38,12 @@ import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from ..errors import GlassError, LensSpecError
-from ..parsing import parse_json
-from .glass import ConstantMedium
-from .spec import lens_from_dict
-from .vendor import match_glass
+from ...errors import GlassError, LensSpecError
+from ...parsing import parse_json
+from ..glass import ConstantMedium
+from ..spec import lens_from_dict
+from ..vendor import match_glass
+from .files import read_text
 
 __all__ = ["LensDbEntry", "LensDbWarning", "read_lensdb"]
 
@@ -177,12 +178,10 @@ def _spec(key: str, lens: Any, source: str, focal_length: float | None) -> dict:
 
 
 def _load(path_or_text: str | Path) -> tuple[Any, str]:
-    from .spec import _read_file
-
     text = str(path_or_text)
     if isinstance(path_or_text, Path) or not text.lstrip("\ufeff \t\r\n").startswith(("{", "[")):
         path = Path(path_or_text)
-        text, source = _read_file(path), str(path)
+        text, source = read_text(path), str(path)
     else:
         source = "<lensdb>"
     return parse_json(text, source, LensSpecError), source

@@ -25,8 +25,8 @@ from __future__ import annotations
 import math
 import warnings
 
-from ..errors import LensSpecError
-from .glass import ND_RANGE, VD_RANGE, CauchyGlass, ConstantMedium, catalogue
+from ...errors import LensSpecError
+from ..glass import ND_RANGE, VD_RANGE, CauchyGlass, ConstantMedium, catalogue
 
 __all__ = ["FxWarning", "parse_fx"]
 
