@@ -13,11 +13,11 @@ from flaregen.cli import main
 from flaregen.codegen import generate
 from flaregen.codegen.emit import PIECE_CHUNK
 from flaregen.domain import on_sensor
-from flaregen.errormap import error_stats, seam_steps_px, sensor_errors_px
 from flaregen.errors import OptionError
-from flaregen.fitdata import heldout, light_direction
-from flaregen.passes.piecewise_fit import fit_piecewise, refit_partition
-from flaregen.perlight import per_light_kernels, per_light_system
+from flaregen.fitting.errormap import error_stats, seam_steps_px, sensor_errors_px
+from flaregen.fitting.fitdata import heldout, light_direction
+from flaregen.fitting.perlight import per_light_kernels, per_light_system
+from flaregen.fitting.piecewise import fit_piecewise, refit_partition
 from flaregen.poly.piecewise import PiecewiseSystem
 from flaregen.render.compare import compare_images
 from flaregen.render.scene import PointLight

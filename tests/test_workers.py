@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from flaregen.errors import OptionError
+from flaregen.fitting.perlight import per_light_kernels
 from flaregen.kernels import kernel_name
-from flaregen.perlight import per_light_kernels
 from flaregen.workers import ordered_map, worker_count
 
 

@@ -1,7 +1,7 @@
 """Benchmark: per path the cheapest kernel within a target, timed as compiled kernels in one run.
 
 Takes a lens, a point light, paths and a target (px); for every path builds the cost model's
-candidates (:mod:`flaregen.costmodel`), picks the cheapest within the target, and times, in
+candidates (:mod:`flaregen.fitting.costmodel`), picks the cheapest within the target, and times, in
 one build and one run, the chosen kernel of every path next to the path's best single
 polynomial over the whole domain (the refit of the highest degree tried) on the path's
 held-out rays at the light's direction: Horner batch kernels, float32, one thread, median of
@@ -23,8 +23,8 @@ import numpy as np
 
 from ..build import build
 from ..codegen import generate
-from ..costmodel import Candidate, candidates, cheapest
-from ..fitdata import heldout
+from ..fitting.costmodel import Candidate, candidates, cheapest
+from ..fitting.fitdata import heldout
 from ..lens import load_lens
 from ..path import path_label, path_name
 from .machine import write_json
@@ -122,11 +122,11 @@ def hard_bench(lens, light, paths, target_px: float = 0.1, single_degrees=(9,),
     of its pieces alone as a plain kernel on the same rays in scan order), the
     per-light single polynomial of the lowest degree within the target, and the refit single
     polynomials over the whole domain; ns/ray next to held-out max and p99.9."""
-    from ..errormap import error_stats, sensor_errors_px
-    from ..fitdata import light_direction
-    from ..passes.piecewise_fit import fit_piecewise
+    from ..fitting.errormap import error_stats, sensor_errors_px
+    from ..fitting.fitdata import light_direction
+    from ..fitting.perlight import DEGREES
+    from ..fitting.piecewise import fit_piecewise
     from ..passes.refit import refit
-    from ..perlight import DEGREES
     from ..poly.transfer import ghost_system
 
     d = light_direction(lens, light)

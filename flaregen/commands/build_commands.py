@@ -23,7 +23,7 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
                      progress: bool = False) -> GeneratedSources:
     """Systems of a lens by the kernel options, generated (and written to ``out`` if given);
     with ``per_light`` (field angles in degrees) the per-light kernels of that light, with
-    ``piecewise`` pieces over positions and directions (:mod:`flaregen.perlight`), both
+    ``piecewise`` pieces over positions and directions (:mod:`flaregen.fitting.perlight`), both
     fitted to ``target_px``."""
     lens = kernel_lens(load_lens(lens_name), values["focus"])
     if per_light is not None or piecewise:
@@ -36,9 +36,9 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
 
 
 def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: bool) -> dict:
-    from ..fitdata import light_direction
+    from ..fitting.fitdata import light_direction
+    from ..fitting.perlight import check_fitted_options, per_light_kernels, piecewise_kernels
     from ..kernels import lens_paths, render_wavelengths
-    from ..perlight import check_fitted_options, per_light_kernels, piecewise_kernels
 
     check_fitted_options("--per-light" if per_light is not None else "--piecewise",
                          values["layout"], values["prune"], values["refit"])

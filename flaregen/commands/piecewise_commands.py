@@ -2,9 +2,9 @@
 
 Per path and degree: the pieces the splitter needed for ``--target-px``, terms per piece (what
 one ray evaluates), the inputs it split, fit seconds, and the max and p99.9 error on the fixed
-held-out rays (:func:`flaregen.fitdata.heldout`: 100 000 clipped landing rays over the whole
+held-out rays (:func:`flaregen.fitting.fitdata.heldout`: 100 000 clipped landing rays over the whole
 domain, or over the pupil at the light's direction), measured against the exact tracer.
-``--map`` adds where the error of the fit sits (:func:`flaregen.errormap.error_map`).
+``--map`` adds where the error of the fit sits (:func:`flaregen.fitting.errormap.error_map`).
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from ..errormap import error_map, error_stats, sensor_errors_px
-from ..fitdata import heldout, light_direction
+from ..fitting.errormap import error_map, error_stats, sensor_errors_px
+from ..fitting.fitdata import heldout, light_direction
+from ..fitting.piecewise import fit_piecewise
 from ..options import parse_float_list
-from ..passes.piecewise_fit import fit_piecewise
 from ..path import path_label
 from ..progress import Progress
 from ..settings import OPTIONS, add_options

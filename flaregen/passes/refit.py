@@ -31,7 +31,7 @@ MIN_SAMPLES_PER_TERM = 10
 SPECTRAL_DEGREE = 6  # Chebyshev degree in wavelength of a joint refit's coefficients
 
 
-def _targets(system: PolySystem, data) -> list[np.ndarray]:
+def exact_targets(system: PolySystem, data) -> list[np.ndarray]:
     """The exact values of each output (by its role) on the landing rays."""
     columns = {Role.X: 0, Role.Y: 1, Role.DX: 2, Role.DY: 3}
     out = []
@@ -106,7 +106,7 @@ def refit(system: PolySystem, lens=None, ghost="auto", wavelength_nm="auto",
     offsets, scales = _normalisation(system, lens)
     u = (data.inputs[:, :system.n_inputs] - np.array(offsets)) / np.array(scales)
     powers = power_table(u, system.degree)
-    coefs, residuals = _solve(system, powers, _targets(system, data), lambda m, rows: m)
+    coefs, residuals = _solve(system, powers, exact_targets(system, data), lambda m, rows: m)
     return system.with_terms(
         system.exponents, coefs, f"refit:{data.count}", input_offset=offsets,
         input_scale=scales,
@@ -242,7 +242,7 @@ def refit_wavelengths(systems: list[PolySystem], lens=None, samples: int = 40000
         return (m[:, :, None] * cheb[rows, None, :]).reshape(len(m), -1)
 
     solutions, residuals = _solve(first, power_table(u, first.degree),
-                                  _targets(first, data), expand)
+                                  exact_targets(first, data), expand)
     out = []
     for system, w in zip(systems, wls, strict=True):
         at = _chebyshev(t_of([w]), order)[0]

@@ -30,6 +30,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import OptionError
+from ..fitting.perlight import fitted_route
 from ..ghosts import path_transmission
 from ..kernels import (
     kernel_name,
@@ -46,7 +47,6 @@ from ..lens.identity import optical_key
 from ..lens.model import Lens
 from ..outputs import OutputSpec, Role, render_outputs
 from ..path import path_events
-from ..perlight import fitted_route
 from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
@@ -208,14 +208,14 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
     """The kernel module of this render, looked up by the lens's optical content (a renamed,
     re-described or re-coated lens hits the cache) and the kernel choices (angle-dependent
     coatings add the incidence cosines of the ghosts' reflections; with ``per_light``, the
-    light's direction: :mod:`flaregen.perlight`). An exact render gets a module without
+    light's direction: :mod:`flaregen.fitting.perlight`). An exact render gets a module without
     kernels: the exact tracer serves every job, so nothing is derived or compiled."""
     from ..build import build_recipe, no_kernels
 
     if settings.exact:
         return no_kernels()
     from ..codegen import generate
-    from ..perlight import fitted_recipe
+    from ..fitting.perlight import fitted_recipe
 
     ghosts = [p for p in paths if p is not None]
     recipe = {"optics": optical_key(lens), "degree": settings.degree,
@@ -237,12 +237,12 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
 
         wls = render_wavelengths(settings.wavelengths)
         if route == "per-light":
-            from ..perlight import per_light_kernels
+            from ..fitting.perlight import per_light_kernels
             systems = per_light_kernels(lens, emitters.directions[0], paths, wls,
                                         settings.target_px, jacobian, report=fitted,
                                         incidence=incidence, on_path=ready)
         elif route == "pieces":
-            from ..perlight import piecewise_kernels
+            from ..fitting.perlight import piecewise_kernels
             systems = piecewise_kernels(lens, paths, wls, settings.target_px, jacobian,
                                         report=fitted, incidence=incidence, on_path=ready)
         else:

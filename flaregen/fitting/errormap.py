@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lens.model import Lens
-from .path import path_events
+from ..lens.model import Lens
+from ..path import path_events
 
 __all__ = ["ErrorMap", "ErrorStats", "error_map", "error_stats", "seam_steps_px",
            "sensor_errors_px"]

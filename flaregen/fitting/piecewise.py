@@ -40,12 +40,12 @@ import numpy as np
 
 from ..domain import LandingSamples
 from ..errors import FitError, InputError
-from ..fitdata import box_samples, raw_scales
 from ..lens.model import Lens
 from ..outputs import OutputSpec, Role
+from ..passes.refit import exact_targets
 from ..poly.piecewise import PiecewiseSystem
 from ..poly.system import PolySystem, SystemInfo, monomial_values, power_table
-from .refit import _targets
+from .fitdata import box_samples, raw_scales
 
 __all__ = ["FitLog", "fit_per_light", "fit_piecewise", "full_basis", "refit_partition"]
 
@@ -168,7 +168,7 @@ class _Fitter:
         a = monomial_values(power_table(u, int(self.exps.sum(axis=1).max())), self.exps)
         norms = np.linalg.norm(a, axis=0)
         norms[norms == 0.0] = 1.0
-        targets = np.column_stack(_targets(self.template, data))
+        targets = np.column_stack(exact_targets(self.template, data))
         coefs = _least_squares(a / norms, targets, self.lawson, self.xy, self.normal)
         coefs /= norms[:, None]
         return self.template.with_terms((self.exps,) * len(self.outputs), tuple(coefs.T),

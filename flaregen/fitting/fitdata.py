@@ -22,10 +22,10 @@ import math
 
 import numpy as np
 
-from .domain import LandingSamples, on_sensor
-from .lens.model import Lens
-from .path import reflections_of
-from .trace import trace
+from ..domain import LandingSamples, on_sensor
+from ..lens.model import Lens
+from ..path import reflections_of
+from ..trace import trace
 
 __all__ = ["HELDOUT_RAYS", "HELDOUT_SEED", "box_samples", "heldout", "light_direction",
            "normalised", "raw_scales"]

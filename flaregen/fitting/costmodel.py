@@ -20,13 +20,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from .codegen import lower
+from ..codegen import lower
+from ..lens.model import Lens
+from ..passes.refit import refit
+from ..poly.transfer import ghost_system
 from .errormap import error_stats, sensor_errors_px
 from .fitdata import heldout, light_direction
-from .lens.model import Lens
-from .passes.piecewise_fit import fit_piecewise
-from .passes.refit import refit
-from .poly.transfer import ghost_system
+from .piecewise import fit_piecewise
 
 __all__ = ["PIECE_RUN_FLOPS", "Candidate", "candidates", "cheapest", "flops_per_ray"]
 

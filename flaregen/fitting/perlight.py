@@ -31,18 +31,20 @@ import warnings
 
 import numpy as np
 
+from ..errors import FitError, FitWarning, OptionError
+from ..kernels import kernel_name
+from ..lens.model import Lens
+from ..outputs import render_outputs
+from ..path import path_events, path_label, reflection_events
+from ..poly.jacobian import with_jacobian
+from ..poly.piecewise import PiecewiseSystem
+from ..poly.system import PolySystem
+from ..vignetting import clipping_events
+from ..workers import ordered_map
+from .costmodel import PIECE_RUN_FLOPS, flops_per_ray
 from .errormap import sensor_errors_px
-from .errors import FitError, FitWarning
 from .fitdata import box_samples
-from .kernels import kernel_name
-from .lens.model import Lens
-from .outputs import render_outputs
-from .passes.piecewise_fit import fit_piecewise, refit_partition
-from .path import path_events, path_label, reflection_events
-from .poly.jacobian import with_jacobian
-from .poly.piecewise import PiecewiseSystem
-from .poly.system import PolySystem
-from .vignetting import clipping_events
+from .piecewise import fit_piecewise, refit_partition
 
 __all__ = ["DEGREES", "GENERAL_DEGREES", "GENERAL_MAX_PIECES", "PIECE_DEGREE",
            "check_fitted_options", "fitted_recipe", "per_light_kernels", "per_light_system",
@@ -71,8 +73,6 @@ def _as_kernel(system: PiecewiseSystem):
 def check_fitted_options(flag: str, layout: str, prune, refit: bool) -> None:
     """Fitted kernels are fitted per wavelength, neither pruned nor refitted: refuse the
     options that say otherwise, naming ``flag``."""
-    from .errors import OptionError
-
     if layout != "baked":
         raise OptionError(f"{flag} kernels are fitted per wavelength; drop --layout {layout}")
     if prune or refit:
@@ -97,8 +97,6 @@ def _choose(lens: Lens, path, direction_raw, wavelength_nm: float, target_px: fl
     :data:`PIECE_DEGREE` that meet the target, with its :data:`SAFETY` margin, on validation
     rays (the max over a few thousand rays underestimates the max over more). A single
     polynomial comes as one piece, so that its box serves the other wavelengths."""
-    from .costmodel import PIECE_RUN_FLOPS, flops_per_ray
-
     d = np.asarray(direction_raw, float)[:2] / lens.field_sine
     options, tried = [], {}
     for degree in (g for g in DEGREES if g >= lowest):
@@ -228,8 +226,6 @@ def _general_choice(lens: Lens, path, wavelength_nm: float, target_px: float, ou
     """Pieces over the whole domain at each of ``degrees`` in turn (stopping at one piece
     within the target): the fewest FP operations per ray among those within the target,
     else the most accurate; with its validation max."""
-    from .costmodel import flops_per_ray
-
     found = []
     for degree in degrees:
         system, log = fit_piecewise(lens, path, wavelength_nm, degree, target_px,
@@ -247,8 +243,6 @@ def _fitted(paths: list, n_wavelengths: int, job_fn, jobs: list, jacobian: bool,
             on_path, workers) -> dict:
     """Every path's kernels by ``job_fn(job)`` (one system per wavelength and a warning or
     None), fitted in worker processes, named in path order."""
-    from .workers import ordered_map
-
     systems: dict = {}
     found = ordered_map(job_fn, jobs, workers, "per-path fit")
     for i, (path, (path_systems, note)) in enumerate(zip(paths, found, strict=True)):
@@ -280,8 +274,6 @@ def fitted_recipe(settings, emitters) -> dict:
     """What a render's fitted kernels add to their cache key: the light's direction and the
     target for per-light kernels, the target and limits for pieces (nothing for neither);
     refuses what fitted kernels cannot serve."""
-    from .errors import OptionError
-
     route = fitted_route(settings, emitters)
     if route is None:
         return {}
