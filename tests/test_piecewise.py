@@ -226,6 +226,7 @@ def test_per_light_kernels_meet_the_target_at_every_wavelength(double_gauss):
         assert error_stats(err).max_px <= 0.1, wl
 
 
+@pytest.mark.slow
 def test_a_wavelength_where_too_few_rays_land_keeps_the_fitted_pieces(double_gauss,
                                                                      per_light_fits):
     """Refitting pieces where no ray of the light lands (a direction far outside the field)
