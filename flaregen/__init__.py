@@ -18,7 +18,7 @@ from .kernels import lens_kernels
 from .lens import Lens, glass_index, load_lens
 from .passes import apply_passes, bake, prune, refit
 from .poly import PolySystem, ghost_system
-from .render import PointLight, RenderSettings, render, render_scene
+from .render import PointLight, RenderSettings, Session, render, render_scene
 from .sequence import Shot, render_sequence
 from .trace import TraceResult, trace
 
@@ -31,6 +31,7 @@ __all__ = [
     "PointLight",
     "PolySystem",
     "RenderSettings",
+    "Session",
     "Shot",
     "TraceResult",
     "__version__",

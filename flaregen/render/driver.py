@@ -68,8 +68,9 @@ from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
 from .texture import iris_texture
 
-__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "render",
-           "render_scene", "run_native"]
+__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "RenderSetup", "assemble",
+           "finish_pass", "light_plan", "prepare_render", "prepare_setup", "render",
+           "render_paths", "render_scene", "run_native", "scene_lenses"]
 
 
 def _default(name: str):
@@ -381,10 +382,12 @@ STARBURST_SIZE = 511
 
 
 def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: RenderPlan,
-                   settings: RenderSettings) -> None:
+                   settings: RenderSettings, bursts: dict | None = None) -> None:
     """Add each point light's starburst (the iris's Fraunhofer pattern, a ``starburst``
     fraction of the light's power) at the light's primary image, found by the exact chief
-    ray (from the centre of the entrance plane, at 550 nm). Image sources get none."""
+    ray (from the centre of the entrance plane, at 550 nm). Image sources get none.
+    ``bursts``: a cache of patterns per iris and spectrum shape (a pattern is linear in the
+    light's spectrum), kept by the caller across renders."""
     if not np.all(emitters.jitter == 0):
         return
     g = plan.grid
@@ -394,12 +397,28 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
         if not np.all(np.isfinite(chief[:2])):
             continue
-        burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens),
-                          abs(lens.efl), g.pixel_mm, wls, plan.rgb,
-                          plan.spectra[e] * emitters.cos_in[e], settings.starburst,
-                          rotation_deg=settings.iris_rotation_deg, texture=plan.texture)
+        spectrum = plan.spectra[e] * emitters.cos_in[e]
+        burst = _burst(lens, plan, settings, wls, spectrum, bursts)
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
         place(image, burst.astype(np.float32), x, y)
+
+
+def _burst(lens: Lens, plan: RenderPlan, settings: RenderSettings, wls: np.ndarray,
+           spectrum: np.ndarray, bursts: dict | None) -> np.ndarray:
+    """One light's starburst; with ``bursts``, computed once per iris and spectrum shape."""
+    args = (STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens), abs(lens.efl),
+            plan.grid.pixel_mm, wls, plan.rgb)
+    options = {"rotation_deg": settings.iris_rotation_deg, "texture": plan.texture}
+    norm = float(np.abs(spectrum).sum())
+    if bursts is None or not norm > 0.0:
+        return starburst(*args, spectrum, settings.starburst, **options)
+    shape = spectrum / norm
+    texture = None if plan.texture is None else plan.texture.tobytes()
+    key = (args[1:5], settings.starburst, settings.iris_rotation_deg, texture,
+           plan.rgb.tobytes(), np.round(shape, 12).tobytes())
+    if key not in bursts:
+        bursts[key] = starburst(*args, shape, settings.starburst, **options).astype(np.float32)
+    return bursts[key] * np.float32(norm)
 
 
 def _settings(settings: RenderSettings | None, options: dict) -> RenderSettings:
@@ -463,23 +482,49 @@ class PreparedRender:
     source_text: str
 
 
-def prepare_render(lens, source=None, settings: RenderSettings | None = None,
-                   progress: bool = False, lenient: bool = False, module=None,
-                   **options) -> PreparedRender:
-    """The stages up to the native call (see the module docstring); the plan is checked.
-    ``module``: an already built kernel module of this lens and these settings (e.g. one
-    shipped to a worker) instead of looking it up or building it."""
-    settings = _settings(settings, options)
+@dataclass(frozen=True, eq=False)
+class RenderSetup:
+    """The part of a render that its lights do not change (for point lights): the lens
+    (coated, stopped), its kernel module, paths, layers, jobs (with their reflectance tables)
+    and the iris texture. :func:`light_plan` adds the lights."""
+
+    lens: Lens
+    settings: RenderSettings
+    module: object
+    paths: list
+    layer_names: list[str]
+    jobs: np.ndarray
+    method: str
+    tables: ReflectanceTables | None
+    texture: np.ndarray | None
+    full_aperture: float
+
+
+def scene_lenses(lens, settings: RenderSettings,
+                 lenient: bool = False) -> tuple[Lens, Lens, float]:
+    """The lens as the render sees it (coated as ``settings.coating`` says, focused, stopped
+    to ``settings.fstop``), the lens its kernels are built for (full aperture), and the
+    entrance radius of the lens file's full aperture (a light's power enters that disc)."""
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
-    full_aperture = lens.entrance_radius
     optics = kernel_lens(lens, settings.focus)  # the kernels serve every f-number
-    lens = optics if settings.fstop is None else with_fstop(optics, settings.fstop)
-    wls = render_wavelengths(settings.wavelengths)
+    stopped = optics if settings.fstop is None else with_fstop(optics, settings.fstop)
+    return stopped, optics, lens.entrance_radius
+
+
+def render_paths(lens: Lens, settings: RenderSettings) -> list:
+    """The paths a render draws (None: the primary path); refuses an empty set."""
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
                        settings.select)
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
-    emitters, source_text = _emitters(lens, source, settings)
+    return paths
+
+
+def prepare_setup(lens: Lens, optics: Lens, full_aperture: float, paths: list,
+                  settings: RenderSettings, emitters: Emitters, progress: bool = False,
+                  module=None) -> RenderSetup:
+    """The light-independent stages (kernel module, layers, reflectance tables, jobs) for
+    ``emitters`` (their kind chooses the methods and, per-light, the kernels)."""
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
     module = module if module is not None else _module(optics, settings, paths, jacobian,
@@ -491,17 +536,43 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
         kept = [i for i, p in enumerate(paths) if kernel_name(p, 0) in have]
         paths, layer_of = [paths[i] for i in kept], [layer_of[i] for i in kept]
         methods = _methods(settings, emitters, paths)
+    wls = render_wavelengths(settings.wavelengths)
     tables = reflectance_tables(lens, paths, wls) if settings.fresnel == "angle" else None
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
     method = methods[0] if len(set(methods)) == 1 else "mixed"
-    plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method,
-                 full_aperture)
-    plan = replace(plan, reflectance=None if tables is None else tables.table,
-                   texture=iris_texture(settings.iris_texture, settings.dust, settings.seed))
-    plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
-    return PreparedRender(lens, settings, module, plan, paths, names, emitters, source,
-                          source_text)
+    return RenderSetup(lens, settings, module, paths, names, jobs, method, tables,
+                       iris_texture(settings.iris_texture, settings.dust, settings.seed),
+                       full_aperture)
+
+
+def light_plan(setup: RenderSetup, emitters: Emitters, check_jobs: bool = True) -> RenderPlan:
+    """The checked plan of ``setup`` lit by ``emitters`` (``check_jobs=False``: the setup's
+    jobs and tables are not checked again, as a session does after its first frame)."""
+    s = setup
+    wls = render_wavelengths(s.settings.wavelengths)
+    plan = _plan(s.lens, s.settings, emitters, s.jobs, wls, len(s.paths), len(s.layer_names),
+                 s.method, s.full_aperture)
+    plan = replace(plan, reflectance=None if s.tables is None else s.tables.table,
+                   texture=s.texture)
+    plan.check([(k.n_inputs, k.n_outputs) for k in s.module.kernels], jobs=check_jobs)
+    return plan
+
+
+def prepare_render(lens, source=None, settings: RenderSettings | None = None,
+                   progress: bool = False, lenient: bool = False, module=None,
+                   **options) -> PreparedRender:
+    """The stages up to the native call (see the module docstring); the plan is checked.
+    ``module``: an already built kernel module of this lens and these settings (e.g. one
+    shipped to a worker) instead of looking it up or building it."""
+    settings = _settings(settings, options)
+    lens, optics, full_aperture = scene_lenses(lens, settings, lenient)
+    paths = render_paths(lens, settings)
+    emitters, source_text = _emitters(lens, source, settings)
+    setup = prepare_setup(lens, optics, full_aperture, paths, settings, emitters, progress,
+                          module)
+    return PreparedRender(lens, settings, setup.module, light_plan(setup, emitters),
+                          setup.paths, setup.layer_names, emitters, source, source_text)
 
 
 def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
@@ -546,9 +617,24 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
         t1 = time.perf_counter()
         layers, raw = run_native(p, progress=progress)
         t_setup, t_native = t_setup + t1 - t0, t_native + time.perf_counter() - t1
-        if settings.starburst > 0 and not settings.ghosts_only:
-            add_starbursts(layers[0], p.lens, p.emitters, p.plan, settings)
-        passes.append((p, layers, _stats(raw, p.plan.jobs, p.paths, {})))
+        passes.append(finish_pass(p, layers, raw))
+    return assemble(passes, settings, {"setup_seconds": t_setup, "native_seconds": t_native},
+                    t_start)
+
+
+def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict,
+                bursts: dict | None = None) -> tuple:
+    """One pass's layers with its starbursts added (``bursts``: a cache, see
+    :func:`add_starbursts`) and its statistics: an item of :func:`assemble`'s ``passes``."""
+    if p.settings.starburst > 0 and not p.settings.ghosts_only:
+        add_starbursts(layers[0], p.lens, p.emitters, p.plan, p.settings, bursts)
+    return p, layers, _stats(raw, p.plan.jobs, p.paths, {})
+
+
+def assemble(passes: list[tuple], settings: RenderSettings, times: dict,
+             t_start: float) -> RenderResult:
+    """The result of a render's passes: their layers summed (and gamut-fixed), the image,
+    statistics (with ``times`` and the wall time since ``t_start``) and metadata."""
     p = passes[0][0]
     layers = [sum(layer) for layer in zip(*(q[1] for q in passes), strict=True)]
     if settings.gamut_fix:
@@ -558,8 +644,7 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     for layer in layers[1:]:
         image += layer
     ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
-    times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup,
-             "native_seconds": t_native}
+    times = {"wall_seconds": time.perf_counter() - t_start, **times}
     stats = {**_merged_stats([q[2] for q in passes]), **times}
     wls = render_wavelengths(settings.wavelengths)
     paths = list(dict.fromkeys(path for q in passes for path in q[0].paths))

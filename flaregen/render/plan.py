@@ -161,9 +161,10 @@ class RenderPlan:
                 "cells_per_unit": self.cells_per_unit, "n_layers": self.n_layers,
                 "n_paths": self.n_paths, "n_lambda": self.n_lambda}
 
-    def check(self, kernel_shapes) -> RenderPlan:
+    def check(self, kernel_shapes, jobs: bool = True) -> RenderPlan:
         """Check every field and index; ``kernel_shapes[i]`` is (inputs, outputs) of kernel
-        i of the module. Returns self; raises OptionError naming the first bad field."""
+        i of the module (``jobs=False``: not the jobs and tables, already checked in an
+        equal plan). Returns self; raises OptionError naming the first bad field."""
         g = self.grid
         _require(_is_int(g.width) and 1 <= g.width <= 16384, "grid.width must be 1..16384")
         _require(_is_int(g.height) and 1 <= g.height <= 16384, "grid.height must be 1..16384")
@@ -204,8 +205,9 @@ class RenderPlan:
         _require(_is_int(self.n_paths) and 0 <= self.n_paths <= len(self.jobs),
                  "n_paths must be 0..the number of jobs (every path has a job)")
         self._check_arrays()
-        self._check_tables()
-        self._check_jobs(kernel_shapes)
+        if jobs:
+            self._check_tables()
+            self._check_jobs(kernel_shapes)
         return self
 
     @property
