@@ -3,11 +3,14 @@
 // double precision, where millions of samples meet one pixel, so energy does not drift with
 // the sample count; the raster method, which adds a few triangles per pixel and job, in
 // single precision, which halves its memory traffic. Every write is bounds-checked: what
-// falls outside the image is counted, never written. (A per-job mono buffer folded into RGB
-// was measured slower: a wide ghost's fold touches the whole frame once per job, more than
-// its samples do.) Plain C++.
+// falls outside the image is counted, never written. (A per-job mono buffer over the whole
+// frame folded into RGB was measured slower for the splat method: a wide ghost's fold
+// touches the whole frame once per job, more than its samples do.) The raster method
+// accumulates a job into a mono tile over the bounding box of its triangles (contiguous
+// float spans, one add per pixel), folded into the RGB layer once per job. Plain C++.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -58,6 +61,93 @@ public:
 private:
     int w_ = 0, h_ = 0;
     std::vector<T> data_;
+};
+
+// A float RGB image as three planes (row-major each), so that folds are contiguous loops.
+class PlanarImage {
+public:
+    void reset(int width, int height) {
+        w_ = width;
+        h_ = height;
+        data_.assign(size_t(w_) * h_ * 3, 0.0f);
+    }
+    bool empty() const { return data_.empty(); }
+    size_t pixels() const { return size_t(w_) * h_; }
+    // Row y of channel c.
+    float* row(int c, int y) { return data_.data() + (size_t(c) * h_ + y) * w_; }
+    const float* plane(int c) const { return data_.data() + size_t(c) * h_ * w_; }
+
+private:
+    int w_ = 0, h_ = 0;
+    std::vector<float> data_;
+};
+
+// A job's mono accumulation over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H image.
+class MonoTile {
+public:
+    // Cover the pixels of the image (W x H) within the box, zeroed; false if none.
+    bool reset(double lo_x, double hi_x, double lo_y, double hi_y, int W, int H) {
+        W_ = W;
+        H_ = H;
+        if (!(lo_x <= hi_x && lo_y <= hi_y)) return false;
+        const double xa = std::max(0.0, std::floor(lo_x) - 2.0);
+        const double xb = std::min(W - 1.0, std::ceil(hi_x) + 2.0);
+        const double ya = std::max(0.0, std::floor(lo_y) - 2.0);
+        const double yb = std::min(H - 1.0, std::ceil(hi_y) + 2.0);
+        if (xa > xb || ya > yb) return false;
+        x0_ = int(xa);
+        y0_ = int(ya);
+        w_ = int(xb) - x0_ + 1;
+        h_ = int(yb) - y0_ + 1;
+        data_.assign(size_t(w_) * h_, 0.0f);
+        return true;
+    }
+    int x0() const { return x0_; }
+    int x1() const { return x0_ + w_ - 1; }
+    int y0() const { return y0_; }
+    int y1() const { return y0_ + h_ - 1; }
+    // Row y's values, indexed by x - x0().
+    float* row(int y) { return data_.data() + size_t(y - y0_) * w_; }
+
+    // Bilinear splat as RgbImage::splat (pixel centres at integer + 0.5): the parts outside
+    // the image are dropped and counted; the tile covers every pixel of the image near it.
+    void splat(double fx, double fy, double v, long* outside) {
+        const double gx = fx - 0.5, gy = fy - 0.5;
+        if (!(std::fabs(gx) < 1e9 && std::fabs(gy) < 1e9)) {
+            ++*outside;
+            return;
+        }
+        const int ix = int(std::floor(gx)), iy = int(std::floor(gy));
+        const double ax = gx - ix, ay = gy - iy;
+        bool all = true;
+        all &= add(ix, iy, (1 - ax) * (1 - ay) * v);
+        all &= add(ix + 1, iy, ax * (1 - ay) * v);
+        all &= add(ix, iy + 1, (1 - ax) * ay * v);
+        all &= add(ix + 1, iy + 1, ax * ay * v);
+        if (!all) ++*outside;
+    }
+
+    // layer += tile x colour weights c.
+    void fold(PlanarImage& layer, const double* c) const {
+        for (int ch = 0; ch < 3; ++ch) {
+            const float w = float(c[ch]);
+            for (int y = 0; y < h_; ++y) {
+                const float* __restrict t = data_.data() + size_t(y) * w_;
+                float* __restrict p = layer.row(ch, y0_ + y) + x0_;
+                for (int x = 0; x < w_; ++x) p[x] += t[x] * w;
+            }
+        }
+    }
+
+private:
+    bool add(int x, int y, double v) {
+        if (x < 0 || y < 0 || x >= W_ || y >= H_) return false;
+        if (x < x0_ || y < y0_ || x >= x0_ + w_ || y >= y0_ + h_) return false;  // (never)
+        data_[size_t(y - y0_) * w_ + (x - x0_)] += float(v);
+        return true;
+    }
+    int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0, W_ = 0, H_ = 0;
+    std::vector<float> data_;
 };
 
 }  // namespace flaregen_render

@@ -36,9 +36,10 @@ struct JobCounters {
 
 struct ThreadState {
     std::vector<RgbImage<double>> layers;        // per layer: the splat method's sums
-    std::vector<RgbImage<float>> raster_layers;  // per layer: the raster method's sums
+    std::vector<PlanarImage> raster_layers;  // per layer: the raster method's sums
     std::vector<JobCounters> counters;  // per job
-    double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;
+    double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;  // time in kernels, triangles,
+    double prepass_ns = 0.0, tree_ns = 0.0;  // accumulation, pre-pass and quadtree (no kernel)
 };
 
 struct Context {
@@ -78,7 +79,7 @@ struct Context {
     RgbImage<double>& image(ThreadState& st, const Job& job) const {
         return allocated(st.layers[job.layer]);
     }
-    RgbImage<float>& raster_image(ThreadState& st, const Job& job) const {
+    PlanarImage& raster_image(ThreadState& st, const Job& job) const {
         return allocated(st.raster_layers[job.layer]);
     }
     template <typename Image>

@@ -29,94 +29,11 @@
 #include <vector>
 
 #include "fg_context.hpp"
+#include "fg_lattice.hpp"
 
 namespace flaregen_render {
 
 namespace detail {
-
-// Open-addressing map from lattice points to vertex indices, cleared in O(1) per job.
-class LatticeMap {
-public:
-    void clear(size_t expected) {
-        size_t cap = 1024;
-        while (cap < 4 * expected) cap <<= 1;
-        if (keys_.size() < cap) {
-            keys_.assign(cap, 0);
-            values_.assign(cap, 0);
-            stamps_.assign(cap, 0);
-            stamp_ = 0;
-        }
-        if (++stamp_ == 0) {
-            std::fill(stamps_.begin(), stamps_.end(), 0u);
-            stamp_ = 1;
-        }
-        count_ = 0;
-    }
-    // The vertex of (ix, iy), or -1.
-    int find(int ix, int iy) const {
-        const uint64_t key = pack(ix, iy);
-        const size_t mask = keys_.size() - 1;
-        for (size_t i = hash(key) & mask;; i = (i + 1) & mask) {
-            if (stamps_[i] != stamp_) return -1;
-            if (keys_[i] == key) return values_[i];
-        }
-    }
-    // The vertex of (ix, iy), inserting `next` if absent (then *added = true).
-    int insert(int ix, int iy, int next, bool* added) {
-        if (4 * (count_ + 1) > keys_.size()) grow();
-        const uint64_t key = pack(ix, iy);
-        const size_t mask = keys_.size() - 1;
-        for (size_t i = hash(key) & mask;; i = (i + 1) & mask) {
-            if (stamps_[i] != stamp_) {
-                stamps_[i] = stamp_;
-                keys_[i] = key;
-                values_[i] = next;
-                ++count_;
-                *added = true;
-                return next;
-            }
-            if (keys_[i] == key) {
-                *added = false;
-                return values_[i];
-            }
-        }
-    }
-
-private:
-    static uint64_t pack(int ix, int iy) { return (uint64_t(uint32_t(ix)) << 32) | uint32_t(iy); }
-    static size_t hash(uint64_t k) { return size_t(splitmix(k)); }
-    static uint64_t splitmix(uint64_t x) {
-        x += 0x9E3779B97F4A7C15ull;
-        x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-        x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-        return x ^ (x >> 31);
-    }
-    void grow() {
-        std::vector<uint64_t> keys;
-        std::vector<int> values;
-        keys.reserve(count_);
-        values.reserve(count_);
-        for (size_t i = 0; i < keys_.size(); ++i)
-            if (stamps_[i] == stamp_) {
-                keys.push_back(keys_[i]);
-                values.push_back(values_[i]);
-            }
-        const size_t cap = keys_.size() * 2;
-        keys_.assign(cap, 0);
-        values_.assign(cap, 0);
-        stamps_.assign(cap, 0);
-        stamp_ = 1;
-        count_ = 0;
-        bool added = false;
-        for (size_t i = 0; i < keys.size(); ++i)
-            insert(int(keys[i] >> 32), int(uint32_t(keys[i])), values[i], &added);
-    }
-    std::vector<uint64_t> keys_;
-    std::vector<int> values_;
-    std::vector<uint32_t> stamps_;
-    uint32_t stamp_ = 0;
-    size_t count_ = 0;
-};
 
 struct Cell {
     int level, ix, iy;  // lower-left lattice corner; size 2^(levels - level) lattice steps
@@ -160,6 +77,7 @@ private:
     std::vector<double> cons_;           // constraint values, n_cons per vertex
     std::vector<int> pending_;
     detail::LatticeMap map_;
+    MonoTile tile_;                      // the job's accumulation
     int n_out_ = 0, n_cons_ = 0, levels_ = 0, n_iris_ = 0;
     double step_mm_ = 0.0, origin_x_ = 0.0, origin_y_ = 0.0;
     Packet pk_;
@@ -177,6 +95,8 @@ private:
     void evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em);
     bool needs_split(const Context& cx, const detail::Cell& c, int v[5], bool* cull) const;
     void triangle(Context& cx, ThreadState& st, int j, double weight, int a, int b, int c);
+    void span(float* row, int ox, int x0, int x1, double py, const double* rho, int n_active,
+              const double* active, const double* iris, const Context& cx) const;
     int size_of(int level) const { return 1 << (levels_ + 1 - level); }
 };
 
@@ -271,10 +191,12 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
         *cull = true;
         return false;
     }
-    double dist[5][5];
-    for (int i = 0; i < 5; ++i)
-        for (int q = 0; q < i; ++q)
-            dist[i][q] = len(fx_[v[i]] - fx_[v[q]], fy_[v[i]] - fy_[v[q]]);
+    double inv_dist[10];  // 1 / distance (pixels) of each pair of samples; 0 when they meet
+    for (int i = 1, n = 0; i < 5; ++i)
+        for (int q = 0; q < i; ++q, ++n) {
+            const double d = len(fx_[v[i]] - fx_[v[q]], fy_[v[i]] - fy_[v[q]]);
+            inv_dist[n] = d > 1e-9 ? 1.0 / d : 0.0;
+        }
     // Edges: a sample is inside when every constraint is <= 0 there. A cell whose samples
     // disagree is crossed by the boundary; a cell outside everywhere is culled once one
     // constraint surely excludes all of it (its values over its gradient exceed the cell's
@@ -291,10 +213,9 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
         }
         if (lo <= 0.0 && hi <= 0.0) continue;
         double gradient = 0.0;  // the constraint's change per pixel among the samples
-        for (int i = 0; i < 5; ++i)
-            for (int q = 0; q < i; ++q)
-                if (dist[i][q] > 1e-9)
-                    gradient = std::max(gradient, std::fabs(val[i] - val[q]) / dist[i][q]);
+        for (int i = 1, n = 0; i < 5; ++i)
+            for (int q = 0; q < i; ++q, ++n)
+                gradient = std::max(gradient, std::fabs(val[i] - val[q]) * inv_dist[n]);
         if (lo > 0.0 && (gradient == 0.0 || lo / gradient > 0.5 * extent + 1.0)) excluded = true;
         if (lo <= 0.0 && gradient > 0.0) {  // this edge crosses: is it straight across the cell?
             const double mean = 0.25 * (val[0] + val[1] + val[2] + val[3]);
@@ -326,6 +247,7 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
 }
 
 inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
+    const double t_run = now_ns(), kernel_before = st.kernel_ns;
     const Plan& p = cx.plan;
     const Job& job = p.jobs[j];
     const Emitter& em = p.emitters[e];
@@ -346,7 +268,6 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     ly_.clear();
     out_.clear();
     pending_.clear();
-    map_.clear(size_t(m.count()) * 4 + 64);
     if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
         int(pk_.out.size()) != job.n_outputs)
         pk_.reset(job.n_inputs, job.n_outputs, p.packet);
@@ -362,8 +283,9 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
             level.push_back({0, bx * unit, by * unit});
         }
     }
+    map_.clear(level.size() * 8 + 64);  // it grows as the quadtree refines
     std::vector<detail::Cell> leaves;
-    std::vector<std::array<int, 5>> verts;
+    std::vector<std::array<int, 5>> verts, leaf_verts;  // corners, then the centre
     while (!level.empty() && !cx.cancelled()) {
         verts.resize(level.size());
         for (size_t i = 0; i < level.size(); ++i) {
@@ -383,31 +305,46 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
                     next.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
             } else if (!cull) {
                 leaves.push_back(c);
+                leaf_verts.push_back(verts[i]);
             }
         }
         level.swap(next);
     }
     // 2:1 balance: split a leaf whose neighbour across an edge is two or more levels finer
-    // (that neighbour's grandchildren put vertices at the edge's quarter points).
-    for (bool changed = true; changed && !cx.cancelled();) {
-        changed = false;
+    // (that neighbour's grandchildren put vertices at the edge's quarter points; it made the
+    // edge's midpoint too, so an edge without one is skipped). Splitting a cell of level L
+    // adds vertices only at the quarter points of coarser cells, so a pass re-checks the
+    // new cells and the leaves coarser than the finest cell split in the pass before.
+    std::vector<char> checked(leaves.size(), 0);
+    for (int limit = levels_ + 2; limit > 0 && !cx.cancelled();) {
+        int finest = -1;
         std::vector<detail::Cell> kept, split;
-        for (const auto& c : leaves) {
+        std::vector<std::array<int, 5>> kept_verts;
+        std::vector<char> kept_checked;
+        for (size_t i = 0; i < leaves.size(); ++i) {
+            const auto& c = leaves[i];
             const int s = size_of(c.level);
             bool deep = false;
-            if (s >= 8) {
-                const int q = s / 4;
-                const int pts[8][2] = {{c.ix + q, c.iy},     {c.ix + 3 * q, c.iy},
-                                       {c.ix + q, c.iy + s}, {c.ix + 3 * q, c.iy + s},
-                                       {c.ix, c.iy + q},     {c.ix, c.iy + 3 * q},
-                                       {c.ix + s, c.iy + q}, {c.ix + s, c.iy + 3 * q}};
-                for (const auto& pt : pts) deep |= map_.find(pt[0], pt[1]) >= 0;
+            if (s >= 8 && (!checked[i] || c.level < limit)) {
+                const int q = s / 4, h = s / 2;
+                const int mids[4][2] = {{c.ix + h, c.iy}, {c.ix + h, c.iy + s},
+                                        {c.ix, c.iy + h}, {c.ix + s, c.iy + h}};
+                const int pts[4][2][2] = {{{c.ix + q, c.iy}, {c.ix + 3 * q, c.iy}},
+                                          {{c.ix + q, c.iy + s}, {c.ix + 3 * q, c.iy + s}},
+                                          {{c.ix, c.iy + q}, {c.ix, c.iy + 3 * q}},
+                                          {{c.ix + s, c.iy + q}, {c.ix + s, c.iy + 3 * q}}};
+                for (int e = 0; e < 4 && !deep; ++e)
+                    deep = map_.find(mids[e][0], mids[e][1]) >= 0 &&
+                           (map_.find(pts[e][0][0], pts[e][0][1]) >= 0 ||
+                            map_.find(pts[e][1][0], pts[e][1][1]) >= 0);
             }
             if (deep) {
                 split.push_back(c);
-                changed = true;
+                finest = std::max(finest, c.level);
             } else {
                 kept.push_back(c);
+                kept_verts.push_back(leaf_verts[i]);
+                kept_checked.push_back(1);
             }
         }
         for (const auto& c : split) {
@@ -415,31 +352,49 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
             for (int q = 0; q < 4; ++q) {
                 const detail::Cell child{c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h};
                 const int ch = size_of(child.level) / 2;
-                vertex(child.ix, child.iy);
-                vertex(child.ix + 2 * ch, child.iy);
-                vertex(child.ix, child.iy + 2 * ch);
-                vertex(child.ix + 2 * ch, child.iy + 2 * ch);
-                vertex(child.ix + ch, child.iy + ch);
+                kept_verts.push_back({vertex(child.ix, child.iy),
+                                      vertex(child.ix + 2 * ch, child.iy),
+                                      vertex(child.ix, child.iy + 2 * ch),
+                                      vertex(child.ix + 2 * ch, child.iy + 2 * ch),
+                                      vertex(child.ix + ch, child.iy + ch)});
                 kept.push_back(child);
+                kept_checked.push_back(0);
             }
         }
         if (!pending_.empty()) evaluate_pending(cx, st, j, em);
         leaves.swap(kept);
+        leaf_verts.swap(kept_verts);
+        checked.swap(kept_checked);
+        limit = split.empty() ? 0 : finest;
     }
+    // the job's tile: the bounding box of its leaves' images
+    double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
+    for (const auto& lv : leaf_verts)
+        for (int v : lv)
+            if (ok_[v]) {
+                lo_x = std::min(lo_x, fx_[v]);
+                hi_x = std::max(hi_x, fx_[v]);
+                lo_y = std::min(lo_y, fy_[v]);
+                hi_y = std::max(hi_y, fy_[v]);
+            }
+    st.tree_ns += now_ns() - t_run - (st.kernel_ns - kernel_before);
+    if (!tile_.reset(lo_x, hi_x, lo_y, hi_y, p.grid.width, p.grid.height)) return;
     // fans of triangles from each leaf's centre
     const double t0 = now_ns();
-    for (const auto& c : leaves) {
+    for (size_t i = 0; i < leaves.size(); ++i) {
         if (cx.cancelled()) break;
+        const auto& c = leaves[i];
+        const auto& lv = leaf_verts[i];
         const int s = size_of(c.level), h = s / 2;
-        const int centre = map_.find(c.ix + h, c.iy + h);
-        const int ring_pts[8][2] = {{c.ix, c.iy},         {c.ix + h, c.iy},
-                                    {c.ix + s, c.iy},     {c.ix + s, c.iy + h},
-                                    {c.ix + s, c.iy + s}, {c.ix + h, c.iy + s},
-                                    {c.ix, c.iy + s},     {c.ix, c.iy + h}};
+        const int centre = lv[4];
+        const int mid_pts[4][2] = {{c.ix + h, c.iy}, {c.ix + s, c.iy + h},
+                                   {c.ix + h, c.iy + s}, {c.ix, c.iy + h}};
+        const int corner[4] = {lv[0], lv[1], lv[3], lv[2]};  // counter-clockwise
         int ring[8], n = 0;
-        for (int k = 0; k < 8; ++k) {
-            const int vtx = map_.find(ring_pts[k][0], ring_pts[k][1]);
-            if (vtx >= 0) ring[n++] = vtx;  // corners always exist; midpoints if a neighbour made them
+        for (int k = 0; k < 4; ++k) {  // corners, and midpoints where a neighbour made them
+            ring[n++] = corner[k];
+            const int vtx = map_.find(mid_pts[k][0], mid_pts[k][1]);
+            if (vtx >= 0) ring[n++] = vtx;
         }
         if (n == 4) {  // no finer neighbour: two triangles (the centre lies on their plane)
             triangle(cx, st, j, weight, ring[0], ring[1], ring[2]);
@@ -448,7 +403,10 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
         }
         for (int k = 0; k < n; ++k) triangle(cx, st, j, weight, centre, ring[k], ring[(k + 1) % n]);
     }
-    st.raster_ns += now_ns() - t0;
+    const double t1 = now_ns();
+    st.raster_ns += t1 - t0;
+    tile_.fold(cx.raster_image(st, job), cx.colour(job));
+    st.accum_ns += now_ns() - t1;
 }
 
 inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double weight, int a,
@@ -499,9 +457,7 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
                                                (pa[1] + pb[1] + pc[1]) / 3.0);
         }
         ++count.splats;
-        cx.raster_image(st, p.jobs[j]).splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0,
-                                             energy * inside, cx.colour(p.jobs[j]),
-                                             &count.outside);
+        tile_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside, &count.outside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -510,18 +466,21 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         const double gy = ((vc - va) * (bx - ax) - (vb - va) * (cxv - ax)) * inv2;
         return PlaneD{gx, gy, va - gx * ax - gy * ay};
     };
+    // A constraint whose distance (value / gradient, in pixels) stays at or beyond 0.5 over
+    // the triangle leaves every pixel fully outside, at or below -0.5 fully inside (an
+    // affine function takes its extremes at the corners): decided on squares, without a
+    // root or a division; only an edge that crosses becomes a per-pixel plane.
     for (int k = 0; k < n_cons_; ++k) {
-        const double lo = std::min({ca[k], cb[k], cc[k]}), hi = std::max({ca[k], cb[k], cc[k]});
-        PlaneD pl = plane(ca[k], cb[k], cc[k]);
-        const double g = len(pl.gx, pl.gy);
-        if (!(g > 0.0)) {
-            if (lo > 0.0) return;
-            continue;
-        }
-        const double dlo = lo / g, dhi = hi / g;
-        if (dlo >= 0.5) return;     // the whole triangle is outside
-        if (dhi <= -0.5) continue;  // inside everywhere: no edge here
-        active[n_active++] = {pl.gx / g, pl.gy / g, pl.g0 / g};
+        const double va = ca[k], vb = cb[k], vc = cc[k];
+        const double lo = std::min({va, vb, vc}), hi = std::max({va, vb, vc});
+        const double gx = ((vb - va) * (cy - ay) - (vc - va) * (by - ay)) * inv2;
+        const double gy = ((vc - va) * (bx - ax) - (vb - va) * (cxv - ax)) * inv2;
+        const double g2 = gx * gx + gy * gy;
+        if (lo > 0.0 && lo * lo >= 0.25 * g2) return;  // the whole triangle is outside
+        if (hi <= 0.0 && hi * hi >= 0.25 * g2) continue;  // inside everywhere: no edge here
+        if (!(g2 > 0.0)) continue;
+        const double ig = 1.0 / std::sqrt(g2);
+        active[n_active++] = {gx * ig, gy * ig, (va - gx * ax - gy * ay) * ig};
     }
     // irradiance plane, scaled so that the triangle deposits `energy` over its area
     double sa = ra, sb = rb, sc = rc;
@@ -535,12 +494,12 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
                         iris_[size_t(ic) * 2 * n_iris_ + k]);
     // pixel centres inside, top-left rule; each row's span from the edge functions
     const int W = p.grid.width, H = p.grid.height;
-    const int y0 = std::max(0, int(std::floor(std::min({ay, by, cy}) - 0.5)));
-    const int y1 = std::min(H - 1, int(std::ceil(std::max({ay, by, cy}) - 0.5)));
+    const int y0 = std::max(tile_.y0(), int(std::floor(std::min({ay, by, cy}) - 0.5)));
+    const int y1 = std::min(tile_.y1(), int(std::ceil(std::max({ay, by, cy}) - 0.5)));
     const double xmin = std::min({ax, bx, cxv}), xmax = std::max({ax, bx, cxv});
-    if (y0 > y1 || xmax < 0.0 || xmin > W) return;
+    if (y0 > y1 || xmax < 0.0 || xmin > W || H <= 0) return;
     struct Edge {
-        double ex, ey, e0;
+        double ex, ey, e0, inv_ex;
         bool top_left;
         bool inside(double px, double py) const {
             const double w = ex * px + ey * py + e0;
@@ -551,21 +510,20 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         // inside is where (q - p) x (P - p) > 0, the third vertex's side (area2 > 0)
         const double ex = -(qy - py), ey = (qx - px);
         const bool top_left = (qy == py && qx < px) || (qy > py);
-        return Edge{ex, ey, -(ex * px + ey * py), top_left};
+        return Edge{ex, ey, -(ex * px + ey * py), ex != 0.0 ? 1.0 / ex : 0.0, top_left};
     };
     const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
-    const Job& job = p.jobs[j];
-    RgbImage<float>& layer = cx.raster_image(st, job);
-    const double* w = cx.colour(job);
+    const double x_lo = std::max(double(tile_.x0()), std::floor(xmin - 0.5));
+    const double x_hi = std::min(double(tile_.x1()), std::ceil(xmax - 0.5));
     long pixels = 0;
     for (int y = y0; y <= y1; ++y) {
         const double py = y + 0.5;
         // the span of x where every edge function is >= 0 (then exact tests at its ends)
-        double lo = std::max(0.0, std::floor(xmin - 0.5)), hi = std::min(W - 1.0, std::ceil(xmax - 0.5));
+        double lo = x_lo, hi = x_hi;
         for (const Edge& e : edges) {
             const double c = e.ey * py + e.e0;  // e(x) = ex * x + c
-            if (e.ex > 0) lo = std::max(lo, std::floor(-c / e.ex - 0.5));
-            else if (e.ex < 0) hi = std::min(hi, std::ceil(-c / e.ex - 0.5));
+            if (e.ex > 0) lo = std::max(lo, std::floor(-c * e.inv_ex - 0.5));
+            else if (e.ex < 0) hi = std::min(hi, std::ceil(-c * e.inv_ex - 0.5));
             else if (c < 0 || (c == 0 && !e.top_left)) hi = -1;
         }
         int x0 = int(lo), x1 = int(hi);
@@ -576,25 +534,40 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         while (x0 <= x1 && !in(x0)) ++x0;
         while (x1 >= x0 && !in(x1)) --x1;
         if (x0 > x1) continue;
-        float* row = layer.row(y);
-        for (int x = x0; x <= x1; ++x) {
-            const double px = x + 0.5;
-            double d = -0.5;
-            for (int k = 0; k < n_active; ++k)
-                d = std::max(d, active[k].gx * px + active[k].gy * py + active[k].g0);
-            double v = (rho.gx * px + rho.gy * py + rho.g0) * std::min(1.0, 0.5 - d);
-            if (v <= 0.0) continue;
-            for (int k = 0; k < n_iris_; ++k)
-                v *= cx.aperture.transmission(
-                    iris[2 * k].gx * px + iris[2 * k].gy * py + iris[2 * k].g0,
-                    iris[2 * k + 1].gx * px + iris[2 * k + 1].gy * py + iris[2 * k + 1].g0);
-            row[3 * x] += float(v * w[0]);
-            row[3 * x + 1] += float(v * w[1]);
-            row[3 * x + 2] += float(v * w[2]);
-        }
+        span(tile_.row(y), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
+             &iris[0].gx, cx);
         pixels += x1 - x0 + 1;
     }
     count.pixels += pixels;
+}
+
+// Add the triangle's irradiance x coverage at pixels x0..x1 of a row (centre py) to `row`
+// (pixel x at row[x - ox]): planes are (gx, gy, g0) triples.
+inline void Rasteriser::span(float* row, int ox, int x0, int x1, double py, const double* rho,
+                             int n_active, const double* active, const double* iris,
+                             const Context& cx) const {
+    const double r0 = rho[1] * py + rho[2], rx = rho[0];
+    row -= ox - x0;  // pixel x at row[x - x0]
+    const int n = x1 - x0 + 1;
+    const double px0 = x0 + 0.5;
+    if (n_active == 0 && n_iris_ == 0) {  // inside every constraint: the plane alone
+        for (int i = 0; i < n; ++i) row[i] += float(std::max(0.0, rx * (px0 + i) + r0));
+        return;
+    }
+    double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
+    for (int k = 0; k < n_active; ++k) c[k] = active[3 * k + 1] * py + active[3 * k + 2];
+    for (int i = 0; i < n; ++i) {
+        const double px = px0 + i;
+        double d = -0.5;
+        for (int k = 0; k < n_active; ++k) d = std::max(d, active[3 * k] * px + c[k]);
+        double v = (rx * px + r0) * std::min(1.0, 0.5 - d);
+        if (v <= 0.0) continue;
+        for (int k = 0; k < n_iris_; ++k)
+            v *= cx.aperture.transmission(iris[6 * k] * px + iris[6 * k + 1] * py + iris[6 * k + 2],
+                                          iris[6 * k + 3] * px + iris[6 * k + 4] * py +
+                                              iris[6 * k + 5]);
+        row[i] += float(v);
+    }
 }
 
 }  // namespace flaregen_render

@@ -36,6 +36,7 @@ struct RenderOutput {
     std::vector<JobCounters> counters;       // per job
     std::vector<long> kept_cells;            // per (path, group)
     double kernel_seconds = 0.0, raster_seconds = 0.0, accumulate_seconds = 0.0;
+    double prepass_seconds = 0.0, tree_seconds = 0.0;  // thread-seconds, kernels excluded
     int threads = 1;
 };
 
@@ -89,7 +90,11 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         hold.unlock();
         for (auto& th : pool) th.join();
     };
-    run_phase(n_pre, [&](ThreadState& st, long u) { prepass(cx, st, int(u / groups), int(u % groups)); });
+    run_phase(n_pre, [&](ThreadState& st, long u) {
+        const double t0 = now_ns(), k0 = st.kernel_ns;
+        prepass(cx, st, int(u / groups), int(u % groups));
+        st.prepass_ns += now_ns() - t0 - (st.kernel_ns - k0);
+    });
     struct Unit {
         int job, group;
         long c0, c1;  // splat: cell range (c0 < 0: sparse); raster: c0 = emitter
@@ -128,6 +133,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     if (cancel) throw Cancelled();
     RenderOutput out;
     out.threads = threads;
+    const double t_sum = now_ns();
     const size_t pixels = size_t(plan.grid.width) * plan.grid.height * 3;
     for (int l = 0; l < plan.n_layers; ++l) {
         std::vector<double> sum(pixels, 0.0);
@@ -135,10 +141,14 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
             if (!s.layers[l].empty())
                 for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l].data()[i];
             if (!s.raster_layers[l].empty())
-                for (size_t i = 0; i < pixels; ++i) sum[i] += s.raster_layers[l].data()[i];
+                for (int c = 0; c < 3; ++c) {
+                    const float* plane = s.raster_layers[l].plane(c);
+                    for (size_t i = 0; i < pixels / 3; ++i) sum[3 * i + c] += plane[i];
+                }
         }
         out.layers.emplace_back(sum.begin(), sum.end());
     }
+    out.accumulate_seconds += (now_ns() - t_sum) * 1e-9;
     out.counters.assign(plan.jobs.size(), {});
     for (const auto& s : states) {
         for (size_t j = 0; j < plan.jobs.size(); ++j) {
@@ -155,6 +165,8 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         out.kernel_seconds += s.kernel_ns * 1e-9;
         out.raster_seconds += s.raster_ns * 1e-9;
         out.accumulate_seconds += s.accum_ns * 1e-9;
+        out.prepass_seconds += s.prepass_ns * 1e-9;
+        out.tree_seconds += s.tree_ns * 1e-9;
     }
     for (int p = 0; p < plan.n_paths; ++p)
         for (int g = 0; g < groups; ++g) out.kept_cells.push_back(cx.mask(p, g).count());

@@ -285,6 +285,8 @@ inline py::tuple render_py(const KernelLibrary& library,
     stats["kernel_seconds"] = out.kernel_seconds;
     stats["raster_seconds"] = out.raster_seconds;
     stats["accumulate_seconds"] = out.accumulate_seconds;
+    stats["prepass_seconds"] = out.prepass_seconds;
+    stats["tree_seconds"] = out.tree_seconds;
     stats["threads"] = out.threads;
     return py::make_tuple(layers, stats);
 }

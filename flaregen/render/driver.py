@@ -366,6 +366,8 @@ def _stats(raw: dict, jobs: np.ndarray, paths: list, times: dict) -> dict:
         **times, "kernel_seconds": raw["kernel_seconds"],
         "raster_seconds": raw["raster_seconds"],
         "accumulate_seconds": raw["accumulate_seconds"], "threads": raw["threads"],
+        "prepass_seconds": raw.get("prepass_seconds", 0.0),
+        "tree_seconds": raw.get("tree_seconds", 0.0),
         "evaluated": int(evaluated.sum()), "prepass": int(prepass.sum()),
         "landed": int(landed.sum()), "outside": int(np.sum(raw["outside"])),
         "triangles": int(np.sum(raw["triangles"])), "splats": int(np.sum(raw["splats"])),
