@@ -319,8 +319,8 @@ _COMMAND_TABLE = [
     Option("bench_threads", "--threads", [1, os.cpu_count() or 1], "thread counts, e.g. "
            "1,all (default; each 1..4 x the cores)", _thread_list, check=_check_thread_list,
            dest="threads"),
-    Option("bench_width", "--width", 1920, f"--render: image width (default 1920; at most "
-           f"{MAX_SIZE})", check=_checked_int("width", 16, MAX_SIZE), dest="width"),
+    Option("bench_width", "--width", 1920, f"--render: image width (default 1920; --frames: "
+           f"960; at most {MAX_SIZE})", check=_checked_int("width", 16, MAX_SIZE), dest="width"),
     Option("paths", "--paths", 4, "--refit: how many paths (default 4; at most 64)",
            check=_checked_int("paths", 1, 64)),
     Option("accuracy_samples", "--samples", 20000, f"landing rays per row (default 20000; "

@@ -14,7 +14,7 @@ from ..options import parse_int_list
 from ..passes import apply_passes
 from ..path import validate_reflections
 from ..poly.transfer import MAX_DEGREE, ghost_system
-from ..settings import add_options
+from ..settings import OPTIONS, add_options
 
 __all__ = ["register"]
 
@@ -119,7 +119,8 @@ def _render_bench(args) -> int:
     from ..render.default_source import DEFAULT_LIGHT, DEFAULT_SCENE
 
     scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
-    options = {**scene, "width": args.width, "height": round(args.width * 9 / 16)}
+    width = args.width or OPTIONS["bench_width"].default
+    options = {**scene, "width": width, "height": round(width * 9 / 16)}
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
     r = run_render_bench(DEFAULT_SCENE["lens"], DEFAULT_LIGHT, options, repeats=args.repeats,
                          progress=say)
@@ -138,6 +139,41 @@ def _render_bench(args) -> int:
     print(f"exact: {r.exact_seconds:.2f} s (native {r.exact_native_seconds:.2f} s), "
           f"{r.exact_over_poly:.1f}x the raster render; kernels against it: cosine "
           f"{r.exact_cosine:.6f}, energy {r.exact_energy_ratio:.5f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _frame_count(text: str) -> int:
+    import argparse
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"--frames: {text!r} is not a frame count in 1..1000")
+    return value
+
+
+def _frames_bench(args) -> int:
+    from ..bench_frames import run_frames_bench
+
+    say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
+    threads = args.threads[-1] if args.threads else None
+    r = run_frames_bench(args.frames, args.width or 960, threads=threads, progress=say)
+    parts = ", ".join(f"{k.removesuffix('_seconds')} {v:.1f}"
+                      for k, v in r.native_thread_ms.items())
+    print(f"default scene at {r.width}x{r.height}, {r.paths} paths x {r.wavelengths} "
+          f"wavelengths, {r.frames} frames of a moving light in one session, {r.threads} "
+          f"threads (load average {r.load_average[0]:.1f} before, {r.load_average[1]:.1f} "
+          "after)")
+    print(f"{r.ms_per_frame:.1f} ms per frame (median; first frame with setup "
+          f"{r.first_frame_ms:.0f} ms): Python {r.python_ms:.1f} ms, native {r.native_ms:.1f} "
+          f"ms; native thread-ms: {parts}; {r.triangles} triangles, {r.pixels} covered "
+          "pixel-wavelengths")
+    print(f"a frame against render_scene of the same settings: cosine {r.check_cosine:.7f}, "
+          f"energy {r.check_energy_ratio:.6f}")
     if args.json:
         Path(args.json).write_text(json.dumps(r.as_dict(), indent=2) + "\n", "utf-8")
         print(f"wrote {args.json}")
@@ -220,6 +256,8 @@ def _bench(args) -> int:
             check_output_path(value, flag, suffix)
     if args.render:
         return _render_bench(args)
+    if args.frames is not None:
+        return _frames_bench(args)
     say = (lambda text: print(f"bench: {text}", file=sys.stderr)) if not args.quiet else None
     if args.build:
         return _build_bench(args, say)
@@ -288,7 +326,11 @@ def register(sub) -> None:
     p.add_argument("--render", action="store_true",
                    help="instead: the default scene rendered by the raster and the splat "
                         "method, times at equal noise")
-    add_options(p, ("bench_width",), defaults=True)
+    p.add_argument("--frames", nargs="?", const=24, default=None, type=_frame_count,
+                   metavar="N", help="instead: N frames (default 24) of a moving light in one "
+                                     "session, default scene at --width (default 960), ms "
+                                     "per frame and its split")
+    add_options(p, ("bench_width",))
     p.add_argument("--build", action="store_true",
                    help="instead: kernel speed of the coefficient layouts (data: a unit per "
                         "structure, now; inline: a unit per kernel, before) side by side, "
