@@ -7,7 +7,8 @@ from importlib import import_module
 __all__ = ["register_all"]
 
 _MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands",
-            "bench_commands", "report_commands", "cache_commands", "sequence_commands")
+            "bench_commands", "report_commands", "cache_commands", "sequence_commands",
+            "view_commands")
 
 
 def register_all(subparsers) -> None:

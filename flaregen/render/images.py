@@ -21,8 +21,8 @@ import numpy as np
 
 from ..errors import ImageError
 
-__all__ = ["CHROMATICITIES", "filmic", "read_exr", "read_exr_header", "read_exr_layers", "tone_map",
-           "write_exr", "write_png"]
+__all__ = ["CHROMATICITIES", "encode_png", "filmic", "read_exr", "read_exr_header",
+           "read_exr_layers", "tone_map", "write_exr", "write_png"]
 
 
 CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)  # Rec.709 / sRGB, D65
@@ -231,18 +231,24 @@ def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
 
 
-def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 image as PNG."""
+def encode_png(rgb8: np.ndarray, level: int = 6) -> bytes:
+    """An (H, W, 3) uint8 image as PNG bytes (zlib ``level`` 0..9)."""
     arr = np.ascontiguousarray(rgb8, dtype=np.uint8)
     h, w, _ = arr.shape
-    raw = b"".join(b"\x00" + arr[row].tobytes() for row in range(h))
+    raw = np.zeros((h, 1 + 3 * w), dtype=np.uint8)  # filter byte 0 (none), then the row
+    raw[:, 1:] = arr.reshape(h, 3 * w)
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(
             ">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
-    png = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-           + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + chunk(b"IEND", b""))
+
+
+def write_png(path: str | Path, rgb8: np.ndarray) -> Path:
+    """Write an (H, W, 3) uint8 image as PNG."""
+    png = encode_png(rgb8)
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     try:
