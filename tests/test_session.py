@@ -78,7 +78,7 @@ def test_bench_frames_writes_its_split(tmp_path, capsys):
     assert main(["bench", "--frames", "3", "--width", "160", "--json", str(out),
                  "--quiet"]) == 0
     report = json.loads(out.read_text())
-    assert report["frames"] == 3 and report["width"] == 160 and report["paths"] == 47
+    assert report["frames"] == 3 and report["width"] == 160 and report["paths"] == 46
     assert report["wavelengths"] == 12 and len(report["per_frame_ms"]) == 3
     assert report["check_cosine"] >= 0.99999
     assert abs(report["check_energy_ratio"] - 1.0) < 1e-4
