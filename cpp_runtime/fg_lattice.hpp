@@ -2,11 +2,11 @@
 // numbers. Plain C++.
 //
 // Open addressing with linear probing, at most half full, cleared in O(1) per job by a
-// stamp and sized for the job (a table sized for the largest job made every lookup a cache
-// miss). A point's home slot keeps lattice neighbours together: the 8 x 8 lattice block
-// holding it picks a 64-slot run at random (a hash of the block), and its place in the
-// block (Morton order) the slot in that run, so that the lookups around one cell touch a
-// few cache lines. Each slot holds key, value and stamp in 16 bytes.
+// stamp and sized for the job: a table sized for the largest job made every lookup a cache
+// miss, while a job's own table (a few thousand vertices) stays in the L2 cache. (Homes
+// that keep lattice blocks together were measured worse: the quadtree's coarse levels put
+// one vertex per block, and those vertices crowd the blocks' first slots.) Each slot holds
+// key, value and stamp in 16 bytes.
 #pragma once
 
 #include <cstdint>
@@ -69,12 +69,7 @@ private:
         uint32_t stamp = 0;
     };
     static uint64_t pack(int ix, int iy) { return (uint64_t(uint32_t(ix)) << 32) | uint32_t(iy); }
-    static uint32_t spread3(uint32_t v) { return (v & 1) | ((v & 2) << 1) | ((v & 4) << 2); }
-    static size_t home(int ix, int iy) {
-        const uint32_t x = uint32_t(ix), y = uint32_t(iy);
-        const uint64_t block = splitmix((uint64_t(x >> 3) << 32) | (y >> 3));
-        return size_t((block << 6) | spread3(x & 7) | (spread3(y & 7) << 1));
-    }
+    static size_t home(int ix, int iy) { return size_t(splitmix(pack(ix, iy))); }
     static uint64_t splitmix(uint64_t x) {
         x += 0x9E3779B97F4A7C15ull;
         x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;

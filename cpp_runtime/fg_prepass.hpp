@@ -146,9 +146,11 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                         if (x >= 0 && y >= 0 && x < G0 && y < G0) refine[y * G0 + x] = 1;
                     }
             }
+        // the fine grids of every refined coarse cell, evaluated in one batch
         const int nf = G1 + 1;
-        std::vector<char> fine_pass;
-        for (int cy = 0; cy < G0 && !cx.cancelled(); ++cy)
+        std::vector<int> refined;  // coarse cell indices, in order
+        pts.clear();
+        for (int cy = 0; cy < G0; ++cy)
             for (int cxi = 0; cxi < G0; ++cxi) {
                 if (full[cy * G0 + cxi]) {
                     for (int iy = 0; iy < G1; ++iy)
@@ -157,19 +159,25 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                     continue;
                 }
                 if (!refine[cy * G0 + cxi]) continue;
-                pts.clear();
+                refined.push_back(cy * G0 + cxi);
                 for (int iy = 0; iy < nf; ++iy)
                     for (int ix = 0; ix < nf; ++ix)
                         pts.push_back({m.x0 + (cxi * G1 + ix) * m.cell,
                                        m.y0 + (cy * G1 + iy) * m.cell});
-                detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
-                                     fine_pass, nullptr);
-                for (int iy = 0; iy < G1; ++iy)
-                    for (int ix = 0; ix < G1; ++ix)
-                        if (fine_pass[iy * nf + ix] | fine_pass[iy * nf + ix + 1] |
-                            fine_pass[(iy + 1) * nf + ix] | fine_pass[(iy + 1) * nf + ix + 1])
-                            keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
             }
+        std::vector<char> fine_pass;
+        if (!refined.empty() && !cx.cancelled())
+            detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
+                                 fine_pass, nullptr);
+        for (size_t r = 0; r < refined.size() && !cx.cancelled(); ++r) {
+            const int cy = refined[r] / G0, cxi = refined[r] % G0;
+            const char* f = fine_pass.data() + r * size_t(nf) * nf;
+            for (int iy = 0; iy < G1; ++iy)
+                for (int ix = 0; ix < G1; ++ix)
+                    if (f[iy * nf + ix] | f[iy * nf + ix + 1] | f[(iy + 1) * nf + ix] |
+                        f[(iy + 1) * nf + ix + 1])
+                        keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
+        }
     }
     // dilate by one fine cell and keep the cells that meet the domain disc
     for (int iy = 0; iy < G; ++iy)

@@ -192,11 +192,7 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
         return false;
     }
     double inv_dist[10];  // 1 / distance (pixels) of each pair of samples; 0 when they meet
-    for (int i = 1, n = 0; i < 5; ++i)
-        for (int q = 0; q < i; ++q, ++n) {
-            const double d = len(fx_[v[i]] - fx_[v[q]], fy_[v[i]] - fy_[v[q]]);
-            inv_dist[n] = d > 1e-9 ? 1.0 / d : 0.0;
-        }
+    bool have_dist = false;  // computed for the first constraint that is positive somewhere
     // Edges: a sample is inside when every constraint is <= 0 there. A cell whose samples
     // disagree is crossed by the boundary; a cell outside everywhere is culled once one
     // constraint surely excludes all of it (its values over its gradient exceed the cell's
@@ -212,6 +208,14 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
             inside[i] &= val[i] <= 0.0;
         }
         if (lo <= 0.0 && hi <= 0.0) continue;
+        if (!have_dist) {
+            for (int i = 1, n = 0; i < 5; ++i)
+                for (int q = 0; q < i; ++q, ++n) {
+                    const double d = len(fx_[v[i]] - fx_[v[q]], fy_[v[i]] - fy_[v[q]]);
+                    inv_dist[n] = d > 1e-9 ? 1.0 / d : 0.0;
+                }
+            have_dist = true;
+        }
         double gradient = 0.0;  // the constraint's change per pixel among the samples
         for (int i = 1, n = 0; i < 5; ++i)
             for (int q = 0; q < i; ++q, ++n)

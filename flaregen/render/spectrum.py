@@ -69,7 +69,7 @@ def rgb_to_spectra(rgb, weights: np.ndarray) -> np.ndarray:
 def gamut_fix(image: np.ndarray, floor: float = 0.02, out: np.ndarray | None = None) -> np.ndarray:
     """The seed's fix for negative RGB from pure wavelengths: each channel >= floor * max
     (and >= 0); ``out=image`` works in place."""
-    top = image.max(axis=-1, keepdims=True)
-    np.maximum(top, 0.0, out=top)
+    top = np.maximum(np.maximum(image[..., 0], image[..., 1]), image[..., 2])  # (a reduction
+    np.maximum(top, 0.0, out=top)  # over the 3-long last axis is several times slower)
     top *= floor
-    return np.maximum(image, top, out=out)
+    return np.maximum(image, top[..., None], out=out)
