@@ -82,7 +82,9 @@ private:
     std::vector<float> data_;
 };
 
-// A job's mono accumulation over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H image.
+// A job's mono accumulation over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H image. Each
+// row remembers the columns written (`touch`), so that the fold reads, and then zeroes,
+// only those: the buffer is all zero between jobs and is kept from job to job.
 class MonoTile {
 public:
     // Cover the pixels of the image (W x H) within the box, zeroed; false if none.
@@ -99,8 +101,17 @@ public:
         y0_ = int(ya);
         w_ = int(xb) - x0_ + 1;
         h_ = int(yb) - y0_ + 1;
-        data_.assign(size_t(w_) * h_, 0.0f);
+        if (data_.size() < size_t(w_) * h_) data_.resize(size_t(w_) * h_, 0.0f);
+        lo_.assign(h_, w_);
+        hi_.assign(h_, -1);
         return true;
+    }
+    // Columns x0..x1 (image columns) of row y are written.
+    void touch(int y, int x0, int x1) {
+        int& lo = lo_[y - y0_];
+        int& hi = hi_[y - y0_];
+        lo = std::min(lo, x0 - x0_);
+        hi = std::max(hi, x1 - x0_);
     }
     int x0() const { return x0_; }
     int x1() const { return x0_ + w_ - 1; }
@@ -127,15 +138,18 @@ public:
         if (!all) ++*outside;
     }
 
-    // layer += tile x colour weights c.
-    void fold(PlanarImage& layer, const double* c) const {
-        for (int ch = 0; ch < 3; ++ch) {
-            const float w = float(c[ch]);
-            for (int y = 0; y < h_; ++y) {
-                const float* __restrict t = data_.data() + size_t(y) * w_;
-                float* __restrict p = layer.row(ch, y0_ + y) + x0_;
-                for (int x = 0; x < w_; ++x) p[x] += t[x] * w;
+    // layer += tile x colour weights c; the tile is zero afterwards.
+    void fold(PlanarImage& layer, const double* c) {
+        const float w[3] = {float(c[0]), float(c[1]), float(c[2])};
+        for (int y = 0; y < h_; ++y) {
+            const int lo = lo_[y], n = hi_[y] - lo + 1;
+            if (n <= 0) continue;
+            float* __restrict t = data_.data() + size_t(y) * w_ + lo;
+            for (int ch = 0; ch < 3; ++ch) {
+                float* __restrict p = layer.row(ch, y0_ + y) + x0_ + lo;
+                for (int x = 0; x < n; ++x) p[x] += t[x] * w[ch];
             }
+            std::fill(t, t + n, 0.0f);
         }
     }
 
@@ -144,10 +158,12 @@ private:
         if (x < 0 || y < 0 || x >= W_ || y >= H_) return false;
         if (x < x0_ || y < y0_ || x >= x0_ + w_ || y >= y0_ + h_) return false;  // (never)
         data_[size_t(y - y0_) * w_ + (x - x0_)] += float(v);
+        touch(y, x, x);
         return true;
     }
     int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0, W_ = 0, H_ = 0;
     std::vector<float> data_;
+    std::vector<int> lo_, hi_;  // per row: the columns written (tile coordinates)
 };
 
 }  // namespace flaregen_render

@@ -146,9 +146,11 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                         if (x >= 0 && y >= 0 && x < G0 && y < G0) refine[y * G0 + x] = 1;
                     }
             }
-        // the fine grids of every refined coarse cell, evaluated in one batch
+        // the fine grids of every refined coarse cell, evaluated in one batch, each point
+        // once (neighbouring cells share their edges)
         const int nf = G1 + 1;
         std::vector<int> refined;  // coarse cell indices, in order
+        std::vector<int> point_of(size_t(G + 1) * (G + 1), -1);  // lattice point -> pts index
         pts.clear();
         for (int cy = 0; cy < G0; ++cy)
             for (int cxi = 0; cxi < G0; ++cxi) {
@@ -161,22 +163,27 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                 if (!refine[cy * G0 + cxi]) continue;
                 refined.push_back(cy * G0 + cxi);
                 for (int iy = 0; iy < nf; ++iy)
-                    for (int ix = 0; ix < nf; ++ix)
+                    for (int ix = 0; ix < nf; ++ix) {
+                        int& at = point_of[size_t(cy * G1 + iy) * (G + 1) + cxi * G1 + ix];
+                        if (at >= 0) continue;
+                        at = int(pts.size());
                         pts.push_back({m.x0 + (cxi * G1 + ix) * m.cell,
                                        m.y0 + (cy * G1 + iy) * m.cell});
+                    }
             }
         std::vector<char> fine_pass;
         if (!refined.empty() && !cx.cancelled())
             detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
                                  fine_pass, nullptr);
+        auto fine = [&](int X, int Y) { return fine_pass[point_of[size_t(Y) * (G + 1) + X]]; };
         for (size_t r = 0; r < refined.size() && !cx.cancelled(); ++r) {
             const int cy = refined[r] / G0, cxi = refined[r] % G0;
-            const char* f = fine_pass.data() + r * size_t(nf) * nf;
             for (int iy = 0; iy < G1; ++iy)
-                for (int ix = 0; ix < G1; ++ix)
-                    if (f[iy * nf + ix] | f[iy * nf + ix + 1] | f[(iy + 1) * nf + ix] |
-                        f[(iy + 1) * nf + ix + 1])
-                        keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
+                for (int ix = 0; ix < G1; ++ix) {
+                    const int X = cxi * G1 + ix, Y = cy * G1 + iy;
+                    if (fine(X, Y) | fine(X + 1, Y) | fine(X, Y + 1) | fine(X + 1, Y + 1))
+                        keep[size_t(Y) * G + X] = 1;
+                }
         }
     }
     // dilate by one fine cell and keep the cells that meet the domain disc

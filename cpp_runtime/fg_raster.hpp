@@ -540,6 +540,7 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
         if (x0 > x1) continue;
         span(tile_.row(y), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
              &iris[0].gx, cx);
+        tile_.touch(y, x0, x1);
         pixels += x1 - x0 + 1;
     }
     count.pixels += pixels;
