@@ -43,6 +43,7 @@ from ..perlight import fitted_route
 from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
+from .array_cache import cached_array
 from .exact import exact_outputs, exact_spec
 from .plan import (
     EMITTER_DTYPE,
@@ -384,12 +385,10 @@ STARBURST_SIZE = 511
 
 
 def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: RenderPlan,
-                   settings: RenderSettings, bursts: dict | None = None) -> None:
+                   settings: RenderSettings) -> None:
     """Add each point light's starburst (the iris's Fraunhofer pattern, a ``starburst``
     fraction of the light's power) at the light's primary image, found by the exact chief
-    ray (from the centre of the entrance plane, at 550 nm). Image sources get none.
-    ``bursts``: a cache of patterns per iris and spectrum shape (a pattern is linear in the
-    light's spectrum), kept by the caller across renders."""
+    ray (from the centre of the entrance plane, at 550 nm). Image sources get none."""
     if not np.all(emitters.jitter == 0):
         return
     g = plan.grid
@@ -399,28 +398,27 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
         if not np.all(np.isfinite(chief[:2])):
             continue
-        spectrum = plan.spectra[e] * emitters.cos_in[e]
-        burst = _burst(lens, plan, settings, wls, spectrum, bursts)
+        burst = _burst(lens, plan, settings, wls, plan.spectra[e] * emitters.cos_in[e])
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
         place(image, burst.astype(np.float32), x, y)
 
 
 def _burst(lens: Lens, plan: RenderPlan, settings: RenderSettings, wls: np.ndarray,
-           spectrum: np.ndarray, bursts: dict | None) -> np.ndarray:
-    """One light's starburst; with ``bursts``, computed once per iris and spectrum shape."""
+           spectrum: np.ndarray) -> np.ndarray:
+    """One light's starburst: the pattern of its spectrum's shape (from the array cache:
+    computed once per iris and colour), times its power (a pattern is linear in it)."""
     args = (STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens), abs(lens.efl),
             plan.grid.pixel_mm, wls, plan.rgb)
     options = {"rotation_deg": settings.iris_rotation_deg, "texture": plan.texture}
     norm = float(np.abs(spectrum).sum())
-    if bursts is None or not norm > 0.0:
+    if not norm > 0.0:
         return starburst(*args, spectrum, settings.starburst, **options)
-    shape = spectrum / norm
-    texture = None if plan.texture is None else plan.texture.tobytes()
-    key = (args[1:5], settings.starburst, settings.iris_rotation_deg, texture,
-           plan.rgb.tobytes(), np.round(shape, 12).tobytes())
-    if key not in bursts:
-        bursts[key] = starburst(*args, shape, settings.starburst, **options).astype(np.float32)
-    return bursts[key] * np.float32(norm)
+    shape = np.round(spectrum / norm, 12)
+    inputs = (*args, shape, settings.starburst, settings.iris_rotation_deg, plan.texture)
+    burst = cached_array("starburst", inputs,
+                         lambda: starburst(*args, shape, settings.starburst, **options),
+                         ("render/starburst.py",), np.float32)
+    return burst * np.float32(norm)
 
 
 def _settings(settings: RenderSettings | None, options: dict) -> RenderSettings:
@@ -624,12 +622,11 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
                     t_start)
 
 
-def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict,
-                bursts: dict | None = None) -> tuple:
-    """One pass's layers with its starbursts added (``bursts``: a cache, see
-    :func:`add_starbursts`) and its statistics: an item of :func:`assemble`'s ``passes``."""
+def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict) -> tuple:
+    """One pass's layers with its starbursts added and its statistics: an item of
+    :func:`assemble`'s ``passes``."""
     if p.settings.starburst > 0 and not p.settings.ghosts_only:
-        add_starbursts(layers[0], p.lens, p.emitters, p.plan, p.settings, bursts)
+        add_starbursts(layers[0], p.lens, p.emitters, p.plan, p.settings)
     return p, layers, _stats(raw, p.plan.jobs, p.paths, {})
 
 

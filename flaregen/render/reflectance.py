@@ -13,6 +13,7 @@ them in reverse); a glass-glass (cemented) interface is bare, as at normal incid
 normal-incidence factor. Linear interpolation in the cosine over 4097 samples is within
 4e-6 of the exact reflectance where R < 0.1 and within 1 % on the steep rise to total
 internal reflection (light from the glass near its critical angle; tests/test_fresnel_angle.py).
+Blocks are kept on disk and in memory (:mod:`.array_cache`): a warm render computes none.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from ..ghosts import path_transmission
 from ..lens.model import Lens
 from ..lens.thinfilm import FilmStack, reflectance, reflectance_from_substrate
 from ..path import Event, path_events
+from .array_cache import cached_array
 
 __all__ = ["SAMPLES", "ReflectanceTables", "event_reflectance", "reflectance_tables"]
 
@@ -47,6 +49,20 @@ def event_reflectance(lens: Lens, ev: Event, wavelength_nm, cos_theta):
     if stack is None or bool(np.all(n_in <= n_out)):
         return reflectance(n_in, n_out, stack, wavelength_nm, cos_theta)
     return reflectance_from_substrate(n_out, n_in, stack, wavelength_nm, cos_theta)
+
+
+def _block(lens: Lens, ev: Event, wl: np.ndarray, cosines: np.ndarray) -> np.ndarray:
+    """(L, 2, S) Rs and Rp of event ``ev``, from the disk cache when it has them."""
+    n_in, n_out = _indices(ev, wl)
+    coating = lens.surfaces[ev.surface].coating
+    parts = (FilmStack.from_coating(coating), n_in, n_out, wl, cosines)
+
+    def compute():
+        rs, rp = event_reflectance(lens, ev, wl[:, None], cosines[None, :])
+        return np.stack([rs, rp], axis=1)
+
+    return cached_array("reflectance", parts, compute,
+                        ("lens/thinfilm.py", "render/reflectance.py"))
 
 
 @dataclass(frozen=True)
@@ -77,9 +93,8 @@ def reflectance_tables(lens: Lens, paths: list, wavelengths_nm) -> ReflectanceTa
             ev = evs[k]
             key = (ev.surface, ev.direction)
             if key not in keys:
-                rs, rp = event_reflectance(lens, ev, wl[:, None], cosines[None, :])
                 keys[key] = len(blocks)
-                blocks.append(np.stack([rs, rp], axis=1))  # (L, 2, S)
+                blocks.append(_block(lens, ev, wl, cosines))  # (L, 2, S)
             for li in range(len(wl)):
                 per_wl[li].append(keys[key] * len(wl) + li)
         rows.append(per_wl)

@@ -2,7 +2,8 @@
 
 Takes a lens and render settings; keeps what the lights do not change (the loaded lens, the
 kernel module, per setting the coated and stopped lens, paths, layers, reflectance tables,
-jobs and iris texture, and the starburst patterns) and renders point lights against them:
+jobs and iris texture; starburst patterns are cached by :mod:`.array_cache`) and renders
+point lights against them:
 a frame runs only the lights' plan, the native render and the starburst placement.
 Changing the f-stop, blades, iris rotation or coating builds a new setup from the same
 kernel module (one kernel set serves every f-number; blades are the plan's iris; a coating
@@ -73,7 +74,6 @@ class Session:
         self.progress = progress
         self._setups: OrderedDict = OrderedDict()
         self._modules: dict = {}
-        self._bursts: dict = {}
 
     def render(self, lights=None, **changes) -> RenderResult:
         """One frame: ``lights`` (a PointLight or a list; None: the default light) with the
@@ -96,7 +96,7 @@ class Session:
         t_native = time.perf_counter()
         layers, raw = run_native(prepared, progress=self.progress)
         native = time.perf_counter() - t_native
-        passes = [finish_pass(prepared, layers, raw, self._bursts)]
+        passes = [finish_pass(prepared, layers, raw)]
         result = assemble(passes, settings, {"setup_seconds": t_native - t_start,
                                              "native_seconds": native}, t_start)
         result.stats["python_seconds"] = result.stats["wall_seconds"] - native
