@@ -519,6 +519,15 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
     const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
     const double x_lo = std::max(double(tile_.x0()), std::floor(xmin - 0.5));
     const double x_hi = std::min(double(tile_.x1()), std::ceil(xmax - 0.5));
+    // edges that bound a row's span from the left (their function grows with x) and from the
+    // right: a pixel between the span's ends is inside both kinds when the ends are
+    const Edge* left[3];
+    const Edge* right[3];
+    int n_left = 0, n_right = 0;
+    for (const Edge& e : edges) {
+        if (e.ex > 0) left[n_left++] = &e;
+        else if (e.ex < 0) right[n_right++] = &e;
+    }
     long pixels = 0;
     for (int y = y0; y <= y1; ++y) {
         const double py = y + 0.5;
@@ -531,12 +540,14 @@ inline void Rasteriser::triangle(Context& cx, ThreadState& st, int j, double wei
             else if (c < 0 || (c == 0 && !e.top_left)) hi = -1;
         }
         int x0 = int(lo), x1 = int(hi);
-        auto in = [&](int x) {
+        auto in = [&](const Edge* const* side, int n, int x) {
             const double px = x + 0.5;
-            return edges[0].inside(px, py) && edges[1].inside(px, py) && edges[2].inside(px, py);
+            for (int k = 0; k < n; ++k)
+                if (!side[k]->inside(px, py)) return false;
+            return true;
         };
-        while (x0 <= x1 && !in(x0)) ++x0;
-        while (x1 >= x0 && !in(x1)) --x1;
+        while (x0 <= x1 && !in(left, n_left, x0)) ++x0;
+        while (x1 >= x0 && !in(right, n_right, x1)) --x1;
         if (x0 > x1) continue;
         span(tile_.row(y), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
              &iris[0].gx, cx);
@@ -555,8 +566,9 @@ inline void Rasteriser::span(float* row, int ox, int x0, int x1, double py, cons
     row -= ox - x0;  // pixel x at row[x - x0]
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
-    if (n_active == 0 && n_iris_ == 0) {  // inside every constraint: the plane alone
-        for (int i = 0; i < n; ++i) row[i] += float(std::max(0.0, rx * (px0 + i) + r0));
+    if (n_active == 0 && n_iris_ == 0) {  // inside every constraint: the plane alone (float)
+        const float v0 = float(rx * px0 + r0), dv = float(rx);
+        for (int i = 0; i < n; ++i) row[i] += std::max(0.0f, v0 + dv * float(i));
         return;
     }
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
