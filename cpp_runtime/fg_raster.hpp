@@ -68,7 +68,8 @@ public:
 private:
     // vertex store (per job and emitter)
     std::vector<int> lx_, ly_;           // lattice coordinates
-    std::vector<float> out_;             // n_outputs per vertex
+    size_t evaluated_ = 0;               // vertices evaluated so far
+    std::vector<float> finite_;          // per ray of the packet: every output finite
     // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
     // angle-dependent reflectance)
     std::vector<double> fx_, fy_, rho_, cos_;
@@ -104,9 +105,9 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
     const Plan& p = cx.plan;
     const Job& job = p.jobs[j];
     auto ev = cx.make_evaluator(job);
-    const size_t base = out_.size() / std::max(n_out_, 1);
+    const size_t base = evaluated_;
     const size_t total = lx_.size();
-    out_.resize(total * n_out_);
+    evaluated_ = total;
     fx_.resize(total);
     fy_.resize(total);
     rho_.resize(total);
@@ -116,7 +117,6 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
     iris_.resize(total * 2 * n_iris_);
     const double inv = 1.0 / p.grid.pixel_mm, px2 = p.grid.pixel_mm * p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
-    std::vector<double> c(n_cons_);
     for (size_t s = base; s < total; s += size_t(pk_.capacity)) {
         pk_.size = long(std::min(total - s, size_t(pk_.capacity)));
         for (long r = 0; r < pk_.size; ++r) {
@@ -128,14 +128,15 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
         }
         cx.evaluate(st, *ev, pk_);
         st.counters[j].evaluated += pk_.size;
+        finite_.assign(size_t(pk_.size), 1.0f);
+        for (int o = 0; o < n_out_; ++o) {  // output by output: contiguous, vectorised
+            const float* __restrict col = pk_.out[o];
+            float* __restrict f = finite_.data();
+            for (long r = 0; r < pk_.size; ++r) f[r] *= float(std::isfinite(col[r]));
+        }
         for (long r = 0; r < pk_.size; ++r) {
             const size_t v = s + r;
-            bool finite = true;
-            for (int o = 0; o < n_out_; ++o) {
-                out_[v * n_out_ + o] = pk_.out[o][r];
-                finite &= std::isfinite(pk_.out[o][r]);
-            }
-            ok_[v] = finite;
+            ok_[v] = finite_[r] != 0.0f;
             fx_[v] = pk_.out[job.out_x][r] * inv + cxp;
             fy_[v] = -pk_.out[job.out_y][r] * inv + cyp;
             double cosine = 1.0;
@@ -152,8 +153,7 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
                 rho_[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
                 ok_[v] &= std::isfinite(det);
             }
-            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, c.data());
-            for (int k = 0; k < n_cons_; ++k) cons_[v * n_cons_ + k] = c[k];
+            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &cons_[v * n_cons_]);
             if (n_iris_ > 0)
                 cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
                                         &iris_[v * 2 * n_iris_]);
@@ -270,7 +270,7 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     n_iris_ = cx.aperture.textured() ? (p.iris.has_stop ? job.n_stops : 1) : 0;
     lx_.clear();
     ly_.clear();
-    out_.clear();
+    evaluated_ = 0;
     pending_.clear();
     if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
         int(pk_.out.size()) != job.n_outputs)
