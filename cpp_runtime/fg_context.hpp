@@ -23,6 +23,7 @@ using EvaluatorFactory = std::function<std::unique_ptr<Evaluator>(const Job&)>;
 // G = coarse * fine; cell (ix, iy) spans x0 + ix * cell .. x0 + (ix + 1) * cell.
 struct Mask {
     std::vector<int> cells;
+    std::vector<int> roots;     // coarse cells (bx, by) holding a kept cell (the raster's roots)
     double x0 = 0.0, y0 = 0.0;  // the grid's lower-left corner (mm)
     double cell = 0.0;          // fine cell size (mm)
     int grid = 0;               // G

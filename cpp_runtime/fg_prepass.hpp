@@ -106,6 +106,7 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
     const double R = p.domain_radius;
     m.cells.clear();
+    m.roots.clear();
     m.grid = G;
     std::vector<char> keep(size_t(G) * G, 0);
     const bool restricted = p.prepass.restrict_pupil && !cx.probe_jobs[path].empty();
@@ -200,6 +201,16 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
             const double nx = std::clamp(0.0, x0, x0 + m.cell), ny = std::clamp(0.0, y0, y0 + m.cell);
             if (nx * nx + ny * ny <= R * R) m.cells.insert(m.cells.end(), {ix, iy});
         }
+    // the coarse cells holding a kept cell, in the order of their first kept cell
+    std::vector<char> seen(size_t(G0) * G0, 0);
+    for (long c = 0; c < m.count(); ++c) {
+        const int bx = m.cells[2 * c] / G1, by = m.cells[2 * c + 1] / G1;
+        char& s = seen[size_t(by) * G0 + bx];
+        if (!s) {
+            s = 1;
+            m.roots.insert(m.roots.end(), {bx, by});
+        }
+    }
 }
 
 }  // namespace flaregen_render

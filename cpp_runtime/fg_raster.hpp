@@ -259,7 +259,7 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     if (!(weight > 0.0)) return;
     const Mask& m = cx.mask(job.path_id, em.group);
     if (m.count() == 0) return;
-    const int fine = p.prepass.fine, coarse = m.grid / fine;
+    const int fine = p.prepass.fine;
     levels_ = p.raster.max_depth;
     const int unit = 1 << (levels_ + 1);  // lattice steps per coarse cell
     step_mm_ = m.cell * fine / double(unit);
@@ -277,16 +277,9 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
         pk_.reset(job.n_inputs, job.n_outputs, p.packet);
 
     // coarse cells holding a kept fine cell
-    std::vector<char> seen(size_t(coarse) * coarse, 0);
     std::vector<detail::Cell> level;
-    for (long c = 0; c < m.count(); ++c) {
-        const int bx = m.cells[2 * c] / fine, by = m.cells[2 * c + 1] / fine;
-        char& s = seen[size_t(by) * coarse + bx];
-        if (!s) {
-            s = 1;
-            level.push_back({0, bx * unit, by * unit});
-        }
-    }
+    for (size_t r = 0; r < m.roots.size(); r += 2)
+        level.push_back({0, m.roots[r] * unit, m.roots[r + 1] * unit});
     map_.clear(level.size() * 8 + 64);  // it grows as the quadtree refines
     std::vector<detail::Cell> leaves;
     std::vector<std::array<int, 5>> verts, leaf_verts;  // corners, then the centre
