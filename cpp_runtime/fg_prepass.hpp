@@ -22,15 +22,22 @@ namespace flaregen_render {
 
 namespace detail {
 
-// flags[i] = some probe of the group through some probe job of the path lands from pts[i]
-// (per_eval, if given, receives one flag vector per (job, probe)).
+// A landing test: sensor bounds widened by `margin` (mm), stop and rims widened by `slack`.
+struct PassTest {
+    double margin, slack;
+};
+
+// any[t][i] = some probe of the group through some probe job of the path passes test t from
+// pts[i] (per_eval, if given, receives one flag vector of the last test per (job, probe));
+// every point is evaluated once for all the tests.
 inline void corner_flags(Context& cx, ThreadState& st, int path, int group,
-                         const std::vector<std::array<double, 2>>& pts, double margin,
-                         double slack, std::vector<char>& any_pass,
+                         const std::vector<std::array<double, 2>>& pts,
+                         const std::vector<PassTest>& tests, std::vector<std::vector<char>>& any,
                          std::vector<std::vector<char>>* per_eval) {
     const Plan& p = cx.plan;
     const long n = long(pts.size());
-    any_pass.assign(pts.size(), 0);
+    const size_t T = tests.size();
+    any.assign(T, std::vector<char>(pts.size(), 0));
     for (int j : cx.probe_jobs[path]) {
         const Job& job = p.jobs[j];
         auto ev = cx.make_evaluator(job);
@@ -50,10 +57,16 @@ inline void corner_flags(Context& cx, ThreadState& st, int path, int group,
                 }
                 cx.evaluate(st, *ev, pk);
                 st.counters[j].prepass += pk.size;
-                cx.aperture.pass_mask(job, pk, margin, slack, pk.pass.data());
-                for (long r = 0; r < pk.size; ++r) flags[s + r] = pk.pass[r] > 0.0f;
+                for (size_t t = 0; t < T; ++t) {
+                    cx.aperture.pass_mask(job, pk, tests[t].margin, tests[t].slack,
+                                          pk.pass.data());
+                    for (long r = 0; r < pk.size; ++r) {
+                        const char f = pk.pass[r] > 0.0f;
+                        any[t][s + r] |= f;
+                        if (t + 1 == T) flags[s + r] = f;
+                    }
+                }
             }
-            for (long i = 0; i < n; ++i) any_pass[i] |= flags[i];
             if (per_eval) per_eval->push_back(std::move(flags));
         }
     }
@@ -77,8 +90,9 @@ inline Square passing_square(Context& cx, ThreadState& st, int path, int group) 
     std::vector<std::array<double, 2>> pts;
     for (int iy = 0; iy < n; ++iy)
         for (int ix = 0; ix < n; ++ix) pts.push_back({-R + ix * h, -R + iy * h});
-    std::vector<char> near;
-    corner_flags(cx, st, path, group, pts, p.prepass.coarse_margin_mm, 1.5, near, nullptr);
+    std::vector<std::vector<char>> flags;
+    corner_flags(cx, st, path, group, pts, {{p.prepass.coarse_margin_mm, 1.5}}, flags, nullptr);
+    const std::vector<char>& near = flags[0];
     int lo_x = S, lo_y = S, hi_x = -1, hi_y = -1;
     for (int iy = 0; iy < n; ++iy)
         for (int ix = 0; ix < n; ++ix) {
@@ -124,12 +138,11 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
         std::vector<std::array<double, 2>> pts;
         for (int iy = 0; iy < nc; ++iy)
             for (int ix = 0; ix < nc; ++ix) pts.push_back({m.x0 + ix * hc, m.y0 + iy * hc});
-        std::vector<char> near, pass;
-        std::vector<std::vector<char>> pass_each;
-        detail::corner_flags(cx, st, path, group, pts, p.prepass.coarse_margin_mm, 1.5, near,
-                             nullptr);
-        detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02, pass,
-                             &pass_each);
+        std::vector<std::vector<char>> flags, pass_each;  // near the sensor; passing
+        detail::corner_flags(cx, st, path, group, pts,
+                             {{p.prepass.coarse_margin_mm, 1.5}, {p.prepass.fine_margin_mm, 1.02}},
+                             flags, &pass_each);
+        const std::vector<char>& near = flags[0];
         auto corner = [&](const std::vector<char>& f, int ix, int iy) {
             return f[iy * nc + ix] | f[iy * nc + ix + 1] | f[(iy + 1) * nc + ix] |
                    f[(iy + 1) * nc + ix + 1];
@@ -172,10 +185,11 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
                                        m.y0 + (cy * G1 + iy) * m.cell});
                     }
             }
-        std::vector<char> fine_pass;
+        std::vector<std::vector<char>> fine_flags(1);
         if (!refined.empty() && !cx.cancelled())
-            detail::corner_flags(cx, st, path, group, pts, p.prepass.fine_margin_mm, 1.02,
-                                 fine_pass, nullptr);
+            detail::corner_flags(cx, st, path, group, pts, {{p.prepass.fine_margin_mm, 1.02}},
+                                 fine_flags, nullptr);
+        const std::vector<char>& fine_pass = fine_flags[0];
         auto fine = [&](int X, int Y) { return fine_pass[point_of[size_t(Y) * (G + 1) + X]]; };
         for (size_t r = 0; r < refined.size() && !cx.cancelled(); ++r) {
             const int cy = refined[r] / G0, cxi = refined[r] % G0;
