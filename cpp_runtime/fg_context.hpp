@@ -23,6 +23,7 @@ using EvaluatorFactory = std::function<std::unique_ptr<Evaluator>(const Job&)>;
 // G = coarse * fine; cell (ix, iy) spans x0 + ix * cell .. x0 + (ix + 1) * cell.
 struct Mask {
     std::vector<int> cells;
+    std::vector<int> roots;     // coarse cells (bx, by) holding a kept cell (the raster's roots)
     double x0 = 0.0, y0 = 0.0;  // the grid's lower-left corner (mm)
     double cell = 0.0;          // fine cell size (mm)
     int grid = 0;               // G
@@ -36,9 +37,10 @@ struct JobCounters {
 
 struct ThreadState {
     std::vector<RgbImage<double>> layers;        // per layer: the splat method's sums
-    std::vector<RgbImage<float>> raster_layers;  // per layer: the raster method's sums
+    std::vector<PlanarImage> raster_layers;  // per layer: the raster method's sums
     std::vector<JobCounters> counters;  // per job
-    double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;
+    double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;  // time in kernels, triangles,
+    double prepass_ns = 0.0, tree_ns = 0.0;  // accumulation, pre-pass and quadtree (no kernel)
 };
 
 struct Context {
@@ -78,7 +80,7 @@ struct Context {
     RgbImage<double>& image(ThreadState& st, const Job& job) const {
         return allocated(st.layers[job.layer]);
     }
-    RgbImage<float>& raster_image(ThreadState& st, const Job& job) const {
+    PlanarImage& raster_image(ThreadState& st, const Job& job) const {
         return allocated(st.raster_layers[job.layer]);
     }
     template <typename Image>

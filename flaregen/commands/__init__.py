@@ -9,7 +9,8 @@ __all__ = ["LENS_HELP", "register_all"]
 LENS_HELP = "bundled lens name, .toml / .fx / .zmx file or DATABASE.json#NAME"
 
 _MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands",
-            "bench_commands", "report_commands", "cache_commands", "sequence_commands")
+            "bench_commands", "report_commands", "cache_commands", "sequence_commands",
+            "view_commands")
 
 
 def register_all(subparsers) -> None:

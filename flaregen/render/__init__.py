@@ -5,7 +5,8 @@ from .driver import RenderResult, RenderSettings, render_image, render_scene
 from .images import read_exr, read_exr_header, tone_map, write_exr, write_png
 from .ranking import GhostRanking, rank_ghosts
 from .scene import PointLight
+from .session import Session
 
 __all__ = ["GhostRanking", "ImageMetrics", "PointLight", "RenderResult", "RenderSettings",
-           "compare_images", "difference_image", "rank_ghosts", "read_exr", "read_exr_header",
-           "render_image", "render_scene", "tone_map", "write_exr", "write_png"]
+           "Session", "compare_images", "difference_image", "rank_ghosts", "read_exr",
+           "read_exr_header", "render_image", "render_scene", "tone_map", "write_exr", "write_png"]

@@ -50,6 +50,7 @@ from ..path import path_events
 from ..progress import Progress, StageProgress
 from ..settings import OPTIONS, kernel_passes
 from ..trace import trace
+from .array_cache import cached_array
 from .exact import exact_outputs, exact_spec
 from .plan import (
     EMITTER_DTYPE,
@@ -75,8 +76,10 @@ from .spectrum import channel_weights, gamut_fix, rgb_to_spectra
 from .starburst import place, sensor_to_pixel, starburst
 from .texture import iris_texture
 
-__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "prepare_render", "ranked_render",
-           "render_image", "render_scene", "run_native"]
+__all__ = ["PreparedRender", "RenderResult", "RenderSettings", "RenderSetup", "assemble",
+           "finish_pass", "light_plan", "prepare_render", "prepare_setup", "ranked_passes",
+           "ranked_render", "render_image", "render_paths", "render_scene", "run_native",
+           "scene_lenses"]
 
 
 def _default(name: str):
@@ -177,8 +180,8 @@ class RenderResult:
         return preview(self, exposure_ev)
 
     def _repr_png_(self) -> bytes:
-        from .images import png_bytes
-        return png_bytes(self.preview())
+        from .images import encode_png
+        return encode_png(self.preview())
 
     def __repr__(self) -> str:
         h, w = self.image.shape[:2]
@@ -376,24 +379,25 @@ def _jobs(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings, mo
     return jobs
 
 
-def _plate(lens: Lens, source, settings: RenderSettings) -> tuple[Lens, object, str | None]:
-    """An image source (a plate: an EXR path is read) and the lens with a sensor of the
-    plate's aspect (:func:`~flaregen.lens.adjust.with_aspect`), its name; other sources as
-    they are. An explicit ``width`` and ``height`` must have the plate's aspect."""
+def _plate(source, settings: RenderSettings) -> tuple[object, str | None, tuple | None]:
+    """An image source (a plate: an EXR path is read), its name and its (width, height) in
+    pixels, which the sensor takes the aspect of (:func:`~flaregen.lens.adjust.with_aspect`);
+    other sources as they are, without a size. An explicit ``width`` and ``height`` must have
+    the plate's aspect."""
     name = None
     if isinstance(source, str | os.PathLike):
         from .images import read_exr
         name, source = str(source), read_exr(source)
-    if isinstance(source, np.ndarray) and source.ndim == 3 and min(source.shape[:2]) > 0:
-        h, w = source.shape[:2]
-        if settings.width and settings.height and abs(
-                settings.width * h / (settings.height * w) - 1.0) > 0.02:
-            raise OptionError(f"{name or 'the source'} is {w}x{h} pixels; --width "
-                              f"{settings.width} --height {settings.height} have another "
-                              f"aspect; accepted: a height of {round(settings.width * h / w)} "
-                              "or no --height (the frame follows the plate)")
-        lens = with_aspect(lens, w, h)
-    return lens, source, name
+    if not (isinstance(source, np.ndarray) and source.ndim == 3 and min(source.shape[:2]) > 0):
+        return source, name, None
+    h, w = source.shape[:2]
+    if settings.width and settings.height and abs(
+            settings.width * h / (settings.height * w) - 1.0) > 0.02:
+        raise OptionError(f"{name or 'the source'} is {w}x{h} pixels; --width "
+                          f"{settings.width} --height {settings.height} have another "
+                          f"aspect; accepted: a height of {round(settings.width * h / w)} "
+                          "or no --height (the frame follows the plate)")
+    return source, name, (w, h)
 
 
 def _emitters(lens: Lens, source, settings: RenderSettings,
@@ -453,6 +457,8 @@ def _stats(raw: dict, jobs: np.ndarray, paths: list, times: dict) -> dict:
         **times, "kernel_seconds": raw["kernel_seconds"],
         "raster_seconds": raw["raster_seconds"],
         "accumulate_seconds": raw["accumulate_seconds"], "threads": raw["threads"],
+        "prepass_seconds": raw.get("prepass_seconds", 0.0),
+        "tree_seconds": raw.get("tree_seconds", 0.0),
         "evaluated": int(evaluated.sum()), "prepass": int(prepass.sum()),
         "landed": int(landed.sum()), "outside": int(np.sum(raw["outside"])),
         "triangles": int(np.sum(raw["triangles"])), "splats": int(np.sum(raw["splats"])),
@@ -482,12 +488,27 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
         if not np.all(np.isfinite(chief[:2])):
             continue
-        burst = starburst(STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens),
-                          abs(lens.efl), g.pixel_mm, wls, plan.rgb,
-                          plan.spectra[e] * emitters.cos_in[e], settings.starburst,
-                          rotation_deg=settings.iris_rotation_deg, texture=plan.texture)
+        burst = _burst(lens, plan, settings, wls, plan.spectra[e] * emitters.cos_in[e])
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
         place(image, burst.astype(np.float32), x, y)
+
+
+def _burst(lens: Lens, plan: RenderPlan, settings: RenderSettings, wls: np.ndarray,
+           spectrum: np.ndarray) -> np.ndarray:
+    """One light's starburst: the pattern of its spectrum's shape (from the array cache:
+    computed once per iris and colour), times its power (a pattern is linear in it)."""
+    args = (STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens), abs(lens.efl),
+            plan.grid.pixel_mm, wls, plan.rgb)
+    options = {"rotation_deg": settings.iris_rotation_deg, "texture": plan.texture}
+    norm = float(np.abs(spectrum).sum())
+    if not norm > 0.0:
+        return starburst(*args, spectrum, settings.starburst, **options)
+    shape = np.round(spectrum / norm, 12)
+    inputs = (*args, shape, settings.starburst, settings.iris_rotation_deg, plan.texture)
+    burst = cached_array("starburst", inputs,
+                         lambda: starburst(*args, shape, settings.starburst, **options),
+                         ("render/starburst.py",), np.float32)
+    return burst * np.float32(norm)
 
 
 def _settings(settings: RenderSettings | None, options: dict) -> RenderSettings:
@@ -551,24 +572,52 @@ class PreparedRender:
     source_text: str
 
 
-def prepare_render(lens, source=None, settings: RenderSettings | None = None,
-                   progress: bool = False, lenient: bool = False, module=None,
-                   **options) -> PreparedRender:
-    """The stages up to the native call (see the module docstring); the plan is checked.
-    ``module``: an already built kernel module of this lens and these settings (e.g. one
-    shipped to a worker) instead of looking it up or building it."""
-    settings = _settings(settings, options)
+@dataclass(frozen=True, eq=False)
+class RenderSetup:
+    """The part of a render that its lights do not change (for point lights): the lens
+    (coated, stopped), its kernel module, paths, layers, jobs (with their reflectance tables)
+    and the iris texture. :func:`light_plan` adds the lights."""
+
+    lens: Lens
+    settings: RenderSettings
+    module: object
+    paths: list
+    layer_names: list[str]
+    jobs: np.ndarray
+    method: str
+    tables: ReflectanceTables | None
+    texture: np.ndarray | None
+    full_aperture: float
+
+
+def scene_lenses(lens, settings: RenderSettings, lenient: bool = False,
+                 plate_size: tuple | None = None) -> tuple[Lens, Lens, float]:
+    """The lens as the render sees it (coated as ``settings.coating`` says, focused, stopped
+    to ``settings.fstop``), the lens its kernels are built for (full aperture), and the
+    entrance radius of the lens file's full aperture (a light's power enters that disc).
+    ``plate_size``: an image source's (width, height), whose aspect the sensor takes."""
     lens = _with_coating(load_lens(lens, lenient=lenient), settings.coating)
-    full_aperture = lens.entrance_radius
     optics = kernel_lens(lens, settings.focus)  # the kernels serve every f-number
-    optics, source, source_name = _plate(optics, source, settings)
-    lens = optics if settings.fstop is None else with_fstop(optics, settings.fstop)
-    wls = render_wavelengths(settings.wavelengths)
+    if plate_size is not None:
+        optics = with_aspect(optics, *plate_size)
+    stopped = optics if settings.fstop is None else with_fstop(optics, settings.fstop)
+    return stopped, optics, lens.entrance_radius
+
+
+def render_paths(lens: Lens, settings: RenderSettings) -> list:
+    """The paths a render draws (None: the primary path); refuses an empty set."""
     paths = lens_paths(lens, not settings.ghosts_only, settings.bounces, settings.ghosts,
                        ranking_candidates(settings.select))
     if not paths:
         raise OptionError("nothing to render: no ghost paths and --ghosts-only")
-    emitters, source_text = _emitters(lens, source, settings, source_name)
+    return paths
+
+
+def prepare_setup(lens: Lens, optics: Lens, full_aperture: float, paths: list,
+                  settings: RenderSettings, emitters: Emitters, progress: bool = False,
+                  module=None) -> RenderSetup:
+    """The light-independent stages (kernel module, layers, reflectance tables, jobs) for
+    ``emitters`` (their kind chooses the methods and, per-light, the kernels)."""
     methods = _methods(settings, emitters, paths)
     jacobian = "raster" in methods
     module = module if module is not None else _module(optics, settings, paths, jacobian,
@@ -580,17 +629,44 @@ def prepare_render(lens, source=None, settings: RenderSettings | None = None,
         kept = [i for i, p in enumerate(paths) if kernel_name(p, 0) in have]
         paths, layer_of = [paths[i] for i in kept], [layer_of[i] for i in kept]
         methods = _methods(settings, emitters, paths)
+    wls = render_wavelengths(settings.wavelengths)
     tables = reflectance_tables(lens, paths, wls) if settings.fresnel == "angle" else None
     jobs = _jobs(lens, paths, wls, settings, module, layer_of, jacobian, tables)
     jobs["method"] = [METHODS.index(methods[p]) for p in jobs["path_id"]]
     method = methods[0] if len(set(methods)) == 1 else "mixed"
-    plan = _plan(lens, settings, emitters, jobs, wls, len(paths), len(names), method,
-                 full_aperture)
-    plan = replace(plan, reflectance=None if tables is None else tables.table,
-                   texture=iris_texture(settings.iris_texture, settings.dust, settings.seed))
-    plan.check([(k.n_inputs, k.n_outputs) for k in module.kernels])
-    return PreparedRender(lens, settings, module, plan, paths, names, emitters, source,
-                          source_text)
+    return RenderSetup(lens, settings, module, paths, names, jobs, method, tables,
+                       iris_texture(settings.iris_texture, settings.dust, settings.seed),
+                       full_aperture)
+
+
+def light_plan(setup: RenderSetup, emitters: Emitters, check_jobs: bool = True) -> RenderPlan:
+    """The checked plan of ``setup`` lit by ``emitters`` (``check_jobs=False``: the setup's
+    jobs and tables are not checked again, as a session does after its first frame)."""
+    s = setup
+    wls = render_wavelengths(s.settings.wavelengths)
+    plan = _plan(s.lens, s.settings, emitters, s.jobs, wls, len(s.paths), len(s.layer_names),
+                 s.method, s.full_aperture)
+    plan = replace(plan, reflectance=None if s.tables is None else s.tables.table,
+                   texture=s.texture)
+    plan.check([(k.n_inputs, k.n_outputs) for k in s.module.kernels], jobs=check_jobs)
+    return plan
+
+
+def prepare_render(lens, source=None, settings: RenderSettings | None = None,
+                   progress: bool = False, lenient: bool = False, module=None,
+                   **options) -> PreparedRender:
+    """The stages up to the native call (see the module docstring); the plan is checked.
+    ``module``: an already built kernel module of this lens and these settings (e.g. one
+    shipped to a worker) instead of looking it up or building it."""
+    settings = _settings(settings, options)
+    source, source_name, plate_size = _plate(source, settings)
+    lens, optics, full_aperture = scene_lenses(lens, settings, lenient, plate_size)
+    paths = render_paths(lens, settings)
+    emitters, source_text = _emitters(lens, source, settings, source_name)
+    setup = prepare_setup(lens, optics, full_aperture, paths, settings, emitters, progress,
+                          module)
+    return PreparedRender(lens, settings, setup.module, light_plan(setup, emitters),
+                          setup.paths, setup.layer_names, emitters, source, source_text)
 
 
 def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
@@ -631,23 +707,46 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     # one pass, or per-light kernels for each of several point lights
     prepared = [prepare_render(lens, one, settings, progress, lenient, module)
                 for one in sources]
-    word, value = selection(settings.select)
-    t_rank = None
-    if settings.layers > 0 or word in ("top", "min"):  # ranked by the ranking render
-        from .ranking import rank_prepared
-
-        ranking = rank_prepared(prepared, progress=progress)
-        keep = ranking.chosen(word, value) if word in ("top", "min") else None
-        prepared = [ranked_render(p, ranking.paths, keep, settings.layers) for p in prepared]
-        t_rank = ranking.seconds
+    prepared, t_rank = ranked_passes(prepared, settings, progress)
     passes, t_setup, t_native = [], time.perf_counter() - t_start, 0.0
     for p in prepared:
         t1 = time.perf_counter()
         layers, raw = run_native(p, progress=progress)
         t_native += time.perf_counter() - t1
-        if settings.starburst > 0 and not settings.ghosts_only:
-            add_starbursts(layers[0], p.lens, p.emitters, p.plan, settings)
-        passes.append((p, layers, _stats(raw, p.plan.jobs, p.paths, {})))
+        passes.append(finish_pass(p, layers, raw))
+    times = {"setup_seconds": t_setup, "native_seconds": t_native,
+             **({"ranking_seconds": t_rank} if t_rank is not None else {})}
+    return assemble(passes, settings, times, t_start)
+
+
+def ranked_passes(prepared: list[PreparedRender], settings: RenderSettings,
+                  progress: bool = False) -> tuple[list[PreparedRender], float | None]:
+    """``prepared`` with the ghosts a ``top:N`` / ``min:F`` selection keeps and the layers
+    ``settings.layers`` names, both from the ranking render of these lights (the seconds it
+    took; None when nothing is ranked)."""
+    word, value = selection(settings.select)
+    if not (settings.layers > 0 or word in ("top", "min")):
+        return prepared, None
+    from .ranking import rank_prepared
+
+    ranking = rank_prepared(prepared, progress=progress)
+    keep = ranking.chosen(word, value) if word in ("top", "min") else None
+    return ([ranked_render(p, ranking.paths, keep, settings.layers) for p in prepared],
+            ranking.seconds)
+
+
+def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict) -> tuple:
+    """One pass's layers with its starbursts added and its statistics: an item of
+    :func:`assemble`'s ``passes``."""
+    if p.settings.starburst > 0 and not p.settings.ghosts_only:
+        add_starbursts(layers[0], p.lens, p.emitters, p.plan, p.settings)
+    return p, layers, _stats(raw, p.plan.jobs, p.paths, {})
+
+
+def assemble(passes: list[tuple], settings: RenderSettings, times: dict,
+             t_start: float) -> RenderResult:
+    """The result of a render's passes: their layers summed (and gamut-fixed), the image,
+    statistics (with ``times`` and the wall time since ``t_start``) and metadata."""
     p = passes[0][0]
     layers = [sum(layer) for layer in zip(*(q[1] for q in passes), strict=True)]
     if settings.gamut_fix:
@@ -657,9 +756,7 @@ def render_scene(lens, source=None, settings: RenderSettings | None = None,
     for layer in layers[1:]:
         image += layer
     ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
-    times = {"wall_seconds": time.perf_counter() - t_start, "setup_seconds": t_setup,
-             "native_seconds": t_native,
-             **({"ranking_seconds": t_rank} if t_rank is not None else {})}
+    times = {"wall_seconds": time.perf_counter() - t_start, **times}
     stats = {**_merged_stats([q[2] for q in passes]), **times}
     wls = render_wavelengths(settings.wavelengths)
     paths = list(dict.fromkeys(path for q in passes for path in q[0].paths))

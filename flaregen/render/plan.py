@@ -95,13 +95,19 @@ class PrepassSpec:
 
 @dataclass(frozen=True)
 class RasterSpec:
-    """Quadtree refinement limits of the raster method (see ``cpp_runtime/fg_raster.hpp``)."""
+    """Quadtree refinement limits of the raster method (see ``cpp_runtime/fg_raster.hpp``).
+
+    A cell crossed by an edge is refined while the edge bends by more than ``max_bend_px``
+    across it and down to ``edge_cell_px``; the bend bounds the edge's error, so 6 px cells
+    (and 64 px cells where nothing bends) draw the default scene as 3 px (32 px) cells did
+    (ghosts: cosine 0.999996, energy +2e-5 at 960 px; both equally close to a render with
+    1 px edge cells) with 0.40 of the triangles."""
 
     max_depth: int = 6
-    max_cell_px: float = 32.0
+    max_cell_px: float = 64.0
     max_bend_px: float = 0.25
     max_density: float = 0.004
-    edge_cell_px: float = 3.0
+    edge_cell_px: float = 6.0
     splat_area_px: float = 1.0
     splat_cell_px: float = 0.75
 
@@ -161,9 +167,10 @@ class RenderPlan:
                 "cells_per_unit": self.cells_per_unit, "n_layers": self.n_layers,
                 "n_paths": self.n_paths, "n_lambda": self.n_lambda}
 
-    def check(self, kernel_shapes) -> RenderPlan:
+    def check(self, kernel_shapes, jobs: bool = True) -> RenderPlan:
         """Check every field and index; ``kernel_shapes[i]`` is (inputs, outputs) of kernel
-        i of the module. Returns self; raises OptionError naming the first bad field."""
+        i of the module (``jobs=False``: not the jobs and tables, already checked in an
+        equal plan). Returns self; raises OptionError naming the first bad field."""
         g = self.grid
         _require(_is_int(g.width) and 1 <= g.width <= 16384, "grid.width must be 1..16384")
         _require(_is_int(g.height) and 1 <= g.height <= 16384, "grid.height must be 1..16384")
@@ -204,8 +211,9 @@ class RenderPlan:
         _require(_is_int(self.n_paths) and 0 <= self.n_paths <= len(self.jobs),
                  "n_paths must be 0..the number of jobs (every path has a job)")
         self._check_arrays()
-        self._check_tables()
-        self._check_jobs(kernel_shapes)
+        if jobs:
+            self._check_tables()
+            self._check_jobs(kernel_shapes)
         return self
 
     @property
