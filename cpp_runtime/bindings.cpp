@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "fg_library.hpp"
+#include "fg_peak.hpp"
 #include "flaregen_kernel.h"
 #include "render.hpp"
 
@@ -238,71 +239,14 @@ std::vector<double> time_scalar(const KernelLibrary& lib, int index, py::array i
     return times;
 }
 
-// Measured float32 FMA throughput of one core, in G FMA/s: 16 independent accumulator chains
-// of the widest vectors the flags allow (explicit intrinsics, so that the compiler neither
-// shuffles the chains nor keeps them in memory), FMAs counted per lane.
-#if defined(__AVX512F__)
-#include <immintrin.h>
-using fg_vec = __m512;
-constexpr int fg_lanes = 16;
-inline fg_vec fg_set1(float v) { return _mm512_set1_ps(v); }
-inline fg_vec fg_fma(fg_vec a, fg_vec b, fg_vec c) { return _mm512_fmadd_ps(a, b, c); }
-inline float fg_sum(fg_vec v) { return _mm512_reduce_add_ps(v); }
-#elif defined(__AVX2__) && defined(__FMA__)
-#include <immintrin.h>
-using fg_vec = __m256;
-constexpr int fg_lanes = 8;
-inline fg_vec fg_set1(float v) { return _mm256_set1_ps(v); }
-inline fg_vec fg_fma(fg_vec a, fg_vec b, fg_vec c) { return _mm256_fmadd_ps(a, b, c); }
-inline float fg_sum(fg_vec v) {
-    alignas(32) float t[8];
-    _mm256_store_ps(t, v);
-    return t[0] + t[1] + t[2] + t[3] + t[4] + t[5] + t[6] + t[7];
-}
-#else
-using fg_vec = float;
-constexpr int fg_lanes = 1;
-inline fg_vec fg_set1(float v) { return v; }
-inline fg_vec fg_fma(fg_vec a, fg_vec b, fg_vec c) { return a * b + c; }
-inline float fg_sum(fg_vec v) { return v; }
-#endif
-
-__attribute__((noinline)) float fma_loop(long iterations, float seed) {
-    const fg_vec m = fg_set1(0.999999f), a = fg_set1(1e-7f * seed);
-    fg_vec c0 = fg_set1(seed), c1 = fg_set1(seed + 1), c2 = fg_set1(seed + 2),
-           c3 = fg_set1(seed + 3), c4 = fg_set1(seed + 4), c5 = fg_set1(seed + 5),
-           c6 = fg_set1(seed + 6), c7 = fg_set1(seed + 7), c8 = fg_set1(seed + 8),
-           c9 = fg_set1(seed + 9), c10 = fg_set1(seed + 10), c11 = fg_set1(seed + 11),
-           c12 = fg_set1(seed + 12), c13 = fg_set1(seed + 13), c14 = fg_set1(seed + 14),
-           c15 = fg_set1(seed + 15);
-    for (long it = 0; it < iterations; ++it) {
-        c0 = fg_fma(c0, m, a); c1 = fg_fma(c1, m, a); c2 = fg_fma(c2, m, a);
-        c3 = fg_fma(c3, m, a); c4 = fg_fma(c4, m, a); c5 = fg_fma(c5, m, a);
-        c6 = fg_fma(c6, m, a); c7 = fg_fma(c7, m, a); c8 = fg_fma(c8, m, a);
-        c9 = fg_fma(c9, m, a); c10 = fg_fma(c10, m, a); c11 = fg_fma(c11, m, a);
-        c12 = fg_fma(c12, m, a); c13 = fg_fma(c13, m, a); c14 = fg_fma(c14, m, a);
-        c15 = fg_fma(c15, m, a);
-    }
-    return fg_sum(c0) + fg_sum(c1) + fg_sum(c2) + fg_sum(c3) + fg_sum(c4) + fg_sum(c5) +
-           fg_sum(c6) + fg_sum(c7) + fg_sum(c8) + fg_sum(c9) + fg_sum(c10) + fg_sum(c11) +
-           fg_sum(c12) + fg_sum(c13) + fg_sum(c14) + fg_sum(c15);
-}
-
-volatile float fma_sink = 0.0f;  // keeps the timed loop's result observable
-
 std::vector<double> fma_peak(int repeats, long iterations) {
-    std::vector<double> rates;
-    float seed = 1.0f;
     py::gil_scoped_release release;
-    fma_sink = fma_loop(iterations / 10 + 1, seed);
-    for (int r = 0; r < repeats; ++r) {
-        double t0 = now_ns();
-        float s = fma_loop(iterations, seed);
-        double dt = now_ns() - t0;
-        fma_sink = s;
-        rates.push_back(double(iterations) * 16.0 * fg_lanes / dt);
-    }
-    return rates;
+    return flaregen_peak::fma_rates(repeats, iterations);
+}
+
+std::vector<double> core_clock(int repeats, long iterations) {
+    py::gil_scoped_release release;
+    return flaregen_peak::clock_rates(repeats, iterations);
 }
 
 }  // namespace
@@ -337,5 +281,10 @@ PYBIND11_MODULE(_core, m) {
     lib.def_static("fma_peak", &fma_peak, py::arg("repeats") = 5,
                    py::arg("iterations") = 20000000,
                    "measured float32 FMA throughput of one core (G FMA/s) per repeat");
+    lib.def_static("core_clock", &core_clock, py::arg("repeats") = 5,
+                   py::arg("iterations") = 2000000,
+                   "the core clock (GHz) per repeat, from a chain of dependent integer adds");
+    lib.attr("peak_chains") = flaregen_peak::chains;
+    lib.attr("peak_lanes") = flaregen_peak::lanes;
     flaregen_render::bind_module(m, lib);
 }

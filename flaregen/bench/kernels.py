@@ -6,12 +6,13 @@ forms, a dtype and thread counts; returns a :class:`BenchReport`: per (system, f
 threads) ns per ray and rays per second of batch evaluation (median of repeated runs after a
 warm-up, timed in C++), ns per ray of per-ray (scalar) calls on the same inputs, the cost
 model (multiplies, additions, FMAs per ray), the fraction of this machine's FMA peak in the
-bench's dtype (the float32 peak is measured in the same run by a 16-chain FMA loop; float64
-has half the lanes), the speed-ups over the seed thesis's ``table`` form, over the
-lentil-style ``monomial`` form and over the baselines (:mod:`.baselines`), the kernel's max
-and RMS sensor error against the exact tracer in pixels, its terms, the compile time of its
-unit, and the cost of the row-major Python entry point (``Module.evaluate`` on (N, n_inputs)
-float64 rays against zero-copy ``Module.evaluate_soa``).
+bench's dtype (the float32 peak and the core clock that checks it are measured in the same
+run, :mod:`.machine`; float64 has half the lanes), the speed-ups over the seed thesis's
+``table`` form, over the lentil-style ``monomial`` form and over the baselines
+(:mod:`.baselines`), the kernel's max and RMS sensor error against the exact tracer in
+pixels, its terms, the compile time of its unit, and the cost of the row-major Python entry
+point (``Module.evaluate`` on (N, n_inputs) float64 rays against zero-copy
+``Module.evaluate_soa``).
 
 Every ratio compares numbers taken in this run, so they hold on a noisy machine.
 """
@@ -43,6 +44,13 @@ __all__ = ["FORMS", "BenchReport", "BenchRow", "brightest_ghost", "dense_system"
 
 FORMS = tuple(FORM_TABLE)
 PEAK_REPEATS, PEAK_ITERATIONS = 41, 100_000
+CLOCK_ITERATIONS = 300_000  # 3 M additions, about a millisecond like one peak run
+
+
+def _measure_peak(native, peaks: list, clocks: list) -> None:
+    """Add short runs of the FMA peak loop and of the clock chain to ``peaks``, ``clocks``."""
+    peaks.extend(native.fma_peak(PEAK_REPEATS, PEAK_ITERATIONS))
+    clocks.extend(native.core_clock(PEAK_REPEATS, CLOCK_ITERATIONS))
 
 
 @dataclass(frozen=True)
@@ -218,7 +226,9 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
     module = build(sources)
     unit_s = compile_seconds(sources)
     compile_s = {k.name: unit_s.get(f"{k.unit}.cpp") for k in sources.kernels}
-    peaks = list(module.native.fma_peak(PEAK_REPEATS, PEAK_ITERATIONS))
+    peaks: list = []
+    clocks: list = []
+    _measure_peak(module.native, peaks, clocks)
     timings, baselines = [], {}
     for label, system, lens in systems:
         say(f"timing {label}")
@@ -227,8 +237,8 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
             system, lens, x, np.ascontiguousarray(x.T, dtype=dtype), dtype, repeats)
         timings.extend(_time_kernel(module, label, system, lens, form, x, threads, repeats,
                                     accuracy_samples) for form in forms)
-        peaks.extend(module.native.fma_peak(PEAK_REPEATS, PEAK_ITERATIONS))
-    machine = machine_record(module, peaks, dtype)
+        _measure_peak(module.native, peaks, clocks)
+    machine = machine_record(module, peaks, dtype, clocks)
     peak = machine["fma_peak_dtype_gfma_per_s_per_core"]
     return BenchReport(lens=None, machine=machine,
                        rows=tuple(_rows(timings, baselines, dtype, peak, compile_s)))

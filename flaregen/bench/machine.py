@@ -5,7 +5,12 @@
   carries it (:func:`write_json`), and the documentation prints it under every table made
   from that file.
 - :func:`machine_record`: the kernel benchmark's fuller record (the stamp's machine, the
-  FMA peak measured in the run, the compiler and the flags it was given).
+  FMA peak measured in the run and its cross-check, the compiler and the flags it was given).
+
+The peak is the core's own FMA loop (``cpp_runtime/fg_peak.hpp``: as many accumulator chains
+as the target's vector registers hold); the cross-check is the core clock from a chain of
+dependent integer additions, measured in the same run: the peak over the clock is the float32
+FMA lanes per cycle, which two FMA pipes of the loop's vector width make ``2 * lanes``.
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ import numpy as np
 
 from .._version import __version__
 
-__all__ = ["cpu_flags", "cpu_model", "machine", "machine_record", "stamp", "write_json"]
+__all__ = ["cpu_flags", "cpu_model", "machine", "machine_record", "peak_check", "stamp",
+           "write_json"]
 
 # the instruction-set flags the kernels' speed depends on (g++ -march=native uses them)
 VECTOR_FLAGS = ("sse4_2", "avx", "fma", "avx2", "avx512f", "avx512bw", "avx512vl")
@@ -98,9 +104,25 @@ def _numba_version() -> str | None:
     return numba.__version__
 
 
-def machine_record(module, peaks: Sequence[float], dtype: str) -> dict:
-    """What the kernel timings depend on: CPU, measured FMA peak, compiler and the flags it
-    was given (from the module's build manifest; else as the build stage chooses them)."""
+def peak_check(native, peaks: Sequence[float], clocks: Sequence[float]) -> dict:
+    """The FMA peak (best run, G FMA/s) and its cross-check: the clock (best run, GHz), the
+    lanes per cycle both give and what two FMA pipes of the peak loop's vectors would do."""
+    peak, clock = max(peaks), max(clocks)
+    expected = 2 * native.peak_lanes
+    return {"fma_peak_gfma_per_s_per_core": peak,
+            "fma_peak_median_run": float(statistics.median(peaks)),
+            "fma_peak_runs": len(peaks), "fma_peak_chains": native.peak_chains,
+            "fma_peak_lanes": native.peak_lanes, "core_clock_ghz": clock,
+            "core_clock_median_run": float(statistics.median(clocks)),
+            "fma_per_cycle": peak / clock, "fma_per_cycle_expected": expected,
+            "fma_peak_agreement": peak / clock / expected}
+
+
+def machine_record(module, peaks: Sequence[float], dtype: str,
+                   clocks: Sequence[float]) -> dict:
+    """What the kernel timings depend on: CPU, measured FMA peak (:func:`peak_check`),
+    compiler and the flags it was given (from the module's build manifest; else as the
+    build stage chooses them)."""
     from ..build.cache import Cache
     from ..build.compiler import find_compiler, portable_flags, requested_flags
 
@@ -108,12 +130,10 @@ def machine_record(module, peaks: Sequence[float], dtype: str) -> dict:
     requested = requested_flags(None).flags
     manifest = Cache().manifest(module.key) or {}
     flags = manifest.get("flags") or list(portable_flags(compiler, requested))
-    peak = max(peaks)
+    check = peak_check(module.native, peaks, clocks)
+    peak = check["fma_peak_gfma_per_s_per_core"]
     return {"cpu_model": cpu_model(), "cores": os.cpu_count(), "cpu_flags": cpu_flags(),
-            "fma_peak_gfma_per_s_per_core": peak,
-            "fma_peak_dtype_gfma_per_s_per_core": peak * 4 / np.dtype(dtype).itemsize,
-            "fma_peak_median_run": float(statistics.median(peaks)),
-            "fma_peak_runs": len(peaks),
+            **check, "fma_peak_dtype_gfma_per_s_per_core": peak * 4 / np.dtype(dtype).itemsize,
             "compiler_argv": list(compiler.argv), "compiler_version": compiler.version,
             "compiler_flags": list(flags), "compiler_flags_requested": list(requested),
             "compiler_flags_source": "build manifest" if manifest.get("flags")

@@ -35,7 +35,10 @@ def _fmt(value, spec: str) -> str:
 
 def _print_machine(m: dict) -> None:
     print(f"CPU: {m['cpu_model']}, {m['cores']} cores; measured FMA peak "
-          f"{m['fma_peak_gfma_per_s_per_core']:.1f} G FMA/s per core (float32)")
+          f"{m['fma_peak_gfma_per_s_per_core']:.1f} G FMA/s per core (float32, "
+          f"{m['fma_peak_chains']} chains of {m['fma_peak_lanes']} lanes); clock "
+          f"{m['core_clock_ghz']:.2f} GHz (integer add chain): {m['fma_per_cycle']:.2f} FMA "
+          f"lanes per cycle, {100 * m['fma_peak_agreement']:.1f} % of two FMA pipes")
     print(f"compiler: {' '.join(m['compiler_argv'])} ({m['compiler_version']})")
     print(f"flags ({m['compiler_flags_source']}): {' '.join(m['compiler_flags'])}")
 
