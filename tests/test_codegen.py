@@ -46,11 +46,11 @@ def test_golden_horner_body_of_a_tiny_system():
     assert lines == [
         "    const double u0 = in[0];",
         "    const double u1 = in[1];",
+        "    const double p2 = u1 * u1;",  # the products factored by, shared, first
         "    const double t0 = u1 * C[0] + C[1];",
         "    const double t1 = u0 * t0 + C[2];",
         "    out[0] = t1;",
-        "    const double t2 = u1 * C[3];",
-        "    const double t3 = u1 * t2;",
+        "    const double t3 = p2 * C[3];",  # b^2 is a factor: one multiplication
         "    out[1] = t3;",
     ]
     np.testing.assert_array_equal(lowered.coefficients, [-1.25, 0.5, 2.0, 3.0])
@@ -60,9 +60,10 @@ def test_golden_body_for_a_value_type():
     """Piecewise units print the body for a type R (one ray or a vector of rays): every
     assigned value, constants too, goes through fg_as<R>."""
     lines = CppPrinter("float32", "R").statements(lower(TINY, "horner").statements)
-    assert lines[:3] == ["    const R u0 = fg_as<R>(in[0]);", "    const R u1 = fg_as<R>(in[1]);",
+    assert lines[:4] == ["    const R u0 = fg_as<R>(in[0]);", "    const R u1 = fg_as<R>(in[1]);",
+                         "    const R p2 = fg_as<R>(u1 * u1);",
                          "    const R t0 = fg_as<R>(u1 * C[0] + C[1]);"]
-    assert lines[4] == "    out[0] = fg_as<R>(t1);"
+    assert lines[5] == "    out[0] = fg_as<R>(t1);"
 
 
 def test_golden_shared_body_of_a_tiny_system():
@@ -155,10 +156,12 @@ def test_bad_generate_input():
 
 def test_cost_model_counts(ghost5):
     costs = {form: lower(ghost5, form).cost for form in FORMS}
-    # every form does at least one multiply-add per term; Horner about one FMA per term
+    # every form of the terms does at least one multiply-add per term; Horner one FMA per
+    # term and a few shared products (the squares and cross products it factors by)
     for form, c in costs.items():
         assert c.fmas + c.adds >= ghost5.terms - ghost5.n_outputs, form
-    assert costs["horner"].muls + costs["horner"].fmas <= 2 * ghost5.terms
+    assert costs["horner"].fmas == ghost5.terms - ghost5.n_outputs
+    assert costs["horner"].muls <= 10 and costs["horner"].adds == 0
     assert costs["naive"].muls > costs["shared"].muls
 
 

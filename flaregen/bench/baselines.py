@@ -4,6 +4,11 @@ Takes a system, its lens (or None) and rays; returns ns per ray of NumPy
 (``PolySystem.evaluate``, the monomial-chain + GEMM fast path, in the bench's dtype), numba
 (``@njit(fastmath=True)`` nested Horner on one thread; only when numba is installed) and the
 exact tracer (``flaregen.trace``, float64; lens systems only).
+
+numba runs the textbook multivariate Horner scheme (:func:`classic_horner`: one variable per
+level, the one in most of the remaining terms), what a user would write; under ``fastmath``
+its LLVM reassociates the products of one variable into powers (a degree-5 ghost: 156 FMAs
+and 38 multiplications per ray).
 """
 
 from __future__ import annotations
@@ -12,13 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..codegen import ir, lower
+from ..codegen import ir
+from ..codegen.builder import Builder, Lowered, finish, prologue
 from ..lens.model import Lens
 from ..poly.system import PolySystem
 from ..trace import trace
 from .timing import wall_ns
 
-__all__ = ["Baselines", "measure_baselines", "numba_kernel"]
+__all__ = ["Baselines", "classic_horner", "measure_baselines", "numba_kernel"]
 
 NUMPY_RAYS = 16384
 TRACE_RAYS = 8192
@@ -31,6 +37,37 @@ class Baselines:
     numpy: float
     numba: float | None
     trace: float | None
+
+
+def _horner(b: Builder, terms: list[tuple[tuple[int, ...], float]], u: list[ir.Var]):
+    """The Horner nest of ``terms``: factor the variable in most terms (ties: the lowest
+    index), recurse on the quotient and on the rest; returns its expression."""
+    counts = [sum(1 for m, _ in terms if m[v]) for v in range(len(u))]
+    best = max(range(len(u)), key=lambda v: (counts[v], -v)) if u else 0
+    if not u or counts[best] == 0:
+        total = None
+        for _, c in terms:
+            coef = b.coef(c)
+            total = coef if total is None else b.let(ir.Add(total, coef))
+        return total
+    rest = [(m, c) for m, c in terms if not m[best]]
+    inner = [((*m[:best], m[best] - 1, *m[best + 1:]), c) for m, c in terms if m[best]]
+    factor = _horner(b, inner, u)
+    if not rest:
+        return b.let(ir.Mul(u[best], factor))
+    return b.let(ir.Fma(u[best], factor, _horner(b, rest, u)))
+
+
+def classic_horner(system: PolySystem) -> Lowered:
+    """The textbook nested multivariate Horner scheme of every output (see the module
+    docstring)."""
+    b = Builder()
+    u = prologue(b, system)
+    for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
+        terms = [(tuple(int(e) for e in row), c) for row, c in zip(exps, coefs, strict=True)]
+        value = _horner(b, terms, u) if terms else ir.Num(0.0)
+        b.statements.append(ir.Out(k, value))
+    return finish("horner", b)
 
 
 def _py_expr(node, dtype: str) -> str:
@@ -80,7 +117,7 @@ def numba_kernel(system: PolySystem, dtype: str):
         import numba
     except ImportError:
         return None
-    lowered = lower(system, "horner")
+    lowered = classic_horner(system)
     source = _py_loop_source(lowered, system.n_inputs, system.n_outputs, dtype)
     namespace = {"np": np}
     exec(compile(source, f"<numba horner of {system!r}>", "exec"), namespace)

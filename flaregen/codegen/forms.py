@@ -14,8 +14,8 @@ statements index as ``C[k]``, integer tables (``table`` form only) and the cost 
 - ``shared``: every monomial any output uses computed once, each as a lower monomial times one
   input, shared by all outputs; then per output a sum of coefficient * monomial as FMAs
   (split over up to four accumulators so the sum is not one long dependency chain).
-- ``horner``: nested multivariate Horner per output, factoring at each level the variable
-  that occurs in the most remaining terms (ties: the lowest input index).
+- ``horner``: nested multivariate Horner per output, factoring by inputs and products of
+  two inputs so that every level brings in a term (:mod:`flaregen.codegen.horner`).
 
 Every form starts with the prologue u_i = (in[i] - offset_i) * (1 / scale_i) when the system
 normalises its inputs. ``monomial``, ``shared`` and ``horner`` are straight-line: no loop,
@@ -24,73 +24,19 @@ branch or run-time pow.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
-import numpy as np
-
 from ..errors import OptionError
 from ..poly.system import PolySystem
 from . import ir
+from .builder import Builder, Lowered, finish, prologue
+from .horner import lower_horner
 
 __all__ = ["FORMS", "Lowered", "lower"]
 
 
-@dataclass(frozen=True)
-class Lowered:
-    """A lowered kernel body."""
-
-    form: str
-    statements: tuple
-    coefficients: np.ndarray
-    int_tables: dict[str, tuple[int, ...]] = field(default_factory=dict)
-
-    @property
-    def cost(self) -> ir.Cost:
-        return ir.cost(self.statements)
-
-
-class _Builder:
-    """Collects statements and packed coefficients; names SSA temporaries."""
-
-    def __init__(self):
-        self.statements: list = []
-        self.coefs: list[float] = []
-        self._temps = 0
-
-    def coef(self, value: float) -> ir.Coef:
-        self.coefs.append(float(value))
-        return ir.Coef(len(self.coefs) - 1)
-
-    def let(self, expr, prefix: str = "t") -> ir.Var:
-        name = f"{prefix}{self._temps}"
-        self._temps += 1
-        self.statements.append(ir.Let(name, expr))
-        return ir.Var(name)
-
-
-def _prologue(b: _Builder, system: PolySystem) -> list[ir.Var]:
-    inputs = []
-    for v, (off, scale) in enumerate(zip(system.input_offset, system.input_scale, strict=True)):
-        raw = ir.Index("in", ir.Int(v))
-        if off != 0.0:
-            raw = ir.Add(raw, ir.Num(-off))
-        if scale != 1.0:
-            raw = ir.Mul(raw, ir.Num(1.0 / scale))
-        name = f"u{v}"
-        b.statements.append(ir.Let(name, raw))
-        inputs.append(ir.Var(name))
-    return inputs
-
-
-def _finish(form: str, b: _Builder, tables=None) -> Lowered:
-    coefs = np.array(b.coefs, dtype=np.float64)
-    return Lowered(form, tuple(b.statements), coefs, dict(tables or {}))
-
-
 # naive ----------------------------------------------------------------------------------
 def _lower_naive(system: PolySystem) -> Lowered:
-    b = _Builder()
-    u = _prologue(b, system)
+    b = Builder()
+    u = prologue(b, system)
     for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
         acc = f"acc{k}"
         b.statements.append(ir.Acc(acc, ir.Num(0.0)))
@@ -105,13 +51,13 @@ def _lower_naive(system: PolySystem) -> Lowered:
                 prod = ir.Mul(prod, f)
             b.statements.append(ir.AddTo(acc, ir.Mul(term, prod)))
         b.statements.append(ir.Out(k, ir.Var(acc)))
-    return _finish("naive", b)
+    return finish("naive", b)
 
 
 # monomial -------------------------------------------------------------------------------
 def _lower_monomial(system: PolySystem) -> Lowered:
-    b = _Builder()
-    u = _prologue(b, system)
+    b = Builder()
+    u = prologue(b, system)
     for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
         acc = f"acc{k}"
         b.statements.append(ir.Acc(acc, ir.Num(0.0)))
@@ -122,13 +68,13 @@ def _lower_monomial(system: PolySystem) -> Lowered:
                     term = ir.Mul(term, u[v] if e == 1 else ir.Pow(u[v], int(e)))
             b.statements.append(ir.AddTo(acc, term))
         b.statements.append(ir.Out(k, ir.Var(acc)))
-    return _finish("monomial", b)
+    return finish("monomial", b)
 
 
 # table ----------------------------------------------------------------------------------
 def _lower_table(system: PolySystem) -> Lowered:
-    b = _Builder()
-    u = _prologue(b, system)
+    b = Builder()
+    u = prologue(b, system)
     n_in = system.n_inputs
     top = max(system.degree, 1)
     stride = top + 1
@@ -159,11 +105,11 @@ def _lower_table(system: PolySystem) -> Lowered:
                       starts[k + 1] - starts[k], (ir.AddTo(acc, prod),))
         b.statements.append(loop)
         b.statements.append(ir.Out(k, ir.Var(acc)))
-    return _finish("table", b, {"E": tuple(exps_flat), "S": tuple(starts)})
+    return finish("table", b, {"E": tuple(exps_flat), "S": tuple(starts)})
 
 
 # shared ---------------------------------------------------------------------------------
-def _monomial_names(b: _Builder, system: PolySystem, u: list[ir.Var]) -> dict:
+def _monomial_names(b: Builder, system: PolySystem, u: list[ir.Var]) -> dict:
     """Emit every monomial the system uses (and the parents they need), degree by degree."""
     names: dict[tuple[int, ...], object] = {}
     n_in = system.n_inputs
@@ -192,8 +138,8 @@ def _lowered(m: tuple[int, ...], v: int) -> tuple[int, ...]:
 
 
 def _lower_shared(system: PolySystem) -> Lowered:
-    b = _Builder()
-    u = _prologue(b, system)
+    b = Builder()
+    u = prologue(b, system)
     names = _monomial_names(b, system, u)
     chains = []
     for exps, coefs in zip(system.exponents, system.coefficients, strict=True):
@@ -225,40 +171,11 @@ def _lower_shared(system: PolySystem) -> Lowered:
         for a in present[1:]:
             total = b.let(ir.Add(total, a), prefix=f"s{k}_")
         b.statements.append(ir.Out(k, total))
-    return _finish("shared", b)
-
-
-# horner ---------------------------------------------------------------------------------
-def _horner(b: _Builder, terms: list[tuple[tuple[int, ...], float]], u: list[ir.Var]):
-    """Greedy multivariate Horner scheme of ``terms``; returns an expression (SSA emitted)."""
-    counts = [sum(1 for m, _ in terms if m[v]) for v in range(len(u))]
-    best = max(range(len(u)), key=lambda v: (counts[v], -v)) if u else 0
-    if not u or counts[best] == 0:
-        total = None
-        for _, c in terms:  # only constant terms remain (canonical systems have one)
-            coef = b.coef(c)
-            total = coef if total is None else b.let(ir.Add(total, coef))
-        return total
-    rest = [(m, c) for m, c in terms if not m[best]]
-    inner = [(_lowered(m, best), c) for m, c in terms if m[best]]
-    factor = _horner(b, inner, u)
-    if not rest:
-        return b.let(ir.Mul(u[best], factor))
-    return b.let(ir.Fma(u[best], factor, _horner(b, rest, u)))
-
-
-def _lower_horner(system: PolySystem) -> Lowered:
-    b = _Builder()
-    u = _prologue(b, system)
-    for k, (exps, coefs) in enumerate(zip(system.exponents, system.coefficients, strict=True)):
-        terms = [(tuple(int(e) for e in row), c) for row, c in zip(exps, coefs, strict=True)]
-        value = _horner(b, terms, u) if terms else ir.Num(0.0)
-        b.statements.append(ir.Out(k, value))
-    return _finish("horner", b)
+    return finish("shared", b)
 
 
 FORMS = {"naive": _lower_naive, "table": _lower_table, "monomial": _lower_monomial,
-         "shared": _lower_shared, "horner": _lower_horner}
+         "shared": _lower_shared, "horner": lower_horner}
 
 
 def lower(system: PolySystem, form: str) -> Lowered:
