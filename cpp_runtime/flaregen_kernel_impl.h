@@ -63,6 +63,29 @@ __attribute__((always_inline)) inline int fg_cell(T v, T lo, T scale, T last) {
 #define FG_VECTOR_BYTES 16
 #endif
 
+// Whether a unit's batch loop reads its coefficients as vectors broadcast once per call (an
+// FMA takes each as a memory operand: one load, no other uop) rather than broadcasting each
+// from its scalar in every block: on AMD Zen a broadcast from memory takes a floating-point
+// pipe beside the FMAs' (a degree-5 ghost, 160 broadcasts beside 166 FMAs per block, measured
+// 5.35 against 4.6 ns per ray). AVX-512 FMAs broadcast a scalar memory operand for free
+// ({1to16}), so there the scalars stay (a sixteenth of the memory). -DFG_BROADCAST_ONCE=0 or 1
+// chooses (the benchmark compares both).
+#if !defined(FG_BROADCAST_ONCE) && defined(__AVX512F__)
+#define FG_BROADCAST_ONCE 0
+#elif !defined(FG_BROADCAST_ONCE)
+#define FG_BROADCAST_ONCE 1
+#endif
+
+// ``p`` after a compiler barrier: what was stored through it is in memory, and the optimiser
+// no longer knows what it points to (so it neither forwards the stored values nor folds them
+// into constants), but loads through it may stay memory operands.
+template <typename T>
+__attribute__((always_inline)) inline const T* fg_published(T* p) {
+    const T* q = p;
+    asm("" : "+r"(q) : : "memory");
+    return q;
+}
+
 // A vector of V from p (unaligned), and back.
 template <typename V, typename T>
 __attribute__((always_inline)) inline V fg_load(const T* p) {

@@ -12,10 +12,10 @@ typedef float fg_vec __attribute__((vector_size(FG_VECTOR_BYTES)));
 constexpr long FG_LANES = FG_VECTOR_BYTES / sizeof(float);  // rays per block
 
 // One ray (R = float) or one block of rays (R = fg_vec): in[4] -> out[4],
-// term coefficients C.
-template <typename R>
+// coefficients C (float, or fg_vec when broadcast once per call).
+template <typename R, typename K>
 __attribute__((always_inline)) inline void body(const R* __restrict in, R* __restrict out,
-                                                const float* __restrict C) {
+                                                const K* __restrict C) {
     const R u0 = fg_as<R>(in[0]);
     const R u1 = fg_as<R>(in[1]);
     const R u2 = fg_as<R>(in[2]);
@@ -194,17 +194,25 @@ __attribute__((always_inline)) inline void body(const R* __restrict in, R* __res
 
 }  // namespace
 
-// coef: 0 header entries, then 160 term coefficients. Blocks of FG_LANES
+// coef: 0 header entries, then 160 coefficients. Blocks of FG_LANES
 // rays in explicit vectors (the body is vector code as written: no auto-vectoriser pass over
 // it, which made a unit's compile several times slower), then the last rays one by one.
 extern "C" void u_5844036af4bceda53900_batch(const float* coef, const float* const* in, float* const* out, long n) {
     const float* __restrict N = fg_launder(coef);
     const float* __restrict C = N + 0;
     long r = 0;
+#if FG_BROADCAST_ONCE
+    fg_vec CB[160];
+    if (n >= FG_LANES)
+        for (int i = 0; i < 160; ++i) CB[i] = fg_as<fg_vec>(C[i]);
+    const fg_vec* __restrict K = fg_published(CB);
+#else
+    const float* __restrict K = C;
+#endif
     for (; r + FG_LANES <= n; r += FG_LANES) {
         const fg_vec ray[4] = {fg_load<fg_vec>(in[0] + r), fg_load<fg_vec>(in[1] + r), fg_load<fg_vec>(in[2] + r), fg_load<fg_vec>(in[3] + r)};
         fg_vec res[4];
-        body(ray, res, C);
+        body(ray, res, K);
         for (int k = 0; k < 4; ++k) fg_store(out[k] + r, res[k]);
     }
     for (; r < n; ++r) {

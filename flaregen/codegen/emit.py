@@ -233,7 +233,7 @@ def _unit_text(env, unit: _Unit) -> str:
         version=__version__, unit_kind="unit", description=description,
         ctype=CTYPES[s.dtype], int_tables=list(unit.int_tables), n_inputs=n,
         n_outputs=s.n_outputs, body=list(unit.body), symbol=s.name, header=header,
-        n_terms=sum(s.terms_per_output), ray_loads=", ".join(loads),
+        n_slots=s.n_coefficients - header, ray_loads=", ".join(loads),
         block_loads=", ".join(blocks), scalar_loads=", ".join(scalar))
 
 
