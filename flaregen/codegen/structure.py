@@ -21,7 +21,8 @@ __all__ = ["DENSE_SHARE", "unit_exponents"]
 DENSE_SHARE = 0.8
 
 
-def _symmetric(system: PolySystem, k: int, every: np.ndarray) -> np.ndarray | None:
+def _symmetric(system: PolySystem, k: int, every: np.ndarray,
+               top: int) -> np.ndarray | None:
     """Every monomial of output k's degree that its parity allows, or None (no known role)."""
     spec = system.roles[k]
     names = system.inputs
@@ -29,7 +30,7 @@ def _symmetric(system: PolySystem, k: int, every: np.ndarray) -> np.ndarray | No
         return None
     own = system.exponents[k]
     degree = int(own.sum(axis=1).max()) if len(own) else 0
-    degree = max(degree, system.degree - (1 if spec.role.value == "jacobian" else 0))
+    degree = max(degree, top - (1 if spec.role.value == "jacobian" else 0))
     ix, iy, idx, idy = (names.index(n) for n in ("x", "y", "dx", "dy"))
     odd_x, odd_y = spec.parity
     keep = ((every[:, ix] + every[:, idx]) % 2 == odd_x) & (
@@ -44,8 +45,9 @@ def _symmetric(system: PolySystem, k: int, every: np.ndarray) -> np.ndarray | No
 def unit_exponents(system: PolySystem) -> tuple[np.ndarray, ...]:
     """The exponent tables of the unit that evaluates ``system`` (see the module
     docstring)."""
-    every = monomial_exponents(system.n_inputs, system.degree)
-    dense = [_symmetric(system, k, every) for k in range(system.n_outputs)]
+    top = system.degree  # (a property that visits every output: computed once)
+    every = monomial_exponents(system.n_inputs, top)
+    dense = [_symmetric(system, k, every, top) for k in range(system.n_outputs)]
     if any(d is None for d in dense):
         return system.exponents
     if system.terms < DENSE_SHARE * sum(len(d) for d in dense):
