@@ -159,10 +159,14 @@ def test_cost_model_counts(ghost5):
     # every form of the terms does at least one multiply-add per term; Horner one FMA per
     # term and a few shared products (the squares and cross products it factors by)
     for form, c in costs.items():
-        assert c.fmas + c.adds >= ghost5.terms - ghost5.n_outputs, form
+        if form != "invariant":
+            assert c.fmas + c.adds >= ghost5.terms - ghost5.n_outputs, form
     assert costs["horner"].fmas == ghost5.terms - ghost5.n_outputs
     assert costs["horner"].muls <= 10 and costs["horner"].adds == 0
     assert costs["naive"].muls > costs["shared"].muls
+    # the invariant form: 20 coefficients per vector output pair instead of 80 terms
+    inv = costs["invariant"]
+    assert inv.muls + inv.fmas + inv.adds < 0.35 * ghost5.terms
 
 
 # --- compiled kernels against PolySystem.evaluate -------------------------------------------

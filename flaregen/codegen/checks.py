@@ -19,7 +19,8 @@ import numpy as np
 from ..errors import OptionError
 from ..poly.system import PolySystem
 
-__all__ = ["IDENTIFIER", "RangeWarning", "check_identifier", "check_representable"]
+__all__ = ["IDENTIFIER", "RangeWarning", "check_identifier", "check_representable",
+           "normalised_bounds"]
 
 IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}", re.ASCII)
 _FINFO = {"float32": np.finfo(np.float32), "float64": np.finfo(np.float64)}
@@ -57,7 +58,7 @@ def check_representable(name: str, system: PolySystem, dtype: str,
             warnings.warn(f"kernel {name!r}, output {out!r}: {int(lost.sum())} coefficient(s) "
                           f"below the smallest normal {dtype} ({tiny:.3g}) lose precision or "
                           "become 0", RangeWarning, stacklevel=3)
-    bounds = _normalised_bounds(system, input_bounds)
+    bounds = normalised_bounds(system, input_bounds)
     if bounds is None:
         return
     degree = system.degree
@@ -70,7 +71,8 @@ def check_representable(name: str, system: PolySystem, dtype: str,
                               RangeWarning, stacklevel=3)
 
 
-def _normalised_bounds(system: PolySystem, input_bounds):
+def normalised_bounds(system: PolySystem, input_bounds):
+    """Max |u_i| per input over the domain (``input_bounds`` or the lens's), or None."""
     if input_bounds is None and system.info.lens is None:
         return None
     from ..passes.bounds import input_domain

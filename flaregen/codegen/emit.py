@@ -15,10 +15,8 @@ input yields byte-identical files and no user text reaches the compiler.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import jinja2
@@ -26,13 +24,13 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import OptionError
-from ..poly.system import PolySystem, SystemInfo
+from ..poly.system import PolySystem
 from ..resources import templates_dir
 from .checks import check_identifier, check_representable
-from .forms import FORMS, lower
-from .printer import CTYPES, CppPrinter, format_literal
+from .forms import FORMS
+from .printer import CTYPES, format_literal
 from .sources import GeneratedSources, KernelSpec, UnitSpec
-from .structure import unit_exponents
+from .units import Unit, lower_unit, pack_coefficients, structure_key, unit_of
 
 __all__ = ["GENERATED_MARK", "abi_stamp_text", "environment", "generate", "pack_coefficients",
            "unit_of", "write_sources"]
@@ -63,122 +61,7 @@ def abi_stamp_text(digest: str) -> str:
         version=__version__, unit_kind="ABI stamp", digest=digest)
 
 
-def _wrap(items: list[str], per_line: int) -> list[str]:
-    return [", ".join(items[i:i + per_line]) + "," for i in range(0, len(items), per_line)]
-
-
-@dataclass(frozen=True)
-class _Unit:
-    """A lowered structure: its spec, printed body and the slot order of its terms."""
-
-    spec: UnitSpec
-    body: tuple[str, ...]
-    int_tables: tuple
-    order: np.ndarray  # order[slot] = index of the term (outputs concatenated) in that slot
-    exponents: tuple[np.ndarray, ...]  # the unit's terms per output
-    split: tuple[int, ...] | None = None  # piecewise units: the inputs the grid splits
-    used: tuple[int, ...] = ()  # the inputs with a non-zero exponent in some term
-
-
-def _exponents(system) -> tuple[np.ndarray, ...]:
-    """The exponent tables of the unit of ``system`` (a piecewise one's: its pieces')."""
-    if getattr(system, "split_dims", None) is not None:
-        return system.pieces[0].exponents
-    return unit_exponents(system)
-
-
-def _structure_key(system, form: str, dtype: str) -> tuple[str, bool]:
-    split = getattr(system, "split_dims", None)
-    exponents = _exponents(system)
-    system = system.pieces[0] if split is not None else system
-    normalised = system.is_normalised or split is not None
-    key = {"form": form, "dtype": dtype, "inputs": system.n_inputs, "normalised": normalised,
-           "exponents": [e.tolist() for e in exponents]}
-    if split is not None:
-        key["piecewise"] = list(split)
-    payload = json.dumps(key, separators=(",", ":"))
-    return "u_" + hashlib.sha256(payload.encode()).hexdigest()[:20], normalised
-
-
-def unit_of(system: PolySystem, form: str, dtype: str) -> str:
-    """The name of the unit that evaluates ``system`` in ``form`` and ``dtype``."""
-    return _structure_key(system, form, dtype)[0]
-
-
-def _lower_unit(name: str, system, form: str, dtype: str, normalised: bool) -> _Unit:
-    """Lower the structure of ``system``: its terms carry their own numbers as coefficients,
-    which gives the slot of every term in the unit's coefficient array."""
-    split = getattr(system, "split_dims", None)
-    exponents = _exponents(system)
-    system = system.pieces[0] if split is not None else system
-    ids, start = [], 1.0
-    for e in exponents:
-        ids.append(np.arange(start, start + len(e)))
-        start += len(e)
-    shape = PolySystem(system.inputs, system.outputs, exponents, tuple(ids), info=SystemInfo(),
-                       roles=system.roles)
-    lowered = lower(shape, form)
-    order = np.rint(lowered.coefficients).astype(np.int64) - 1
-    if sorted(order.tolist()) != list(range(shape.terms)):
-        raise AssertionError(f"form {form!r} does not give every term exactly one coefficient")
-    cost = lowered.cost
-    header = 2 * system.n_inputs if normalised else 0
-    spec = UnitSpec(name=name, form=form, dtype=dtype, n_inputs=system.n_inputs,
-                    n_outputs=system.n_outputs, normalised=normalised,
-                    n_coefficients=header + shape.terms,
-                    terms_per_output=shape.terms_per_output, muls=cost.muls,
-                    adds=cost.adds, fmas=cost.fmas)
-    tables = tuple({"name": t, "size": len(values), "lines": _wrap([str(v) for v in values], 16)}
-                   for t, values in sorted(lowered.int_tables.items()))
-    body = tuple(CppPrinter(dtype, "R").statements(lowered.statements))
-    used = tuple(i for i in range(system.n_inputs) if any(e[:, i].any() for e in exponents))
-    return _Unit(spec, body, tables, order, exponents, split, used)
-
-
-def pack_coefficients(system, exponents, order: np.ndarray, normalised: bool) -> np.ndarray:
-    """The coefficient block of ``system`` for a unit of terms ``exponents`` (per output)
-    with slot ``order``: the input normalisation (offsets, reciprocal scales) when the unit
-    has it, then the terms (0 for a unit term the system lacks). A piecewise system's block
-    is its grid and table (:func:`pack_piecewise`), then a block of each piece."""
-    if getattr(system, "split_dims", None) is not None:
-        return pack_piecewise(system, [pack_coefficients(p, exponents, order, True)
-                                       for p in system.pieces])
-    terms = []
-    for own, coefs, unit in zip(system.exponents, system.coefficients, exponents, strict=True):
-        if own.shape == unit.shape and np.array_equal(own, unit):
-            terms.append(coefs)
-            continue
-        have = dict(zip(map(tuple, own.tolist()), coefs, strict=True))
-        terms.append(np.array([have.get(tuple(r), 0.0) for r in unit.tolist()]))
-    flat = np.concatenate([*terms, np.zeros(0)])[order]
-    if not normalised:
-        return flat
-    offsets = np.asarray(system.input_offset, dtype=np.float64)
-    inv_scales = 1.0 / np.asarray(system.input_scale, dtype=np.float64)
-    return np.concatenate([offsets, inv_scales, flat])
-
-
-def pack_piecewise(system, blocks: list[np.ndarray]) -> np.ndarray:
-    """The block of a piecewise unit, for the g inputs it splits: per split input the grid's
-    lower bound, cells per unit, last cell index and the table stride (4 g entries); the
-    offset of the first piece's block and the number of pieces (2 entries); the table (one
-    entry per grid cell, row-major: the index of its piece); then the pieces' blocks, all of
-    one length (the unit finds piece p's block at that offset plus p blocks)."""
-    if len({len(b) for b in blocks}) != 1:
-        raise AssertionError("the pieces of a piecewise unit need blocks of one length")
-    split = list(system.split_dims)
-    lo, hi = np.asarray(system.lo)[split], np.asarray(system.hi)[split]
-    cells = np.asarray(system.cells)[split]
-    table = system.table.reshape(tuple(system.cells))
-    table = table[tuple(slice(None) if v in split else 0 for v in range(len(system.cells)))]
-    strides = np.array([int(np.prod(cells[i + 1:])) for i in range(len(split))], dtype=float)
-    header = np.concatenate([lo, cells / (hi - lo), cells - 1.0, strides])
-    start = len(header) + 2 + table.size
-    return np.concatenate([header, [start, len(blocks)], table.ravel().astype(float),
-                           *blocks])
-
-
-def _piecewise_text(env, unit: _Unit) -> str:
+def _piecewise_text(env, unit: Unit) -> str:
     """A piecewise unit (``templates/piecewise.cpp.j2``): the grid lookup of
     :func:`pack_piecewise` over the inputs ``unit.split``, then the pieces' straight-line
     body on blocks of rays of one piece (in place, or after grouping the rays by piece)."""
@@ -209,7 +92,7 @@ def _piecewise_text(env, unit: _Unit) -> str:
         scalar_loads=", ".join(f"(in[{i}] - B[{i}]) * B[{n + i}]" for i in range(n)))
 
 
-def _unit_text(env, unit: _Unit) -> str:
+def _unit_text(env, unit: Unit) -> str:
     """The unit's C++: its code reads the coefficient block it is passed."""
     s = unit.spec
     n = s.n_inputs
@@ -340,15 +223,15 @@ def generate(systems: Mapping[str, PolySystem], form: str = "horner", dtype: str
     if not systems:
         raise OptionError("generate needs at least one system")
     env = environment()
-    units: dict[str, _Unit] = {}
+    units: dict[str, Unit] = {}
     kernels: list[tuple[KernelSpec, np.ndarray]] = []
     for name, system in systems.items():
         kernel_form = form[name] if isinstance(form, Mapping) else form
         system = _checked(name, system, kernel_form, dtype, input_bounds)
-        unit_name, normalised = _structure_key(system, kernel_form, dtype)
-        shape = units.get(unit_name) or _lower_unit(unit_name, system, kernel_form, dtype,
-                                                    normalised)
-        block = pack_coefficients(system, shape.exponents, shape.order, normalised)
+        unit_name, normalised, plan = structure_key(system, kernel_form, dtype)
+        shape = units.get(unit_name) or lower_unit(unit_name, system, kernel_form, dtype,
+                                                   normalised, plan)
+        block = pack_coefficients(system, shape)
         units.setdefault(unit_name, shape)
         unit = units[unit_name]
         kernels.append((_kernel_spec(name, system, unit.spec), block))

@@ -16,10 +16,13 @@ statements index as ``C[k]``, integer tables (``table`` form only) and the cost 
   (split over up to four accumulators so the sum is not one long dependency chain).
 - ``horner``: nested multivariate Horner per output, factoring by inputs and products of
   two inputs so that every level brings in a term (:mod:`flaregen.codegen.horner`).
+- ``invariant``: the outputs of a rotationally symmetric lens as polynomials of the rotation
+  invariants, Horner for the others (:mod:`flaregen.codegen.invariant`); plain Horner for a
+  system without that symmetry.
 
 Every form starts with the prologue u_i = (in[i] - offset_i) * (1 / scale_i) when the system
-normalises its inputs. ``monomial``, ``shared`` and ``horner`` are straight-line: no loop,
-branch or run-time pow.
+normalises its inputs. ``monomial``, ``shared``, ``horner`` and ``invariant`` are
+straight-line: no loop, branch or run-time pow.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from ..poly.system import PolySystem
 from . import ir
 from .builder import Builder, Lowered, finish, prologue
 from .horner import lower_horner
+from .invariant import basis_coefficients, layout, lower_invariant
 
 __all__ = ["FORMS", "Lowered", "lower"]
 
@@ -174,14 +178,23 @@ def _lower_shared(system: PolySystem) -> Lowered:
     return finish("shared", b)
 
 
+def _lower_invariant(system: PolySystem, dtype: str = "float32") -> Lowered:
+    """The invariant form with ``system``'s own layout and basis coefficients (a unit's
+    lowering takes its layout from the structure: :mod:`flaregen.codegen.units`)."""
+    plan = layout(system, dtype)
+    values = basis_coefficients(system, plan, system.exponents, system.coefficients)
+    return lower_invariant(system, plan, values)
+
+
 FORMS = {"naive": _lower_naive, "table": _lower_table, "monomial": _lower_monomial,
-         "shared": _lower_shared, "horner": lower_horner}
+         "shared": _lower_shared, "horner": lower_horner, "invariant": _lower_invariant}
 
 
-def lower(system: PolySystem, form: str) -> Lowered:
-    """Lower ``system`` to the named form (see :data:`FORMS`)."""
+def lower(system: PolySystem, form: str, dtype: str = "float32") -> Lowered:
+    """Lower ``system`` to the named form (see :data:`FORMS`); ``dtype`` decides which
+    outputs the ``invariant`` form evaluates in the invariants (their rounding)."""
     try:
         fn = FORMS[form]
     except KeyError:
         raise OptionError(f"unknown form {form!r}; accepted: {', '.join(FORMS)}") from None
-    return fn(system)
+    return fn(system, dtype) if form == "invariant" else fn(system)

@@ -15,7 +15,8 @@ leaves levels without a term of their own, each a lone multiplication: a degree-
 ``fastmath``, found the squares and took 38. Factoring by the squares and cross products makes
 every level a term: one FMA per term plus a few shared products (160 terms: 156 FMAs and 10
 multiplications). Nothing relies on the compiler to reassociate (no ``-ffast-math``): the
-rounding order is the one printed.
+rounding order is the one printed. :func:`nest` and :class:`Products` also serve the
+``invariant`` form (:mod:`flaregen.codegen.invariant`) over its own variables.
 """
 
 from __future__ import annotations
