@@ -197,7 +197,12 @@ __attribute__((always_inline)) inline void body(const R* __restrict in, R* __res
 // coef: 0 header entries, then 160 coefficients. Blocks of FG_LANES
 // rays in explicit vectors (the body is vector code as written: no auto-vectoriser pass over
 // it, which made a unit's compile several times slower), then the last rays one by one.
-extern "C" void u_5844036af4bceda53900_batch(const float* coef, const float* const* in, float* const* out, long n) {
+extern "C" void u_5844036af4bceda53900_batch(const float* coef, const float* const* rows_in, float* const* rows_out, long n) {
+    // the row pointers as locals (registers): the stores of results cannot change them
+    const float* in[4];
+    for (int i = 0; i < 4; ++i) in[i] = rows_in[i];
+    float* out[4];
+    for (int k = 0; k < 4; ++k) out[k] = rows_out[k];
     const float* __restrict N = fg_launder(coef);
     const float* __restrict C = N + 0;
     long r = 0;
