@@ -64,3 +64,37 @@ def test_report_command_writes_stamped_json(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["table"] == "refit" and data["rows"][0]["path"] == "primary"
     assert data["stamp"]["machine"]["cores"] >= 1
+
+
+def test_rounds_run_every_candidate_once_per_round_in_shuffled_orders():
+    from flaregen.bench.rounds import interleaved
+
+    calls: list[str] = []
+
+    def candidate(key: str, value: float):
+        def run() -> float:
+            calls.append(key)
+            return value
+        return run
+
+    values = {"a": 1.0, "b": 2.0, "c": 3.0, "d": 4.0}
+    spreads = interleaved({k: candidate(k, v) for k, v in values.items()}, rounds=9, seed=3)
+    rounds = [calls[i:i + 4] for i in range(0, len(calls), 4)]
+    assert len(rounds) == 9 and all(sorted(r) == list(values) for r in rounds)
+    assert len({tuple(r) for r in rounds}) > 1  # the order changes from round to round
+    assert {k: s.median for k, s in spreads.items()} == values
+    assert all(s.runs == 9 and s.q1 <= s.median <= s.q3 for s in spreads.values())
+
+
+def test_bench_rows_carry_spreads_and_numba_of_the_same_form():
+    doublet = fg.load_lens("doublet")
+    ghost = ghost_system(doublet, (2, 0), 3)
+    report = run_bench([("ghost3", ghost, doublet)], forms=("monomial", "horner", "invariant"),
+                       rays=2048, repeats=3)
+    for r in report.rows:
+        assert r.ns_per_ray_q1 <= r.ns_per_ray <= r.ns_per_ray_q3
+        if r.numba_ns_per_ray is not None:
+            assert r.numba_q1 <= r.numba_ns_per_ray <= r.numba_q3
+            assert (r.numba_form_ns_per_ray is not None) == (r.form in ("horner", "invariant"))
+    invariant = next(r for r in report.rows if r.form == "invariant")
+    assert invariant.fmas + invariant.muls < 0.6 * ghost.terms  # its own cost, not Horner's

@@ -1,9 +1,11 @@
 """The alternatives a kernel is timed against, on the same rays as the kernel.
 
-Takes a system, its lens (or None) and rays; returns ns per ray of NumPy
-(``PolySystem.evaluate``, the monomial-chain + GEMM fast path, in the bench's dtype), numba
-(``@njit(fastmath=True)`` nested Horner on one thread; only when numba is installed) and the
-exact tracer (``flaregen.trace``, float64; lens systems only).
+Takes a system, its lens (or None) and rays; gives timed runs (:func:`baseline_candidates`,
+for the benchmark's interleaved rounds) of NumPy (``PolySystem.evaluate``, the
+monomial-chain + GEMM fast path, in the bench's dtype), numba (``@njit(fastmath=True)``
+nested Horner on one thread, and numba compiling generated forms' lowerings; only when
+numba is installed) and the exact tracer (``flaregen.trace``, float64; lens systems only),
+and their figures from the rounds (:func:`baselines_from`).
 
 numba runs the textbook multivariate Horner scheme (:func:`classic_horner`: one variable per
 level, the one in most of the remaining terms), what a user would write; under ``fastmath``
@@ -13,18 +15,20 @@ and 38 multiplications per ray).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..codegen import ir
+from ..codegen import ir, lower
 from ..codegen.builder import Builder, Lowered, finish, prologue
 from ..lens.model import Lens
 from ..poly.system import PolySystem
 from ..trace import trace
-from .timing import wall_ns
+from .rounds import Spread, wall_run
 
-__all__ = ["Baselines", "classic_horner", "measure_baselines", "numba_kernel"]
+__all__ = ["Baselines", "baseline_candidates", "baselines_from", "classic_horner",
+           "numba_kernel"]
 
 NUMPY_RAYS = 16384
 TRACE_RAYS = 8192
@@ -32,11 +36,13 @@ TRACE_RAYS = 8192
 
 @dataclass(frozen=True)
 class Baselines:
-    """One system's alternatives, ns per ray (None: not measured)."""
+    """One system's alternatives, ns per ray (None: not measured); ``numba`` with its spread,
+    ``numba_forms`` numba compiling a generated form's lowering instead of textbook Horner."""
 
     numpy: float
-    numba: float | None
+    numba: Spread | None
     trace: float | None
+    numba_forms: dict = field(default_factory=dict)
 
 
 def _horner(b: Builder, terms: list[tuple[tuple[int, ...], float]], u: list[ir.Var]):
@@ -110,32 +116,36 @@ def _py_loop_source(lowered, n_inputs: int, n_outputs: int, dtype: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def numba_kernel(system: PolySystem, dtype: str):
-    """``kernel(X, Y, C)`` over (n_inputs, N) -> (n_outputs, N) arrays, nested Horner compiled
-    by numba with ``fastmath``, and its coefficients ``C``; None when numba is not installed."""
+def numba_kernel(system: PolySystem, dtype: str, lowered: Lowered | None = None):
+    """``kernel(X, Y, C)`` over (n_inputs, N) -> (n_outputs, N) arrays, nested Horner (or
+    another straight-line ``lowered`` form of ``system``) compiled by numba with
+    ``fastmath``, and its coefficients ``C``; None when numba is not installed."""
     try:
         import numba
     except ImportError:
         return None
-    lowered = classic_horner(system)
+    lowered = classic_horner(system) if lowered is None else lowered
     source = _py_loop_source(lowered, system.n_inputs, system.n_outputs, dtype)
     namespace = {"np": np}
-    exec(compile(source, f"<numba horner of {system!r}>", "exec"), namespace)
+    exec(compile(source, f"<numba {lowered.form} of {system!r}>", "exec"), namespace)
     kernel = numba.njit(fastmath=True)(namespace["kernel"])
     return kernel, lowered.coefficients.astype(dtype)
 
 
-def _numba_ns(system: PolySystem, soa: np.ndarray, dtype: str, repeats: int) -> float | None:
-    made = numba_kernel(system, dtype)
-    if made is None:
-        return None
+def _numba_runs(made, soa: np.ndarray, n_outputs: int) -> dict:
+    """One numba kernel timed through two call paths. Its coefficients, broadcast once, sit
+    in its stack frame as 32-byte vectors at an address only 16-byte aligned by the caller's
+    stack: in one process a path gets every FMA operand aligned or every other one split
+    across cache lines (a degree-5 ghost 4.0-4.3 against 5.4-5.9 ns per ray, measured), and
+    the two paths differ by 16 bytes; the faster counts (:func:`baselines_from`)."""
     kernel, coefs = made
-    out = np.empty((system.n_outputs, soa.shape[1]), dtype=soa.dtype)
-    return wall_ns(lambda: kernel(soa, out, coefs), soa.shape[1], repeats)
+    out = np.empty((n_outputs, soa.shape[1]), dtype=soa.dtype)
+    kernel(soa, out, coefs)  # compiled here, outside the timed runs
+    return {"direct": wall_run(lambda: kernel(soa, out, coefs), soa.shape[1]),
+            "partial": wall_run(functools.partial(kernel, soa, out, coefs), soa.shape[1])}
 
 
-def _trace_ns(system: PolySystem, lens: Lens | None, x: np.ndarray,
-              repeats: int) -> float | None:
+def _trace_run(system: PolySystem, lens: Lens | None, x: np.ndarray):
     """The exact tracer on the same rays (lens systems of inputs x, y, dx, dy [, lambda])."""
     if lens is None or system.info.lens is None or system.inputs[:4] != ("x", "y", "dx", "dy"):
         return None
@@ -143,14 +153,42 @@ def _trace_ns(system: PolySystem, lens: Lens | None, x: np.ndarray,
     if wl is None:
         wl = x[:, system.inputs.index("lambda")]
     rays = np.ascontiguousarray(x[:, :4])
-    return wall_ns(lambda: trace(lens, rays, wl, ghost=system.info.ghost), len(rays), repeats)
+    return wall_run(lambda: trace(lens, rays, wl, ghost=system.info.ghost), len(rays))
 
 
-def measure_baselines(system: PolySystem, lens, x: np.ndarray, soa: np.ndarray, dtype: str,
-                      repeats: int) -> Baselines:
-    """The three baselines of ``system`` on rays ``x`` (row-major) and ``soa`` (its
-    structure-of-arrays copy in ``dtype``)."""
+def baseline_candidates(system: PolySystem, lens, x: np.ndarray, soa: np.ndarray, dtype: str,
+                        forms=()) -> dict:
+    """The baselines of ``system`` on rays ``x`` (row-major) and ``soa`` (its
+    structure-of-arrays copy in ``dtype``) as candidates of interleaved rounds: keys
+    ``("numpy",)``, ``("numba", path)``, ``("numba", path, form)`` (numba compiling the
+    lowering of each of ``forms``) and ``("trace",)``."""
     xn = x[:NUMPY_RAYS]
-    numpy_ns = wall_ns(lambda: system.evaluate(xn, dtype), len(xn), repeats)
-    return Baselines(numpy=numpy_ns, numba=_numba_ns(system, soa, dtype, repeats),
-                     trace=_trace_ns(system, lens, x[:TRACE_RAYS], repeats))
+    runs = {("numpy",): wall_run(lambda: system.evaluate(xn, dtype), len(xn))}
+    made = numba_kernel(system, dtype)
+    if made is not None:
+        runs.update({("numba", path): fn for path, fn in
+                     _numba_runs(made, soa, system.n_outputs).items()})
+        for form in forms:
+            made = numba_kernel(system, dtype, lower(system, form, dtype))
+            runs.update({("numba", path, form): fn for path, fn in
+                         _numba_runs(made, soa, system.n_outputs).items()})
+    trace_run = _trace_run(system, lens, x[:TRACE_RAYS])
+    if trace_run is not None:
+        runs["trace",] = trace_run
+    return runs
+
+
+def _best_path(spreads: dict, *rest) -> Spread | None:
+    found = [spreads[key] for key in spreads if key[0] == "numba" and key[2:] == rest]
+    return min(found, key=lambda s: s.median) if found else None
+
+
+def baselines_from(spreads: dict, forms=()) -> Baselines:
+    """The baselines' figures from the interleaved rounds of :func:`baseline_candidates`
+    (numba: the faster call path)."""
+    numba = _best_path(spreads)
+    trace_spread = spreads.get(("trace",))
+    return Baselines(numpy=spreads["numpy",].median, numba=numba,
+                     trace=None if trace_spread is None else trace_spread.median,
+                     numba_forms={form: _best_path(spreads, form) for form in forms
+                                  if _best_path(spreads, form) is not None})

@@ -3,18 +3,22 @@
 Takes systems to time (by default a lens's brightest 2-bounce ghost at each degree, and a
 dense degree-5, 5-input, 4-output system like the architecture's independent experiment),
 forms, a dtype and thread counts; returns a :class:`BenchReport`: per (system, form,
-threads) ns per ray and rays per second of batch evaluation (median of repeated runs after a
-warm-up, timed in C++), ns per ray of per-ray (scalar) calls on the same inputs, the cost
-model (multiplies, additions, FMAs per ray), the fraction of this machine's FMA peak in the
-bench's dtype (the float32 peak and the core clock that checks it are measured in the same
-run, :mod:`.machine`; float64 has half the lanes), the speed-ups over the seed thesis's
-``table`` form, over the lentil-style ``monomial`` form and over the baselines
-(:mod:`.baselines`), the kernel's max and RMS sensor error against the exact tracer in
-pixels, its terms, the compile time of its unit, and the cost of the row-major Python entry
-point (``Module.evaluate`` on (N, n_inputs) float64 rays against zero-copy
-``Module.evaluate_soa``).
+threads) ns per ray and rays per second of batch evaluation (timed in C++), ns per ray of
+per-ray (scalar) calls on the same inputs, the cost model (multiplies, additions, FMAs per
+ray), the fraction of this machine's FMA peak in the bench's dtype (the float32 peak and the
+core clock that checks it are measured in the same run, :mod:`.machine`; float64 has half the
+lanes), the speed-ups over the seed thesis's ``table`` form, over the lentil-style
+``monomial`` form and over the baselines (:mod:`.baselines`; numba also compiling the
+``horner`` and ``invariant`` lowerings), the kernel's max and RMS sensor error against the
+exact tracer in pixels, its terms, the compile time of its unit, and the cost of the
+row-major Python entry point (``Module.evaluate`` on (N, n_inputs) float64 rays against
+zero-copy ``Module.evaluate_soa``).
 
-Every ratio compares numbers taken in this run, so they hold on a noisy machine.
+Everything timed for a system (every form at every thread count, the per-ray calls, the
+Python entry points and the baselines) runs in interleaved rounds (:mod:`.rounds`: one run
+of each per round, shuffled, ``repeats`` rounds) on the same rays, and each figure is the
+median of its runs, with the quartiles beside it: every ratio compares numbers taken side by
+side, so they hold on a noisy machine.
 """
 
 from __future__ import annotations
@@ -34,13 +38,14 @@ from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens.model import Lens
 from ..poly.basis import monomial_exponents
 from ..poly.system import PolySystem
-from .baselines import measure_baselines
+from .baselines import baseline_candidates, baselines_from
 from .machine import machine_record
+from .rounds import interleaved, wall_run
 from .sweep import SweepRow
-from .timing import bench_inputs, median, wall_ns
+from .timing import bench_inputs
 
-__all__ = ["FORMS", "BenchReport", "BenchRow", "brightest_ghost", "dense_system",
-           "run_bench"]
+__all__ = ["FORMS", "STRAIGHT_LINE", "BenchReport", "BenchRow", "best_rows", "brightest_ghost",
+           "dense_system", "run_bench"]
 
 FORMS = tuple(FORM_TABLE)
 PEAK_REPEATS, PEAK_ITERATIONS = 41, 100_000
@@ -81,6 +86,12 @@ class BenchRow:
     evaluate_ns_per_ray: float | None = None
     evaluate_soa_ns_per_ray: float | None = None
     aos_overhead_ns_per_ray: float | None = None
+    ns_per_ray_q1: float | None = None  # quartiles of the batch runs (interleaved rounds)
+    ns_per_ray_q3: float | None = None
+    numba_q1: float | None = None
+    numba_q3: float | None = None
+    numba_form_ns_per_ray: float | None = None  # numba compiling this form's lowering
+    speedup_vs_numba_form: float | None = None
 
 
 @dataclass(frozen=True)
@@ -96,18 +107,14 @@ class BenchReport:
                 "rows": [asdict(r) for r in self.rows], "sweep": [asdict(s) for s in self.sweep]}
 
 
-@dataclass(frozen=True)
-class _Timing:
-    """One kernel's measurements."""
-
-    label: str
-    system: PolySystem
-    form: str
-    batch: dict
-    scalar: float
-    fidelity: tuple
-    evaluate: float
-    evaluate_soa: float
+def best_rows(rows) -> list[BenchRow]:
+    """Per system, the one-thread row of its fastest straight-line form."""
+    best: dict = {}
+    for r in rows:
+        if r.threads == 1 and r.form in STRAIGHT_LINE and (
+                r.system not in best or r.ns_per_ray < best[r.system].ns_per_ray):
+            best[r.system] = r
+    return list(best.values())
 
 
 def brightest_ghost(lens: Lens) -> tuple[int, ...]:
@@ -126,12 +133,9 @@ def dense_system(degree: int = 5, inputs: int = 5, outputs: int = 4, seed: int =
 
 
 # kernels ------------------------------------------------------------------------------------
-def _batch_size(module, index: int, soa: np.ndarray, out: np.ndarray, rays: int) -> int:
-    """Rays per timed batch: ``rays``, fewer for slow kernels (about 20 ms a run at most)."""
-    probe = min(rays, 1024)
-    ns = median(module.native.time_batch(index, np.ascontiguousarray(soa[:, :probe]),
-                                          np.ascontiguousarray(out[:, :probe]), 3, 1))
-    return int(min(rays, max(probe, 2e7 / max(ns, 1e-3))) // 64 * 64)
+STRAIGHT_LINE = ("monomial", "shared", "horner", "invariant")
+NUMBA_FORMS = ("horner", "invariant")  # numba also compiles these lowerings
+SCALAR_RAYS = 4096
 
 
 def _fidelity(module, name: str, system: PolySystem, lens, samples: int):
@@ -145,28 +149,24 @@ def _fidelity(module, name: str, system: PolySystem, lens, samples: int):
     return float(err.max() / pixel), float(np.sqrt(np.mean(err**2)) / pixel)
 
 
-def _time_kernel(module, label: str, system: PolySystem, lens, form: str, x: np.ndarray,
-                 threads: Sequence[int], repeats: int, samples: int) -> _Timing:
-    """Batch (per thread count), scalar and Python-entry timings of one kernel."""
+def _kernel_candidates(module, label: str, system: PolySystem, form: str, x: np.ndarray,
+                       threads: Sequence[int]) -> dict:
+    """The timed runs of one kernel: batch per thread count, per-ray calls and the Python
+    entry points, all on the rays ``x``."""
     name = f"{label}_{form}"
-    index = module.kernel(name).index
-    dtype = module.kernel(name).numpy_dtype
+    info = module.kernel(name)
+    native, dtype, n = module.native, info.numpy_dtype, len(x)
     soa = np.ascontiguousarray(x.T, dtype=dtype)
-    out = np.empty((system.n_outputs, len(x)), dtype=dtype)
-    n = _batch_size(module, index, soa, out, len(x))
-    soa_n = np.ascontiguousarray(soa[:, :n])
-    out_n = np.empty((system.n_outputs, n), dtype=dtype)
-    batch = {t: median(module.native.time_batch(index, soa_n, out_n, repeats, t))
-             for t in threads}
-    n_scalar = min(len(x), 4096)
-    aos = np.ascontiguousarray(x[:n_scalar], dtype=dtype)
-    aos_out = np.empty((n_scalar, system.n_outputs), dtype)
-    scalar = median(module.native.time_scalar(index, aos, aos_out, repeats))
-    rows = np.ascontiguousarray(x[:n])  # the best of the repeats: their difference is small
-    evaluate = wall_ns(lambda: module.evaluate(name, rows), n, repeats, min)
-    evaluate_soa = wall_ns(lambda: module.evaluate_soa(name, soa_n, out_n), n, repeats, min)
-    return _Timing(label, system, form, batch, scalar,
-                   _fidelity(module, name, system, lens, samples), evaluate, evaluate_soa)
+    out = np.empty((system.n_outputs, n), dtype=dtype)
+    aos = np.ascontiguousarray(x[:SCALAR_RAYS], dtype=dtype)
+    aos_out = np.empty((len(aos), system.n_outputs), dtype)
+    rows = np.ascontiguousarray(x)
+    runs = {("batch", form, t): (lambda t=t: native.time_batch(info.index, soa, out, 1, t)[0])
+            for t in threads}
+    runs["scalar", form] = lambda: native.time_scalar(info.index, aos, aos_out, 1)[0]
+    runs["evaluate", form] = wall_run(lambda: module.evaluate(name, rows), n)
+    runs["evaluate_soa", form] = wall_run(lambda: module.evaluate_soa(name, soa, out), n)
+    return runs
 
 
 def _check(forms: Sequence[str], rays: int, repeats: int) -> None:
@@ -181,28 +181,40 @@ def _ratio(reference: float | None, ns: float) -> float | None:
     return None if reference is None else reference / ns
 
 
-def _rows(timings: list[_Timing], baselines: dict, dtype: str, peak: float,
-          compile_s: dict) -> list[BenchRow]:
-    by = {(m.label, m.form, t): ns for m in timings for t, ns in m.batch.items()}
+def _rows(label: str, system: PolySystem, spreads: dict, forms, threads, dtype: str,
+          peak: float, compile_s: dict, fidelity: dict) -> list[BenchRow]:
+    base = baselines_from(spreads, [f for f in NUMBA_FORMS if f in forms])
     rows = []
-    for m in timings:
-        cost = lower(m.system, m.form).cost
-        base = baselines[m.label]
-        for t, ns in m.batch.items():
+    for form in forms:
+        cost = lower(system, form, dtype).cost
+        evaluate = spreads["evaluate", form].median
+        evaluate_soa = spreads["evaluate_soa", form].median
+        numba_form = base.numba_forms.get(form)
+        for t in threads:
+            run = spreads["batch", form, t]
+            ns = run.median
+            table, mono = spreads.get(("batch", "table", t)), spreads.get(("batch", "monomial",
+                                                                           t))
             rows.append(BenchRow(
-                system=m.label, degree=m.system.degree, form=m.form, dtype=dtype, threads=t,
-                terms=m.system.terms, ns_per_ray=ns, rays_per_s=1e9 / ns,
-                scalar_ns_per_ray=m.scalar, numpy_ns_per_ray=base.numpy, muls=cost.muls,
-                adds=cost.adds, fmas=cost.fmas,
+                system=label, degree=system.degree, form=form, dtype=dtype, threads=t,
+                terms=system.terms, ns_per_ray=ns, rays_per_s=1e9 / ns,
+                scalar_ns_per_ray=spreads["scalar", form].median, numpy_ns_per_ray=base.numpy,
+                muls=cost.muls, adds=cost.adds, fmas=cost.fmas,
                 fma_peak_fraction=(cost.muls + cost.adds + cost.fmas) / ns / (peak * t),
-                speedup_vs_table=_ratio(by.get((m.label, "table", t)), ns),
-                speedup_vs_numpy=base.numpy / ns, max_error_px=m.fidelity[0],
-                rms_error_px=m.fidelity[1], compile_s=compile_s.get(f"{m.label}_{m.form}"),
-                speedup_vs_monomial=_ratio(by.get((m.label, "monomial", t)), ns),
-                numba_ns_per_ray=base.numba, speedup_vs_numba=_ratio(base.numba, ns),
-                trace_ns_per_ray=base.trace, evaluate_ns_per_ray=m.evaluate,
-                evaluate_soa_ns_per_ray=m.evaluate_soa,
-                aos_overhead_ns_per_ray=m.evaluate - m.evaluate_soa))
+                speedup_vs_table=None if table is None else table.median / ns,
+                speedup_vs_numpy=base.numpy / ns, max_error_px=fidelity[form][0],
+                rms_error_px=fidelity[form][1], compile_s=compile_s.get(f"{label}_{form}"),
+                speedup_vs_monomial=None if mono is None else mono.median / ns,
+                numba_ns_per_ray=None if base.numba is None else base.numba.median,
+                speedup_vs_numba=None if base.numba is None else base.numba.median / ns,
+                trace_ns_per_ray=base.trace, evaluate_ns_per_ray=evaluate,
+                evaluate_soa_ns_per_ray=evaluate_soa,
+                aos_overhead_ns_per_ray=evaluate - evaluate_soa,
+                ns_per_ray_q1=run.q1, ns_per_ray_q3=run.q3,
+                numba_q1=None if base.numba is None else base.numba.q1,
+                numba_q3=None if base.numba is None else base.numba.q3,
+                numba_form_ns_per_ray=None if numba_form is None else numba_form.median,
+                speedup_vs_numba_form=None if numba_form is None else numba_form.median / ns))
     return rows
 
 
@@ -211,7 +223,8 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
               threads: Sequence[int] = (1,), rays: int = 1 << 16, repeats: int = 7,
               accuracy_samples: int = 5000,
               progress: Callable[[str], None] | None = None) -> BenchReport:
-    """Time and check ``systems`` (label, system, lens or None) in every form.
+    """Time and check ``systems`` (label, system, lens or None) in every form, ``repeats``
+    interleaved rounds per system (see the module docstring).
 
     The FMA peak is measured in short runs (about a millisecond each, like one timed batch)
     before and after each system's timings, and the best run is the peak: a shared machine
@@ -229,16 +242,23 @@ def run_bench(systems: Sequence[tuple[str, PolySystem, Lens | None]],
     peaks: list = []
     clocks: list = []
     _measure_peak(module.native, peaks, clocks)
-    timings, baselines = [], {}
+    measured = []
     for label, system, lens in systems:
         say(f"timing {label}")
         x = bench_inputs(system, lens, rays)
-        baselines[label] = measure_baselines(
-            system, lens, x, np.ascontiguousarray(x.T, dtype=dtype), dtype, repeats)
-        timings.extend(_time_kernel(module, label, system, lens, form, x, threads, repeats,
-                                    accuracy_samples) for form in forms)
+        soa = np.ascontiguousarray(x.T, dtype=dtype)
+        runs = baseline_candidates(system, lens, x, soa, dtype,
+                                   [f for f in NUMBA_FORMS if f in forms])
+        for form in forms:
+            runs.update(_kernel_candidates(module, label, system, form, x, threads))
+        spreads = interleaved(runs, repeats)
+        fidelity = {form: _fidelity(module, f"{label}_{form}", system, lens, accuracy_samples)
+                    for form in forms}
+        measured.append((label, system, spreads, fidelity))
         _measure_peak(module.native, peaks, clocks)
     machine = machine_record(module, peaks, dtype, clocks)
     peak = machine["fma_peak_dtype_gfma_per_s_per_core"]
-    return BenchReport(lens=None, machine=machine,
-                       rows=tuple(_rows(timings, baselines, dtype, peak, compile_s)))
+    rows = [row for label, system, spreads, fidelity in measured
+            for row in _rows(label, system, spreads, forms, threads, dtype, peak, compile_s,
+                             fidelity)]
+    return BenchReport(lens=None, machine=machine, rows=tuple(rows))

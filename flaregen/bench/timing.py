@@ -1,37 +1,24 @@
-"""Timing helpers shared by the benchmarks: medians, wall time per ray, benchmark inputs.
+"""Timing helpers shared by the benchmarks: medians and benchmark inputs.
 
-Takes callables and systems; returns nanoseconds per ray (the median of repeats after a
-warm-up call) and the rays a system is timed on (domain rays of its lens, else uniform).
+Takes systems; returns the rays a system is timed on (domain rays of its lens, else
+uniform). Timed runs side by side: :mod:`.rounds`.
 """
 
 from __future__ import annotations
 
 import statistics
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from ..domain import sample_domain
 from ..poly.system import PolySystem
 
-__all__ = ["bench_inputs", "median", "wall_ns"]
+__all__ = ["bench_inputs", "median"]
 
 
 def median(values: Sequence[float]) -> float:
     return float(statistics.median(values))
-
-
-def wall_ns(fn: Callable[[], object], n: int, repeats: int, pick=median) -> float:
-    """Wall time per ray of ``fn()`` over ``n`` rays (``pick`` of the repeats, median by
-    default), after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - start) * 1e9 / n)
-    return float(pick(times))
 
 
 def bench_inputs(system: PolySystem, lens, n: int) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from dataclasses import asdict
 
-from ..bench.kernels import FORMS, brightest_ghost, dense_system, run_bench
+from ..bench.kernels import FORMS, best_rows, brightest_ghost, dense_system, run_bench
 from ..bench.machine import write_json
 from ..bench.sweep import run_sweep
 from ..errors import OptionError
@@ -45,14 +45,28 @@ def _print_machine(m: dict) -> None:
 
 def _print_baselines(report) -> None:
     print("baselines, ns/ray (one thread; NumPy = PolySystem.evaluate, chain + GEMM; numba = "
-          "@njit(fastmath) Horner; trace = exact tracer, float64)")
-    print(f"{'system':>10} {'deg':>3} {'NumPy':>9} {'numba':>9} {'trace':>9}")
+          "@njit(fastmath) textbook Horner, median [quartiles]; trace = exact tracer, float64)")
+    print(f"{'system':>10} {'deg':>3} {'NumPy':>9} {'numba':>9} {'[q1, q3]':>15} {'trace':>9}")
     seen = set()
     for r in report.rows:
         if r.system not in seen:
             seen.add(r.system)
+            spread = ("-" if r.numba_q1 is None else f"[{r.numba_q1:.2f}, {r.numba_q3:.2f}]")
             print(f"{r.system:>10} {r.degree:3d} {r.numpy_ns_per_ray:9.1f} "
-                  f"{_fmt(r.numba_ns_per_ray, '9.2f')} {_fmt(r.trace_ns_per_ray, '9.0f')}")
+                  f"{_fmt(r.numba_ns_per_ray, '9.2f')} {spread:>15} "
+                  f"{_fmt(r.trace_ns_per_ray, '9.0f')}")
+
+
+def _print_best(report) -> None:
+    print("fastest straight-line form per system, one thread (x numba: textbook Horner; "
+          "x numba same: numba compiling that form's lowering)")
+    print(f"{'system':>10} {'deg':>3} {'form':>9} {'ns/ray':>8} {'[q1, q3]':>15} "
+          f"{'x numba':>7} {'x numba same':>12} {'x mono':>6}")
+    for r in best_rows(report.rows):
+        print(f"{r.system:>10} {r.degree:3d} {r.form:>9} {r.ns_per_ray:8.2f} "
+              f"{f'[{r.ns_per_ray_q1:.2f}, {r.ns_per_ray_q3:.2f}]':>15} "
+              f"{_fmt(r.speedup_vs_numba, '7.2f')} {_fmt(r.speedup_vs_numba_form, '12.2f')} "
+              f"{_fmt(r.speedup_vs_monomial, '6.2f')}")
 
 
 def _print_rows(report) -> None:
@@ -75,6 +89,7 @@ def _print(report, sweep) -> None:
     print("kernels (aos+ = Module.evaluate on row-major float64 rays minus evaluate_soa, "
           "ns/ray; x = speed-up over table, monomial, NumPy GEMM, numba)")
     _print_rows(report)
+    _print_best(report)
     if sweep:
         print("pruning sweep (Horner, one thread, the rendered kernels with their rim "
               "outputs): time vs image L-infinity to all terms")
