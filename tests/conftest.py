@@ -3,6 +3,7 @@ without one) and bundled lenses (loaded once per session)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,12 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.fixture(scope="session")
 def cache_root(tmp_path_factory) -> Path:
-    """One build cache for the whole session: each kernel unit compiles once."""
+    """One build cache for the whole session: each kernel unit compiles once (under
+    pytest-xdist the workers share it: the cache's locks make that safe)."""
+    if "PYTEST_XDIST_WORKER" in os.environ:  # the base temp of the whole run, not the worker's
+        root = tmp_path_factory.getbasetemp().parent / "flaregen-cache"
+        root.mkdir(exist_ok=True)
+        return root
     return tmp_path_factory.mktemp("flaregen-cache")
 
 

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -153,6 +154,12 @@ def test_point_light_energy_does_not_drift_with_sample_count(doublet):
     assert max(energies) / min(energies) - 1 < 1e-3, energies
 
 
+def _cpu_seconds(pid: int) -> float:
+    """The user + system CPU time of process ``pid`` so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def test_sigint_stops_a_quiet_render_quickly(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     out = tmp_path / "never.exr"
@@ -168,7 +175,12 @@ def test_sigint_stops_a_quiet_render_quickly(tmp_path):
     # background job does, and Python then installs no KeyboardInterrupt handler)
     proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(4.0)  # the kernels are cached: by now the native render runs
+    # the kernels are cached: once the child has used more CPU than its import and setup
+    # (about 1-2 CPU-s), the native render runs; CPU time, not wall time, so load cannot fool it
+    deadline = time.monotonic() + 300
+    while _cpu_seconds(proc.pid) < 5.0 and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.1)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=30)  # the render itself would take minutes: it stopped on the signal
