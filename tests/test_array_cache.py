@@ -8,8 +8,8 @@ import numpy as np
 from flaregen.kernels import lens_paths, render_wavelengths
 from flaregen.lens.coating import coating_from_text
 from flaregen.render import array_cache
-from flaregen.render.driver import _with_coating
 from flaregen.render.reflectance import reflectance_tables
+from flaregen.render.stages.optics import with_coating
 
 
 def _tables(lens):
@@ -30,6 +30,6 @@ def test_warm_tables_equal_cold_ones_and_damage_is_rebuilt(double_gauss, tmp_pat
     array_cache._memory.clear()
     assert np.array_equal(_tables(double_gauss), cold)  # recomputed, and stored again
     assert np.load(files[0]).shape[1:] == (2, cold.shape[2])
-    coated = _with_coating(double_gauss, "MgF2")
+    coated = with_coating(double_gauss, "MgF2")
     assert coating_from_text("MgF2") is not None
     assert not np.array_equal(_tables(coated), cold)

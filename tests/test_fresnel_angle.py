@@ -4,8 +4,6 @@ an exact-tracer Monte Carlo that weights each ray by its own reflectances."""
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 import pytest
 
@@ -18,10 +16,9 @@ from flaregen.path import path_events, reflection_events
 from flaregen.render import PointLight, render_scene
 from flaregen.render.reflectance import SAMPLES, reflectance_tables
 from flaregen.render.spectrum import channel_weights, rgb_to_spectra
+from flaregen.render.stages.optics import with_coating
 
 from .reference import front_aperture_rays, macleod
-
-driver = importlib.import_module("flaregen.render.driver")
 
 GHOSTS = ((2, 0), (6, 3), (9, 7))
 WAVELENGTHS = np.array([450.0, 550.0, 650.0])
@@ -29,7 +26,7 @@ WAVELENGTHS = np.array([450.0, 550.0, 650.0])
 
 @pytest.fixture(scope="module")
 def coated(double_gauss):
-    return driver._with_coating(double_gauss, "mixed")
+    return with_coating(double_gauss, "mixed")
 
 
 def _reference(lens, ev, wl, cos_theta):

@@ -40,8 +40,8 @@ def test_renamed_or_recoated_lens_derives_and_compiles_nothing(doublet, monkeypa
     def no_derivation(*args, **kwargs):
         raise AssertionError("the kernels were derived again")
 
-    driver = importlib.import_module("flaregen.render.driver")
-    monkeypatch.setattr(driver, "lens_kernels", no_derivation)
+    kernels = importlib.import_module("flaregen.render.stages.kernels")
+    monkeypatch.setattr(kernels, "lens_kernels", no_derivation)
     again = render_scene(renamed, PointLight(1, 1), **OPTIONS)
     assert (again.image == first.image).all()
     recoated = render_scene(coated, PointLight(1, 1), **OPTIONS)
@@ -54,12 +54,12 @@ def test_other_fstops_derive_and_compile_nothing(double_gauss, monkeypatch):
     renderer clips the kernels' stop outputs with the stop it renders)."""
     options = {"width": 96, "height": 54, "wavelengths": 1, "ghosts": ((4, 2),)}
     wide = render_scene(double_gauss, PointLight(5, 2.5), fstop=8.0, **options)
-    driver = importlib.import_module("flaregen.render.driver")
+    kernels = importlib.import_module("flaregen.render.stages.kernels")
 
     def no_derivation(*args, **kwargs):
         raise AssertionError("the kernels were derived again")
 
-    monkeypatch.setattr(driver, "lens_kernels", no_derivation)
+    monkeypatch.setattr(kernels, "lens_kernels", no_derivation)
     narrow = render_scene(double_gauss, PointLight(5, 2.5), fstop=16.0, **options)
     assert 0 < narrow.image.sum() < wide.image.sum()
 

@@ -21,6 +21,8 @@ import numpy as np
 from ..ghosts import path_transmission
 from ..path import path_label
 from .plan import SensorGrid
+from .stages.run import run_native
+from .stages.values import checked
 
 __all__ = ["RANK_WIDTH", "GhostRanking", "RankedGhost", "rank_ghosts", "rank_prepared"]
 
@@ -95,8 +97,6 @@ def rank_prepared(passes, width: int = RANK_WIDTH, progress: bool = False) -> Gh
     """Rank the ghosts of the prepared render(s) ``passes`` (one or a list; their lights'
     energies add up) by the ranking render's energy, brightest first (ties: the Fresnel
     estimate)."""
-    from .driver import run_native
-
     passes = passes if isinstance(passes, list | tuple) else [passes]
     start = time.perf_counter()
     images: dict = {}
@@ -126,9 +126,9 @@ def rank_ghosts(lens, source=None, settings=None, progress: bool = False,
     """Rank the ghosts of a render of ``lens`` lit by ``source`` with ``settings`` (as for
     :func:`~.driver.render_scene`; ``ghosts`` / ``select`` say which ghosts) by the energy
     each one deposits on the sensor."""
-    from .driver import _settings, prepare_render
+    from .driver import prepare_checked  # (the driver ranks through this module)
 
-    settings = replace(_settings(settings, options), width=width, height=None, layers=0,
+    settings = replace(checked(settings, options), width=width, height=None, layers=0,
                        starburst=0.0, per_light=False, piecewise=False)
-    return rank_prepared(prepare_render(lens, source, settings, progress, lenient), width,
+    return rank_prepared(prepare_checked(lens, source, settings, progress, lenient), width,
                          progress)

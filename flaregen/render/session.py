@@ -9,7 +9,7 @@ Changing the f-stop, blades, iris rotation or coating builds a new setup from th
 kernel module (one kernel set serves every f-number; blades are the plan's iris; a coating
 changes only tables and transmissions); settings that change the kernels look the module up
 again. The image of a frame is the image :func:`flaregen.render_scene` gives for the same
-lens, lights and settings (the same stages, :mod:`.driver`).
+lens, lights and settings (the same stages, :mod:`.stages`).
 
 Each frame's ``stats`` carry its split: ``python_seconds`` (everything but the native
 call), ``native_seconds`` (its wall time) and the native thread-seconds
@@ -24,21 +24,16 @@ from dataclasses import fields, replace
 
 from ..errors import OptionError
 from ..lens import load_lens
-from .driver import (
-    PreparedRender,
-    RenderResult,
-    RenderSettings,
-    _settings,
-    assemble,
-    finish_pass,
-    light_plan,
-    prepare_setup,
-    ranked_passes,
-    render_paths,
-    run_native,
-    scene_lenses,
-)
+from .default_source import DEFAULT_LIGHT, DEFAULT_SCENE, default_scene_source
 from .scene import PointLight, emitters_from_lights
+from .stages.jobs import RenderSetup, render_setup
+from .stages.kernels import scene_kernels
+from .stages.layers import ranked_passes
+from .stages.lights import lights_text, prepared_render
+from .stages.optics import scene_optics
+from .stages.outputs import assemble, finish_pass
+from .stages.run import run_native
+from .stages.values import RenderResult, RenderSettings, checked
 
 __all__ = ["Session"]
 
@@ -59,13 +54,11 @@ class Session:
 
     def __init__(self, lens=None, settings: RenderSettings | None = None, *,
                  lenient: bool = False, progress: bool = False, **options):
-        from .default_source import DEFAULT_LIGHT, DEFAULT_SCENE, default_scene_source
-
         if lens is None:
             scene = {k: v for k, v in DEFAULT_SCENE.items() if k != "lens"}
             settings = settings or RenderSettings(**scene)
             lens = DEFAULT_SCENE["lens"]
-        self.settings = _settings(settings, options)
+        self.settings = checked(settings, options)
         if self.settings.per_light or self.settings.piecewise:
             raise OptionError("a session renders every light with one kernel set; per-light "
                               "and piecewise kernels are fitted for each light")
@@ -81,7 +74,7 @@ class Session:
         session's settings, ``changes`` (RenderSettings fields) overriding them for this
         frame."""
         t_start = time.perf_counter()
-        settings = _settings(self.settings, changes) if changes else self.settings
+        settings = checked(self.settings, changes) if changes else self.settings
         lights = [self.default_light] if lights is None else lights
         lights = [lights] if isinstance(lights, PointLight) else list(lights)
         if not lights or not all(isinstance(s, PointLight) for s in lights):
@@ -89,11 +82,8 @@ class Session:
         fresh = settings not in self._setups
         setup = self._setup(settings)
         emitters = emitters_from_lights(setup.lens, lights)
-        text = "; ".join(f"light {s.theta_x_deg:g},{s.theta_y_deg:g},{s.intensity:g}"
-                         for s in lights)
-        plan = light_plan(setup, emitters, check_jobs=fresh)
-        prepared = PreparedRender(setup.lens, settings, setup.module, plan, setup.paths,
-                                  setup.layer_names, emitters, lights, text)
+        prepared = prepared_render(setup, emitters, lights, lights_text(lights),
+                                   check_jobs=fresh)
         (prepared,), t_rank = ranked_passes([prepared], settings, self.progress)
         t_native = time.perf_counter()
         layers, raw = run_native(prepared, progress=self.progress)
@@ -105,19 +95,18 @@ class Session:
         result.stats["python_seconds"] = result.stats["wall_seconds"] - native
         return result
 
-    def _setup(self, settings: RenderSettings):
+    def _setup(self, settings: RenderSettings) -> RenderSetup:
         """The cached setup of ``settings`` (built on first use, from a cached module)."""
         if settings in self._setups:
             self._setups.move_to_end(settings)
             return self._setups[settings]
-        lens, optics, full_aperture = scene_lenses(self.lens, settings)
-        paths = render_paths(lens, settings)
-        probe = emitters_from_lights(lens, [self.default_light])
+        optics = scene_optics(self.lens, settings)
+        probe = emitters_from_lights(optics.lens, [self.default_light])
         kernel_key = (replace(settings, **{f.name: getattr(RenderSettings(), f.name)
                                            for f in fields(RenderSettings)
-                                           if f.name in NOT_KERNEL}), tuple(paths))
-        setup = prepare_setup(lens, optics, full_aperture, paths, settings, probe,
-                              self.progress, self._modules.get(kernel_key))
+                                           if f.name in NOT_KERNEL}), tuple(optics.paths))
+        setup = render_setup(scene_kernels(optics, probe, self.progress,
+                                           self._modules.get(kernel_key)))
         self._modules[kernel_key] = setup.module
         self._setups[settings] = setup
         while len(self._setups) > SETUPS_KEPT:

@@ -1,0 +1,86 @@
+"""Stage 6, outputs: each pass's layers (with its starbursts, :func:`finish_pass`) in, the
+:class:`~.values.RenderResult` out (:func:`assemble`: the passes' layers summed and
+gamut-fixed, the image, statistics and metadata)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..._version import __version__
+from ...fitting.perlight import fitted_route
+from ..spectrum import gamut_fix
+from .bursts import add_starbursts
+from .lights import PreparedRender
+from .run import native_stats
+from .values import RenderResult, RenderSettings
+
+__all__ = ["RenderPass", "assemble", "finish_pass"]
+
+
+@dataclass(frozen=True, eq=False)
+class RenderPass:
+    """One native call's prepared render, its layers (starbursts added) and statistics."""
+
+    prepared: PreparedRender
+    layers: list[np.ndarray]
+    stats: dict
+
+
+def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict) -> RenderPass:
+    """One pass's layers with its starbursts added and its statistics: an item of
+    :func:`assemble`'s ``passes``."""
+    if p.settings.starburst > 0 and not p.settings.ghosts_only:
+        add_starbursts(layers[0], p.lens, p.emitters, p.plan, p.settings, p.wavelengths)
+    return RenderPass(p, layers, native_stats(raw, p.plan.jobs, p.paths))
+
+
+def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
+             t_start: float) -> RenderResult:
+    """The result of a render's passes: their layers summed (and gamut-fixed), the image,
+    statistics (with ``times`` and the wall time since ``t_start``) and metadata."""
+    p = passes[0].prepared
+    layers = [sum(layer) for layer in zip(*(q.layers for q in passes), strict=True)]
+    if settings.gamut_fix:
+        for layer in layers:
+            gamut_fix(layer, out=layer)
+    image = layers[0].copy()
+    for layer in layers[1:]:
+        image += layer
+    ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
+    times = {"wall_seconds": time.perf_counter() - t_start, **times}
+    stats = {**_merged_stats([q.stats for q in passes]), **times}
+    paths = list(dict.fromkeys(path for q in passes for path in q.prepared.paths))
+    methods = {q.prepared.plan.method for q in passes}
+    metadata = {
+        "lens": p.lens.name, "source": "; ".join(q.prepared.source_text for q in passes),
+        "mode": "exact" if settings.exact else "poly",
+        "method": methods.pop() if len(methods) == 1 else "mixed",
+        "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in paths),
+        "wavelengths_nm": ",".join(f"{w:g}" for w in p.wavelengths),
+        "samples": settings.samples,
+        "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
+        "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
+        "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
+        "dust": settings.dust, "version": __version__,
+        **({"fitted_kernels": route, "target_px": settings.target_px}
+           if (route := fitted_route(settings, p.emitters)) else {}),
+    }
+    named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
+    return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
+                        ghost_image=ghost_image)
+
+
+def _merged_stats(parts: list[dict]) -> dict:
+    """The statistics of several passes of one render: counts and seconds add up."""
+    if len(parts) == 1:
+        return parts[0]
+    merged = {key: sum(p[key] for p in parts) for key in parts[0]
+              if key not in ("threads", "per_job", "ghost_landing_share")}
+    merged["threads"] = parts[0]["threads"]
+    merged["per_job"] = [job for p in parts for job in p["per_job"]]
+    evals = merged["ghost_evaluated"]
+    merged["ghost_landing_share"] = merged["ghost_landed"] / evals if evals else 0.0
+    return merged

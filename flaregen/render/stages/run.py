@@ -1,0 +1,62 @@
+"""Stage 5, the run: a :class:`~.lights.PreparedRender` in, its layers and the native
+renderer's raw statistics out (``cpp_runtime/fg_render.hpp``: pupil pre-pass, then the
+raster or splat method, both cores; with ``exact`` the exact tracer runs natively instead of
+the kernels). :func:`native_stats` turns the raw statistics into a render's."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ...progress import Progress
+from ..exact import exact_spec
+from ..plan import RenderPlan
+
+if TYPE_CHECKING:
+    from .lights import PreparedRender
+
+__all__ = ["native_stats", "run_native"]
+
+
+def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
+               progress: bool = False) -> tuple[list[np.ndarray], dict]:
+    """The native render of ``plan`` (default: the prepared one): its layers and raw stats."""
+    p = prepared
+    plan = plan or p.plan
+    exact = (exact_spec(p.lens, p.paths, plan.jobs, p.settings.fresnel == "angle")
+             if p.settings.exact else None)
+    with Progress(1, "render", enabled=progress) as bar:
+        def report(done, total):
+            bar.total = max(total, 1)
+            bar.advance(done - bar.done)
+
+        return p.module.native.render(plan.config(), plan.jobs, plan.emitters, plan.probes,
+                                      plan.spectra, plan.rgb, exact,
+                                      report if progress else None, plan.reflectance,
+                                      plan.texture)
+
+
+def native_stats(raw: dict, jobs: np.ndarray, paths: list) -> dict:
+    """A pass's statistics from the native renderer's ``raw`` ones: totals, the ghosts'
+    landing share and per-job counts."""
+    evaluated, landed = np.array(raw["evaluated"]), np.array(raw["landed"])
+    prepass = np.array(raw["prepass"])
+    ghost = np.array([paths[p] is not None for p in jobs["path_id"]], dtype=bool)
+    ghost_evals = int(evaluated[ghost].sum() + prepass[ghost].sum())
+    return {
+        "kernel_seconds": raw["kernel_seconds"],
+        "raster_seconds": raw["raster_seconds"],
+        "accumulate_seconds": raw["accumulate_seconds"], "threads": raw["threads"],
+        "prepass_seconds": raw.get("prepass_seconds", 0.0),
+        "tree_seconds": raw.get("tree_seconds", 0.0),
+        "evaluated": int(evaluated.sum()), "prepass": int(prepass.sum()),
+        "landed": int(landed.sum()), "outside": int(np.sum(raw["outside"])),
+        "triangles": int(np.sum(raw["triangles"])), "splats": int(np.sum(raw["splats"])),
+        "pixels": int(np.sum(raw["pixels"])),
+        "ghost_evaluated": ghost_evals, "ghost_landed": int(landed[ghost].sum()),
+        "ghost_landing_share": float(landed[ghost].sum() / ghost_evals) if ghost_evals else 0.0,
+        "per_job": [{"path": paths[int(j["path_id"])], "wavelength_nm": float(j["wavelength_nm"]),
+                     "evaluated": int(e), "landed": int(la), "prepass": int(p)}
+                    for j, e, la, p in zip(jobs, evaluated, landed, prepass, strict=True)],
+    }
