@@ -39,7 +39,8 @@ from .stages.run import run_native
 from .stages.values import RenderResult, RenderSettings, checked
 
 __all__ = ["PreparedRender", "RenderResult", "RenderSettings", "RenderSetup", "assemble",
-           "finish_pass", "light_plan", "prepare_render", "ranked_passes", "ranked_render",
+           "finish_pass", "light_plan", "prepare_checked", "prepare_render", "ranked_passes",
+           "ranked_render",
            "render_image", "render_paths", "render_scene", "run_native", "scene_lenses"]
 
 
