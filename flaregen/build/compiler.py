@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import CompilationError, CompilerNotFoundError, FlaregenError, OptionError
+from ..store import env_seconds
 
 __all__ = [
     "DEFAULT_FLAGS",
@@ -42,7 +43,6 @@ __all__ = [
     "Processes",
     "compile_object",
     "compile_timeout",
-    "env_seconds",
     "find_compiler",
     "link_flags",
     "link_shared",
@@ -226,21 +226,6 @@ def link_flags(flags: tuple[str, ...]) -> tuple[str, ...]:
     extra = ("-shared", "-undefined", "dynamic_lookup") if sys.platform == "darwin" else (
         "-shared",)
     return (*flags, *extra)
-
-
-def env_seconds(name: str, default: float) -> float:
-    """A positive number of seconds from the environment variable ``name`` (else
-    ``default``); OptionError naming the variable for anything else."""
-    value = os.environ.get(name, "").strip()
-    if not value:
-        return default
-    try:
-        seconds = float(value)
-    except ValueError:
-        seconds = -1.0
-    if not seconds > 0:
-        raise OptionError(f"{name}={value!r}: expected a number of seconds > 0")
-    return seconds
 
 
 def compile_timeout() -> float:

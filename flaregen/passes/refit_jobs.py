@@ -2,14 +2,15 @@
 
 Takes :class:`RefitJob` records (the kernels of one path, with one structure, and the refit
 specs to apply) and gives their refitted systems. :class:`RefitRunner` looks each job up in
-the build cache first (``refits/<key>.json``: the key hashes the lens's optical content, the
-path, the systems' structure, coefficients and normalisation, the specs (sample count), the
-seed and the source of the refit, sampling and tracing code; the entry is verified against
-its sha256, and a damaged one is quarantined and recomputed), then runs the misses in a pool
-of worker processes (``workers``, default 2; ``forkserver`` processes, so that no lock or
-file descriptor of the caller is inherited). A job's result depends only on the job (each
-has its own seed), so results are identical whatever the number of workers. If the pool
-cannot start or breaks, the remaining jobs run in this process.
+the cache first (a blob of the :class:`~flaregen.store.Store`, ``refits/<key>.json``: the key
+hashes the lens's optical content, the path, the systems' structure, coefficients and
+normalisation, the specs (sample count), the seed and the source of the refit, sampling and
+tracing code; the entry is verified against its sha256, and a damaged one is quarantined and
+recomputed), then runs the misses in a pool of worker processes (``workers``, default 2;
+``forkserver`` processes, so that no lock or file descriptor of the caller is inherited). A
+job's result depends only on the job (each has its own seed), so results are identical
+whatever the number of workers. If the pool cannot start or breaks, the remaining jobs run
+in this process.
 
 A path baked at several wavelengths gets one joint refit
 (:func:`~flaregen.passes.refit.refit_wavelengths`, coefficients polynomial in wavelength,
@@ -29,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import CacheWarning, OptionError
+from ..errors import CacheError, CacheWarning, OptionError
 from ..poly.system import PolySystem
+from ..store import Store
 from ..workers import main_hidden, process_pool, stop_pool, worker_count
 from .refit import SPECTRAL_DEGREE, refit, refit_wavelengths
 from .registry import parse_pass
@@ -164,11 +166,8 @@ class RefitRunner:
         self.workers = worker_count(workers)
         self.cache = None
         if cache_dir is not False:
-            from ..build.cache import Cache
-            from ..errors import CacheError
-
             try:
-                self.cache = Cache(cache_dir)
+                self.cache = Store(cache_dir)
             except CacheError as exc:  # refitting still works, it just is not remembered
                 warnings.warn(f"refits are not cached: {exc}", CacheWarning, stacklevel=3)
         self._pool: cf.ProcessPoolExecutor | None = None
@@ -190,7 +189,7 @@ class RefitRunner:
         """Start ``job`` (or find it in the cache); ``.result()`` gives its systems."""
         key = refit_key(job) if self.cache is not None else None
         if key is not None:
-            data = self.cache.load_blob("refits", key)
+            data = self.cache.get("refits", key)
             found = None if data is None else _decode(data, job.systems)
             if found is not None:
                 self.stats["hits"] += 1
@@ -257,7 +256,6 @@ class Pending:
             self._runner._give_up(exc)
             systems = self._runner._local(self.job).result()
         if self._key is not None:
-            self._runner.cache.store_blob("refits", self._key,
-                                          _encode(systems, self.job.systems))
+            self._runner.cache.put("refits", self._key, _encode(systems, self.job.systems))
             self._key = None
         return systems

@@ -4,22 +4,24 @@ starburst patterns), so that a warm render computes none of them.
 :func:`cached_array` takes a kind, the inputs of the computation and the source files of the
 code that computes it, and keys the result by the inputs' exact bytes (``repr`` for
 non-arrays) and those files' contents, so that a change to either computes it anew. Arrays
-live as ``.npy`` files under ``<cache>/arrays/<kind>/`` (the build cache's folder, see
-:func:`flaregen.build.cache.default_cache_dir`), written by atomic rename, and in memory for
-the process. A file that cannot be read or written is computed again, never trusted or fatal.
+live as ``.npy`` blobs of the :class:`~flaregen.store.Store` (the cache folder) under
+``arrays/<kind>/``, verified against their sha256 on every read, and in memory for the
+process. A damaged file is quarantined with a warning and computed again; a cache that cannot
+be written only goes without the file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import hashlib
-import os
-import tempfile
+import io
 import threading
 from pathlib import Path
 
 import numpy as np
+
+from ..errors import CacheError
+from ..store import Store
 
 __all__ = ["cached_array"]
 
@@ -45,10 +47,22 @@ def _key(sources: tuple[str, ...], parts) -> str:
     return h.hexdigest()[:40]
 
 
-def _folder(kind: str) -> Path:
-    from ..build.cache import default_cache_dir
+def _load(store: Store | None, kind: str, key: str, dtype) -> np.ndarray | None:
+    data = None if store is None else store.get(f"arrays/{kind}", key)
+    if data is None:
+        return None
+    try:
+        block = np.load(io.BytesIO(data), allow_pickle=False)
+    except (OSError, ValueError):  # sound bytes, but not an array: computed again
+        return None
+    return block if block.dtype == np.dtype(dtype) else None
 
-    return default_cache_dir() / "arrays" / kind
+
+def _store() -> Store | None:
+    try:
+        return Store()
+    except CacheError:
+        return None
 
 
 def cached_array(kind: str, parts, compute, sources: tuple[str, ...],
@@ -59,22 +73,14 @@ def cached_array(kind: str, parts, compute, sources: tuple[str, ...],
     with _lock:
         if key in _memory:
             return _memory[key]
-    path = _folder(kind) / f"{key}.npy"
-    block = None
-    with contextlib.suppress(OSError, ValueError):
-        block = np.load(path, allow_pickle=False)
-    if block is None or block.dtype != np.dtype(dtype):
+    store = _store()
+    block = _load(store, kind, key, dtype)
+    if block is None:
         block = np.ascontiguousarray(compute(), dtype=dtype)
-        with contextlib.suppress(OSError):
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            try:
-                with os.fdopen(fd, "wb") as f:
-                    np.save(f, block, allow_pickle=False)
-                os.replace(tmp, path)
-            finally:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
+        if store is not None:
+            out = io.BytesIO()
+            np.save(out, block, allow_pickle=False)
+            store.put(f"arrays/{kind}", key, out.getvalue())
     with _lock:
         if len(_memory) >= MEMORY_ARRAYS:
             _memory.clear()

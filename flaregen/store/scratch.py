@@ -1,11 +1,11 @@
-"""Per-process scratch folders in the build cache's ``tmp/``, cleared once their process died.
+"""Per-process scratch folders in the store's ``tmp/``, cleared once their process died.
 
-Takes the cache's ``tmp/`` folder; :func:`scratch_dir` gives this process its own
+Takes the store's ``tmp/`` folder; :func:`scratch_dir` gives this process its own
 ``tmp/proc-XXXX/`` (staging folders and half-written objects go there), whose ``.owner`` file
 it holds an flock on for its lifetime. The lock is taken before the file gets that name, so
 no other process sees it unlocked while its owner lives. :func:`sweep` removes every such
 folder whose lock it can take (a killed build's leftovers, at the next build) and other
-entries older than a limit. flock works across hosts that share a cache, as the cache's
+entries older than a limit. flock works across hosts that share a cache, as the store's
 key locks do; a pid would not.
 """
 
