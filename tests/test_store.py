@@ -81,20 +81,25 @@ _WRITER = textwrap.dedent("""
 
 
 def test_two_writing_processes_leave_one_good_blob(tmp_path):
-    """Two processes write different bytes under one key 40 times each while this one
+    """Two processes write different bytes under one key 100 times each while this one
     reads: every read gives one writer's bytes whole (or nothing before the first write),
     none is judged damaged, and the blob left is one of the two."""
     payloads = {bytes([n]) * (1 << 18) for n in (7, 9)}
     store = Store(tmp_path)
-    writers = [subprocess.Popen([sys.executable, "-c", _WRITER, str(tmp_path), str(n), "40"])
+    writers = [subprocess.Popen([sys.executable, "-c", _WRITER, str(tmp_path), str(n), "100"])
                for n in (7, 9)]
     seen = set()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a torn pair judged damaged would warn
-        while any(w.poll() is None for w in writers):
-            seen.add(store.get("refits", "shared"))
-        assert [w.wait() for w in writers] == [0, 0]
-        left = store.get("refits", "shared")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a torn pair judged damaged would warn
+            while any(w.poll() is None for w in writers):
+                seen.add(store.get("refits", "shared"))
+            assert [w.wait() for w in writers] == [0, 0]
+            left = store.get("refits", "shared")
+    finally:
+        for w in writers:
+            w.kill()
+            w.wait()
     assert left in payloads and seen - {None} <= payloads
     assert not (tmp_path / "quarantine").exists() or not any((tmp_path / "quarantine").iterdir())
     assert sorted(p.name for p in (tmp_path / "refits").iterdir()) == ["shared.json",
