@@ -1,10 +1,13 @@
 """The reflectance tables' disk cache: a warm build reads what a cold one computed, equal to
-the last bit; a damaged file is rebuilt; another coating is another table."""
+the last bit; a damaged file is quarantined, reported and rebuilt; another coating is another
+table."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from flaregen.errors import CacheWarning
 from flaregen.kernels import lens_paths, render_wavelengths
 from flaregen.lens.coating import coating_from_text
 from flaregen.render import array_cache
@@ -28,7 +31,9 @@ def test_warm_tables_equal_cold_ones_and_damage_is_rebuilt(double_gauss, tmp_pat
     assert np.array_equal(_tables(double_gauss), cold)  # read back from disk
     files[0].write_bytes(b"not a table")
     array_cache._memory.clear()
-    assert np.array_equal(_tables(double_gauss), cold)  # recomputed, and stored again
+    with pytest.warns(CacheWarning, match="damaged cache entry"):
+        assert np.array_equal(_tables(double_gauss), cold)  # recomputed, and stored again
+    assert any((tmp_path / "quarantine").iterdir())
     assert np.load(files[0]).shape[1:] == (2, cold.shape[2])
     coated = _with_coating(double_gauss, "MgF2")
     assert coating_from_text("MgF2") is not None
