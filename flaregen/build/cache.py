@@ -34,8 +34,6 @@ from ..errors import CacheWarning
 from ..store import (
     Entry,
     Store,
-    Usage,
-    default_cache_dir,
     file_sha256,
     last_use,
     remember,
@@ -43,7 +41,7 @@ from ..store import (
     touch,
 )
 
-__all__ = ["MANIFEST", "Cache", "Usage", "default_cache_dir"]
+__all__ = ["MANIFEST", "Cache"]
 
 MANIFEST = "manifest.json"
 _FORMAT = 2  # 2: manifests and object records carry a sha256
