@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from flaregen.build.cache import Cache
-from flaregen.errors import CacheError, CacheWarning
+from flaregen.errors import CacheError, CacheWarning, OptionError
 from flaregen.store import Store
 
 PACKAGE = Path(__file__).resolve().parents[1] / "flaregen"
@@ -126,6 +126,8 @@ def test_clean_removes_the_least_recently_used_blobs_first(tmp_path):
     assert done["refits"] == 1 and store.get("refits", "c") is None
     assert store.get("refits", "a") == data["a"]
     assert store.clean()["refits"] == 1 and not list((tmp_path / "refits").iterdir())
+    with pytest.raises(OptionError, match="max_bytes=-1: expected a number >= 0"):
+        store.clean(max_bytes=-1)
 
 
 def test_the_build_cache_cleans_modules_objects_and_blobs_by_last_use(tmp_path):

@@ -281,7 +281,8 @@ class Cache(Store):
             objects.setdefault(path.name.split(".", 1)[0], []).append(path)
         for key, files in objects.items():
             files.sort(key=lambda p: p.suffix != ".o")  # the object first: then it is absent
-            paths = (*files, self.root / "sources" / key)
+            sources = self.root / "sources" / key
+            paths = (*files, sources) if sources.is_dir() else tuple(files)
             found.append(Entry("objects", paths, last_use(files), key))
         for folder in _listing(self.root / "sources"):
             if folder.name not in objects:

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from ..errors import CacheError, CacheWarning
+from ..errors import CacheError, CacheWarning, OptionError
 from .locks import acquire, holder, lock_timeout
 from .scratch import remove_entry, scratch_dir
 from .scratch import sweep as sweep_scratch
@@ -285,6 +285,9 @@ class Store:
         (neither given: all). Each is removed under its lock: one being written is kept
         and counted as ``busy``. Returns the counts removed per kind, ``busy`` and
         ``bytes`` freed."""
+        for name, value in (("older_than", older_than), ("max_bytes", max_bytes)):
+            if value is not None and not (isinstance(value, int | float) and value >= 0):
+                raise OptionError(f"{name}={value!r}: expected a number >= 0 or None")
         now = time.time()
         if older_than is None and max_bytes is None:
             limit = float("inf")
