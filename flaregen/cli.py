@@ -64,11 +64,34 @@ def _joined_negative_values(argv: list[str], flags: set[str]) -> list[str]:
     return out
 
 
+#: flags whose meaning moved to another name: the old spelling with a value -> the message
+_RENAMED = {"--per-light": "--per-light is a switch (flaregen render: per-light kernels for "
+                           "each point light) and takes no value; kernels fitted to a light "
+                           "at field angles TX,TY are --fit-light TX,TY (accuracy, generate, "
+                           "build)"}
+
+
+def _renamed_flag(argv: list[str]) -> str | None:
+    """The message for an old flag given with a value (``--per-light 6,3``), or None."""
+    for i, arg in enumerate(argv):
+        flag, _, joined = arg.partition("=")
+        if flag in _RENAMED:
+            after = argv[i + 1] if i + 1 < len(argv) else ""
+            if joined or (after and not after.startswith("--") and "," in after):
+                return _RENAMED[flag]
+            if argv[:1] != ["render"]:
+                return _RENAMED[flag]
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     warnings.showwarning = _show_warning
     parser = build_parser()
     raw = list(sys.argv[1:] if argv is None else argv)
+    renamed = _renamed_flag(raw)
+    if renamed is not None:
+        parser.exit(2, f"flaregen: error: {renamed}\n")
     args = parser.parse_args(_joined_negative_values(raw, _value_flags(parser)))
     args.argv = ["flaregen", *raw]  # the command as given, for the stamp of measurement files
     try:

@@ -8,21 +8,21 @@ flags from it (:func:`add_options`) and reads them back (:func:`values_from_args
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from . import option_values as ov
 from .codegen.forms import FORMS
 from .codegen.printer import CTYPES
 from .errors import OptionError
 from .kernels import LAYOUTS
 from .lens.glass import WAVELENGTH_RANGE_NM
-from .options import parse_int_list
+from .options import unit_fraction
 from .poly.transfer import MAX_DEGREE
 
-__all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS",
-           "OUTPUT_OPTIONS", "RENDER_GROUPS", "RENDER_OPTIONS", "Option",
+__all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "LENS_HELP", "MAX_SAMPLES",
+           "OPTIONS", "OUTPUT_OPTIONS", "RENDER_GROUPS", "RENDER_OPTIONS", "Option",
            "add_options", "check_values", "given_options", "kernel_passes",
            "values_from_args"]
 
@@ -30,14 +30,20 @@ FORM_CHOICES = tuple(FORMS)
 COMPRESSIONS = ("zip", "piz", "dwaa", "none")  # EXR compressions (render.images)
 COLORSPACE_NAMES = ("rec709", "acescg")         # output colour spaces (render.colorspace)
 DTYPE_CHOICES = tuple(CTYPES)
+LENS_HELP = "bundled lens name, .toml / .fx / .zmx file or DATABASE.json#NAME"
 LAYOUT_CHOICES = LAYOUTS
 
 
 @dataclass(frozen=True)
 class Option:
     """One option: API keyword ``name``, CLI ``flag``, ``default``, ``help``; ``parse`` turns
-    the CLI text into the value (None: a boolean switch; ``append``: repeatable); ``check``
-    bounds the value (the same limits for the CLI and the API)."""
+    the CLI text into the value (None: a boolean switch; ``append``: repeatable; ``nargs``
+    '+': one or more words, '?': the value may be left out, ``const`` then); ``check``
+    bounds the value (the same limits for the CLI and the API).
+
+    A flag means one thing in every command. Where commands differ in its default, range or
+    in taking a list, each variant is its own entry with the same flag and ``dest`` and
+    names the entry it varies in ``of``."""
 
     name: str
     flag: str
@@ -49,11 +55,16 @@ class Option:
     metavar: str | None = None
     check: Callable[[object], object] | None = None
     dest: str | None = None  # the argparse attribute, where it differs from ``name``
+    nargs: str | None = None
+    const: object = None
+    aliases: tuple[str, ...] = ()  # further spellings of the flag
+    required: bool = False
+    of: str | None = None  # the entry this one is a variant of (same flag, same meaning)
 
     @property
     def cli_help(self) -> str:
         """The help text, with the default where the text does not state it."""
-        if self.parse is None or "default" in self.help:
+        if self.parse is None or self.required or "default" in self.help:
             return self.help
         if self.default is None or self.default == ():
             return f"{self.help} (default: none)"
@@ -66,7 +77,7 @@ class Option:
         """The argparse type: the parser, then the check."""
         if self.check is None or self.parse is None:
             return self.parse
-        return _cli(self.check, self.parse)
+        return ov.cli(self.check, self.parse)
 
 
 MAX_SAMPLES = 1_000_000_000
@@ -78,189 +89,18 @@ MAX_BENCH_RAYS = 1 << 24
 MAX_SIZE = 16384  # image width or height in pixels
 
 
-def _checked_int(name: str, lo: int, hi: int, accept: str | None = None):
-    """A check: an integer in lo..hi (``accept`` describes it in the message)."""
-    def check(value):
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise OptionError(f"{name} must be {accept or f'an integer in {lo}..{hi}'}, "
-                              f"got {value!r}")
-        return value
-    return check
-
-
-def _check_blades(value):
-    if isinstance(value, bool) or not isinstance(value, int) or not (
-            value == 0 or 3 <= value <= 64):
-        raise OptionError(f"blades must be 0 (round) or 3..64, got {value!r}")
-    return value
-
-
-def _check_finite(name: str):
-    def check(value):
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-                value):
-            raise OptionError(f"{name} must be a finite number, got {value!r}")
-        return value
-    return check
-
-
-def _check_positive(name: str):
-    finite = _check_finite(name)
-
-    def check(value):
-        if finite(value) <= 0:
-            raise OptionError(f"{name} must be a positive number, got {value!r}")
-        return value
-    return check
-
-
-def _check_threshold(value):
-    if not isinstance(value, int | float) or not 0.0 <= value < 1.0:
-        raise OptionError(f"threshold must lie in [0, 1), got {value!r}")
-    return value
-
-
-def _check_bounces(value):
-    if not value or not set(value) <= {2, 4} or len(set(value)) != len(value):
-        raise OptionError(f"bounces must be 2 and/or 4, each once, got {value!r}")
-    return tuple(value)
-
-
-def _check_threads(value):
-    if value is None:
-        return value
-    cores = os.cpu_count() or 1
-    return _checked_int("threads", 1, 4 * cores)(value)
-
-
-def _check_thread_list(value):
-    if not isinstance(value, list | tuple) or not value:
-        raise OptionError(f"threads must be a list of thread counts, got {value!r}")
-    for count in value:
-        _check_threads(count)
-    return value
-
-
-def _thread_list(text: str) -> list[int]:
-    """``1,all`` -> ``[1, cores]`` (sorted, each once)."""
-    out = []
-    for token in text.split(","):
-        token = token.strip().lower()
-        if token == "all":
-            out.append(os.cpu_count() or 1)
-        elif token:
-            out.extend(parse_int_list(token, "--threads", accepted="thread counts or 'all', "
-                                      "e.g. 1,all"))
-    return sorted(set(out))
-
-
-def _check_wavelength(value):
-    lo, hi = WAVELENGTH_RANGE_NM
-    if isinstance(value, bool) or not isinstance(value, int | float) or not lo <= value <= hi:
-        raise OptionError(f"wavelength must be a number of nm in {lo:g}..{hi:g}, got {value!r}")
-    return value
-
-
-def _check_days(value):
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
-                              or not 0 <= value <= 1e6):
-        raise OptionError(f"older-than must be a number of days in 0..1e6, got {value!r}")
-    return value
-
-
-def _check_optional_size(name: str):
-    inner = _checked_int(name, 1, 16384)
-
-    def check(value):
-        return value if value is None else inner(value)
-    return check
-
-
-def _check_select(value):
-    from .kernels import selection
-
-    if not isinstance(value, str):
-        raise OptionError(f"ghost selection must be text such as top:50, got {value!r}")
-    selection(value)  # the grammar only
-    return value
-
-
-def _check_fraction(value):
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
-        raise OptionError(f"starburst must be a number in [0, 1], got {value!r}")
-    return value
-
-
-def _check_fstop(value):
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
-                              or not math.isfinite(value) or not 0.5 <= value <= 128):
-        raise OptionError(f"fstop must be a number in 0.5..128, got {value!r}")
-    return value
-
-
-def _check_focus(value):
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
-                              or not value > 0):
-        raise OptionError(f"focus must be a distance in mm > 0 (or inf), got {value!r}")
-    return value
-
-
-def _check_coating(value):
-    if value is not None:
-        from .lens.coating import coating_from_text
-        if not (isinstance(value, str) and value.strip().lower() == "mixed"):
-            coating_from_text(value)
-    return value
-
-
-def _check_texture(value):
-    if value is not None and not isinstance(value, str | os.PathLike):
-        raise OptionError(f"iris texture must be a file path, got {value!r}")
-    return value
-
-
-def _check_exposure(value):
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
-                              or not math.isfinite(value) or abs(value) > 200):
-        raise OptionError(f"exposure must be a finite number, within +-200 EV, got {value!r}")
-    return value
-
-
-_KINDS = {int: "an integer", float: "a number"}
-
-
-def _cli(check, convert=int):
-    """An argparse type from a check: converts the text, then checks the value."""
-    def parse(text: str):
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{text!r} is not {_KINDS.get(convert, convert.__name__)}") from None
-        try:
-            return check(value)
-        except OptionError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-    return parse
-
-
-def _bounces(text: str) -> tuple[int, ...]:
-    return tuple(parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4),
-                                accepted="2 and/or 4, each once, e.g. 2 or 2,4", unique=True))
-
-
 _TABLE = [
     Option("degree", "--degree", 5, "polynomial degree of every kernel (default 5)",
-           check=_checked_int("degree", 1, MAX_DEGREE)),
+           check=ov.checked_int("degree", 1, MAX_DEGREE)),
     Option("form", "--form", "horner", "code form: " + ", ".join(FORM_CHOICES),
            str, FORM_CHOICES),
     Option("dtype", "--dtype", "float32", "kernel precision: float32 or float64", str,
            DTYPE_CHOICES),
-    Option("bounces", "--bounces", (2,), "ghost families: 2, 4 or 2,4 (default 2)", _bounces,
-           check=_check_bounces),
+    Option("bounces", "--bounces", (2,), "ghost families: 2, 4 or 2,4 (default 2)", ov.bounces,
+           check=ov.check_bounces),
     Option("wavelengths", "--wavelengths", 12,
            f"wavelengths over 440-660 nm (default 12, as the seed; at most {MAX_WAVELENGTHS})",
-           check=_checked_int("wavelengths", 1, MAX_WAVELENGTHS)),
+           check=ov.checked_int("wavelengths", 1, MAX_WAVELENGTHS)),
     Option("layout", "--layout", "baked", "kernels per (path, wavelength) ('baked') or per "
            "path with wavelength as a fifth input ('spectral')", str, LAYOUT_CHOICES),
     Option("prune", "--prune", (), "pruning pass, repeatable: budget:0.25px, budget:5um, "
@@ -269,57 +109,57 @@ _TABLE = [
            "tracer (after pruning)", None),
     Option("samples", "--samples", 400_000,
            f"splat method: aperture samples per path and wavelength (default 400000, at most "
-           f"{MAX_SAMPLES})", check=_checked_int("samples", 1, MAX_SAMPLES)),
+           f"{MAX_SAMPLES})", check=ov.checked_int("samples", 1, MAX_SAMPLES)),
     Option("width", "--width", None, "image width in pixels (default: the sensor's)",
-           check=_check_optional_size("width")),
+           check=ov.check_optional_size("width")),
     Option("height", "--height", None, "image height in pixels (default: the sensor's "
-           "aspect)", check=_check_optional_size("height")),
+           "aspect)", check=ov.check_optional_size("height")),
     Option("blades", "--blades", 0, "iris blades (0: round; 3..64: polygonal iris)",
-           check=_check_blades),
+           check=ov.check_blades),
     Option("iris_rotation_deg", "--iris-rotation", 0.0, "iris rotation in degrees", float,
-           check=_check_finite("iris rotation")),
+           check=ov.check_finite("iris rotation")),
     Option("ghosts_only", "--ghosts-only", False, "leave out the primary image of the light",
            None),
     Option("exact", "--exact", False, "trace every sample exactly instead of calling the "
            "kernels (slow; for validation)", None),
-    Option("seed", "--seed", 0, "sampling seed", check=_checked_int("seed", 0, MAX_SEED)),
+    Option("seed", "--seed", 0, "sampling seed", check=ov.checked_int("seed", 0, MAX_SEED)),
     Option("threads", "--threads", None, "worker threads (default: all cores)",
-           check=_check_threads),
+           check=ov.check_threads),
     Option("threshold", "--threshold", 1e-3, "source pixels emit above this fraction of the "
-           "brightest", float, check=_check_threshold),
+           "brightest", float, check=ov.check_threshold),
     Option("method", "--method", "auto", "ghost renderer: raster (noise-free pupil grids), "
            "splat (Monte Carlo samples) or auto (raster for point lights, splat for source "
            "images)", str, ("auto", "raster", "splat")),
     Option("layers", "--layers", 0, "also write the primary image, the N brightest ghosts "
            f"and the rest as EXR layers (0: none; at most {MAX_LAYERS})",
-           check=_checked_int("layers", 0, MAX_LAYERS)),
+           check=ov.checked_int("layers", 0, MAX_LAYERS)),
     Option("select", "--ghosts", "all", "which ghosts: all, top:N (the N that put the most "
            "energy on the sensor, ranked by a 160 px render of the 4N (at least 64) brightest "
            "by their Fresnel estimate), min:X (at least X times the energy of the brightest) "
-           "or named by their surfaces: 10,8 or '10,8 4,2'", str, check=_check_select,
+           "or named by their surfaces: 10,8 or '10,8 4,2'", str, check=ov.check_select,
            metavar="SEL"),
     Option("starburst", "--starburst", 0.0, "fraction of each point light's power in its "
            "starburst (the iris's diffraction pattern around the light's image; 0: none)",
-           float, check=_check_fraction),
+           float, check=ov.check_fraction),
     Option("fstop", "--fstop", None, "stop the lens down to this f-number (default: the "
-           "lens file's aperture)", float, check=_check_fstop),
+           "lens file's aperture)", float, check=ov.check_fstop),
     Option("focus", "--focus", None, "focus on an object this many mm in front of the lens "
            "(inf: infinity; moves the sensor to its paraxial image; default: the lens file's)",
-           float, check=_check_focus),
+           float, check=ov.check_focus),
     Option("coating", "--coating", None, "coat every surface: none, MgF2 (quarter-wave at "
            "550 nm), INDEX:WAVELENGTH (e.g. 1.38:550) or mixed (MgF2 tuned to 460-640 nm "
            "surface by surface) (default: the lens file's)", str,
-           check=_check_coating),
+           check=ov.check_coating),
     Option("fresnel", "--fresnel", "angle", "coating reflectance of the ghosts' reflections at "
            "each ray's angle of incidence (angle, s and p thin-film optics) or at normal "
            "incidence for every ray (normal, the seed's model)", str, ("angle", "normal")),
     Option("iris_texture", "--iris-texture", None, "PNG or EXR image of the iris's "
            "transmission (dust, scratches; luminance in [0, 1] over the square around the "
-           "iris), applied to the ghosts and the starburst", str, check=_check_texture,
+           "iris), applied to the ghosts and the starburst", str, check=ov.check_texture,
            metavar="FILE"),
     Option("dust", "--dust", 0, "procedural dust on the iris: this many specks (and a "
            "quarter as many scratches), seeded by --seed (0: clean)",
-           check=_checked_int("dust", 0, 10000)),
+           check=ov.checked_int("dust", 0, 10000)),
     Option("per_light", "--per-light", False, "fit every kernel over the pupil for each "
            "point light (pupil polynomials or pieces per path and wavelength, built and cached "
            "per light direction; several lights render one by one; see --target-px)", None),
@@ -329,7 +169,7 @@ _TABLE = [
            "a warning names such paths)", None),
     Option("target_px", "--target-px", 0.1, "per-light and piecewise kernels: the error "
            "target in sensor pixels (default 0.1)", float,
-           check=_check_positive("target-px")),
+           check=ov.check_positive("target-px")),
 ]
 # how a render is written (``flaregen render`` and :meth:`RenderResult.save`)
 _OUTPUT_TABLE = [
@@ -343,54 +183,139 @@ _OUTPUT_TABLE = [
            "attribute matches", str, COLORSPACE_NAMES),
     Option("exposure", "--exposure", None, "the preview's exposure in EV of the EXR's stored "
            "pixels (display value = pixel x 2^EV); default: automatic, the ghosts visible and "
-           "the light blown out", float, check=_check_exposure, metavar="EV"),
+           "the light blown out", float, check=ov.check_exposure, metavar="EV"),
 ]
 # options of single commands (benchmarks, accuracy, reports, sequences, the cache): the
 # parser keeps their defaults (``add_options(..., defaults=True)``)
 _COMMAND_TABLE = [
     Option("rays", "--rays", 1 << 16, f"rays per timed batch (at most {MAX_BENCH_RAYS})",
-           check=_checked_int("rays", 1, MAX_BENCH_RAYS)),
+           check=ov.checked_int("rays", 1, MAX_BENCH_RAYS)),
     Option("repeats", "--repeats", 7, "timed repeats, the median reported (1..100)",
-           check=_checked_int("repeats", 1, 100)),
+           check=ov.checked_int("repeats", 1, 100)),
     Option("repeats_cold", "--cold-repeats", 3, "--build: cold and warm runs per scene "
-           "(default 3; at most 20)", check=_checked_int("cold-repeats", 1, 20)),
+           "(default 3; at most 20)", check=ov.checked_int("cold-repeats", 1, 20)),
     Option("bench_threads", "--threads", [1, os.cpu_count() or 1], "thread counts, e.g. "
-           "1,all (default; each 1..4 x the cores)", _thread_list, check=_check_thread_list,
-           dest="threads"),
+           "1,all (default; each 1..4 x the cores)", ov.thread_list, check=ov.check_thread_list,
+           dest="threads", of="threads"),
     Option("bench_width", "--width", 1920, f"--render and --build: image width (default 1920; "
-           f"--frames: 960; at most {MAX_SIZE})", check=_checked_int("width", 16, MAX_SIZE),
-           dest="width"),
+           f"--frames: 960; at most {MAX_SIZE})", check=ov.checked_int("width", 16, MAX_SIZE),
+           dest="width", of="width"),
     Option("accuracy_samples", "--samples", 20000, f"landing rays per row (default 20000; "
-           f"at most {MAX_LANDING})", check=_checked_int("samples", 1, MAX_LANDING),
-           dest="samples"),
+           f"at most {MAX_LANDING})", check=ov.checked_int("samples", 1, MAX_LANDING),
+           dest="samples", of="samples"),
     Option("report_samples", "--samples", 5000, f"landing rays per measurement (default "
-           f"5000; at most {MAX_LANDING})", check=_checked_int("samples", 1, MAX_LANDING),
-           dest="samples"),
+           f"5000; at most {MAX_LANDING})", check=ov.checked_int("samples", 1, MAX_LANDING),
+           dest="samples", of="samples"),
     Option("refit_samples", "--refit-samples", 20000, f"landing rays per refit (default "
-           f"20000; at most {MAX_LANDING})", check=_checked_int("refit-samples", 1,
+           f"20000; at most {MAX_LANDING})", check=ov.checked_int("refit-samples", 1,
                                                                MAX_LANDING), metavar="N"),
     Option("accuracy_seed", "--seed", 1_000_003, f"sampling seed (0..{MAX_SEED})",
-           check=_checked_int("seed", 0, MAX_SEED), dest="seed"),
+           check=ov.checked_int("seed", 0, MAX_SEED), dest="seed", of="seed"),
     Option("wavelength", "--wavelength", 550.0, "wavelength in nm (default 550; "
            f"{WAVELENGTH_RANGE_NM[0]:g}..{WAVELENGTH_RANGE_NM[1]:g})", float,
-           check=_check_wavelength),
+           check=ov.check_wavelength),
     Option("max_pieces", "--max-pieces", 64, "at most N pieces per path (default 64; "
-           "1..4096)", check=_checked_int("max-pieces", 1, 4096), metavar="N"),
+           "1..4096)", check=ov.checked_int("max-pieces", 1, 4096), metavar="N"),
     Option("workers", "--workers", 2, "worker processes (default 2; 1..256)",
-           check=_checked_int("workers", 1, 256)),
+           check=ov.checked_int("workers", 1, 256)),
     Option("frames", "--frames", 24, "frames (default 24; 1..10000)",
-           check=_checked_int("frames", 1, 10000)),
+           check=ov.checked_int("frames", 1, 10000)),
     Option("sequence_repeats", "--repeats", 3, "runs of each (default 3; 1..100)",
-           check=_checked_int("repeats", 1, 100), dest="repeats"),
+           check=ov.checked_int("repeats", 1, 100), dest="repeats", of="repeats"),
     Option("sequence_width", "--width", 640, f"image width (default 640; 16..{MAX_SIZE})",
-           check=_checked_int("width", 16, MAX_SIZE), dest="width"),
+           check=ov.checked_int("width", 16, MAX_SIZE), dest="width", of="width"),
     Option("sequence_wavelengths", "--wavelengths", 12, f"wavelengths (default 12; "
-           f"1..{MAX_WAVELENGTHS})", check=_checked_int("wavelengths", 1, MAX_WAVELENGTHS),
-           dest="wavelengths"),
+           f"1..{MAX_WAVELENGTHS})", check=ov.checked_int("wavelengths", 1, MAX_WAVELENGTHS),
+           dest="wavelengths", of="wavelengths"),
     Option("older_than", "--older-than", None, "only entries last written more than DAYS "
-           "days ago (0..1e6)", float, check=_check_days, metavar="DAYS"),
+           "days ago (0..1e6)", float, check=ov.check_days, metavar="DAYS"),
+    Option("degrees", "--degree", [1, 3, 5, 7], "polynomial degrees, comma separated",
+           ov.degree_list, dest="degree", of="degree"),
+    Option("bench_degrees", "--degree", [3, 5, 7], "degrees", ov.degree_list, dest="degree",
+           of="degree"),
+    Option("report_degrees", "--degree", [3, 5], "degrees", ov.degree_list, dest="degree",
+           of="degree"),
+    Option("paths", "--ghosts", ["all"], "paths: 'all' (primary and every 2-bounce ghost, the "
+           "default), 'primary', 'bounces:4', or reflections such as 2,0", str, nargs="+",
+           metavar="SEL", dest="select", of="select"),
+    Option("rank_bounces", "--bounces", [2], "numbers of reflections, comma separated "
+           "(default: 2)", ov.bounce_list, dest="bounces", of="bounces"),
+    Option("fit_light", "--fit-light", None, "kernels fitted over the pupil only, to one point "
+           "light at these field angles (deg): pupil polynomials or pieces per path and "
+           "wavelength", ov.angles, metavar="TX,TY"),
+    Option("pieces", "--piecewise", False, "kernels fitted over positions and directions: "
+           "adaptive pieces per path (a warning names paths that stay above --target-px)",
+           None, dest="piecewise", of="piecewise"),
+    Option("error_map", "--map", False, "show where each fit's error sits", None, dest="map"),
+    Option("forms", "--forms", list(FORM_CHOICES), "forms", ov.form_list),
+    Option("ghost", "--ghost", None, "ghost to time, e.g. 2,0 (default: the brightest 2-bounce "
+           "ghost)", ov.ghost_path),
+    Option("no_sweep", "--no-sweep", False, "skip the pruning sweep", None),
+    Option("no_dense", "--no-dense", False, "skip the dense reference system", None),
+    Option("bench_render", "--render", False, "instead: the default scene rendered by the "
+           "raster and the splat method, times at equal noise", None, dest="render"),
+    Option("bench_frames", "--frames", None, "instead: N frames (default 24) of a moving light "
+           "in one session, default scene at --width (default 960), ms per frame and its split",
+           nargs="?", const=24, check=ov.checked_int("frames", 1, 1000), metavar="N",
+           dest="frames", of="frames"),
+    Option("bench_build", "--build", False, "instead: cold and warm renders of four scenes, "
+           "each a new process, with the compilers' CPU-seconds", None, dest="build"),
+    Option("keep", "--keep", 0.6, "pruning target: this fraction of the terms (default: 0.6)",
+           unit_fraction),
+    Option("columns", "--columns", 6, "tiles per row (default: 6)",
+           check=ov.checked_int("columns", 1, 64)),
+    Option("sort", "--sort", False, "rank by the energy each ghost puts on the sensor (a 160 px "
+           "render of every ghost), brightest first, with its surfaces and share of the ghost "
+           "energy", None),
+    Option("cold", "--cold", False, "start from an empty build cache (the first run builds "
+           "everything)", None),
 ]
-OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_OUTPUT_TABLE, *_COMMAND_TABLE)}
+# what commands read and write (lens, lights, files, progress, servers): as the commands above
+_CLI_TABLE = [
+    Option("lens", "--lens", None, LENS_HELP + " (default: the default scene's double Gauss)",
+           str),
+    Option("lenient", "--lenient", False, "clamp small inconsistencies of the lens file (with a "
+           "warning) instead of refusing it", None),
+    Option("source", "--source", None, "an HDR plate (.exr) whose bright pixels emit; the "
+           "frame takes its aspect (default: the scene's light)", str),
+    Option("light", "--light", None, "a point light at field angles (degrees) with intensity I "
+           "(default 1); repeatable; replaces --source (default: the scene's light, 5,2.5)",
+           ov.light, append=True, metavar="TX,TY[,I]"),
+    Option("light_px", "--light-px", None, "a point light whose image lands at pixel column X, "
+           "row Y of the rendered frame ((0, 0): the top-left pixel's centre; outside the frame "
+           "allowed, within the lens's field); repeatable (default: none)", ov.light_pixel,
+           append=True, metavar="X,Y[,I]"),
+    Option("colour", "--colour", None, "the lights' linear Rec.709 colour: one for every light, "
+           "or one per light in the order given (--light first, then --light-px) (default: "
+           "1,1,1)", ov.colour, append=True, metavar="R,G,B", aliases=("--color",)),
+    Option("out", "--out", "flare.exr", "output EXR", str),
+    Option("generate_out", "--out", "generated", "output folder", str, dest="out", of="out"),
+    Option("convert_out", "--out", None, "the .toml file to write", str, aliases=("-o",),
+           required=True, dest="out", of="out"),
+    Option("png", "--png", None, "preview PNG (default: the EXR's name with .png)", str),
+    Option("sheet_png", "--png", "ghosts.png", "the contact sheet", str, dest="png", of="png"),
+    Option("coating_png", "--png", None, "coating: write the side-by-side images here", str,
+           dest="png", of="png"),
+    Option("diff", "--diff", "difference.exr", "difference image to write", str),
+    Option("json", "--json", None, "also write the results as JSON, stamped with the machine "
+           "and the date", str),
+    Option("plot", "--plot", None, "write a plot (needs matplotlib)", str),
+    Option("quiet", "--quiet", False, "no progress display", None),
+    Option("cache", "--cache", None, "cache folder (default: FLAREGEN_CACHE or "
+           "~/.cache/flaregen)", str),
+    Option("db", "--db", None, "list the lenses of a patent lens database (JSON) instead", str,
+           metavar="FILE.json"),
+    Option("scheduler", "--scheduler", None, "address of a running Dask scheduler, e.g. "
+           "tcp://10.0.0.5:8786 (default: start a local cluster)", str, metavar="ADDRESS"),
+    Option("modules", "--modules", "ship", "ship: send the kernel modules built here to the "
+           "workers (default); cache: workers use their build cache (FLAREGEN_CACHE shared "
+           "with this machine)", str, ("ship", "cache")),
+    Option("force", "--force", False, "render frames already done too", None),
+    Option("port", "--port", 8765, "port on 127.0.0.1 (default 8765; 0: any free port)",
+           check=ov.checked_int("port", 0, 65535)),
+]
+OPTIONS: dict[str, Option] = {o.name: o for o in (*_TABLE, *_OUTPUT_TABLE, *_COMMAND_TABLE,
+                                                  *_CLI_TABLE)}
 OUTPUT_OPTIONS = tuple(o.name for o in _OUTPUT_TABLE)
 KERNEL_OPTIONS = ("degree", "form", "dtype", "bounces", "wavelengths", "layout", "prune",
                   "refit", "focus")  # not the f-number: kernels serve every stop (kernel_lens)
@@ -414,19 +339,28 @@ def check_values(values: dict) -> dict:
 
 def add_options(parser, names: Iterable[str], defaults: bool = False) -> None:
     """Add the CLI flags of the named options (to a parser or an argument group); with
-    ``defaults``, an option not given takes the table's default (else None)."""
+    ``defaults``, an option not given takes the table's default (else None). Each argparse
+    action keeps its entry as ``table_option``."""
     for name in names:
         o = OPTIONS[name]
-        dest = o.dest or o.name
+        flags = (o.flag, *o.aliases)
+        common = {"dest": o.dest or o.name}
+        if o.required:
+            common["required"] = True
         if o.parse is None:
-            parser.add_argument(o.flag, dest=dest, action="store_true", help=o.help)
+            action = parser.add_argument(*flags, action="store_true", help=o.help, **common)
         elif o.append:
-            parser.add_argument(o.flag, dest=dest, action="append", type=o.cli_type(),
-                                metavar=o.metavar, help=o.cli_help)
+            action = parser.add_argument(*flags, action="append", type=o.cli_type(),
+                                         metavar=o.metavar, help=o.cli_help, **common)
         else:
-            parser.add_argument(o.flag, dest=dest, type=o.cli_type(), choices=o.choices,
-                                default=o.default if defaults else None, metavar=o.metavar,
-                                help=o.cli_help)
+            extra = {"nargs": o.nargs} if o.nargs else {}
+            if o.nargs == "?":
+                extra["const"] = o.const
+            action = parser.add_argument(*flags, type=o.cli_type(), choices=o.choices,
+                                         default=o.default if defaults else None,
+                                         metavar=o.metavar, help=o.cli_help, **extra,
+                                         **common)
+        action.table_option = o
 
 
 #: the help groups of ``flaregen render`` and the table's options in each

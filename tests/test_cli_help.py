@@ -40,9 +40,9 @@ def test_help_texts_name_every_lens_format():
 
 
 @pytest.mark.parametrize("argv, dest, value", [
-    (["accuracy", "doublet", "--per-light", "-5,2"], "per_light", "-5,2"),
-    (["generate", "doublet", "--per-light", "-5,-2.5"], "per_light", "-5,-2.5"),
-    (["build", "doublet", "--per-light", "-.5,2"], "per_light", "-.5,2"),
+    (["accuracy", "doublet", "--fit-light", "-5,2"], "fit_light", (-5.0, 2.0)),
+    (["generate", "doublet", "--fit-light", "-5,-2.5"], "fit_light", (-5.0, -2.5)),
+    (["build", "doublet", "--fit-light", "-.5,2"], "fit_light", (-0.5, 2.0)),
     (["render", "--light-px", "-12,30"], "light_px", [(-12.0, 30.0)]),
     (["render", "--light", "-8.5,-4.7"], "light", None),
     (["render", "--iris-rotation", "-15"], "iris_rotation_deg", -15.0),
@@ -54,7 +54,5 @@ def test_negative_numbers_are_values(argv, dest, value):
     got = getattr(args, dest)
     if dest == "light":
         assert (got[0].theta_x_deg, got[0].theta_y_deg) == (-8.5, -4.7)
-    elif dest == "per_light":
-        assert "-" in str(got)
     else:
         assert got == value

@@ -254,7 +254,7 @@ def _cli(capsys, *args):
 
 
 def test_accuracy_cli_per_light_rows(capsys):
-    code, out, err = _cli(capsys, "accuracy", "double-gauss", "--per-light", "6,3",
+    code, out, err = _cli(capsys, "accuracy", "double-gauss", "--fit-light", "6,3",
                           "--ghosts", "10,6", "--degree", "7", "--quiet")
     assert code == 0, err
     row = [line for line in out.splitlines() if line.strip().startswith("(10, 6)")]
@@ -263,8 +263,8 @@ def test_accuracy_cli_per_light_rows(capsys):
     assert max_px <= 0.1
 
 
-@pytest.mark.parametrize("args", [["--per-light", "6"], ["--per-light", "6,95"],
-                                  ["--per-light", "6,3", "--target-px", "-1"],
+@pytest.mark.parametrize("args", [["--fit-light", "6"], ["--fit-light", "6,95"],
+                                  ["--fit-light", "6,3", "--target-px", "-1"],
                                   ["--piecewise", "--max-pieces", "0"]])
 def test_accuracy_cli_bad_piecewise_options(capsys, args):
     code, _, err = _cli(capsys, "accuracy", "double-gauss", *args)
@@ -318,13 +318,13 @@ def test_render_per_light_refuses_what_it_cannot_serve(double_gauss):
 
 
 def test_generate_per_light_writes_pupil_kernels(capsys, tmp_path):
-    code, out, err = _cli(capsys, "generate", "doublet", "--per-light", "3,2",
+    code, out, err = _cli(capsys, "generate", "doublet", "--fit-light", "3,2",
                           "--wavelengths", "2", "--out", str(tmp_path))
     assert code == 0, err
     assert "generated 8 " in out  # primary and three ghosts at two wavelengths
     units = [p for p in tmp_path.glob("u_*.cpp")]
     assert units and (tmp_path / "registry.cpp").is_file()
-    code, _, err = _cli(capsys, "generate", "doublet", "--per-light", "3,2", "--refit",
+    code, _, err = _cli(capsys, "generate", "doublet", "--fit-light", "3,2", "--refit",
                         "--out", str(tmp_path))
     assert code == 2 and "drop" in err
 
@@ -334,6 +334,6 @@ def test_generate_piecewise_writes_kernels_over_the_whole_domain(capsys, tmp_pat
                           "--target-px", "0.5", "--quiet", "--out", str(tmp_path))
     assert code == 0, err
     assert "generated 4 " in out  # primary and three ghosts
-    code, _, err = _cli(capsys, "generate", "doublet", "--piecewise", "--per-light", "3,2",
+    code, _, err = _cli(capsys, "generate", "doublet", "--piecewise", "--fit-light", "3,2",
                         "--out", str(tmp_path))
     assert code == 2 and "not allowed with" in err

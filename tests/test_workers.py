@@ -53,7 +53,7 @@ def test_ctrl_c_during_per_light_fits_stops_every_process(tmp_path):
     interrupted, once, without a traceback, and no worker outlives it."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "FLAREGEN_CACHE": str(tmp_path / "cache"),
            "FLAREGEN_REFIT_WORKERS": "2"}
-    args = [sys.executable, "-m", "flaregen.cli", "generate", "double-gauss", "--per-light",
+    args = [sys.executable, "-m", "flaregen.cli", "generate", "double-gauss", "--fit-light",
             "6,3", "--quiet", "--out", str(tmp_path / "out")]
     proc = subprocess.Popen(args, env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
                             start_new_session=True,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from importlib import import_module
 
-__all__ = ["LENS_HELP", "register_all"]
+from ..settings import LENS_HELP
 
-LENS_HELP = "bundled lens name, .toml / .fx / .zmx file or DATABASE.json#NAME"
+__all__ = ["LENS_HELP", "register_all"]
 
 _MODULES = ("lens_commands", "poly_commands", "build_commands", "render_commands",
             "bench_commands", "report_commands", "cache_commands", "sequence_commands",

@@ -5,28 +5,18 @@ from __future__ import annotations
 import sys
 from dataclasses import asdict
 
-from ..bench.kernels import FORMS, best_rows, brightest_ghost, dense_system, run_bench
+from ..bench.kernels import best_rows, brightest_ghost, dense_system, run_bench
 from ..bench.machine import write_json
 from ..bench.sweep import run_sweep
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
-from ..options import parse_int_list
 from ..passes import apply_passes
 from ..path import validate_reflections
-from ..poly.transfer import MAX_DEGREE, ghost_system
+from ..poly.transfer import ghost_system
 from ..settings import OPTIONS, add_options
 
 __all__ = ["register"]
-
-
-def _forms(text: str) -> list[str]:
-    forms = [f.strip() for f in text.split(",") if f.strip()]
-    bad = [f for f in forms if f not in FORMS]
-    if bad or not forms:
-        import argparse
-        raise argparse.ArgumentTypeError(f"--forms: {text!r}; accepted: {', '.join(FORMS)}")
-    return forms
 
 
 def _fmt(value, spec: str) -> str:
@@ -167,17 +157,6 @@ def _render_bench(args) -> int:
     return 0
 
 
-def _frame_count(text: str) -> int:
-    import argparse
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 1 <= value <= 1000:
-        raise argparse.ArgumentTypeError(f"--frames: {text!r} is not a frame count in 1..1000")
-    return value
-
-
 def _frames_bench(args) -> int:
     from ..bench.frames import run_frames_bench
 
@@ -288,37 +267,9 @@ def _bench(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("bench", help="compare the generated kernels' speed and fidelity")
     p.add_argument("lens", nargs="?", default="doublet", help="lens (default: doublet)")
-    p.add_argument("--degree", type=lambda t: parse_int_list(
-                       t, "--degree", lambda v: 1 <= v <= MAX_DEGREE, f"degrees 1..{MAX_DEGREE}"),
-                   default=[3, 5, 7], help="degrees (default 3,5,7)")
-    p.add_argument("--forms", type=_forms, default=list(FORMS),
-                   help=f"forms (default {','.join(FORMS)})")
-    p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
-    p.add_argument("--prune", action="append", metavar="SPEC",
-                   help="passes applied to every benchmarked system, e.g. budget:0.25px")
-    add_options(p, ("bench_threads",), defaults=True)
-    p.add_argument("--ghost", default=None,
-                   type=lambda t: tuple(parse_int_list(t, "--ghost", accepted="surface indices, "
-                                                       "e.g. 2,0")),
-                   help="ghost to time, e.g. 2,0 (default: the brightest 2-bounce ghost)")
-    add_options(p, ("rays", "repeats"), defaults=True)
-    p.add_argument("--no-sweep", action="store_true", help="skip the pruning sweep")
-    p.add_argument("--no-dense", action="store_true", help="skip the dense reference system")
-    p.add_argument("--json", default=None, help="write the report as JSON (with every mode), "
-                                                "stamped with the machine and the date")
-    p.add_argument("--plot", default=None, help="write a plot (needs matplotlib)")
-    p.add_argument("--quiet", action="store_true", help="no progress messages")
-    add_options(p, ("fstop", "focus"))
-    p.add_argument("--render", action="store_true",
-                   help="instead: the default scene rendered by the raster and the splat "
-                        "method, times at equal noise")
-    p.add_argument("--frames", nargs="?", const=24, default=None, type=_frame_count,
-                   metavar="N", help="instead: N frames (default 24) of a moving light in one "
-                                     "session, default scene at --width (default 960), ms "
-                                     "per frame and its split")
-    add_options(p, ("bench_width",))
-    p.add_argument("--build", action="store_true",
-                   help="instead: cold and warm renders of four scenes, each a new process, "
-                        "with the compilers' CPU-seconds")
+    add_options(p, ("bench_degrees", "forms", "dtype", "bench_threads", "ghost", "rays",
+                    "repeats"), defaults=True)
+    add_options(p, ("prune", "no_sweep", "no_dense", "json", "plot", "quiet", "fstop", "focus",
+                    "bench_render", "bench_frames", "bench_width", "bench_build"))
     add_options(p, ("repeats_cold",), defaults=True)
     p.set_defaults(run=_bench)

@@ -18,16 +18,16 @@ from . import LENS_HELP
 __all__ = ["register", "sources_for_lens"]
 
 
-def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
+def sources_for_lens(lens_name: str, values: dict, out=None, fit_light=None,
                      target_px: float = 0.1, piecewise: bool = False,
                      progress: bool = False) -> GeneratedSources:
     """Systems of a lens by the kernel options, generated (and written to ``out`` if given);
-    with ``per_light`` (field angles in degrees) the per-light kernels of that light, with
+    with ``fit_light`` (field angles in degrees) the per-light kernels of that light, with
     ``piecewise`` pieces over positions and directions (:mod:`flaregen.fitting.perlight`), both
     fitted to ``target_px``."""
     lens = kernel_lens(load_lens(lens_name), values["focus"])
-    if per_light is not None or piecewise:
-        systems = _fitted_systems(lens, values, per_light, target_px, progress)
+    if fit_light is not None or piecewise:
+        systems = _fitted_systems(lens, values, fit_light, target_px, progress)
     else:
         systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
                                wavelengths=values["wavelengths"], layout=values["layout"],
@@ -35,12 +35,12 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
     return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
 
 
-def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: bool) -> dict:
+def _fitted_systems(lens, values: dict, fit_light, target_px: float, progress: bool) -> dict:
     from ..fitting.fitdata import light_direction
     from ..fitting.perlight import check_fitted_options, per_light_kernels, piecewise_kernels
     from ..kernels import lens_paths, render_wavelengths
 
-    check_fitted_options("--per-light" if per_light is not None else "--piecewise",
+    check_fitted_options("--fit-light" if fit_light is not None else "--piecewise",
                          values["layout"], values["prune"], values["refit"])
     paths = lens_paths(lens, True, values["bounces"])
     wls = render_wavelengths(values["wavelengths"])
@@ -48,25 +48,15 @@ def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: b
         def report(done, total, label):
             bar.advance(done - bar.done, label)
 
-        if per_light is not None:
-            direction = light_direction(lens, per_light) * lens.field_sine
+        if fit_light is not None:
+            direction = light_direction(lens, fit_light) * lens.field_sine
             return per_light_kernels(lens, direction, paths, wls, target_px, report=report)
         return piecewise_kernels(lens, paths, wls, target_px, report=report)
 
 
 def _fitted_arguments(p) -> None:
-    from .piecewise_commands import angles_option, target_option
-
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--per-light", type=angles_option, metavar="TX,TY",
-                   help="kernels fitted to one point light at these field angles (deg): "
-                        "pupil polynomials or pieces per path and wavelength")
-    g.add_argument("--piecewise", action="store_true",
-                   help="kernels fitted over positions and directions: adaptive pieces per "
-                        "path (a warning names paths that stay above --target-px)")
-    p.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
-                   help="per-light and piecewise kernels: within X sensor pixels "
-                        "(default 0.1)")
+    add_options(p.add_mutually_exclusive_group(), ("fit_light", "pieces"))
+    add_options(p, ("target_px",), defaults=True)
 
 
 def check_output_folder(text: str, what: str) -> Path:
@@ -89,7 +79,7 @@ def check_output_folder(text: str, what: str) -> Path:
 def _generate(args) -> int:
     check_output_folder(args.out, "--out")
     values = values_from_args(args, KERNEL_OPTIONS)
-    sources = sources_for_lens(args.lens, values, out=args.out, per_light=args.per_light,
+    sources = sources_for_lens(args.lens, values, out=args.out, fit_light=args.fit_light,
                                target_px=args.target_px, piecewise=args.piecewise,
                                progress=not args.quiet)
     terms = sum(sum(k.terms_per_output) for k in sources.kernels)
@@ -111,7 +101,7 @@ def _build(args) -> int:
         sources = _sources_from_dir(target)
     else:
         sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS),
-                                   per_light=args.per_light, target_px=args.target_px,
+                                   fit_light=args.fit_light, target_px=args.target_px,
                                    piecewise=args.piecewise, progress=not args.quiet)
     with Progress(len(sources.files) + 1, "build", enabled=not args.quiet) as bar:
         def report(done, total, label):
@@ -127,17 +117,14 @@ def register(sub) -> None:
     p = sub.add_parser("generate", help="emit the C++ kernels of a lens")
     p.add_argument("lens", help=LENS_HELP)
     add_options(p, KERNEL_OPTIONS)
-    p.add_argument("--out", default="generated", help="output folder (default: generated)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(p, ("generate_out",), defaults=True)
+    add_options(p, ("quiet",))
     _fitted_arguments(p)
     p.set_defaults(run=_generate)
 
     p = sub.add_parser("build", help="compile a lens's kernels (or a folder of generated "
                                      "sources) into a cached native module")
     p.add_argument("lens", help=LENS_HELP + ", or a folder from flaregen generate")
-    add_options(p, KERNEL_OPTIONS)
-    p.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE or "
-                                                 "~/.cache/flaregen)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(p, (*KERNEL_OPTIONS, "cache", "quiet"))
     _fitted_arguments(p)
     p.set_defaults(run=_build)

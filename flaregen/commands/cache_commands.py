@@ -66,8 +66,7 @@ def register(sub) -> None:
                             ("clean", _clean, "remove cached modules, objects, recipes and "
                                               "logs (entries being built are kept)")):
         q = actions.add_parser(name, help=text)
-        q.add_argument("--cache", default=None, help="cache folder (default: FLAREGEN_CACHE "
-                                                     "or ~/.cache/flaregen)")
+        add_options(q, ("cache",))
         q.set_defaults(run=run)
         if name == "clean":
             add_options(q, ("older_than",), defaults=True)

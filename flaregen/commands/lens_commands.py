@@ -137,33 +137,24 @@ def _ghosts(args) -> int:
     return 0
 
 
-def _bounce_list(text: str) -> list[int]:
-    from ..options import parse_int_list
-    return parse_int_list(text, "--bounces", allowed=lambda v: v in (2, 4, 6),
-                          accepted="2, 4 or 6, each once, e.g. 2 or 2,4", unique=True)
-
-
 def add_ranking_arguments(p) -> None:
     """The lens and the scene of a ranking (``ghosts``, ``report ghosts``)."""
     from .lights import add_light_arguments
 
     p.add_argument("lens", help=LENS_HELP)
-    p.add_argument("--bounces", type=_bounce_list, default=[2],
-                   help="numbers of reflections, comma separated (default: 2)")
+    add_options(p, ("rank_bounces",), defaults=True)
     add_light_arguments(p)
-    add_options(p, RANK_OPTIONS)
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(p, (*RANK_OPTIONS, "quiet"))
 
 
 def register(sub) -> None:
     p = sub.add_parser("lenses", help="list the bundled lenses (or the lenses of a database)")
-    p.add_argument("--db", default=None, metavar="FILE.json",
-                   help="list the lenses of a patent lens database (JSON) instead")
+    add_options(p, ("db",))
     p.set_defaults(run=_lenses)
 
     p = sub.add_parser("convert", help="convert a Zemax .zmx lens file to flaregen's TOML")
     p.add_argument("file", help="the .zmx file (UTF-16 or latin-1)")
-    p.add_argument("-o", "--out", required=True, help="the .toml file to write")
+    add_options(p, ("convert_out",))
     p.set_defaults(run=_convert)
 
     p = sub.add_parser("info", help="print a lens's prescription and first-order data")
@@ -174,7 +165,5 @@ def register(sub) -> None:
                                       "by the energy each puts on the sensor (--sort)")
     add_ranking_arguments(p)
     add_options(p, ("wavelength",), defaults=True)
-    p.add_argument("--sort", action="store_true", help="rank by the energy each ghost puts "
-                   "on the sensor (a 160 px render of every ghost), brightest first, with its "
-                   "surfaces and share of the ghost energy")
+    add_options(p, ("sort",))
     p.set_defaults(run=_ghosts)

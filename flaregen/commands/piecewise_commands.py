@@ -1,4 +1,4 @@
-"""``flaregen accuracy --piecewise | --per-light TX,TY``: adaptive piecewise fits per path.
+"""``flaregen accuracy --piecewise | --fit-light TX,TY``: adaptive piecewise fits per path.
 
 Per path and degree: the pieces the splitter needed for ``--target-px``, terms per piece (what
 one ray evaluates), the inputs it split, fit seconds, and the max and p99.9 error on the fixed
@@ -9,53 +9,31 @@ domain, or over the pupil at the light's direction), measured against the exact 
 
 from __future__ import annotations
 
-import argparse
-import math
-
 from ..fitting.errormap import error_map, error_stats, sensor_errors_px
 from ..fitting.fitdata import heldout, light_direction
 from ..fitting.piecewise import fit_piecewise
-from ..options import parse_float_list
 from ..path import path_label
 from ..progress import Progress
-from ..settings import OPTIONS, add_options
+from ..settings import add_options
 
 __all__ = ["add_arguments", "run_piecewise"]
-
-
-def angles_option(text: str) -> tuple[float, float]:
-    values = parse_float_list(text, "--per-light", count=2)
-    if not all(math.isfinite(v) and abs(v) < 90.0 for v in values):
-        raise argparse.ArgumentTypeError(f"--per-light: field angles must be finite and within "
-                                         f"(-90, 90) deg, got {text!r}")
-    return values[0], values[1]
-
-
-def target_option(text: str) -> float:
-    """The ``--target-px`` argparse type: the option table's (flaregen.settings)."""
-    return OPTIONS["target_px"].cli_type()(text)
 
 
 def add_arguments(p) -> None:
     """The piecewise options of ``flaregen accuracy``."""
     g = p.add_argument_group("piecewise and per-light fits")
-    g.add_argument("--piecewise", action="store_true",
-                   help="adaptive pieces over positions and directions")
-    g.add_argument("--per-light", type=angles_option, metavar="TX,TY",
-                   help="fit the pupil only, for a point light at these field angles (deg)")
-    g.add_argument("--target-px", type=target_option, default=0.1, metavar="X",
-                   help="split pieces until each is within X sensor pixels (default 0.1)")
-    add_options(g, ("max_pieces",), defaults=True)
-    g.add_argument("--map", action="store_true", help="show where each fit's error sits")
+    add_options(g, ("pieces", "fit_light"))
+    add_options(g, ("target_px", "max_pieces"), defaults=True)
+    add_options(g, ("error_map",))
 
 
 def run_piecewise(args, lens, paths) -> int:
     """Fit and measure every path at every degree; print one row per fit."""
     rows, maps = [], []
-    direction = None if args.per_light is None else light_direction(lens, args.per_light)
+    direction = None if args.fit_light is None else light_direction(lens, args.fit_light)
     with Progress(len(paths) * len(args.degree), "fit", enabled=not args.quiet) as bar:
         for path in paths:
-            data = heldout(lens, path, args.wavelength, args.per_light)
+            data = heldout(lens, path, args.wavelength, args.fit_light)
             for degree in args.degree:
                 system, log = fit_piecewise(lens, path, args.wavelength, degree,
                                             args.target_px, direction=direction,
@@ -66,7 +44,7 @@ def run_piecewise(args, lens, paths) -> int:
                     maps.append((path, degree, error_map(lens, path, data, err)))
                 bar.advance()
     where = ("the whole domain" if direction is None
-             else f"the pupil, light at {args.per_light[0]:g},{args.per_light[1]:g} deg")
+             else f"the pupil, light at {args.fit_light[0]:g},{args.fit_light[1]:g} deg")
     print(f"{lens.name}: {'per-light' if direction is not None else 'piecewise'} fits at "
           f"{args.wavelength:g} nm, target {args.target_px:g} px; errors on the fixed held-out "
           f"landing rays over {where}")

@@ -6,20 +6,15 @@ from ..accuracy import measure_accuracy
 from ..errors import OptionError
 from ..lens import load_lens
 from ..lens.adjust import adjusted
-from ..options import parse_ghost_selection, parse_int_list
+from ..options import parse_ghost_selection
 from ..passes import apply_passes, parse_pass
-from ..poly.transfer import MAX_DEGREE, ghost_system
+from ..poly.transfer import ghost_system
 from ..progress import Progress
 from ..settings import add_options
 from . import LENS_HELP
 from .piecewise_commands import add_arguments as piecewise_arguments
 
 __all__ = ["register"]
-
-
-def _degrees(text: str) -> list[int]:
-    return parse_int_list(text, "--degree", allowed=lambda v: 1 <= v <= MAX_DEGREE,
-                          accepted=f"degrees 1..{MAX_DEGREE}, e.g. 3,5,7")
 
 
 def pass_specs(args) -> list:
@@ -32,13 +27,13 @@ def pass_specs(args) -> list:
 
 def _accuracy(args) -> int:
     lens = adjusted(load_lens(args.lens), args.fstop, args.focus)
-    paths = parse_ghost_selection(args.ghosts, lens)
+    paths = parse_ghost_selection(args.select, lens)
     specs = pass_specs(args)
-    if args.piecewise or args.per_light is not None:
+    if args.piecewise or args.fit_light is not None:
         from .piecewise_commands import run_piecewise
 
         if specs:
-            raise OptionError("--piecewise and --per-light fit their own pieces; drop "
+            raise OptionError("--piecewise and --fit-light fit their own pieces; drop "
                               "--prune/--refit")
         return run_piecewise(args, lens, paths)
     label = "+".join(str(s) for s in specs)
@@ -71,14 +66,10 @@ def register(sub) -> None:
     p = sub.add_parser("accuracy", help="sensor error of the ghost polynomials against the "
                                         "exact tracer")
     p.add_argument("lens", help=LENS_HELP)
-    p.add_argument("--degree", type=_degrees, default=[1, 3, 5, 7],
-                   help="polynomial degrees, comma separated (default 1,3,5,7)")
-    p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
-                   help="paths: 'all' (primary and every 2-bounce ghost, the default), "
-                        "'primary', 'bounces:4', or reflections such as 2,0")
-    add_options(p, ("wavelength", "accuracy_samples", "accuracy_seed"), defaults=True)
+    add_options(p, ("degrees", "paths", "wavelength", "accuracy_samples", "accuracy_seed"),
+                defaults=True)
     add_options(p, ("prune", "refit", "fstop", "focus"))
     add_options(p, ("refit_samples",), defaults=True)
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(p, ("quiet",))
     piecewise_arguments(p)
     p.set_defaults(run=_accuracy)

@@ -23,7 +23,6 @@ from ..settings import (
     given_options,
     values_from_args,
 )
-from . import LENS_HELP
 from .lights import add_light_arguments, lights_from_args
 
 __all__ = ["check_output_path", "register"]
@@ -107,29 +106,18 @@ def register(sub) -> None:
                        "describes it; its default source is the bundled spot for the seed's "
                        "doublet, a point light otherwise.")
     groups = {title: p.add_argument_group(title) for title in RENDER_GROUPS}
-    lens = groups["lens and optics"]
-    lens.add_argument("--lens", default=None, help=LENS_HELP + " (default: the default "
-                      "scene's double Gauss)")
-    lens.add_argument("--lenient", action="store_true",
-                      help="clamp small inconsistencies of the lens file (with a warning) "
-                           "instead of refusing it")
-    scene = groups["light and scene"]
-    scene.add_argument("--source", default=None, help="an HDR plate (.exr) whose bright "
-                       "pixels emit; the frame takes its aspect (default: the scene's light)")
-    add_light_arguments(scene)
+    add_options(groups["lens and optics"], ("lens", "lenient"))
+    add_options(groups["light and scene"], ("source",))
+    add_light_arguments(groups["light and scene"])
     for title, names in RENDER_GROUPS.items():
         add_options(groups[title], names)
-    output = groups["output"]
-    output.add_argument("--out", default="flare.exr", help="output EXR (default: flare.exr)")
-    output.add_argument("--png", default=None, help="preview PNG (default: the EXR's name "
-                        "with .png)")
-    output.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(groups["output"], ("out", "png"), defaults=True)
+    add_options(groups["output"], ("quiet",))
     p.set_defaults(run=_render)
 
     p = sub.add_parser("compare", help="image metrics (L1, L2, L-infinity, cosine) of A "
                                        "against the reference B, and a difference image")
     p.add_argument("a", help="image to judge (.exr)")
     p.add_argument("b", help="reference image (.exr)")
-    p.add_argument("--diff", default="difference.exr", help="difference image to write "
-                                                            "(default: difference.exr)")
+    add_options(p, ("diff",), defaults=True)
     p.set_defaults(run=_compare)

@@ -9,8 +9,7 @@ import sys
 from ..bench.accuracy import pruning_rows, refit_rows
 from ..bench.machine import write_json
 from ..lens import load_lens
-from ..options import parse_ghost_selection, parse_int_list, unit_fraction
-from ..poly.transfer import MAX_DEGREE
+from ..options import parse_ghost_selection
 from ..settings import add_options
 from . import LENS_HELP
 
@@ -72,7 +71,7 @@ def _report(args) -> int:
     lens = load_lens(args.lens)
     if args.table == "coating":
         return _coating_report(args, lens)
-    paths = parse_ghost_selection(args.ghosts, lens)
+    paths = parse_ghost_selection(args.select, lens)
     if args.table == "pruning":
         rows = pruning_rows(lens, paths, args.degree, keep=args.keep, samples=args.samples,
                             progress=_say(args))
@@ -137,28 +136,12 @@ def register(sub) -> None:
     p = tables.add_parser("ghosts", help="every ghost ranked by the energy it puts on the "
                           "sensor, with its surfaces, and a contact sheet of their images")
     add_ranking_arguments(p)
-    p.add_argument("--png", default="ghosts.png", help="the contact sheet (default: ghosts.png)")
-    p.add_argument("--columns", type=lambda t: parse_int_list(t, "--columns",
-                                                              lambda v: 1 <= v <= 64,
-                                                              "1..64")[0],
-                   default=6, help="tiles per row (default: 6)")
+    add_options(p, ("sheet_png", "columns"), defaults=True)
     p.set_defaults(run=_ghost_report)
 
 
 def _table_arguments(p) -> None:
     p.add_argument("lens", help=LENS_HELP)
-    p.add_argument("--degree", type=lambda t: parse_int_list(t, "--degree",
-                                                             lambda v: 1 <= v <= MAX_DEGREE,
-                                                             f"degrees 1..{MAX_DEGREE}"),
-                   default=[3, 5], help="degrees (default: 3,5)")
-    p.add_argument("--ghosts", nargs="+", default=["all"], metavar="SEL",
-                   help="paths as in flaregen accuracy (default: primary and 2-bounce ghosts)")
-    p.add_argument("--keep", type=unit_fraction, default=0.6,
-                   help="pruning target: this fraction of the terms (default: 0.6)")
-    add_options(p, ("report_samples",), defaults=True)
-    p.add_argument("--png", default=None, help="coating: write the side-by-side images here "
-                   "(default: none)")
-    p.add_argument("--json", default=None, help="also write the rows as JSON, stamped with the "
-                                                "machine and the date (default: none)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_options(p, ("report_degrees", "paths", "keep", "report_samples"), defaults=True)
+    add_options(p, ("coating_png", "json", "quiet"))
     p.set_defaults(run=_report)

@@ -71,24 +71,14 @@ def register(sub) -> None:
                        "cluster by default, or the scheduler given by --scheduler. Frames "
                        "already written with the same settings are skipped.")
     p.add_argument("shot", help="the shot file (.toml); see the documentation's 'Shots' tutorial")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
-                        "(default: start a local cluster)")
-    add_options(p, ("workers",), defaults=True)
-    p.add_argument("--modules", choices=("ship", "cache"), default="ship",
-                   help="ship: send the kernel modules built here to the workers (default); "
-                        "cache: workers use their build cache (FLAREGEN_CACHE shared with "
-                        "this machine)")
-    p.add_argument("--force", action="store_true", help="render frames already done too")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_options(p, ("scheduler",))
+    add_options(p, ("workers", "modules"), defaults=True)
+    add_options(p, ("force", "quiet"))
     p.set_defaults(run=_sequence)
 
     p = sub.add_parser("bench-sequence", help="a shot on the local Dask cluster against a "
                                               "sequential loop, side by side")
     add_options(p, ("frames", "sequence_repeats", "workers", "sequence_width",
                     "sequence_wavelengths"), defaults=True)
-    p.add_argument("--cold", action="store_true",
-                   help="start from an empty build cache (the first run builds everything)")
-    p.add_argument("--json", default=None, help="also write the results as JSON, stamped with "
-                                                "the machine and the date")
+    add_options(p, ("cold", "json"))
     p.set_defaults(run=_bench)

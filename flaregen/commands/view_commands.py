@@ -31,17 +31,6 @@ def _view(args) -> int:
     return 0
 
 
-def _port(text: str) -> int:
-    import argparse
-    try:
-        port = int(text)
-    except ValueError:
-        port = -1
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"--port: {text!r} is not a port number 0..65535")
-    return port
-
-
 def register(sub) -> None:
     p = sub.add_parser("view", help="a live flare in the browser: drag the light, change "
                                     "f-stop, blades, coating and exposure",
@@ -49,9 +38,6 @@ def register(sub) -> None:
                        "Without LENS, the default scene (as `flaregen render`) at 960 px.")
     p.add_argument("lens", nargs="?", default=None, help="bundled lens name or .toml / .fx "
                                                          "file (default: the default scene)")
-    p.add_argument("--port", type=_port, default=8765,
-                   help="port on 127.0.0.1 (default 8765; 0: any free port)")
-    p.add_argument("--lenient", action="store_true",
-                   help="clamp small inconsistencies of the lens file instead of refusing it")
-    add_options(p, VIEW_OPTIONS)
+    add_options(p, ("port",), defaults=True)
+    add_options(p, ("lenient", *VIEW_OPTIONS))
     p.set_defaults(run=_view)
