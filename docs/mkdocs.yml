@@ -68,6 +68,7 @@ nav:
       - Compare kernel forms: guide/kernel-forms.md
       - Composite the EXR layers: guide/compositing.md
       - Rank ghosts by their energy: guide/ghost-report.md
+      - Render interactively: guide/interactive.md
   - Reference:
       - Command line: reference/cli.md
       - Conventions: reference/conventions.md
