@@ -1,8 +1,10 @@
 """The one table of user options (name, type, default, help), shared by the CLI and the API.
 
-:data:`OPTIONS` lists every option of kernel generation and rendering once. The API's
-:class:`~flaregen.render.RenderSettings` takes its defaults from it; the CLI adds argparse
-flags from it (:func:`add_options`) and reads them back (:func:`values_from_args`).
+:data:`OPTIONS` lists every option of kernel generation and rendering once, and every other
+flag of every command. The API's :class:`~flaregen.render.RenderSettings` takes its defaults
+from it; the CLI adds argparse flags from it (:func:`add_options`: the commands add no flag
+of their own) and reads them back (:func:`values_from_args`). The values' parsers and checks
+are in :mod:`flaregen.option_values`.
 """
 
 from __future__ import annotations
