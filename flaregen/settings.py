@@ -258,8 +258,8 @@ _COMMAND_TABLE = [
            "raster and the splat method, times at equal noise", None, dest="render"),
     Option("bench_frames", "--frames", None, "instead: N frames (default 24) of a moving light "
            "in one session, default scene at --width (default 960), ms per frame and its split",
-           nargs="?", const=24, check=ov.checked_int("frames", 1, 1000), metavar="N",
-           dest="frames", of="frames"),
+           nargs="?", const=24, metavar="N", dest="frames", of="frames",
+           check=ov.checked_int("frames", 1, 1000, "a frame count in 1..1000")),
     Option("bench_build", "--build", False, "instead: cold and warm renders of four scenes, "
            "each a new process, with the compilers' CPU-seconds", None, dest="build"),
     Option("keep", "--keep", 0.6, "pruning target: this fraction of the terms (default: 0.6)",
