@@ -229,7 +229,7 @@ _COMMAND_TABLE = [
     Option("sequence_wavelengths", "--wavelengths", 12, f"wavelengths (default 12; "
            f"1..{MAX_WAVELENGTHS})", check=ov.checked_int("wavelengths", 1, MAX_WAVELENGTHS),
            dest="wavelengths", of="wavelengths"),
-    Option("older_than", "--older-than", None, "only entries last written more than DAYS "
+    Option("older_than", "--older-than", None, "only entries last used more than DAYS "
            "days ago (0..1e6)", float, check=ov.check_days, metavar="DAYS"),
     Option("degrees", "--degree", [1, 3, 5, 7], "polynomial degrees, comma separated",
            ov.degree_list, dest="degree", of="degree"),

@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
+from ..build.cache import Cache
+from ..build.compiler import find_compiler, portable_flags, requested_flags
 
 __all__ = ["cpu_flags", "cpu_model", "machine", "machine_record", "peak_check", "stamp",
            "write_json"]
@@ -123,9 +125,6 @@ def machine_record(module, peaks: Sequence[float], dtype: str,
     """What the kernel timings depend on: CPU, measured FMA peak (:func:`peak_check`),
     compiler and the flags it was given (from the module's build manifest; else as the
     build stage chooses them)."""
-    from ..build.cache import Cache
-    from ..build.compiler import find_compiler, portable_flags, requested_flags
-
     compiler = find_compiler()
     requested = requested_flags(None).flags
     manifest = Cache().manifest(module.key) or {}
