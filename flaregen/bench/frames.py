@@ -19,6 +19,11 @@ import statistics
 import time
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
+from ..render import PointLight, Session, compare_images, render_scene
+from ..render.default_source import DEFAULT_SCENE
+
 __all__ = ["FramesBench", "light_path", "run_frames_bench"]
 
 NATIVE_PARTS = ("prepass_seconds", "kernel_seconds", "tree_seconds", "raster_seconds",
@@ -27,8 +32,6 @@ NATIVE_PARTS = ("prepass_seconds", "kernel_seconds", "tree_seconds", "raster_sec
 
 def light_path(frames: int, reach_deg: tuple[float, float] = (5.0, 2.5)) -> list:
     """``frames`` point lights on an ellipse of half-axes ``reach_deg`` (field angles)."""
-    from ..render import PointLight
-
     return [PointLight(reach_deg[0] * math.cos(2 * math.pi * i / frames),
                        reach_deg[1] * math.sin(2 * math.pi * i / frames), 1.0)
             for i in range(frames)]
@@ -61,11 +64,6 @@ class FramesBench:
 def run_frames_bench(frames: int = 24, width: int = 960, threads: int | None = None,
                      check: bool = True, progress=None) -> FramesBench:
     """Render ``frames`` frames of a moving light (see the module docstring)."""
-    import numpy as np
-
-    from ..render import Session, compare_images, render_scene
-    from .render.default_source import DEFAULT_SCENE
-
     say = progress or (lambda text: None)
     height = round(width * 9 / 16)
     options = {"width": width, "height": height, "threads": threads}
