@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..settings import add_options, values_from_args
+from ..settings import LENS_HELP, add_options, values_from_args
 
 __all__ = ["register"]
 
@@ -36,8 +36,8 @@ def register(sub) -> None:
                                     "f-stop, blades, coating and exposure",
                        description="Serve a page on 127.0.0.1 that shows the flare live. "
                        "Without LENS, the default scene (as `flaregen render`) at 960 px.")
-    p.add_argument("lens", nargs="?", default=None, help="bundled lens name or .toml / .fx "
-                                                         "file (default: the default scene)")
+    p.add_argument("lens", nargs="?", default=None,
+                   help=f"{LENS_HELP} (default: the default scene)")
     add_options(p, ("port",), defaults=True)
     add_options(p, ("lenient", *VIEW_OPTIONS))
     p.set_defaults(run=_view)
