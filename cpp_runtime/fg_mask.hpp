@@ -32,7 +32,7 @@ public:
         const double pi = 3.14159265358979323846;
         if (iris_.blades >= 3) {
             for (int k = 0; k < iris_.blades; ++k) {
-                const double phi = iris_.rotation + (2.0 * k + 1.0) * pi / iris_.blades;
+                const double phi = iris_.rotation_rad + (2.0 * k + 1.0) * pi / iris_.blades;
                 normals_.push_back({std::cos(phi), std::sin(phi)});
             }
             apothem_ = std::cos(pi / iris_.blades);

@@ -1,7 +1,10 @@
 // The render plan: everything the renderer core takes, in one typed structure, and its
 // complete check. Plain C++17 (no Python): the bindings fill a Plan from the driver's typed
 // arrays, `check_plan` refuses an inconsistent one before any work starts, and every index
-// the core uses later has been checked here.
+// the core uses later has been checked here. Each field's range is checked by
+// check_plan_fields, generated from flaregen/render/plan_schema.py into fg_plan_fields.hpp
+// (with the limits kMaxStops, kMaxRims, kMaxReflections); what is not one field's range is
+// checked below, as flaregen/render/plan.py checks it, with the same messages.
 #pragma once
 
 #include <algorithm>
@@ -11,11 +14,9 @@
 #include <string>
 #include <vector>
 
-namespace flaregen_render {
+#include "fg_plan_fields.hpp"
 
-constexpr int kMaxStops = 8;   // stop crossings of one path (a 4-bounce ghost has at most 5)
-constexpr int kMaxRims = 32;   // vignetting rims clipped per path (exact mode: every event)
-constexpr int kMaxReflections = 6;  // reflections of one ghost (the deepest family enumerated)
+namespace flaregen_render {
 
 // The image: `width` x `height` pixels of `pixel_mm`, centred on the optical axis.
 struct SensorGrid {
@@ -29,7 +30,7 @@ struct SensorGrid {
 // disc when the lens has no stop.
 struct Iris {
     int blades = 0;
-    double rotation = 0.0;      // radians
+    double rotation_rad = 0.0;
     double stop_radius = 0.0;   // mm: the stop's semi-aperture, or the entrance disc's radius
     bool has_stop = false;
 };
@@ -125,11 +126,6 @@ struct Plan {
     }
 };
 
-class PlanError : public std::invalid_argument {
-public:
-    using std::invalid_argument::invalid_argument;
-};
-
 namespace detail {
 inline void require(bool ok, const std::string& what) {
     if (!ok) throw PlanError("render plan: " + what);
@@ -142,43 +138,27 @@ struct KernelShape {
     int n_inputs, n_outputs;
 };
 
-// Check every field and every index of `p`; throws PlanError naming the first bad one.
+// Check every field and every index of `p`; throws PlanError naming the first bad one: the
+// fields' ranges (generated), then what relates fields, in the order plan.py checks them.
 inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     using detail::finite;
     using detail::require;
-    require(p.grid.width >= 1 && p.grid.width <= 16384, "grid.width must be 1..16384");
-    require(p.grid.height >= 1 && p.grid.height <= 16384, "grid.height must be 1..16384");
-    require(p.grid.pixel_mm > 0 && finite(p.grid.pixel_mm), "grid.pixel_mm must be > 0");
-    require(p.iris.blades == 0 || (p.iris.blades >= 3 && p.iris.blades <= 64),
-            "iris.blades must be 0 or 3..64");
-    require(finite(p.iris.rotation), "iris.rotation must be finite");
-    require(p.iris.stop_radius > 0 && finite(p.iris.stop_radius), "iris.stop_radius must be > 0");
-    require(p.domain_radius > 0 && finite(p.domain_radius), "domain_radius must be > 0");
-    require(p.aperture_area > 0 && finite(p.aperture_area), "aperture_area must be > 0");
-    require(p.prepass.coarse >= 1 && p.prepass.coarse <= 128 && p.prepass.fine >= 1 &&
-                p.prepass.fine <= 32 && p.prepass.coarse * p.prepass.fine <= 2048,
-            "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048");
-    require(p.prepass.scan >= 2 && p.prepass.scan <= 1024, "prepass.scan must be 2..1024");
-    require(p.prepass.coarse_margin_mm >= 0 && p.prepass.fine_margin_mm >= 0 &&
-                finite(p.prepass.coarse_margin_mm) && finite(p.prepass.fine_margin_mm),
-            "prepass margins must be >= 0");
-    const RasterConfig& r = p.raster;
-    require(r.max_depth >= 0 && r.max_depth <= 8, "raster.max_depth must be 0..8");
-    require(r.max_cell_px > 0 && r.max_bend_px > 0 && r.max_density > 0 && r.edge_cell_px > 0 &&
-                r.splat_area_px >= 0 && finite(r.max_cell_px) && finite(r.splat_area_px) &&
-                r.splat_cell_px > 0 && finite(r.splat_cell_px),
-            "raster thresholds must be positive");
-    require(p.threads >= 1 && p.threads <= 1024, "threads must be 1..1024");
-    require(p.packet >= 1 && p.packet <= (1 << 20), "packet must be 1..2^20");
-    require(p.cells_per_unit >= 1, "cells_per_unit must be >= 1");
-    require(p.n_layers >= 1 && p.n_layers <= 256, "n_layers must be 1..256");
-    require(p.n_paths >= 0 && size_t(p.n_paths) <= p.jobs.size(),
-            "n_paths must be 0..the number of jobs (every path has a job)");
+    check_plan_fields(p, static_cast<long long>(kernels.size()));
+    const long cells = long(p.prepass.coarse) * p.prepass.fine;
+    require(cells <= 2048, "prepass.coarse * prepass.fine must be <= 2048, got " +
+                               std::to_string(cells));
     require(p.n_lambda >= 1, "n_lambda must be >= 1");
     require(p.spectra.size() == p.emitters.size() * size_t(p.n_lambda),
             "spectra must hold emitters x n_lambda values");
     require(p.rgb.size() == size_t(p.n_lambda) * 3, "rgb must hold n_lambda x 3 values");
     for (double v : p.spectra) require(finite(v), "spectra must be finite");
+    for (double v : p.rgb) require(finite(v), "rgb weights must be finite");
+    for (size_t e = 0; e < p.emitters.size(); ++e) {
+        const Emitter& m = p.emitters[e];
+        require(m.dx * m.dx + m.dy * m.dy < 1.0,
+                "emitters[" + std::to_string(e) + "]: dx^2 + dy^2 must be < 1, got dx " +
+                    detail::value_text(m.dx) + ", dy " + detail::value_text(m.dy));
+    }
     require(p.reflect_samples == 0 ||
                 (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
                  p.reflectance.size() % (2 * size_t(p.reflect_samples)) == 0),
@@ -191,67 +171,15 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
             "texture must be empty or texture_h x texture_w values, 2..8192 each way");
     for (float v : p.texture)
         require(std::isfinite(v) && v >= 0.0f && v <= 1.0f, "texture values must lie in [0, 1]");
-    for (double v : p.rgb) require(finite(v), "rgb weights must be finite");
-    const int groups = p.n_groups();
-    for (size_t e = 0; e < p.emitters.size(); ++e) {
-        const Emitter& m = p.emitters[e];
-        const std::string at = "emitters[" + std::to_string(e) + "]";
-        require(m.group >= 0 && size_t(m.group) < p.emitters.size(),
-                at + ".group must be 0..emitters - 1");
-        require(finite(m.dx) && finite(m.dy) && m.dx * m.dx + m.dy * m.dy < 1.0,
-                at + ": direction must be finite with dx^2 + dy^2 < 1");
-        require(finite(m.jx) && finite(m.jy) && m.jx >= 0 && m.jy >= 0,
-                at + ": footprint must be finite and >= 0");
-        require(finite(m.cos_in) && m.cos_in >= 0 && m.cos_in <= 1, at + ".cos_in must be in [0, 1]");
-        require(m.samples >= 0, at + ".samples must be >= 0");
-        require(m.role >= 0 && m.role <= 2, at + ".role must be 0, 1 or 2");
-    }
-    for (size_t i = 0; i < p.probes.size(); ++i) {
-        const Probe& q = p.probes[i];
-        require(q.group >= 0 && q.group < groups,
-                "probes[" + std::to_string(i) + "].group names no emitter group");
-        require(finite(q.dx) && finite(q.dy), "probes must be finite");
-    }
     for (size_t j = 0; j < p.jobs.size(); ++j) {
         const Job& b = p.jobs[j];
-        const std::string at = "jobs[" + std::to_string(j) + "]";
-        require(b.kernel >= -1 && b.kernel < int(kernels.size()),
-                at + ".kernel names no registry entry");
-        if (b.kernel >= 0)
-            require(kernels[b.kernel].n_inputs == b.n_inputs &&
-                        kernels[b.kernel].n_outputs == b.n_outputs,
-                    at + ": input/output counts differ from its kernel's");
-        require(b.n_inputs == 4 || b.n_inputs == 5, at + " needs 4 or 5 kernel inputs");
-        require(b.n_outputs >= 4 && b.n_outputs <= 256, at + ".n_outputs must be 4..256");
-        require(finite(b.wavelength_nm) && b.wavelength_nm > 0, at + ".wavelength_nm must be > 0");
-        require(b.lambda_index >= 0 && b.lambda_index < p.n_lambda,
-                at + ".lambda_index out of range");
-        require(finite(b.transmission) && b.transmission >= 0, at + ".transmission must be >= 0");
-        require(b.path_id >= 0 && b.path_id < p.n_paths, at + ".path_id out of range");
-        require(b.layer >= 0 && b.layer < p.n_layers, at + ".layer out of range");
-        require(b.method == Method::Splat || b.method == Method::Raster,
-                at + ".method must be 0 (splat) or 1 (raster)");
-        auto column = [&](int c, const char* what) {
-            require(c >= 0 && c < b.n_outputs, at + "." + what + " outside the kernel's outputs");
-        };
-        column(b.out_x, "out_x");
-        column(b.out_y, "out_y");
-        column(b.out_dx, "out_dx");
-        column(b.out_dy, "out_dy");
-        if (b.jac >= 0) require(b.jac + 4 <= b.n_outputs, at + ".jac outside the outputs");
-        require(b.n_stops >= 0 && b.n_stops <= kMaxStops, at + ".n_stops must be 0..8");
-        for (int c = 0; c < 2 * b.n_stops; ++c) column(b.stop_cols[c], "stop_cols");
-        require(b.n_rims >= 0 && b.n_rims <= kMaxRims, at + ".n_rims must be 0..32");
-        for (int c = 0; c < b.n_rims; ++c) {
-            column(b.rim_cols[c], "rim_cols");
-            require(finite(b.rim_r2[c]) && b.rim_r2[c] > 0, at + ".rim_r2 must be > 0");
-        }
-        require(b.n_reflect >= 0 && b.n_reflect <= kMaxReflections, at + ".n_reflect must be 0..6");
-        for (int k = 0; k < b.n_reflect; ++k) {
-            column(b.cos_cols[k], "cos_cols");
-            require(b.reflect_rows[k] >= 0 && b.reflect_rows[k] < p.reflect_rows(),
-                    at + ".reflect_rows names no reflectance table row");
-        }
+        if (b.kernel < 0) continue;
+        const KernelShape& k = kernels[b.kernel];
+        require(k.n_inputs == b.n_inputs && k.n_outputs == b.n_outputs,
+                "jobs[" + std::to_string(j) + "]: " + std::to_string(b.n_inputs) +
+                    " inputs / " + std::to_string(b.n_outputs) + " outputs differ from kernel " +
+                    std::to_string(b.kernel) + "'s " + std::to_string(k.n_inputs) + " / " +
+                    std::to_string(k.n_outputs));
     }
 }
 

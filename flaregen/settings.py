@@ -20,6 +20,7 @@ from .kernels import LAYOUTS
 from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import parse_int_list
 from .poly.transfer import MAX_DEGREE
+from .render.plan_schema import check_blades as _check_blades
 
 __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS",
            "OUTPUT_OPTIONS", "RENDER_GROUPS", "RENDER_OPTIONS", "Option",
@@ -86,13 +87,6 @@ def _checked_int(name: str, lo: int, hi: int, accept: str | None = None):
                               f"got {value!r}")
         return value
     return check
-
-
-def _check_blades(value):
-    if isinstance(value, bool) or not isinstance(value, int) or not (
-            value == 0 or 3 <= value <= 64):
-        raise OptionError(f"blades must be 0 (round) or 3..64, got {value!r}")
-    return value
 
 
 def _check_finite(name: str):

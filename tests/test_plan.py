@@ -4,6 +4,7 @@ native entry point survives random and inconsistent plans."""
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -50,15 +51,17 @@ BAD = [
         p.iris, rotation_rad=float("inf")))),
     ("domain_radius", lambda p: dataclasses.replace(p, domain_radius=-1.0)),
     ("aperture_area", lambda p: dataclasses.replace(p, aperture_area=0.0)),
-    ("prepass grid", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
+    ("prepass.coarse", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
         p.prepass, coarse=0))),
+    ("prepass.coarse * prepass.fine", lambda p: dataclasses.replace(
+        p, prepass=dataclasses.replace(p.prepass, coarse=128, fine=32))),
     ("prepass.scan", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
         p.prepass, scan=1))),
-    ("prepass margins", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
+    ("prepass.fine_margin_mm", lambda p: dataclasses.replace(p, prepass=dataclasses.replace(
         p.prepass, fine_margin_mm=-1.0))),
     ("raster.max_depth", lambda p: dataclasses.replace(p, raster=dataclasses.replace(
         p.raster, max_depth=9))),
-    ("raster thresholds", lambda p: dataclasses.replace(p, raster=dataclasses.replace(
+    ("raster.max_cell_px", lambda p: dataclasses.replace(p, raster=dataclasses.replace(
         p.raster, max_cell_px=0.0))),
     ("method", lambda p: dataclasses.replace(p, method="magic")),
     ("threads", lambda p: dataclasses.replace(p, threads=0)),
@@ -68,7 +71,8 @@ BAD = [
     ("rgb", lambda p: dataclasses.replace(p, rgb=p.rgb[:, :2])),
     ("spectra", lambda p: dataclasses.replace(p, spectra=np.full_like(p.spectra, np.nan))),
     ("jobs[0].kernel", lambda p: _with_job(p, "kernel", 10**6)),
-    ("jobs[0]: ", lambda p: _with_job(p, "n_outputs", 3)),
+    ("jobs[0].n_outputs", lambda p: _with_job(p, "n_outputs", 3)),
+    ("jobs[0]: ", lambda p: _with_job(p, "n_outputs", int(p.jobs[0]["n_outputs"]) + 1)),
     ("jobs[0].wavelength_nm", lambda p: _with_job(p, "wavelength_nm", -5.0)),
     ("jobs[0].lambda_index", lambda p: _with_job(p, "lambda_index", 9)),
     ("jobs[0].transmission", lambda p: _with_job(p, "transmission", np.inf)),
@@ -79,11 +83,12 @@ BAD = [
     ("jobs[0].jac", lambda p: _with_job(p, "jac", 60)),
     ("jobs[0].n_stops", lambda p: _with_job(p, "n_stops", 9)),
     ("jobs[0].n_rims", lambda p: _with_job(p, "n_rims", 40)),
-    ("emitters.group", lambda p: _with_emitter(p, "group", -1)),
-    ("emitters: directions", lambda p: _with_emitter(p, "dx", 1.5)),
-    ("emitters: footprints", lambda p: _with_emitter(p, "jx", -1.0)),
-    ("emitters.cos_in", lambda p: _with_emitter(p, "cos_in", 2.0)),
-    ("emitters.samples", lambda p: _with_emitter(p, "samples", -3)),
+    ("emitters[0].group", lambda p: _with_emitter(p, "group", -1)),
+    ("emitters[0].dx", lambda p: _with_emitter(p, "dx", 1.5)),
+    ("emitters[0]: dx^2 + dy^2", lambda p: _with_emitter(_with_emitter(p, "dx", 0.8), "dy", 0.8)),
+    ("emitters[0].jx", lambda p: _with_emitter(p, "jx", -1.0)),
+    ("emitters[0].cos_in", lambda p: _with_emitter(p, "cos_in", 2.0)),
+    ("emitters[0].samples", lambda p: _with_emitter(p, "samples", -3)),
 ]
 
 
@@ -93,8 +98,7 @@ def test_each_plan_check_names_its_field(prepared, field, mutate, monkeypatch):
     calls = []
     monkeypatch.setattr(prepared.module.native, "render",
                         lambda *a, **k: calls.append(1), raising=False)
-    with pytest.raises(OptionError, match=f"render plan: {field}".replace("[", r"\[")
-                       .replace("]", r"\]").replace(".", r"\.")):
+    with pytest.raises(OptionError, match=re.escape(f"render plan: {field}")):
         bad.check(_shapes(prepared))
     assert not calls
 

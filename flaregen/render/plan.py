@@ -1,12 +1,14 @@
 """The render plan: what Python hands the native renderer, typed and checked once.
 
 :class:`RenderPlan` is frozen. Its scalar configuration is a few small frozen dataclasses;
-its jobs, emitters and probes are numpy structured arrays whose dtypes
-(:data:`JOB_DTYPE`, :data:`EMITTER_DTYPE`, :data:`PROBE_DTYPE`) are the one definition of
-those fields (``cpp_runtime/render.hpp`` reads them by these names, and
-``cpp_runtime/fg_plan.hpp:check_plan`` checks them again). :meth:`RenderPlan.check`
-refuses every bad value with an :class:`~flaregen.errors.OptionError` naming the field,
-before any native call; derived values (half extents) are computed, never passed.
+its jobs, emitters and probes are numpy structured arrays (:data:`JOB_DTYPE`,
+:data:`EMITTER_DTYPE`, :data:`PROBE_DTYPE`, made from :mod:`.plan_schema`;
+``cpp_runtime/render.hpp`` reads them by these names). :meth:`RenderPlan.check` refuses
+every bad value with an :class:`~flaregen.errors.OptionError` naming the field, its value
+and what is accepted, before any native call, with the message the core's ``check_plan``
+(``cpp_runtime/fg_plan.hpp``) gives for the same fault: each field's range comes from the
+schema, what relates fields is written here and there. Derived values (half extents) are
+computed, never passed.
 """
 
 from __future__ import annotations
@@ -17,31 +19,16 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import OptionError
+from . import plan_schema as schema
+from .plan_schema import MAX_REFLECTIONS, MAX_RIMS, MAX_STOPS, METHODS
 
 __all__ = ["EMITTER_DTYPE", "JOB_DTYPE", "MAX_REFLECTIONS", "MAX_RIMS", "MAX_STOPS", "METHODS",
            "PROBE_DTYPE",
            "IrisSpec", "PrepassSpec", "RasterSpec", "RenderPlan", "SensorGrid", "empty_jobs"]
 
-MAX_STOPS = 8
-MAX_RIMS = 32
-MAX_REFLECTIONS = 6
-METHODS = ("splat", "raster")
-
-JOB_DTYPE = np.dtype([
-    ("kernel", np.int32), ("n_inputs", np.int32), ("n_outputs", np.int32),
-    ("wavelength_nm", np.float64), ("lambda_index", np.int32), ("transmission", np.float64),
-    ("path_id", np.int32), ("layer", np.int32), ("method", np.int32), ("probe", np.int32),
-    ("out_x", np.int32), ("out_y", np.int32), ("out_dx", np.int32), ("out_dy", np.int32),
-    ("jac", np.int32), ("n_stops", np.int32), ("stop_cols", np.int32, (2 * MAX_STOPS,)),
-    ("n_rims", np.int32), ("rim_cols", np.int32, (MAX_RIMS,)),
-    ("rim_r2", np.float64, (MAX_RIMS,)), ("n_reflect", np.int32),
-    ("cos_cols", np.int32, (MAX_REFLECTIONS,)), ("reflect_rows", np.int32, (MAX_REFLECTIONS,)),
-])
-# role: 0 every job uses the emitter; 1 splat jobs only; 2 raster jobs only (a cluster)
-EMITTER_DTYPE = np.dtype([("dx", np.float64), ("dy", np.float64), ("jx", np.float64),
-                          ("jy", np.float64), ("cos_in", np.float64), ("group", np.int32),
-                          ("samples", np.int64), ("role", np.int32)])
-PROBE_DTYPE = np.dtype([("dx", np.float64), ("dy", np.float64), ("group", np.int32)])
+JOB_DTYPE = schema.table_dtype("jobs")
+EMITTER_DTYPE = schema.table_dtype("emitters")
+PROBE_DTYPE = schema.table_dtype("probes")
 
 
 def empty_jobs(n: int) -> np.ndarray:
@@ -117,8 +104,66 @@ def _require(ok: bool, what: str) -> None:
         raise OptionError(f"render plan: {what}")
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, int | np.integer) and not isinstance(v, bool)
+def _text(v) -> str:
+    """A value as the core prints it (17 significant digits)."""
+    if isinstance(v, int | np.integer) and not isinstance(v, bool):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        return "nan" if math.isnan(v) else f"{float(v):.17g}"
+    return repr(v)
+
+
+def _refuse(name: str, column: schema.Column, value) -> None:
+    raise OptionError(f"render plan: {name} must be {column.accept}, got {_text(value)}")
+
+
+def _check_scalar(column: schema.Column, value, quantity) -> None:
+    if isinstance(column.accept, schema.Ints):
+        ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, int | float | np.integer | np.floating) and \
+            not isinstance(value, bool)
+    if not (ok and column.accept.holds(value, quantity)):
+        _refuse(column.path, column, value)
+
+
+def _check_table(name: str, rows: np.ndarray, quantity) -> None:
+    """The first row (then column, then element) of ``rows`` out of its range, refused as
+    the core's loop over rows refuses it."""
+    columns = [c for c in schema.TABLES[name] if c.accept is not None]
+    names = {c.path for c in schema.TABLES[name]}
+    if not len(rows) or not columns:
+        return
+
+    def values(column: str) -> np.ndarray:
+        v = rows[column]
+        return v.astype(np.int64) if v.dtype.kind in "iu" else v
+
+    first = None  # (row, column order, element)
+    for order, c in enumerate(columns):
+        v = values(c.path)
+
+        def resolve(ref: str, v=v):
+            if ref not in names:
+                return quantity(ref)
+            return values(ref)[:, None] if v.ndim == 2 else values(ref)
+
+        bad = ~c.accept.holds(v, resolve)
+        if c.count:
+            counter, factor = c.count
+            n = np.clip(values(counter) * factor, 0, c.shape)
+            bad &= np.arange(c.shape) < n[:, None]
+        rows_bad = bad.any(axis=1) if bad.ndim == 2 else bad
+        if rows_bad.any():
+            r = int(np.argmax(rows_bad))
+            k = int(np.argmax(bad[r])) if bad.ndim == 2 else -1
+            if first is None or r < first[0]:
+                first = (r, order, k)
+    if first is not None:
+        r, order, k = first
+        c = columns[order]
+        value = rows[c.path][r] if k < 0 else rows[c.path][r, k]
+        _refuse(f"{name}[{r}].{c.path}" + (f"[{k}]" if k >= 0 else ""), c, value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,58 +212,64 @@ class RenderPlan:
                 "cells_per_unit": self.cells_per_unit, "n_layers": self.n_layers,
                 "n_paths": self.n_paths, "n_lambda": self.n_lambda}
 
+    @property
+    def n_jobs(self) -> int:
+        return len(self.jobs)
+
+    @property
+    def n_emitters(self) -> int:
+        return len(self.emitters)
+
+    @property
+    def n_groups(self) -> int:
+        """Pre-pass groups of lights: the emitters' largest group + 1 (at least 1)."""
+        return max(int(self.emitters["group"].max()) + 1, 1) if len(self.emitters) else 1
+
+    @property
+    def n_reflect_rows(self) -> int:
+        return 0 if self.reflectance is None else int(self.reflectance.shape[0])
+
     def check(self, kernel_shapes, jobs: bool = True) -> RenderPlan:
         """Check every field and index; ``kernel_shapes[i]`` is (inputs, outputs) of kernel
         i of the module (``jobs=False``: not the jobs and tables, already checked in an
-        equal plan). Returns self; raises OptionError naming the first bad field."""
-        g = self.grid
-        _require(_is_int(g.width) and 1 <= g.width <= 16384, "grid.width must be 1..16384")
-        _require(_is_int(g.height) and 1 <= g.height <= 16384, "grid.height must be 1..16384")
-        _require(math.isfinite(g.pixel_mm) and g.pixel_mm > 0, "grid.pixel_mm must be > 0")
-        i = self.iris
-        _require(_is_int(i.blades) and (i.blades == 0 or 3 <= i.blades <= 64),
-                 "iris.blades must be 0 or 3..64")
-        _require(math.isfinite(i.rotation_rad), "iris.rotation_rad must be finite")
-        _require(math.isfinite(i.stop_radius) and i.stop_radius > 0,
-                 "iris.stop_radius must be > 0")
-        for name in ("domain_radius", "aperture_area"):
-            value = getattr(self, name)
-            _require(math.isfinite(value) and value > 0, f"{name} must be > 0")
-        p = self.prepass
-        _require(_is_int(p.coarse) and 1 <= p.coarse <= 128 and _is_int(p.fine)
-                 and 1 <= p.fine <= 32 and p.coarse * p.fine <= 2048,
-                 "prepass grid sizes must be coarse 1..128, fine 1..32, coarse * fine <= 2048")
-        _require(_is_int(p.scan) and 2 <= p.scan <= 1024, "prepass.scan must be 2..1024")
-        _require(all(math.isfinite(v) and v >= 0 for v in (p.coarse_margin_mm,
-                                                           p.fine_margin_mm)),
-                 "prepass margins must be >= 0")
-        r = self.raster
-        _require(_is_int(r.max_depth) and 0 <= r.max_depth <= 8,
-                 "raster.max_depth must be 0..8")
-        _require(all(math.isfinite(v) and v > 0 for v in (r.max_cell_px, r.max_bend_px,
-                                                          r.max_density, r.edge_cell_px,
-                                                          r.splat_cell_px))
-                 and math.isfinite(r.splat_area_px) and r.splat_area_px >= 0,
-                 "raster thresholds must be positive and finite")
+        equal plan). Returns self; raises OptionError naming the first bad field, in the
+        order the core's ``check_plan`` finds it: the schema's fields (:mod:`.plan_schema`),
+        then what relates fields."""
+        for name, arr, dtype in (("jobs", self.jobs, JOB_DTYPE),
+                                 ("emitters", self.emitters, EMITTER_DTYPE),
+                                 ("probes", self.probes, PROBE_DTYPE)):
+            _require(isinstance(arr, np.ndarray) and arr.dtype == dtype and arr.ndim == 1,
+                     f"{name} must be a 1-D array of {name[:-1]} records")
+
+        def quantity(name: str) -> int:
+            return len(kernel_shapes) if name == "n_kernels" else getattr(self, name)
+
+        for column in schema.CONFIG:
+            value = self
+            for part in column.path.split("."):
+                value = getattr(value, part)
+            _check_scalar(column, value, quantity)
+        for table in ("emitters", "probes", "jobs") if jobs else ("emitters", "probes"):
+            _check_table(table, getattr(self, table), quantity)
         _require(self.method in (*METHODS, "mixed"),
-                 f"method must be one of {', '.join(METHODS)} or mixed")
-        _require(_is_int(self.threads) and 1 <= self.threads <= 1024, "threads must be 1..1024")
-        _require(_is_int(self.packet) and 1 <= self.packet <= 1 << 20, "packet must be 1..2^20")
-        _require(_is_int(self.cells_per_unit) and self.cells_per_unit >= 1,
-                 "cells_per_unit must be >= 1")
-        _require(_is_int(self.n_layers) and 1 <= self.n_layers <= 256, "n_layers must be 1..256")
-        _require(_is_int(self.seed) and 0 <= self.seed < 2**63, "seed must be 0..2^63-1")
-        _require(_is_int(self.n_paths) and 0 <= self.n_paths <= len(self.jobs),
-                 "n_paths must be 0..the number of jobs (every path has a job)")
-        self._check_arrays()
+                 f"method must be one of {', '.join(METHODS)} or mixed, got {self.method!r}")
+        cells = self.prepass.coarse * self.prepass.fine
+        _require(cells <= 2048, f"prepass.coarse * prepass.fine must be <= 2048, got {cells}")
+        n_e, n_l = len(self.emitters), self.n_lambda
+        _require(n_l >= 1 and self.rgb.shape == (n_l, 3) and np.isfinite(self.rgb).all(),
+                 "rgb must be a finite (wavelengths, 3) array")
+        _require(self.spectra.shape == (n_e, n_l) and np.isfinite(self.spectra).all(),
+                 "spectra must be a finite (emitters, wavelengths) array")
+        e = self.emitters
+        outside = e["dx"] * e["dx"] + e["dy"] * e["dy"] >= 1.0
+        if outside.any():
+            i = int(np.argmax(outside))
+            _require(False, f"emitters[{i}]: dx^2 + dy^2 must be < 1, got dx "
+                     f"{_text(e['dx'][i])}, dy {_text(e['dy'][i])}")
         if jobs:
             self._check_tables()
-            self._check_jobs(kernel_shapes)
+            self._check_kernels(kernel_shapes)
         return self
-
-    @property
-    def reflect_rows(self) -> int:
-        return 0 if self.reflectance is None else int(self.reflectance.shape[0])
 
     def _check_tables(self) -> None:
         t = self.reflectance
@@ -235,76 +286,17 @@ class RenderPlan:
             _require(bool(np.isfinite(x).all() and (x >= 0).all() and (x <= 1).all()),
                      "texture values must be finite and in [0, 1]")
 
-    def _check_arrays(self) -> None:
-        for name, arr, dtype in (("jobs", self.jobs, JOB_DTYPE),
-                                 ("emitters", self.emitters, EMITTER_DTYPE),
-                                 ("probes", self.probes, PROBE_DTYPE)):
-            _require(isinstance(arr, np.ndarray) and arr.dtype == dtype and arr.ndim == 1,
-                     f"{name} must be a 1-D array of {name[:-1]} records")
-        n_e, n_l = len(self.emitters), self.n_lambda
-        _require(n_l >= 1 and self.rgb.shape == (n_l, 3) and np.isfinite(self.rgb).all(),
-                 "rgb must be a finite (wavelengths, 3) array")
-        _require(self.spectra.shape == (n_e, n_l) and np.isfinite(self.spectra).all(),
-                 "spectra must be a finite (emitters, wavelengths) array")
-        e = self.emitters
-        if n_e:
-            _require(bool(((e["group"] >= 0) & (e["group"] < n_e)).all()),
-                     "emitters.group must be 0..emitters - 1")
-            d2 = e["dx"] ** 2 + e["dy"] ** 2
-            _require(bool(np.isfinite(d2).all() and (d2 < 1.0).all()),
-                     "emitters: directions must be finite with dx^2 + dy^2 < 1")
-            _require(bool(np.isfinite(e["jx"]).all() and np.isfinite(e["jy"]).all()
-                          and (e["jx"] >= 0).all() and (e["jy"] >= 0).all()),
-                     "emitters: footprints must be finite and >= 0")
-            _require(bool(((e["cos_in"] >= 0) & (e["cos_in"] <= 1)).all()),
-                     "emitters.cos_in must lie in [0, 1]")
-            _require(bool((e["samples"] >= 0).all()), "emitters.samples must be >= 0")
-            _require(bool(((e["role"] >= 0) & (e["role"] <= 2)).all()),
-                     "emitters.role must be 0, 1 or 2")
-        groups = int(e["group"].max()) + 1 if n_e else 1
-        q = self.probes
-        _require(bool(((q["group"] >= 0) & (q["group"] < groups)).all()),
-                 "probes.group names no emitter group")
-        _require(bool(np.isfinite(q["dx"]).all() and np.isfinite(q["dy"]).all()),
-                 "probes must be finite")
-
-    def _check_jobs(self, kernel_shapes) -> None:
-        n_k = len(kernel_shapes)
-        for j, b in enumerate(self.jobs):
-            at = f"jobs[{j}]"
-            k = int(b["kernel"])
-            _require(-1 <= k < n_k, f"{at}.kernel {k} names no kernel of the module")
-            n_in, n_out = int(b["n_inputs"]), int(b["n_outputs"])
-            if k >= 0:
-                _require(tuple(kernel_shapes[k]) == (n_in, n_out),
-                         f"{at}: {n_in} inputs / {n_out} outputs differ from kernel {k}'s "
-                         f"{tuple(kernel_shapes[k])}")
-            _require(n_in in (4, 5), f"{at} needs 4 or 5 kernel inputs")
-            _require(4 <= n_out <= 256, f"{at}.n_outputs must be 4..256")
-            _require(math.isfinite(b["wavelength_nm"]) and b["wavelength_nm"] > 0,
-                     f"{at}.wavelength_nm must be > 0")
-            _require(0 <= b["lambda_index"] < self.n_lambda, f"{at}.lambda_index out of range")
-            _require(math.isfinite(b["transmission"]) and b["transmission"] >= 0,
-                     f"{at}.transmission must be >= 0")
-            _require(0 <= b["path_id"] < self.n_paths, f"{at}.path_id out of range")
-            _require(0 <= b["layer"] < self.n_layers, f"{at}.layer out of range")
-            _require(0 <= b["method"] < len(METHODS), f"{at}.method must be 0 (splat) or 1 "
-                     "(raster)")
-            for name in ("out_x", "out_y", "out_dx", "out_dy"):
-                _require(0 <= b[name] < n_out, f"{at}.{name} outside the kernel's outputs")
-            _require(b["jac"] == -1 or 0 <= b["jac"] <= n_out - 4,
-                     f"{at}.jac outside the kernel's outputs")
-            n_s, n_r = int(b["n_stops"]), int(b["n_rims"])
-            _require(0 <= n_s <= MAX_STOPS, f"{at}.n_stops must be 0..{MAX_STOPS}")
-            _require(0 <= n_r <= MAX_RIMS, f"{at}.n_rims must be 0..{MAX_RIMS}")
-            cols = [*b["stop_cols"][:2 * n_s], *b["rim_cols"][:n_r]]
-            _require(all(0 <= c < n_out for c in cols),
-                     f"{at}: a stop or rim column lies outside the kernel's outputs")
-            r2 = b["rim_r2"][:n_r]
-            _require(bool(np.isfinite(r2).all() and (r2 > 0).all()), f"{at}.rim_r2 must be > 0")
-            n_f = int(b["n_reflect"])
-            _require(0 <= n_f <= MAX_REFLECTIONS, f"{at}.n_reflect must be 0..{MAX_REFLECTIONS}")
-            _require(all(0 <= c < n_out for c in b["cos_cols"][:n_f]),
-                     f"{at}: a cosine column lies outside the kernel's outputs")
-            _require(all(0 <= r < self.reflect_rows for r in b["reflect_rows"][:n_f]),
-                     f"{at}.reflect_rows names no reflectance table row")
+    def _check_kernels(self, kernel_shapes) -> None:
+        """Each job's inputs and outputs are its kernel's (the exact tracer's: any)."""
+        k = self.jobs["kernel"]
+        named = np.flatnonzero(k >= 0)
+        if not len(named):
+            return
+        shapes = np.asarray(kernel_shapes, dtype=np.int64).reshape(-1, 2)
+        own = np.stack([self.jobs["n_inputs"], self.jobs["n_outputs"]], axis=1)
+        differ = (shapes[k[named]] != own[named]).any(axis=1)
+        if differ.any():
+            j = int(named[np.argmax(differ)])
+            (n_in, n_out), (k_in, k_out) = own[j], shapes[k[j]]
+            _require(False, f"jobs[{j}]: {n_in} inputs / {n_out} outputs differ from kernel "
+                     f"{k[j]}'s {k_in} / {k_out}")

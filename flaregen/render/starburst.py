@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, OptionError
+from .plan_schema import check_blades
 
 __all__ = ["Sampling", "aperture_mask", "dust_texture", "place", "plan_sampling",
            "sensor_to_pixel", "starburst"]
@@ -83,14 +84,6 @@ def _positive(name: str, value) -> float:
     if not (math.isfinite(v) and v > 0.0):
         raise OptionError(f"{name} must be finite and > 0, got {value!r}")
     return v
-
-
-def _blades(blades) -> int:
-    if isinstance(blades, bool) or not isinstance(blades, int | np.integer):
-        raise OptionError(f"blades must be an integer: 0 (round) or 3..64, got {blades!r}")
-    if blades != 0 and not 3 <= blades <= 64:
-        raise OptionError(f"blades must be 0 (round) or 3..64, got {blades}")
-    return int(blades)
 
 
 def _size(name: str, value, low: int, high: int) -> int:
@@ -163,7 +156,7 @@ def aperture_mask(size: int, blades: int = 0, rotation_deg: float = 0.0,
     (box-filtered when it has several texels per mask pixel, then bilinearly resampled).
     """
     size = _size("mask size", size, 4, 4096)
-    blades = _blades(blades)
+    blades = check_blades(blades)
     rotation_deg = _rotation(rotation_deg)
     radius = size / 2.0 - 1.0 if radius_px is None else _positive("radius_px", radius_px)
     if radius > size / 2.0:
@@ -365,7 +358,7 @@ def starburst(size: int, blades: int, aperture_mm: float, focal_mm: float, pixel
         fft_size: the FFT size M (64..2048; default: see :func:`plan_sampling`).
     """
     size = _size("starburst size", size, 3, MAX_SIZE)
-    blades = _blades(blades)
+    blades = check_blades(blades)
     lam = np.atleast_1d(np.asarray(wavelengths_nm, dtype=float))
     if lam.ndim != 1 or lam.size == 0 or not np.all(np.isfinite(lam)) or np.any(lam <= 0.0):
         raise InputError("wavelengths_nm must be a 1-D array of finite values > 0 nm")
