@@ -127,43 +127,40 @@ def _check_scalar(column: schema.Column, value, quantity) -> None:
         _refuse(column.path, column, value)
 
 
+def _column_faults(c: schema.Column, rows: np.ndarray, quantity) -> np.ndarray:
+    """Where column ``c`` of ``rows`` is out of its range: (rows, elements) booleans."""
+    def values(column: str) -> np.ndarray:
+        v = rows[column]
+        return (v.astype(np.int64) if v.dtype.kind in "iu" else v).reshape(len(rows), -1)
+
+    def resolve(ref: str):
+        return values(ref) if ref in rows.dtype.names else quantity(ref)
+
+    bad = ~c.accept.holds(values(c.path), resolve)
+    if c.count:
+        counter, factor = c.count
+        bad &= np.arange(c.shape) < np.clip(values(counter) * factor, 0, c.shape)
+    return bad
+
+
 def _check_table(name: str, rows: np.ndarray, quantity) -> None:
     """The first row (then column, then element) of ``rows`` out of its range, refused as
     the core's loop over rows refuses it."""
-    columns = [c for c in schema.TABLES[name] if c.accept is not None]
-    names = {c.path for c in schema.TABLES[name]}
-    if not len(rows) or not columns:
-        return
-
-    def values(column: str) -> np.ndarray:
-        v = rows[column]
-        return v.astype(np.int64) if v.dtype.kind in "iu" else v
-
+    columns = [c for c in schema.TABLES[name] if c.accept is not None] if len(rows) else []
     first = None  # (row, column order, element)
     for order, c in enumerate(columns):
-        v = values(c.path)
-
-        def resolve(ref: str, v=v):
-            if ref not in names:
-                return quantity(ref)
-            return values(ref)[:, None] if v.ndim == 2 else values(ref)
-
-        bad = ~c.accept.holds(v, resolve)
-        if c.count:
-            counter, factor = c.count
-            n = np.clip(values(counter) * factor, 0, c.shape)
-            bad &= np.arange(c.shape) < n[:, None]
-        rows_bad = bad.any(axis=1) if bad.ndim == 2 else bad
-        if rows_bad.any():
-            r = int(np.argmax(rows_bad))
-            k = int(np.argmax(bad[r])) if bad.ndim == 2 else -1
-            if first is None or r < first[0]:
-                first = (r, order, k)
+        bad = _column_faults(c, rows, quantity)
+        if not bad.any():
+            continue
+        r = int(np.argmax(bad.any(axis=1)))
+        if first is None or r < first[0]:
+            first = (r, order, int(np.argmax(bad[r])))
     if first is not None:
         r, order, k = first
         c = columns[order]
-        value = rows[c.path][r] if k < 0 else rows[c.path][r, k]
-        _refuse(f"{name}[{r}].{c.path}" + (f"[{k}]" if k >= 0 else ""), c, value)
+        if c.shape:
+            _refuse(f"{name}[{r}].{c.path}[{k}]", c, rows[c.path][r, k])
+        _refuse(f"{name}[{r}].{c.path}", c, rows[c.path][r])
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,6 +232,15 @@ class RenderPlan:
         equal plan). Returns self; raises OptionError naming the first bad field, in the
         order the core's ``check_plan`` finds it: the schema's fields (:mod:`.plan_schema`),
         then what relates fields."""
+        self._check_fields(kernel_shapes, jobs)
+        self._check_relations()
+        if jobs:
+            self._check_tables()
+            self._check_kernels(kernel_shapes)
+        return self
+
+    def _check_fields(self, kernel_shapes, jobs: bool) -> None:
+        """The arrays' dtypes, then each field of the schema in the core's order."""
         for name, arr, dtype in (("jobs", self.jobs, JOB_DTYPE),
                                  ("emitters", self.emitters, EMITTER_DTYPE),
                                  ("probes", self.probes, PROBE_DTYPE)):
@@ -251,6 +257,10 @@ class RenderPlan:
             _check_scalar(column, value, quantity)
         for table in ("emitters", "probes", "jobs") if jobs else ("emitters", "probes"):
             _check_table(table, getattr(self, table), quantity)
+
+    def _check_relations(self) -> None:
+        """What relates fields: the render's method, the pre-pass grid, the arrays' shapes
+        and the emitters' directions."""
         _require(self.method in (*METHODS, "mixed"),
                  f"method must be one of {', '.join(METHODS)} or mixed, got {self.method!r}")
         cells = self.prepass.coarse * self.prepass.fine
@@ -266,10 +276,6 @@ class RenderPlan:
             i = int(np.argmax(outside))
             _require(False, f"emitters[{i}]: dx^2 + dy^2 must be < 1, got dx "
                      f"{_text(e['dx'][i])}, dy {_text(e['dy'][i])}")
-        if jobs:
-            self._check_tables()
-            self._check_kernels(kernel_shapes)
-        return self
 
     def _check_tables(self) -> None:
         t = self.reflectance

@@ -24,6 +24,7 @@ HEADER = "fg_plan_fields.hpp"
 REGENERATE = "python -m flaregen.render.plan_cpp"
 _CTYPES = {"i4": "long long", "i8": "long long", "u8": "unsigned long long", "f8": "double"}
 _SAFE = re.compile(r"[-A-Za-z0-9_ .,()\[\]<>=+^]*")
+_PATH = re.compile(r"[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)?")
 
 
 def _literal(text: str) -> str:
@@ -41,22 +42,23 @@ def _bound(b, row: tuple[str, ...], suffix: str) -> str:
     return f"{b}{suffix}"
 
 
-def _condition(c: schema.Column, row: tuple[str, ...]) -> str:
-    a = c.accept
-    if isinstance(a, schema.Reals):
-        terms = ["std::isfinite(v)"]
-        if a.low is not None:
-            terms.append(f"v {'>' if a.open_low else '>='} {float(a.low)!r}")
-        if a.high is not None:
-            terms.append(f"v {'<' if a.open_high else '<='} {float(a.high)!r}")
-        return " && ".join(terms)
-    unsigned = c.dtype == "u8"
+def _reals_condition(a: schema.Reals) -> str:
+    terms = ["std::isfinite(v)"]
+    if a.low is not None:
+        terms.append(f"v {'>' if a.open_low else '>='} {float(a.low)!r}")
+    if a.high is not None:
+        terms.append(f"v {'<' if a.open_high else '<='} {float(a.high)!r}")
+    return " && ".join(terms)
+
+
+def _ints_condition(a: schema.Ints, row: tuple[str, ...], unsigned: bool) -> str:
     suffix = "ULL" if unsigned else "LL"
     spans = []
     for lo, hi in a.spans:
         if lo == hi:
             spans.append(f"v == {_bound(lo, row, suffix)}")
             continue
+        # an unsigned value is never below 0 (and saying so is a compiler warning)
         terms = [] if unsigned and lo == 0 else [f"v >= {_bound(lo, row, suffix)}"]
         if hi is not None:
             terms.append(f"v <= {_bound(hi, row, suffix)}")
@@ -64,9 +66,18 @@ def _condition(c: schema.Column, row: tuple[str, ...]) -> str:
     return spans[0] if len(spans) == 1 else " || ".join(f"({s})" for s in spans)
 
 
+def _condition(c: schema.Column, row: tuple[str, ...]) -> str:
+    """The C++ condition that value ``v`` of ``c`` is accepted (``b``: the row)."""
+    if isinstance(c.accept, schema.Reals):
+        return _reals_condition(c.accept)
+    return _ints_condition(c.accept, row, c.dtype == "u8")
+
+
 def _check(c: schema.Column, owner: str, row: tuple[str, ...]) -> dict:
     """What the template prints for one column: the value's type and expression, the
     condition, the count of elements (array columns) and the accepted range's text."""
+    if not _PATH.fullmatch(c.path):
+        raise ValueError(f"plan schema path {c.path!r} is not a C++ member path")
     value = f"{owner}{c.path}"
     if c.shape:
         value += "[k]"
