@@ -1,8 +1,9 @@
 // Python face of the renderer core (fg_render.hpp): reads the driver's typed plan
 // (flaregen/render/plan.py: a dict of scalars and numpy structured arrays whose fields are
-// defined there once) and, for exact renders, the lens and paths of the native exact tracer
-// (fg_exact.hpp; flaregen/render/exact.py builds them), polls for Ctrl-C and progress while
-// the core runs with the GIL released, and returns the layer images.
+// defined once, in flaregen/render/plan_schema.py) and, for exact renders, the lens and
+// paths of the native exact tracer (fg_exact.hpp; flaregen/render/exact.py builds them),
+// polls for Ctrl-C and progress while the core runs with the GIL released, and returns the
+// layer images.
 #pragma once
 
 #include <pybind11/numpy.h>

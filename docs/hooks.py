@@ -2,6 +2,8 @@
 
 - ``<!-- fg:cli -->`` in a page becomes the command-line reference, walked from the parser
   of :mod:`flaregen.cli` (every command, its options, defaults and help): never copied.
+- ``<!-- fg:plan -->`` becomes the render plan's fields, types and accepted ranges, read from
+  :mod:`flaregen.render.plan_schema` (the schema both plan checks are made from).
 - ``<!-- fg:table FILE KIND -->`` becomes a table made from ``src/data/FILE.json`` (a file a
   bench or report command wrote with ``--json``) by the renderer ``KIND`` below, followed by
   the file's stamp: the machine, the date, the flaregen version and the command.
@@ -23,7 +25,7 @@ from mkdocs.structure.files import File
 
 DOCS = Path(__file__).resolve().parent
 DATA = DOCS / "src" / "data"
-DIRECTIVE = re.compile(r"<!--\s*fg:(cli|table)\s*([^>]*?)\s*-->")
+DIRECTIVE = re.compile(r"<!--\s*fg:(cli|plan|table)\s*([^>]*?)\s*-->")
 
 
 # -- pictures ---------------------------------------------------------------------------------
@@ -38,6 +40,8 @@ def on_page_markdown(markdown, page, config, files):
         kind, args = match.group(1), match.group(2).split()
         if kind == "cli":
             return cli_reference()
+        if kind == "plan":
+            return plan_reference()
         if len(args) != 2:
             raise ValueError(f"{page.file.src_uri}: fg:table takes FILE KIND, got {args}")
         return table(*args)
@@ -153,6 +157,31 @@ def _num(value, digits: int = 3) -> str:
 def _md(head: list[str], rows: list[list]) -> list[str]:
     return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
             *("| " + " | ".join(_cell(c) for c in row) + " |" for row in rows)]
+
+
+# -- the render plan ----------------------------------------------------------------------------
+def plan_reference() -> str:
+    """A table per part of the plan: each checked field, its type and what it accepts."""
+    from flaregen.render import plan_schema as schema
+
+    types = {"i4": "int32", "i8": "int64", "u8": "uint64", "f8": "float64"}
+
+    def row(c, prefix: str) -> list[str]:
+        name = f"`{prefix}{c.path}" + (f"[{c.shape}]`" if c.shape else "`")
+        accepted = "any" if c.accept is None else str(c.accept)
+        if c.count:
+            counter, factor = c.count
+            accepted += f" (the first {f'{factor} x ' if factor > 1 else ''}{counter})"
+        return [name, types[c.dtype], accepted]
+
+    def rows(columns, prefix=""):
+        return [row(c, prefix) for c in columns]
+
+    out = ["**Configuration**", "", *_md(["field", "type", "accepted"], rows(schema.CONFIG))]
+    for table, columns in schema.TABLES.items():
+        out += ["", f"**{table}** (one row each)", "",
+                *_md(["column", "type", "accepted"], rows(columns, f"{table}[i]."))]
+    return "\n".join(out) + "\n"
 
 
 def _stamp(data: dict, name: str) -> str:
