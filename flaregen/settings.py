@@ -20,6 +20,7 @@ from .kernels import LAYOUTS
 from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import parse_int_list
 from .poly.transfer import MAX_DEGREE
+from .render.plan_schema import BLADES
 from .render.plan_schema import check_blades as _check_blades
 
 __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", "OPTIONS",
@@ -268,7 +269,7 @@ _TABLE = [
            check=_check_optional_size("width")),
     Option("height", "--height", None, "image height in pixels (default: the sensor's "
            "aspect)", check=_check_optional_size("height")),
-    Option("blades", "--blades", 0, "iris blades (0: round; 3..64: polygonal iris)",
+    Option("blades", "--blades", 0, f"iris blades: {BLADES} (a polygonal iris)",
            check=_check_blades),
     Option("iris_rotation_deg", "--iris-rotation", 0.0, "iris rotation in degrees", float,
            check=_check_finite("iris rotation")),
