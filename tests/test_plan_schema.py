@@ -73,8 +73,9 @@ def _outside(accept, resolve):
     if isinstance(accept, schema.Reals):
         return float("inf") if accept.low is None else accept.low - 0.5
     lo, hi = accept.spans[0][0], accept.spans[-1][1]
-    value = lambda b: resolve(b.name) + b.offset if isinstance(b, schema.Ref) else b  # noqa: E731
-    return value(lo) - 1 if hi is None else value(hi) + 1
+    if hi is None:
+        return lo - 1
+    return hi + 1 if isinstance(hi, int) else resolve(hi.name) + hi.offset + 1
 
 
 def _config_case(p, column):
