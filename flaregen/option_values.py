@@ -16,6 +16,7 @@ from .errors import OptionError
 from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import parse_float_list, parse_int_list
 from .poly.transfer import MAX_DEGREE
+from .render.plan_schema import check_blades
 
 __all__ = ["angles", "bounce_list", "bounces", "check_blades", "check_bounces", "check_coating",
            "check_days", "check_exposure", "check_finite", "check_focus", "check_fraction",
@@ -33,13 +34,6 @@ def checked_int(name: str, lo: int, hi: int, accept: str | None = None):
                               f"got {value!r}")
         return value
     return check
-
-
-def check_blades(value):
-    if isinstance(value, bool) or not isinstance(value, int) or not (
-            value == 0 or 3 <= value <= 64):
-        raise OptionError(f"blades must be 0 (round) or 3..64, got {value!r}")
-    return value
 
 
 def check_finite(name: str):

@@ -22,6 +22,7 @@ from .kernels import LAYOUTS
 from .lens.glass import WAVELENGTH_RANGE_NM
 from .options import unit_fraction
 from .poly.transfer import MAX_DEGREE
+from .render.plan_schema import BLADES
 
 __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "LENS_HELP", "MAX_SAMPLES",
            "OPTIONS", "OUTPUT_OPTIONS", "RENDER_GROUPS", "RENDER_OPTIONS", "Option",
@@ -116,7 +117,7 @@ _TABLE = [
            check=ov.check_optional_size("width")),
     Option("height", "--height", None, "image height in pixels (default: the sensor's "
            "aspect)", check=ov.check_optional_size("height")),
-    Option("blades", "--blades", 0, "iris blades (0: round; 3..64: polygonal iris)",
+    Option("blades", "--blades", 0, f"iris blades: {BLADES} (a polygonal iris)",
            check=ov.check_blades),
     Option("iris_rotation_deg", "--iris-rotation", 0.0, "iris rotation in degrees", float,
            check=ov.check_finite("iris rotation")),
