@@ -31,10 +31,12 @@ def run_native(prepared: PreparedRender, plan: RenderPlan | None = None,
             bar.total = max(total, 1)
             bar.advance(done - bar.done)
 
-        return p.module.native.render(plan.config(), plan.jobs, plan.emitters, plan.probes,
-                                      plan.spectra, plan.rgb, exact,
-                                      report if progress else None, plan.reflectance,
-                                      plan.texture)
+        out = p.module.native.render(plan.config(), plan.jobs, plan.emitters, plan.probes,
+                                     plan.spectra, plan.rgb, exact,
+                                     report if progress else None, plan.reflectance,
+                                     plan.texture)
+        bar.advance(bar.total - bar.done)  # the core reports work as it starts, not the end
+        return out
 
 
 def native_stats(raw: dict, jobs: np.ndarray, paths: list) -> dict:
