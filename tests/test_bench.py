@@ -67,7 +67,7 @@ def test_report_command_writes_stamped_json(tmp_path, capsys):
 
 
 def test_rounds_run_every_candidate_once_per_round_in_shuffled_orders():
-    from flaregen.bench.rounds import interleaved
+    from flaregen.rounds import interleaved
 
     calls: list[str] = []
 

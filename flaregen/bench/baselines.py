@@ -24,8 +24,8 @@ from ..codegen import ir, lower
 from ..codegen.builder import Builder, Lowered, finish, prologue
 from ..lens.model import Lens
 from ..poly.system import PolySystem
+from ..rounds import Spread, wall_run
 from ..trace import trace
-from .rounds import Spread, wall_run
 
 __all__ = ["Baselines", "baseline_candidates", "baselines_from", "classic_horner",
            "numba_kernel"]

@@ -15,10 +15,10 @@ row-major Python entry point (``Module.evaluate`` on (N, n_inputs) float64 rays 
 zero-copy ``Module.evaluate_soa``).
 
 Everything timed for a system (every form at every thread count, the per-ray calls, the
-Python entry points and the baselines) runs in interleaved rounds (:mod:`.rounds`: one run
-of each per round, shuffled, ``repeats`` rounds) on the same rays, and each figure is the
-median of its runs, with the quartiles beside it: every ratio compares numbers taken side by
-side, so they hold on a noisy machine.
+Python entry points and the baselines) runs in interleaved rounds (:mod:`flaregen.rounds`:
+one run of each per round, shuffled, ``repeats`` rounds) on the same rays, and each figure is
+the median of its runs, with the quartiles beside it: every ratio compares numbers taken side
+by side, so they hold on a noisy machine.
 """
 
 from __future__ import annotations
@@ -38,9 +38,9 @@ from ..ghosts import enumerate_ghosts, path_transmission
 from ..lens.model import Lens
 from ..poly.basis import monomial_exponents
 from ..poly.system import PolySystem
+from ..rounds import interleaved, wall_run
 from .baselines import baseline_candidates, baselines_from
 from .machine import machine_record
-from .rounds import interleaved, wall_run
 from .sweep import SweepRow
 from .timing import bench_inputs
 

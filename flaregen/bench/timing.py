@@ -1,7 +1,7 @@
 """Timing helpers shared by the benchmarks: medians and benchmark inputs.
 
 Takes systems; returns the rays a system is timed on (domain rays of its lens, else
-uniform). Timed runs side by side: :mod:`.rounds`.
+uniform). Timed runs side by side: :mod:`flaregen.rounds`.
 """
 
 from __future__ import annotations

@@ -6,13 +6,17 @@ printed once (:func:`lower_unit`: its terms carry their own numbers as coefficie
 gives the slot of every term in the unit's coefficient array) and, per kernel, the block of
 coefficients in slot order (:func:`pack_coefficients`). An ``invariant`` unit's slots are its
 basis coefficients (:mod:`.invariant`, projected from each kernel's terms) and the terms of
-the outputs it evaluates in Horner; its layout is part of the structure.
+the outputs it evaluates in Horner; its layout is part of the structure. Systems are immutable,
+so a system's keys are remembered while it lives (the compile pipeline, the ``auto`` form's
+candidates and the final generation ask for the same ones).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +30,10 @@ from .structure import unit_exponents
 
 __all__ = ["Unit", "lower_unit", "pack_coefficients", "pack_piecewise", "structure_key",
            "unit_of"]
+
+_KEYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # system: {(form, dtype): key}
+_EXPONENTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # system: unit exponents
+_MEMO_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -50,7 +58,13 @@ def _exponents(system) -> tuple[np.ndarray, ...]:
     """The exponent tables of the unit of ``system`` (a piecewise one's: its pieces')."""
     if getattr(system, "split_dims", None) is not None:
         return system.pieces[0].exponents
-    return unit_exponents(system)
+    with _MEMO_LOCK:
+        known = _EXPONENTS.get(system)
+    if known is None:
+        known = unit_exponents(system)
+        with _MEMO_LOCK:
+            _EXPONENTS[system] = known
+    return known
 
 
 def _filled(system: PolySystem, exponents) -> list[np.ndarray]:
@@ -75,6 +89,16 @@ def _plan(system, exponents, form: str, dtype: str) -> Layout | None:
 def structure_key(system, form: str, dtype: str) -> tuple[str, bool, Layout | None]:
     """The unit name of ``system`` in ``form`` and ``dtype``, whether it normalises its
     inputs, and its invariant layout (None for other forms)."""
+    with _MEMO_LOCK:
+        known = _KEYS.get(system, {}).get((form, dtype))
+    if known is None:
+        known = _structure_key(system, form, dtype)
+        with _MEMO_LOCK:
+            _KEYS.setdefault(system, {})[form, dtype] = known
+    return known
+
+
+def _structure_key(system, form: str, dtype: str) -> tuple[str, bool, Layout | None]:
     split = getattr(system, "split_dims", None)
     exponents = _exponents(system)
     plan = _plan(system, exponents, form, dtype)
