@@ -26,7 +26,7 @@ __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "MAX_SAMPLES", 
            "add_options", "check_values", "given_options", "kernel_passes",
            "values_from_args"]
 
-FORM_CHOICES = tuple(FORMS)
+FORM_CHOICES = (*FORMS, "auto")  # auto: measured per kernel structure (build.autoform)
 COMPRESSIONS = ("zip", "piz", "dwaa", "none")  # EXR compressions (render.images)
 COLORSPACE_NAMES = ("rec709", "acescg")         # output colour spaces (render.colorspace)
 DTYPE_CHOICES = tuple(CTYPES)
@@ -252,7 +252,8 @@ def _bounces(text: str) -> tuple[int, ...]:
 _TABLE = [
     Option("degree", "--degree", 5, "polynomial degree of every kernel (default 5)",
            check=_checked_int("degree", 1, MAX_DEGREE)),
-    Option("form", "--form", "horner", "code form: " + ", ".join(FORM_CHOICES),
+    Option("form", "--form", "horner", "code form: " + ", ".join(FORMS) + ", or auto (the "
+           "fastest of horner and invariant per kernel structure, timed once per cache)",
            str, FORM_CHOICES),
     Option("dtype", "--dtype", "float32", "kernel precision: float32 or float64", str,
            DTYPE_CHOICES),

@@ -14,6 +14,8 @@ Takes a cache directory (default ``FLAREGEN_CACHE``, else ``$XDG_CACHE_HOME/flar
     recipes/<hash>.json      recipe -> module key (a lens's kernel set, to skip regenerating)
     refits/<key>.json        refitted coefficients (content-addressed data, see
                              :meth:`Cache.load_blob`), with ``<key>.sha256`` beside each
+    forms/<key>.json         the ``auto`` form's choice and timings per kernel structure
+                             (:mod:`.autoform`; blobs like refits)
     quarantine/              damaged entries, moved aside for inspection
     tmp/                     staging, a folder per process (cleared once it is gone)
 
@@ -53,8 +55,9 @@ _FORMAT = 2  # 2: manifests and object records carry a sha256
 _STALE_SECONDS = 24 * 3600
 _QUARANTINE_SECONDS = 7 * 24 * 3600
 _LOCK_TIMEOUT = 1800.0
-_SUBDIRS = ("objects", "sources", "modules", "locks", "logs", "recipes", "refits", "tmp")
-_BLOB_KINDS = ("refits",)
+_SUBDIRS = ("objects", "sources", "modules", "locks", "logs", "recipes", "refits", "forms",
+            "tmp")
+_BLOB_KINDS = ("refits", "forms")  # refits; the auto form's timings (autoform)
 _HINT = "set FLAREGEN_CACHE to choose another cache folder"
 
 _digest_lock = threading.Lock()
@@ -505,6 +508,7 @@ class Cache:
                   "objects": _count(self.root / "objects", "*.o"),
                   "recipes": _count(self.root / "recipes", "*.json"),
                   "refits": _count(self.root / "refits", "*.json"),
+                  "forms": _count(self.root / "forms", "*.json"),
                   "logs": _count(self.root / "logs", "*.log"),
                   "sources": _count(self.root / "sources", "*"),
                   "quarantine": _count(self.root / "quarantine", "*"),
@@ -522,7 +526,7 @@ class Cache:
         limit = time.time() - older_than if older_than is not None else float("inf")
         before = _tree_bytes(self.root)
         done = {"modules": 0, "objects": 0, "sources": 0, "recipes": 0, "refits": 0,
-                "logs": 0, "quarantine": 0, "busy": 0}
+                "forms": 0, "logs": 0, "quarantine": 0, "busy": 0}
         with self.writing("clean"):
             for folder in _old(self.root / "modules", "*", limit):
                 self._clean_key(folder.name, done, "modules",
@@ -535,7 +539,7 @@ class Cache:
                     self._clean_key(folder.name, done, "sources",
                                     lambda f=folder: shutil.rmtree(f, ignore_errors=True))
             for kind, pattern in (("recipes", "*.json"), ("refits", "*.json"),
-                                  ("logs", "*.log")):
+                                  ("forms", "*.json"), ("logs", "*.log")):
                 for path in _old(self.root / kind, pattern, limit):
                     path.unlink(missing_ok=True)
                     path.with_suffix(".sha256").unlink(missing_ok=True)

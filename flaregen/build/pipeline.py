@@ -68,18 +68,21 @@ class Pipeline:
 
     def kernels_ready(self, systems: dict, form: str, dtype: str) -> None:
         """Start compiling the units of ``systems`` ({kernel name: PolySystem}) whose
-        structure has not been seen yet."""
+        structure has not been seen yet (for ``auto``, the units of every candidate form)."""
         from ..codegen.emit import generate, unit_of
+        from .autoform import AUTO, candidate_forms
 
         for name, system in systems.items():
-            unit = unit_of(system, form, dtype)
-            with self._lock:
-                if unit in self._seen:
-                    continue
-                self._seen.add(unit)
-            text = generate({name: system}, form=form, dtype=dtype).text(f"{unit}.cpp")
-            self._submit(plan_build(((f"{unit}.cpp", text),), self.compiler, self.flags,
-                                    self.runtime).units[1])
+            units = (candidate_forms(system, dtype) if form == AUTO
+                     else {form: unit_of(system, form, dtype)})
+            for one, unit in units.items():
+                with self._lock:
+                    if unit in self._seen:
+                        continue
+                    self._seen.add(unit)
+                text = generate({name: system}, form=one, dtype=dtype).text(f"{unit}.cpp")
+                self._submit(plan_build(((f"{unit}.cpp", text),), self.compiler, self.flags,
+                                        self.runtime).units[1])
 
     def _submit(self, unit: Unit) -> None:
         if self.cache.object_ok(unit.key):

@@ -195,8 +195,13 @@ def _checked(name, system, form, dtype, input_bounds) -> PolySystem:
     for label, names in (("input", system.inputs), ("output", system.outputs)):
         for n in names:
             check_identifier(n, f"kernel {name!r}: {label} name")
+    if form == "auto":
+        raise OptionError(f"kernel {name!r}: form 'auto' is chosen by timing compiled kernels, "
+                          "so generate needs the forms it picked (flaregen.build.autoform."
+                          "choose_forms; compile, build and render take 'auto')")
     if form not in FORMS:
-        raise OptionError(f"unknown form {form!r}; accepted: {', '.join(FORMS)}")
+        raise OptionError(f"unknown form {form!r}; accepted: {', '.join(FORMS)} (and 'auto' "
+                          "where kernels are built)")
     for piece in getattr(system, "pieces", (system,)):
         check_representable(name, piece, dtype, input_bounds)
     return system

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 from ..build import build
+from ..build.autoform import resolve_forms
 from ..codegen import GeneratedSources, generate
 from ..errors import OptionError
 from ..kernels import lens_kernels
@@ -20,11 +21,12 @@ __all__ = ["register", "sources_for_lens"]
 
 def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
                      target_px: float = 0.1, piecewise: bool = False,
-                     progress: bool = False) -> GeneratedSources:
+                     progress: bool = False, cache=None) -> GeneratedSources:
     """Systems of a lens by the kernel options, generated (and written to ``out`` if given);
     with ``per_light`` (field angles in degrees) the per-light kernels of that light, with
     ``piecewise`` pieces over positions and directions (:mod:`flaregen.fitting.perlight`), both
-    fitted to ``target_px``."""
+    fitted to ``target_px``. Form ``auto`` is chosen per kernel through the build cache
+    ``cache`` (:mod:`flaregen.build.autoform`), and the choice is printed."""
     lens = kernel_lens(load_lens(lens_name), values["focus"])
     if per_light is not None or piecewise:
         systems = _fitted_systems(lens, values, per_light, target_px, progress)
@@ -32,7 +34,10 @@ def sources_for_lens(lens_name: str, values: dict, out=None, per_light=None,
         systems = lens_kernels(lens, degree=values["degree"], bounces=values["bounces"],
                                wavelengths=values["wavelengths"], layout=values["layout"],
                                prune=kernel_passes(values["prune"], values["refit"]))
-    return generate(systems, form=values["form"], dtype=values["dtype"], out=out)
+    forms, choice = resolve_forms(systems, values["form"], values["dtype"], cache_dir=cache)
+    if choice is not None:
+        print(choice.describe())
+    return generate(systems, form=forms, dtype=values["dtype"], out=out)
 
 
 def _fitted_systems(lens, values: dict, per_light, target_px: float, progress: bool) -> dict:
@@ -93,9 +98,20 @@ def _generate(args) -> int:
                                target_px=args.target_px, piecewise=args.piecewise,
                                progress=not args.quiet)
     terms = sum(sum(k.terms_per_output) for k in sources.kernels)
-    print(f"generated {len(sources.kernels)} {values['form']} {values['dtype']} kernels "
-          f"({terms} terms) in {len(sources.files)} files under {Path(args.out).resolve()}")
+    print(f"generated {len(sources.kernels)} {_forms(sources.kernels)} {values['dtype']} "
+          f"kernels ({terms} terms) in {len(sources.files)} files under "
+          f"{Path(args.out).resolve()}")
     return 0
+
+
+def _forms(kernels) -> str:
+    """The kernels' forms: ``horner``, or ``invariant 300 + horner 252`` when mixed."""
+    tally: dict[str, int] = {}
+    for k in kernels:
+        tally[k.form] = tally.get(k.form, 0) + 1
+    if len(tally) == 1:
+        return next(iter(tally))
+    return " + ".join(f"{form} {n}" for form, n in sorted(tally.items(), key=lambda t: -t[1]))
 
 
 def _sources_from_dir(folder: Path) -> GeneratedSources:
@@ -112,7 +128,8 @@ def _build(args) -> int:
     else:
         sources = sources_for_lens(args.lens, values_from_args(args, KERNEL_OPTIONS),
                                    per_light=args.per_light, target_px=args.target_px,
-                                   piecewise=args.piecewise, progress=not args.quiet)
+                                   piecewise=args.piecewise, progress=not args.quiet,
+                                   cache=args.cache)
     with Progress(len(sources.files) + 1, "build", enabled=not args.quiet) as bar:
         def report(done, total, label):
             bar.total = max(total, 1)
@@ -120,6 +137,7 @@ def _build(args) -> int:
         module = build(sources, cache_dir=args.cache, progress=report)
     how = "cache hit" if module.from_cache else f"compiled in {module.build_seconds:.1f} s"
     print(f"built {len(module.kernels)} kernels into {module.path} ({how}; key {module.key[:16]})")
+    print(f"forms: {_forms(module.kernels)}")
     return 0
 
 

@@ -9,7 +9,8 @@ from ..settings import add_options
 
 __all__ = ["register"]
 
-_KINDS = ("modules", "objects", "recipes", "logs", "sources", "quarantine", "refits", "tmp")
+_KINDS = ("modules", "objects", "recipes", "logs", "sources", "quarantine", "refits", "forms",
+          "tmp")
 
 
 def _size(n: int) -> str:
@@ -53,7 +54,8 @@ def _clean(args) -> int:
     older = None if args.older_than is None else args.older_than * 86400
     done = cache.clean(older)
     removed = ", ".join(f"{done[kind]} {kind}" for kind in ("modules", "objects", "recipes",
-                                                            "refits", "logs", "quarantine"))
+                                                            "refits", "forms", "logs",
+                                                            "quarantine"))
     busy = f"; kept {done['busy']} in use by a running build" if done["busy"] else ""
     print(f"removed {removed} from {cache.root}; freed {_size(done['bytes'])}{busy}")
     return 0

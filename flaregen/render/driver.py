@@ -214,6 +214,7 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
     light's direction: :mod:`flaregen.fitting.perlight`). An exact render gets a module without
     kernels: the exact tracer serves every job, so nothing is derived or compiled."""
     from ..build import build_recipe, no_kernels
+    from ..build.autoform import resolve_forms
 
     if settings.exact:
         return no_kernels()
@@ -256,8 +257,10 @@ def _module(lens: Lens, settings: RenderSettings, paths: list, jacobian: bool, p
                                    on_path=lambda s: pipe.kernels_ready(s, settings.form,
                                                                         settings.dtype),
                                    stage=pipe.stage)
+        forms, _ = resolve_forms(systems, settings.form, settings.dtype,
+                                 say=lambda text: pipe.stage("generate", text))
         pipe.stage("generate", f"{len(systems)} kernels")
-        return generate(systems, form=settings.form, dtype=settings.dtype)
+        return generate(systems, form=forms, dtype=settings.dtype)
 
     with StageProgress("build", len(paths), enabled=progress) as bar:
         return build_recipe(recipe, sources, stage=bar.stage, pipelined=True)
@@ -767,7 +770,8 @@ def assemble(passes: list[tuple], settings: RenderSettings, times: dict,
         "method": methods.pop() if len(methods) == 1 else "mixed",
         "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in paths),
         "wavelengths_nm": ",".join(f"{w:g}" for w in wls), "samples": settings.samples,
-        "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
+        "form": settings.form, "kernel_forms": _kernel_forms([q[0].module for q in passes]),
+        "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
         "dust": settings.dust, "version": __version__,
@@ -777,6 +781,16 @@ def assemble(passes: list[tuple], settings: RenderSettings, times: dict,
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
                         ghost_image=ghost_image)
+
+
+def _kernel_forms(modules) -> str:
+    """The forms the kernels of a render ran in, as ``form:count`` (``auto`` picks per
+    kernel); ``none`` without kernels."""
+    tally: dict[str, int] = {}
+    for module in modules:
+        for kernel in getattr(module, "kernels", ()):
+            tally[kernel.form] = tally.get(kernel.form, 0) + 1
+    return ",".join(f"{form}:{n}" for form, n in sorted(tally.items())) or "none"
 
 
 def _one_by_one(source, settings: RenderSettings, module) -> list:
