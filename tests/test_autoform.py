@@ -75,7 +75,7 @@ def test_bad_form_names_are_refused_clearly(doublet_kernels, capsys):
     assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "--form" in err and "'hornr'" in err and "auto" in err and "invariant" in err
-    with pytest.raises(OptionError, match="form must be one of .*auto"):
+    with pytest.raises(OptionError, match=r"form must be one of .*auto"):
         fg.render_scene("doublet", None, form="fastest", width=64)
     with pytest.raises(OptionError, match="'auto' is chosen by timing"):
         generate(doublet_kernels, form="auto")

@@ -12,6 +12,8 @@ per module:
   seconds (``flaregen bench --build``);
 - :mod:`.piecewise`: per path the cheapest kernel within a target, timed
   (``python -m flaregen.bench.piecewise``);
+- :mod:`.targets`: the bench ghost's kernels compiled for other CPUs, their instructions
+  and llvm-mca cycles per ray (``python -m flaregen.bench.targets``);
 - :mod:`.accuracy` and :mod:`.coating`: the tables of ``flaregen report``;
 - :mod:`.sequence`: a shot on a local Dask cluster against a loop
   (``flaregen bench-sequence``);
