@@ -29,7 +29,7 @@ __all__ = ["COLORSPACE_NAMES", "COMPRESSIONS", "KERNEL_OPTIONS", "LENS_HELP", "M
            "add_options", "check_values", "given_options", "kernel_passes",
            "values_from_args"]
 
-FORM_CHOICES = tuple(FORMS)
+FORM_CHOICES = (*FORMS, "auto")  # auto: measured per kernel structure (build.autoform)
 COMPRESSIONS = ("zip", "piz", "dwaa", "none")  # EXR compressions (render.images)
 COLORSPACE_NAMES = ("rec709", "acescg")         # output colour spaces (render.colorspace)
 DTYPE_CHOICES = tuple(CTYPES)
@@ -95,7 +95,8 @@ MAX_SIZE = 16384  # image width or height in pixels
 _TABLE = [
     Option("degree", "--degree", 5, "polynomial degree of every kernel (default 5)",
            check=ov.checked_int("degree", 1, MAX_DEGREE)),
-    Option("form", "--form", "horner", "code form: " + ", ".join(FORM_CHOICES),
+    Option("form", "--form", "horner", "code form: " + ", ".join(FORMS) + ", or auto (the "
+           "fastest of horner and invariant per kernel structure, timed once per cache)",
            str, FORM_CHOICES),
     Option("dtype", "--dtype", "float32", "kernel precision: float32 or float64", str,
            DTYPE_CHOICES),
@@ -250,7 +251,7 @@ _COMMAND_TABLE = [
            "adaptive pieces per path (a warning names paths that stay above --target-px)",
            None, dest="piecewise", of="piecewise"),
     Option("error_map", "--map", False, "show where each fit's error sits", None, dest="map"),
-    Option("forms", "--forms", list(FORM_CHOICES), "forms", ov.form_list),
+    Option("forms", "--forms", list(FORMS), "forms", ov.form_list),
     Option("ghost", "--ghost", None, "ghost to time, e.g. 2,0 (default: the brightest 2-bounce "
            "ghost)", ov.ghost_path),
     Option("no_sweep", "--no-sweep", False, "skip the pruning sweep", None),

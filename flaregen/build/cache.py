@@ -11,6 +11,8 @@ staging, blobs such as ``refits/``, quarantine, cleaning) with these entries of 
     modules/<key>/           a published module: its kernel library plus manifest.json
     logs/                    full compiler output of failed runs
     recipes/<hash>.json      recipe -> module key (a lens's kernel set, to skip regenerating)
+    forms/<key>.json         a blob: the ``auto`` form's choice and timings per kernel
+                             structure (:mod:`.autoform`)
 
 A module directory counts only with a valid manifest (written last, naming the key and the
 library's size and sha256) whose library matches it; an object counts only when its
@@ -29,6 +31,7 @@ import os
 import tempfile
 import warnings
 from pathlib import Path
+from typing import ClassVar
 
 from ..errors import CacheWarning
 from ..store import (
@@ -53,6 +56,7 @@ class Cache(Store):
 
     NAME = "build cache"
     SUBDIRS = ("objects", "sources", "modules", "locks", "logs", "recipes", "refits", "tmp")
+    BLOBS: ClassVar[dict[str, str]] = {**Store.BLOBS, "forms": ".json"}
 
     # --- paths -------------------------------------------------------------------------
 

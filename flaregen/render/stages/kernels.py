@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...build import build_recipe, no_kernels
+from ...build.autoform import resolve_forms
 from ...codegen import generate
 from ...fitting.perlight import fitted_recipe, fitted_route, per_light_kernels, piecewise_kernels
 from ...kernels import kernel_name, lens_kernels
@@ -97,8 +98,10 @@ def kernel_module(optics: Optics, emitters: Emitters, jacobian: bool, progress: 
                                    layout=settings.layout, primary=None in paths,
                                    ghosts=ghosts, jacobian=jacobian, incidence=incidence,
                                    on_path=ready, stage=pipe.stage)
+        forms, _ = resolve_forms(systems, settings.form, settings.dtype,
+                                 say=lambda text: pipe.stage("generate", text))
         pipe.stage("generate", f"{len(systems)} kernels")
-        return generate(systems, form=settings.form, dtype=settings.dtype)
+        return generate(systems, form=forms, dtype=settings.dtype)
 
     with StageProgress("build", len(paths), enabled=progress) as bar:
         return build_recipe(recipe, sources, stage=bar.stage, pipelined=True)

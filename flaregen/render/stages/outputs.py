@@ -61,7 +61,8 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
         "paths": ";".join("primary" if q is None else ",".join(map(str, q)) for q in paths),
         "wavelengths_nm": ",".join(f"{w:g}" for w in p.wavelengths),
         "samples": settings.samples,
-        "form": settings.form, "dtype": settings.dtype, "degree": settings.degree,
+        "form": settings.form, "kernel_forms": _kernel_forms(q.prepared.module for q in passes),
+        "dtype": settings.dtype, "degree": settings.degree,
         "layout": settings.layout, "blades": settings.blades, "seed": settings.seed,
         "passes": "+".join(settings.passes) or "none", "fresnel": settings.fresnel,
         "dust": settings.dust, "version": __version__,
@@ -84,3 +85,13 @@ def _merged_stats(parts: list[dict]) -> dict:
     evals = merged["ghost_evaluated"]
     merged["ghost_landing_share"] = merged["ghost_landed"] / evals if evals else 0.0
     return merged
+
+
+def _kernel_forms(modules) -> str:
+    """The forms the kernels of a render ran in, as ``form:count`` (``auto`` picks per
+    kernel); ``none`` without kernels."""
+    tally: dict[str, int] = {}
+    for module in modules:
+        for kernel in getattr(module, "kernels", ()):
+            tally[kernel.form] = tally.get(kernel.form, 0) + 1
+    return ",".join(f"{form}:{n}" for form, n in sorted(tally.items())) or "none"
