@@ -67,13 +67,30 @@ def test_asymmetry_and_other_systems_fall_back_to_horner(ghost3):
     assert lower(plain, "invariant").statements == lower(plain, "horner").statements
 
 
-def test_float64_needs_float64_symmetry(ghost3):
-    """The projection moves an output by less than its evaluation's rounding in the dtype:
-    a Taylor system's float64 coefficients are symmetric to float32's rounding, not always to
-    float64's."""
+def test_float64_groups_exactly_symmetric_coefficients_and_refuses_a_float64_flaw():
+    """A Taylor system of a rotationally symmetric lens is symmetric to float64's rounding
+    even at degree 7 (the projection's refinement finds it), so both dtypes group it; a
+    flaw of 1e-9 of one term's size, far below float32's rounding and far above float64's,
+    is grouped in float32 and refused in float64."""
     ghost7 = ghost_system(fg.load_lens("doublet"), (2, 0), 7)
     assert len(layout(ghost7, "float32").groups) == 2
-    assert layout(ghost7, "float64").groups == ()
+    assert len(layout(ghost7, "float64").groups) == 2
+    x_out = ghost7.coefficients[0].copy()
+    linear_in_y = [i for i, e in enumerate(ghost7.exponents[0])
+                   if tuple(e[:4]) == (0, 1, 0, 0) and not e[4:].any()]
+    if linear_in_y:  # x_out may not hold a y term: then add one
+        x_out[linear_in_y[0]] += 1e-9 * np.abs(x_out).max()
+        exponents = ghost7.exponents
+    else:
+        term = np.zeros((1, ghost7.n_inputs), dtype=np.int64)
+        term[0, 1] = 1
+        exponents = (np.vstack([ghost7.exponents[0], term]), *ghost7.exponents[1:])
+        x_out = np.append(x_out, 1e-9 * np.abs(x_out).max())
+    flawed = PolySystem(ghost7.inputs, ghost7.outputs, exponents,
+                        (x_out, *ghost7.coefficients[1:]), ghost7.input_offset,
+                        ghost7.input_scale, ghost7.info, ghost7.roles)
+    assert {g.outputs for g in layout(flawed, "float32").groups} == {(0, 1), (2, 3)}
+    assert {g.outputs for g in layout(flawed, "float64").groups} == {(2, 3)}
 
 
 def test_render_kernels_group_vectors_and_radii_and_keep_the_jacobian():

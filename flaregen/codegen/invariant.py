@@ -165,8 +165,13 @@ class _Projection:
 
     def solve(self, coefs: np.ndarray) -> tuple[np.ndarray, float]:
         """The basis coefficients of ``coefs`` and the relative weighted residual
-        sum |r| M / sum |c| M."""
+        sum |r| M / sum |c| M. Two steps of iterative refinement follow the pseudo-inverse:
+        the weighted expansion's condition number reaches 2e10 at degree 5 and 3e14 at
+        degree 7, where the plain solve leaves residuals of 1e-10 and 2e-7 that are its own
+        rounding (refined: below 1e-16; without them float64 kernels never qualified)."""
         solution = self.solver @ coefs
+        for _ in range(2):
+            solution = solution + self.solver @ (coefs - self.matrix @ solution)
         scale = np.sum(np.abs(coefs) * self.weights)
         residual = np.abs(self.matrix @ solution - coefs) @ self.weights
         return solution, (residual / scale if scale > 0 else 0.0)
