@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from urllib.parse import parse_qs
 
 from ..errors import OptionError
-from ..render.exposure import auto_exposure_ev
+from ..render.exposure import auto_exposure_ev, pixel_scale
 from ..render.images import encode_png, tone_map
 from ..render.scene import PointLight
 
@@ -29,7 +29,8 @@ FIELDS = ("tx", "ty", "fstop", "blades", "coating", "exposure")
 @dataclass(frozen=True)
 class FrameRequest:
     """One frame: the light's field angles (degrees), the lens settings (None: the
-    session's), and the exposure in EV (None: automatic)."""
+    session's), and the exposure in EV of the stored pixels, as ``flaregen render
+    --exposure`` (None: automatic)."""
 
     tx: float
     ty: float
@@ -110,9 +111,12 @@ class FrameMaker:
         light = PointLight(request.tx, request.ty, 1.0)
         with self._lock:
             result = self.session.render(light, **request.changes())
+        # EV of the stored pixels, as `flaregen render --exposure` means it (the EXR's pixels
+        # are the power times pixel_scale): the same number gives the same picture in both
+        shift = math.log2(pixel_scale(result.image, result.ghost_image))
         ev = (request.exposure if request.exposure is not None
-              else auto_exposure_ev(result.image, result.ghost_image))
-        png = encode_png(tone_map(result.image, 2.0 ** ev), PNG_LEVEL)
+              else auto_exposure_ev(result.image, result.ghost_image) - shift)
+        png = encode_png(tone_map(result.image, 2.0 ** (ev + shift)), PNG_LEVEL)
         s = result.stats
         return Frame(png, ev, 1e3 * s["wall_seconds"], 1e3 * s["native_seconds"],
                      1e3 * (time.perf_counter() - t0))
