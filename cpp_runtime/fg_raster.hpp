@@ -78,6 +78,12 @@ private:
     std::vector<double> cons_;           // constraint values, n_cons per vertex
     std::vector<int> pending_;
     detail::LatticeMap map_;
+    // the quadtree's cells and their vertices (corners, then the centre), kept from job to
+    // job so that their storage is not allocated per job
+    using Verts = std::array<int, 5>;
+    std::vector<detail::Cell> level_, next_, leaves_, kept_, split_;
+    std::vector<Verts> verts_, next_verts_, leaf_verts_, kept_verts_, split_verts_;
+    std::vector<char> checked_, kept_checked_;
     MonoTile tile_;                      // the job's accumulation
     int n_out_ = 0, n_cons_ = 0, levels_ = 0, n_iris_ = 0;
     double step_mm_ = 0.0, origin_x_ = 0.0, origin_y_ = 0.0;
@@ -92,6 +98,29 @@ private:
             pending_.push_back(v);
         }
         return v;
+    }
+    // A new vertex that no lookup by lattice point asks for: a cell's centre (lookups ask for
+    // points on cells' edges, and a cell's children take its centre from its vertices).
+    int fresh(int ix, int iy) {
+        lx_.push_back(ix);
+        ly_.push_back(iy);
+        pending_.push_back(int(lx_.size()) - 1);
+        return int(lx_.size()) - 1;
+    }
+    // The vertices of child q (x offset q & 1, y offset q >> 1) of cell c with vertices pv,
+    // created in the order corners then centre: the parent's corners and centre are reused,
+    // its edges' midpoints looked up (a neighbour may have made them).
+    Verts child_vertices(const detail::Cell& c, const Verts& pv, int q) {
+        const int h = size_of(c.level) / 2, bx = q & 1, by = q >> 1;
+        Verts out;
+        for (int k = 0; k < 4; ++k) {
+            const int gx = bx + (k & 1), gy = by + (k >> 1);  // on the parent's 3 x 3 points
+            if (gx != 1 && gy != 1) out[k] = pv[gx / 2 + 2 * (gy / 2)];
+            else if (gx == 1 && gy == 1) out[k] = pv[4];
+            else out[k] = vertex(c.ix + gx * h, c.iy + gy * h);
+        }
+        out[4] = fresh(c.ix + bx * h + h / 2, c.iy + by * h + h / 2);
+        return out;
     }
     void evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em);
     bool needs_split(const Context& cx, const detail::Cell& c, int v[5], bool* cull) const;
@@ -277,47 +306,57 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
         pk_.reset(job.n_inputs, job.n_outputs, p.packet);
 
     // coarse cells holding a kept fine cell
-    std::vector<detail::Cell> level;
+    std::vector<detail::Cell>& level = level_;
+    std::vector<Verts>& verts = verts_;
+    level.clear();
+    verts.clear();
     for (size_t r = 0; r < m.roots.size(); r += 2)
         level.push_back({0, m.roots[r] * unit, m.roots[r + 1] * unit});
     map_.clear(level.size() * 8 + 64);  // it grows as the quadtree refines
-    std::vector<detail::Cell> leaves;
-    std::vector<std::array<int, 5>> verts, leaf_verts;  // corners, then the centre
+    for (const auto& c : level) {
+        const int s = size_of(c.level), h = s / 2;
+        verts.push_back({vertex(c.ix, c.iy), vertex(c.ix + s, c.iy), vertex(c.ix, c.iy + s),
+                         vertex(c.ix + s, c.iy + s), fresh(c.ix + h, c.iy + h)});
+    }
+    std::vector<detail::Cell>& leaves = leaves_;
+    std::vector<Verts>& leaf_verts = leaf_verts_;
+    leaves.clear();
+    leaf_verts.clear();
     while (!level.empty() && !cx.cancelled()) {
-        verts.resize(level.size());
-        for (size_t i = 0; i < level.size(); ++i) {
-            const auto& c = level[i];
-            const int s = size_of(c.level), h = s / 2;
-            verts[i] = {vertex(c.ix, c.iy), vertex(c.ix + s, c.iy), vertex(c.ix, c.iy + s),
-                        vertex(c.ix + s, c.iy + s), vertex(c.ix + h, c.iy + h)};
-        }
         evaluate_pending(cx, st, j, em);
-        std::vector<detail::Cell> next;
+        next_.clear();
+        next_verts_.clear();
         for (size_t i = 0; i < level.size(); ++i) {
             const auto& c = level[i];
             bool cull = false;
             if (needs_split(cx, c, verts[i].data(), &cull)) {
                 const int h = size_of(c.level) / 2;
-                for (int q = 0; q < 4; ++q)
-                    next.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
+                for (int q = 0; q < 4; ++q) {
+                    next_.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
+                    next_verts_.push_back(child_vertices(c, verts[i], q));
+                }
             } else if (!cull) {
                 leaves.push_back(c);
                 leaf_verts.push_back(verts[i]);
             }
         }
-        level.swap(next);
+        level.swap(next_);
+        verts.swap(next_verts_);
     }
     // 2:1 balance: split a leaf whose neighbour across an edge is two or more levels finer
     // (that neighbour's grandchildren put vertices at the edge's quarter points; it made the
     // edge's midpoint too, so an edge without one is skipped). Splitting a cell of level L
     // adds vertices only at the quarter points of coarser cells, so a pass re-checks the
     // new cells and the leaves coarser than the finest cell split in the pass before.
-    std::vector<char> checked(leaves.size(), 0);
+    std::vector<char>& checked = checked_;
+    checked.assign(leaves.size(), 0);
     for (int limit = levels_ + 2; limit > 0 && !cx.cancelled();) {
         int finest = -1;
-        std::vector<detail::Cell> kept, split;
-        std::vector<std::array<int, 5>> kept_verts;
-        std::vector<char> kept_checked;
+        kept_.clear();
+        split_.clear();
+        kept_verts_.clear();
+        split_verts_.clear();
+        kept_checked_.clear();
         for (size_t i = 0; i < leaves.size(); ++i) {
             const auto& c = leaves[i];
             const int s = size_of(c.level);
@@ -336,34 +375,31 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
                             map_.find(pts[e][1][0], pts[e][1][1]) >= 0);
             }
             if (deep) {
-                split.push_back(c);
+                split_.push_back(c);
+                split_verts_.push_back(leaf_verts[i]);
                 finest = std::max(finest, c.level);
             } else {
-                kept.push_back(c);
-                kept_verts.push_back(leaf_verts[i]);
-                kept_checked.push_back(1);
+                kept_.push_back(c);
+                kept_verts_.push_back(leaf_verts[i]);
+                kept_checked_.push_back(1);
             }
         }
-        for (const auto& c : split) {
-            const int s = size_of(c.level), h = s / 2;
+        for (size_t i = 0; i < split_.size(); ++i) {
+            const auto& c = split_[i];
+            const int h = size_of(c.level) / 2;
             for (int q = 0; q < 4; ++q) {
-                const detail::Cell child{c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h};
-                const int ch = size_of(child.level) / 2;
-                kept_verts.push_back({vertex(child.ix, child.iy),
-                                      vertex(child.ix + 2 * ch, child.iy),
-                                      vertex(child.ix, child.iy + 2 * ch),
-                                      vertex(child.ix + 2 * ch, child.iy + 2 * ch),
-                                      vertex(child.ix + ch, child.iy + ch)});
-                kept.push_back(child);
-                kept_checked.push_back(0);
+                kept_verts_.push_back(child_vertices(c, split_verts_[i], q));
+                kept_.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
+                kept_checked_.push_back(0);
             }
         }
         if (!pending_.empty()) evaluate_pending(cx, st, j, em);
-        leaves.swap(kept);
-        leaf_verts.swap(kept_verts);
-        checked.swap(kept_checked);
-        limit = split.empty() ? 0 : finest;
+        leaves.swap(kept_);
+        leaf_verts.swap(kept_verts_);
+        checked.swap(kept_checked_);
+        limit = split_.empty() ? 0 : finest;
     }
+    if (cx.cancelled()) return;  // (vertices made for the next level are not evaluated)
     // the job's tile: the bounding box of its leaves' images
     double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
     for (const auto& lv : leaf_verts)
