@@ -26,6 +26,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 #include "fg_context.hpp"
@@ -69,7 +70,7 @@ private:
     // vertex store (per job and emitter)
     std::vector<int> lx_, ly_;           // lattice coordinates
     size_t evaluated_ = 0;               // vertices evaluated so far
-    std::vector<float> finite_;          // per ray of the packet: every output finite
+    std::vector<uint32_t> finite_;       // per ray of the packet: every output finite
     // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
     // angle-dependent reflectance)
     std::vector<double> fx_, fy_, rho_, cos_;
@@ -157,15 +158,21 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
         }
         cx.evaluate(st, *ev, pk_);
         st.counters[j].evaluated += pk_.size;
-        finite_.assign(size_t(pk_.size), 1.0f);
+        finite_.assign(size_t(pk_.size), 1u);
         for (int o = 0; o < n_out_; ++o) {  // output by output: contiguous, vectorised
+            // finite: the exponent bits are not all ones (an integer test, which vectorises
+            // where std::isfinite on floats did not)
             const float* __restrict col = pk_.out[o];
-            float* __restrict f = finite_.data();
-            for (long r = 0; r < pk_.size; ++r) f[r] *= float(std::isfinite(col[r]));
+            uint32_t* __restrict f = finite_.data();
+            for (long r = 0; r < pk_.size; ++r) {
+                uint32_t bits;
+                std::memcpy(&bits, col + r, sizeof bits);
+                f[r] &= uint32_t((bits & 0x7f800000u) != 0x7f800000u);
+            }
         }
         for (long r = 0; r < pk_.size; ++r) {
             const size_t v = s + r;
-            ok_[v] = finite_[r] != 0.0f;
+            ok_[v] = finite_[r] != 0u;
             fx_[v] = pk_.out[job.out_x][r] * inv + cxp;
             fy_[v] = -pk_.out[job.out_y][r] * inv + cyp;
             double cosine = 1.0;
