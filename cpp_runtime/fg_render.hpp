@@ -135,18 +135,29 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     out.threads = threads;
     const double t_sum = now_ns();
     const size_t pixels = size_t(plan.grid.width) * plan.grid.height * 3;
+    // each layer summed in double, thread by thread (splat image, then raster image), a
+    // chunk of pixels at a time: no image-sized double buffer
+    constexpr size_t chunk = 2048;  // pixels
+    std::vector<double> sum(3 * chunk);
     for (int l = 0; l < plan.n_layers; ++l) {
-        std::vector<double> sum(pixels, 0.0);
-        for (const auto& s : states) {
-            if (!s.layers[l].empty())
-                for (size_t i = 0; i < pixels; ++i) sum[i] += s.layers[l].data()[i];
-            if (!s.raster_layers[l].empty())
-                for (int c = 0; c < 3; ++c) {
-                    const float* plane = s.raster_layers[l].plane(c);
-                    for (size_t i = 0; i < pixels / 3; ++i) sum[3 * i + c] += plane[i];
+        std::vector<float> image(pixels);
+        for (size_t p0 = 0; p0 < pixels / 3; p0 += chunk) {
+            const size_t n = std::min(chunk, pixels / 3 - p0);
+            std::fill(sum.begin(), sum.end(), 0.0);
+            for (const auto& s : states) {
+                if (!s.layers[l].empty()) {
+                    const double* src = s.layers[l].data().data() + 3 * p0;
+                    for (size_t i = 0; i < 3 * n; ++i) sum[i] += src[i];
                 }
+                if (!s.raster_layers[l].empty())
+                    for (int c = 0; c < 3; ++c) {
+                        const float* plane = s.raster_layers[l].plane(c) + p0;
+                        for (size_t i = 0; i < n; ++i) sum[3 * i + c] += plane[i];
+                    }
+            }
+            std::copy(sum.begin(), sum.begin() + 3 * n, image.begin() + 3 * p0);
         }
-        out.layers.emplace_back(sum.begin(), sum.end());
+        out.layers.push_back(std::move(image));
     }
     out.accumulate_seconds += (now_ns() - t_sum) * 1e-9;
     out.counters.assign(plan.jobs.size(), {});
