@@ -117,7 +117,8 @@ def scene_kernels(optics: Optics, emitters: Emitters, progress: bool = False,
     jacobian = "raster" in methods
     if module is None:
         module = kernel_module(optics, emitters, jacobian, progress)
-    names, layer_of = layer_names(paths, fresnel_order(optics.lens, paths), settings.layers)
+    order = fresnel_order(optics.lens, paths) if settings.layers > 0 else []  # unused at 0
+    names, layer_of = layer_names(paths, order, settings.layers)
     if fitted_route(settings, emitters):  # paths no ray of the fit lands on have no kernel
         have = {k.name for k in module.kernels}
         kept = [i for i, p in enumerate(paths) if kernel_name(p, 0) in have]
