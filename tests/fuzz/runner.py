@@ -137,6 +137,19 @@ def plan(per_kind: int, kinds=None) -> list[tuple[str, int]]:
     return [(kind, i) for i in range(per_kind) for kind in (kinds or KINDS)]
 
 
+def _peak_resident_bytes() -> int:
+    """This process's peak resident memory since its exec: VmHWM on Linux. (ru_maxrss
+    would not do: Linux carries the parent's peak across exec, so a child of a pytest worker
+    that had grown past 1 GiB read as too large before it ran anything.)"""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def _child_main(seed: int, folder: Path, run_commands: bool, fd: int) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
     from .cases import BadOutput, make_case, numeric_options, run_case, seeds
@@ -161,7 +174,7 @@ def _child_main(seed: int, folder: Path, run_commands: bool, fd: int) -> None:
             outcome, detail = "wrong", f"{detail} -> {exc}"[:2000]
         except Exception as exc:  # what the harness is looking for
             outcome, detail = "traceback", f"{detail} -> {type(exc).__name__}: {exc}"[:2000]
-        if resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 > RESIDENT:
+        if _peak_resident_bytes() > RESIDENT:
             outcome, detail = "memory", f"{detail} -> resident memory above 1 GiB"
         out.write(json.dumps({"outcome": outcome, "detail": detail}) + "\n")
         if outcome == "memory":

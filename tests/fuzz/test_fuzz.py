@@ -6,10 +6,14 @@ with the cheap commands run to the end."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
+import numpy as np
 import pytest
 
 from .cases import KINDS, numeric_options
-from .runner import plan, run_fuzz
+from .runner import REPO, plan, run_fuzz
 
 SEED = 29
 
@@ -29,6 +33,19 @@ def test_every_numeric_option_is_fuzzed():
                      ("render", "--width"), ("bench-sequence", "--width"),
                      ("cache", "--older-than"), ("ghosts", "--wavelength")]:
         assert expected in flags, expected
+
+
+def test_a_child_reads_its_own_peak_memory_not_its_parents():
+    """The resident-memory check of a case: a child spawned by a large process (a pytest
+    worker that grew) starts small, and its reading grows with what it allocates."""
+    grown = np.ones(400 << 17)  # 400 MiB resident in this process
+    grown[::512] = 2.0
+    code = ("import numpy as np; from tests.fuzz.runner import _peak_resident_bytes as peak; "
+            "a = peak(); b = np.ones(200 << 17); b[::512] = 2; print(a >> 20, peak() >> 20)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                         text=True, timeout=60, check=True).stdout.split()
+    before, after = map(int, out)
+    assert before < 300 and after - before > 150, (before, after, grown.nbytes >> 20)
 
 
 def test_fuzz_fast_tier():
