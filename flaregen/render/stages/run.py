@@ -59,6 +59,8 @@ def native_stats(raw: dict, jobs: np.ndarray, paths: list) -> dict:
         "ghost_evaluated": ghost_evals, "ghost_landed": int(landed[ghost].sum()),
         "ghost_landing_share": float(landed[ghost].sum() / ghost_evals) if ghost_evals else 0.0,
         "per_job": [{"path": paths[int(j["path_id"])], "wavelength_nm": float(j["wavelength_nm"]),
-                     "evaluated": int(e), "landed": int(la), "prepass": int(p)}
-                    for j, e, la, p in zip(jobs, evaluated, landed, prepass, strict=True)],
+                     "evaluated": int(e), "landed": int(la), "prepass": int(p),
+                     "triangles": int(t), "pixels": int(px)}
+                    for j, e, la, p, t, px in zip(jobs, evaluated, landed, prepass,
+                                                  raw["triangles"], raw["pixels"], strict=True)],
     }
