@@ -47,7 +47,8 @@ struct RasterConfig {
     double max_cell_px = 64.0;      // refine cells whose sensor image is larger
     double max_bend_px = 0.25;      // refine where the centre (of the map or an edge) bends
     double max_density = 0.004;     // refine where the density leaves linear by this fraction
-    double edge_cell_px = 6.0;      // refine cells crossed by an edge down to this size
+    double edge_cell_px = 6.0;      // refine cells crossed by a bent edge down to this size
+    double outside_cell_px = 24.0;  // drop cells outside at every sample from this size down
     double splat_area_px = 1.0;     // triangles smaller than this are splatted at the centroid
     double splat_cell_px = 0.75;    // cells of splatted triangles are split down to this size
 };

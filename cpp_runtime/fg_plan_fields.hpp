@@ -146,6 +146,11 @@ void check_plan_fields(const Plan& p, long long kernels) {
             detail::refuse("raster.edge_cell_px", "finite and > 0", detail::value_text(v));
     }
     {
+        const double v = p.raster.outside_cell_px;
+        if (!(std::isfinite(v) && v > 0.0))
+            detail::refuse("raster.outside_cell_px", "finite and > 0", detail::value_text(v));
+    }
+    {
         const double v = p.raster.splat_area_px;
         if (!(std::isfinite(v) && v >= 0.0))
             detail::refuse("raster.splat_area_px", "finite and >= 0", detail::value_text(v));

@@ -237,12 +237,13 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
         }
     }
     const int n_in = inside[0] + inside[1] + inside[2] + inside[3] + inside[4];
-    if (excluded || (n_in == 0 && (deepest || extent <= rc.edge_cell_px))) {
+    if (excluded || (n_in == 0 && (deepest || extent <= rc.outside_cell_px))) {
         *cull = true;
         return false;
     }
-    // a bent edge, or a corner where different constraints cut the cell, is refined
-    const bool crossing = bent_edge || (n_in == 0) || (n_in < 5 && extent > 4 * rc.edge_cell_px);
+    // a bent edge, or a cell that different constraints cut at all its samples, is refined
+    // (a straight edge is not: the triangles interpolate its distance per pixel)
+    const bool crossing = bent_edge || n_in == 0;
     if (deepest) return false;
     if (extent > rc.max_cell_px) return true;
     // a cell whose triangles would be splatted (image area under splat_area_px) is split until

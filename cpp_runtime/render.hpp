@@ -84,7 +84,8 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
                  scalar<bool>(c, "restrict_pupil"), scalar<int>(c, "scan")};
     p.raster = {scalar<int>(c, "max_depth"), scalar<double>(c, "max_cell_px"),
                 scalar<double>(c, "max_bend_px"), scalar<double>(c, "max_density"),
-                scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px"),
+                scalar<double>(c, "edge_cell_px"), scalar<double>(c, "outside_cell_px"),
+                scalar<double>(c, "splat_area_px"),
                 scalar<double>(c, "splat_cell_px")};
     p.lambert = scalar<bool>(c, "lambert");
     p.seed = scalar<uint64_t>(c, "seed");

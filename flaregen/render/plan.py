@@ -88,13 +88,18 @@ class RasterSpec:
     across it and down to ``edge_cell_px``; the bend bounds the edge's error, so 6 px cells
     (and 64 px cells where nothing bends) draw the default scene as 3 px (32 px) cells did
     (ghosts: cosine 0.999996, energy +2e-5 at 960 px; both equally close to a render with
-    1 px edge cells) with 0.40 of the triangles."""
+    1 px edge cells) with 0.40 of the triangles. A straight edge does not refine its cell
+    (the triangles anti-alias it per pixel), and a cell outside at all its samples, yet
+    excluded by no single constraint, is dropped once its image spans ``outside_cell_px``:
+    at 960 px that draws the default scene's ghosts with 0.37 of the triangles (L1 change
+    2.2e-4, against 3.0e-3 between 6 px and 1 px edge cells)."""
 
     max_depth: int = 6
     max_cell_px: float = 64.0
     max_bend_px: float = 0.25
     max_density: float = 0.004
     edge_cell_px: float = 6.0
+    outside_cell_px: float = 24.0
     splat_area_px: float = 1.0
     splat_cell_px: float = 0.75
 

@@ -183,6 +183,7 @@ CONFIG = (
     Column("raster.max_bend_px", "f8", POSITIVE),
     Column("raster.max_density", "f8", POSITIVE),
     Column("raster.edge_cell_px", "f8", POSITIVE),
+    Column("raster.outside_cell_px", "f8", POSITIVE),
     Column("raster.splat_area_px", "f8", NON_NEGATIVE),
     Column("raster.splat_cell_px", "f8", POSITIVE),
     Column("seed", "u8", _int(0, 2**63 - 1)),
