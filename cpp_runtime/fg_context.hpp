@@ -41,6 +41,7 @@ struct ThreadState {
     std::vector<JobCounters> counters;  // per job
     double kernel_ns = 0.0, raster_ns = 0.0, accum_ns = 0.0;  // time in kernels, triangles,
     double prepass_ns = 0.0, tree_ns = 0.0;  // accumulation, pre-pass and quadtree (no kernel)
+    double busy_ns = 0.0;                     // in units of work, all parts
 };
 
 struct Context {

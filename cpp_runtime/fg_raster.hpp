@@ -1,7 +1,9 @@
 // The raster method: noise-free ghosts by rasterising a kernel-mapped pupil grid. Plain C++.
 //
-// Per (job, emitter), the pupil region the pre-pass kept is covered by its coarse cells,
-// which a quadtree refines where a cell's sensor image is large, bent (its centre leaves the
+// Per (path, emitter), the pupil region the pre-pass kept is covered by its coarse cells,
+// which one quadtree, shared by the path's wavelengths, refines where a cell's sensor image
+// at one of the deciding wavelengths (the path's probe jobs: first, middle and last; every
+// image moves smoothly with the wavelength) is large, bent (its centre leaves the
 // corners' mean by more than a fraction of a pixel), where the irradiance is not linear
 // across it, or where an edge crosses it (a blade of the iris at some stop crossing, a
 // vignetting rim, the domain disc, a fold of the map, a ray that fails). Each cell's
@@ -9,8 +11,9 @@
 // leaf is cut into a fan of triangles from its centre through its corners and the midpoints
 // its finer neighbours created, so the triangulation has no cracks.
 //
-// Each leaf's triangles are rasterised into the job's mono tile (fg_triangle.hpp), which is
-// folded into the thread's layer image through the job's colour weights.
+// The tree's vertices are evaluated at every wavelength; each wavelength's triangles are then
+// rasterised into its job's mono tile (fg_triangle.hpp), which is folded into the thread's
+// layer image through the job's colour weights.
 #pragma once
 
 #include <algorithm>
@@ -18,6 +21,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <memory>
+#include <stdexcept>
 #include <vector>
 
 #include "fg_context.hpp"
@@ -38,32 +43,41 @@ inline double len(double x, double y) { return std::sqrt(x * x + y * y); }
 
 using detail::len;
 
+// One wavelength's (job's) vertex attributes, evaluated in vertex order.
+struct WaveVertices {
+    int job = -1;
+    double weight = 0.0;   // the emitter's power at the job's wavelength
+    bool decides = false;  // its cells' criteria shape the shared quadtree
+    size_t evaluated = 0;  // vertices evaluated so far
+    std::unique_ptr<Evaluator> ev;
+    // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
+    // angle-dependent reflectance), finite outputs, constraint values (n_cons per vertex),
+    // with an iris texture n_iris (x, y) per vertex
+    std::vector<double> fx, fy, rho, cos, cons, iris;
+    std::vector<char> ok;
+};
+
 class Rasteriser {
 public:
-    // Rasterise job j for emitter e into the thread's layer image.
-    void run(Context& cx, ThreadState& st, int j, size_t e);
+    // Rasterise the jobs `jobs` of one path (its wavelengths) for emitter e, each into the
+    // thread's image of its layer.
+    void run(Context& cx, ThreadState& st, const std::vector<int>& jobs, size_t e);
 
 private:
-    // vertex store (per job and emitter)
-    std::vector<int> lx_, ly_;           // lattice coordinates
-    size_t evaluated_ = 0;               // vertices evaluated so far
+    std::vector<int> lx_, ly_;           // the shared vertices' lattice coordinates
     std::vector<uint32_t> finite_;       // per ray of the packet: every output finite
-    // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
-    // angle-dependent reflectance)
-    std::vector<double> fx_, fy_, rho_, cos_;
-    std::vector<double> iris_;           // with an iris texture: n_iris (x, y) per vertex
-    std::vector<char> ok_;               // finite outputs
-    std::vector<double> cons_;           // constraint values, n_cons per vertex
+    std::vector<WaveVertices> waves_;
     std::vector<int> pending_;
     detail::LatticeMap map_;
-    // the quadtree's cells and their vertices (corners, then the centre), kept from job to
-    // job so that their storage is not allocated per job
+    // the quadtree's cells and their vertices (corners, then the centre), kept from run to
+    // run so that their storage is not allocated per run
     using Verts = std::array<int, 5>;
     std::vector<detail::Cell> level_, next_, leaves_, kept_, split_;
     std::vector<Verts> verts_, next_verts_, leaf_verts_, kept_verts_, split_verts_;
     std::vector<char> checked_, kept_checked_;
+    std::vector<std::array<int, 3>> triangles_;  // the leaves' fans
     MonoTile tile_;                      // the job's accumulation
-    int n_out_ = 0, n_cons_ = 0, levels_ = 0, n_iris_ = 0;
+    int n_cons_ = 0, levels_ = 0, n_iris_ = 0;
     double step_mm_ = 0.0, origin_x_ = 0.0, origin_y_ = 0.0;
     Packet pk_;
 
@@ -100,25 +114,36 @@ private:
         out[4] = fresh(c.ix + bx * h + h / 2, c.iy + by * h + h / 2);
         return out;
     }
-    void evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em);
-    bool needs_split(const Context& cx, const detail::Cell& c, int v[5], bool* cull) const;
+    void evaluate(Context& cx, ThreadState& st, WaveVertices& w, const Emitter& em);
+    void evaluate_pending(Context& cx, ThreadState& st, const Emitter& em);
+    bool needs_split(const Context& cx, const WaveVertices& w, const detail::Cell& c,
+                     const int v[5], bool* cull) const;
+    bool split(const Context& cx, const detail::Cell& c, const int v[5], bool* cull) const;
+    void build_tree(Context& cx, ThreadState& st, const Mask& m, const Emitter& em);
+    void make_triangles();
+    void rasterise(Context& cx, ThreadState& st, WaveVertices& w);
     int size_of(int level) const { return 1 << (levels_ + 1 - level); }
 };
 
-inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, const Emitter& em) {
+// Evaluate wave w at the vertices it has not seen.
+inline void Rasteriser::evaluate(Context& cx, ThreadState& st, WaveVertices& w,
+                                 const Emitter& em) {
     const Plan& p = cx.plan;
-    const Job& job = p.jobs[j];
-    auto ev = cx.make_evaluator(job);
-    const size_t base = evaluated_;
+    const Job& job = p.jobs[w.job];
+    const size_t base = w.evaluated;
     const size_t total = lx_.size();
-    evaluated_ = total;
-    fx_.resize(total);
-    fy_.resize(total);
-    rho_.resize(total);
-    cos_.resize(total);
-    ok_.resize(total);
-    cons_.resize(total * n_cons_);
-    iris_.resize(total * 2 * n_iris_);
+    if (base >= total) return;
+    w.evaluated = total;
+    w.fx.resize(total);
+    w.fy.resize(total);
+    w.rho.resize(total);
+    w.cos.resize(total);
+    w.ok.resize(total);
+    w.cons.resize(total * n_cons_);
+    w.iris.resize(total * 2 * n_iris_);
+    if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
+        int(pk_.out.size()) != job.n_outputs)
+        pk_.reset(job.n_inputs, job.n_outputs, p.packet);
     const double inv = 1.0 / p.grid.pixel_mm, px2 = p.grid.pixel_mm * p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
     for (size_t s = base; s < total; s += size_t(pk_.capacity)) {
@@ -130,10 +155,10 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
             pk_.in[3][r] = float(em.dy);
             if (job.n_inputs > 4) pk_.in[4][r] = float(job.wavelength_nm);
         }
-        cx.evaluate(st, *ev, pk_);
-        st.counters[j].evaluated += pk_.size;
+        cx.evaluate(st, *w.ev, pk_);
+        st.counters[w.job].evaluated += pk_.size;
         finite_.assign(size_t(pk_.size), 1u);
-        for (int o = 0; o < n_out_; ++o) {  // output by output: contiguous, vectorised
+        for (int o = 0; o < job.n_outputs; ++o) {  // output by output: contiguous, vectorised
             // finite: the exponent bits are not all ones (an integer test, which vectorises
             // where std::isfinite on floats did not)
             const float* __restrict col = pk_.out[o];
@@ -146,36 +171,44 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, int j, co
         }
         for (long r = 0; r < pk_.size; ++r) {
             const size_t v = s + r;
-            ok_[v] = finite_[r] != 0u;
-            fx_[v] = pk_.out[job.out_x][r] * inv + cxp;
-            fy_[v] = -pk_.out[job.out_y][r] * inv + cyp;
+            w.ok[v] = finite_[r] != 0u;
+            w.fx[v] = pk_.out[job.out_x][r] * inv + cxp;
+            w.fy[v] = -pk_.out[job.out_y][r] * inv + cyp;
             double cosine = 1.0;
             if (p.lambert) {
                 const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
                 cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
             }
             cosine *= cx.reflectance.at(job, pk_.out.data(), r);
-            cos_[v] = cosine;
-            rho_[v] = 1.0;
+            w.cos[v] = cosine;
+            w.rho[v] = 1.0;
             if (job.jac >= 0) {
                 const double det = double(pk_.out[job.jac][r]) * pk_.out[job.jac + 3][r] -
                                    double(pk_.out[job.jac + 1][r]) * pk_.out[job.jac + 2][r];
-                rho_[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
-                ok_[v] &= std::isfinite(det);
+                w.rho[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
+                w.ok[v] &= std::isfinite(det);
             }
-            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &cons_[v * n_cons_]);
+            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &w.cons[v * n_cons_]);
             if (n_iris_ > 0)
                 cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
-                                        &iris_[v * 2 * n_iris_]);
+                                        &w.iris[v * 2 * n_iris_]);
         }
     }
+}
+
+// Evaluate the deciding wavelengths at the vertices made since the last call.
+inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, const Emitter& em) {
+    for (auto& w : waves_)
+        if (w.decides) evaluate(cx, st, w, em);
     pending_.clear();
 }
 
 // Whether cell c (vertices: 4 corners, then the centre) is refined; *cull when it cannot
 // contribute (outside some constraint everywhere, or off the image).
-inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, int v[5],
-                                    bool* cull) const {
+inline bool Rasteriser::needs_split(const Context& cx, const WaveVertices& w,
+                                    const detail::Cell& c, const int v[5], bool* cull) const {
+    const std::vector<double>&fx_ = w.fx, &fy_ = w.fy, &rho_ = w.rho, &cons_ = w.cons;
+    const std::vector<char>& ok_ = w.ok;
     const RasterConfig& rc = cx.plan.raster;
     *cull = false;
     const bool deepest = c.level >= levels_;
@@ -261,32 +294,79 @@ inline bool Rasteriser::needs_split(const Context& cx, const detail::Cell& c, in
     return false;
 }
 
-inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
+// Whether cell c is refined for the shared tree: when one deciding wavelength refines it;
+// *cull when every deciding wavelength culls it.
+inline bool Rasteriser::split(const Context& cx, const detail::Cell& c, const int v[5],
+                              bool* cull) const {
+    bool all_cull = true;
+    for (const auto& w : waves_) {
+        if (!w.decides) continue;
+        bool one = false;
+        if (needs_split(cx, w, c, v, &one)) {
+            *cull = false;
+            return true;
+        }
+        all_cull &= one;
+    }
+    *cull = all_cull;
+    return false;
+}
+
+inline void Rasteriser::run(Context& cx, ThreadState& st, const std::vector<int>& jobs,
+                            size_t e) {
     const double t_run = now_ns(), kernel_before = st.kernel_ns;
     const Plan& p = cx.plan;
-    const Job& job = p.jobs[j];
     const Emitter& em = p.emitters[e];
-    const double weight = cx.emitter_weight(job, e);
-    if (!(weight > 0.0)) return;
-    const Mask& m = cx.mask(job.path_id, em.group);
+    waves_.resize(jobs.size());
+    size_t n = 0;
+    bool any_probe = false;
+    for (int j : jobs) {
+        const double weight = cx.emitter_weight(p.jobs[j], e);
+        if (!(weight > 0.0)) continue;
+        WaveVertices& w = waves_[n++];
+        w.job = j;
+        w.weight = weight;
+        w.decides = p.jobs[j].probe;
+        any_probe |= w.decides;
+        w.evaluated = 0;
+        w.ev = cx.make_evaluator(p.jobs[j]);
+    }
+    waves_.resize(n);
+    if (n == 0) return;
+    for (auto& w : waves_) w.decides |= !any_probe;  // without probes, every wavelength decides
+    const Job& first = p.jobs[waves_[0].job];
+    const Mask& m = cx.mask(first.path_id, em.group);
     if (m.count() == 0) return;
-    const int fine = p.prepass.fine;
+    n_cons_ = cx.aperture.count(first);
+    for (const auto& w : waves_)
+        if (cx.aperture.count(p.jobs[w.job]) != n_cons_ || p.jobs[w.job].path_id != first.path_id)
+            throw std::logic_error("raster: the jobs of one run must be one path's wavelengths");
+    n_iris_ = cx.aperture.textured() ? (p.iris.has_stop ? first.n_stops : 1) : 0;
+    build_tree(cx, st, m, em);
+    if (cx.cancelled()) return;  // (vertices made for the next level are not evaluated)
+    make_triangles();
+    st.tree_ns += now_ns() - t_run - (st.kernel_ns - kernel_before);
+    for (auto& w : waves_) {
+        if (cx.cancelled()) return;
+        const double t0 = now_ns(), k0 = st.kernel_ns;
+        evaluate(cx, st, w, em);  // the wavelengths that did not decide: every vertex
+        st.tree_ns += now_ns() - t0 - (st.kernel_ns - k0);
+        rasterise(cx, st, w);
+    }
+}
+
+// The shared quadtree over the mask's coarse cells (leaves_, leaf_verts_), balanced 2:1.
+inline void Rasteriser::build_tree(Context& cx, ThreadState& st, const Mask& m,
+                                   const Emitter& em) {
+    const Plan& p = cx.plan;
     levels_ = p.raster.max_depth;
     const int unit = 1 << (levels_ + 1);  // lattice steps per coarse cell
-    step_mm_ = m.cell * fine / double(unit);
+    step_mm_ = m.cell * p.prepass.fine / double(unit);
     origin_x_ = m.x0;
     origin_y_ = m.y0;
-    n_out_ = job.n_outputs;
-    n_cons_ = cx.aperture.count(job);
-    n_iris_ = cx.aperture.textured() ? (p.iris.has_stop ? job.n_stops : 1) : 0;
     lx_.clear();
     ly_.clear();
-    evaluated_ = 0;
     pending_.clear();
-    if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
-        int(pk_.out.size()) != job.n_outputs)
-        pk_.reset(job.n_inputs, job.n_outputs, p.packet);
-
     // coarse cells holding a kept fine cell
     std::vector<detail::Cell>& level = level_;
     std::vector<Verts>& verts = verts_;
@@ -305,13 +385,13 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
     leaves.clear();
     leaf_verts.clear();
     while (!level.empty() && !cx.cancelled()) {
-        evaluate_pending(cx, st, j, em);
+        evaluate_pending(cx, st, em);
         next_.clear();
         next_verts_.clear();
         for (size_t i = 0; i < level.size(); ++i) {
             const auto& c = level[i];
             bool cull = false;
-            if (needs_split(cx, c, verts[i].data(), &cull)) {
+            if (split(cx, c, verts[i].data(), &cull)) {
                 const int h = size_of(c.level) / 2;
                 for (int q = 0; q < 4; ++q) {
                     next_.push_back({c.level + 1, c.ix + (q & 1) * h, c.iy + (q >> 1) * h});
@@ -375,35 +455,21 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
                 kept_checked_.push_back(0);
             }
         }
-        if (!pending_.empty()) evaluate_pending(cx, st, j, em);
+        if (!pending_.empty()) evaluate_pending(cx, st, em);
         leaves.swap(kept_);
         leaf_verts.swap(kept_verts_);
         checked.swap(kept_checked_);
         limit = split_.empty() ? 0 : finest;
     }
-    if (cx.cancelled()) return;  // (vertices made for the next level are not evaluated)
-    // the job's tile: the bounding box of its leaves' images
-    double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
-    for (const auto& lv : leaf_verts)
-        for (int v : lv)
-            if (ok_[v]) {
-                lo_x = std::min(lo_x, fx_[v]);
-                hi_x = std::max(hi_x, fx_[v]);
-                lo_y = std::min(lo_y, fy_[v]);
-                hi_y = std::max(hi_y, fy_[v]);
-            }
-    st.tree_ns += now_ns() - t_run - (st.kernel_ns - kernel_before);
-    if (!tile_.reset(lo_x, hi_x, lo_y, hi_y, p.grid.width, p.grid.height)) return;
-    // fans of triangles from each leaf's centre
-    const double t0 = now_ns();
-    const JobVertices view{lx_.data(),  ly_.data(), step_mm_,     fx_.data(),   fy_.data(),
-                           rho_.data(), cos_.data(), ok_.data(),  cons_.data(), n_cons_,
-                           iris_.data(), n_iris_};
-    TriangleRaster triangle(cx, view, weight, job.jac >= 0, tile_, st.counters[j]);
-    for (size_t i = 0; i < leaves.size(); ++i) {
-        if (cx.cancelled()) break;
-        const auto& c = leaves[i];
-        const auto& lv = leaf_verts[i];
+}
+
+// The leaves' fans of triangles from their centres, through their corners and the midpoints
+// their finer neighbours made.
+inline void Rasteriser::make_triangles() {
+    triangles_.clear();
+    for (size_t i = 0; i < leaves_.size(); ++i) {
+        const auto& c = leaves_[i];
+        const auto& lv = leaf_verts_[i];
         const int s = size_of(c.level), h = s / 2;
         const int centre = lv[4];
         const int mid_pts[4][2] = {{c.ix + h, c.iy}, {c.ix + s, c.iy + h},
@@ -416,11 +482,38 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, int j, size_t e) {
             if (vtx >= 0) ring[n++] = vtx;
         }
         if (n == 4) {  // no finer neighbour: two triangles (the centre lies on their plane)
-            triangle(ring[0], ring[1], ring[2]);
-            triangle(ring[0], ring[2], ring[3]);
+            triangles_.push_back({ring[0], ring[1], ring[2]});
+            triangles_.push_back({ring[0], ring[2], ring[3]});
             continue;
         }
-        for (int k = 0; k < n; ++k) triangle(centre, ring[k], ring[(k + 1) % n]);
+        for (int k = 0; k < n; ++k) triangles_.push_back({centre, ring[k], ring[(k + 1) % n]});
+    }
+}
+
+// Wave w's triangles into its tile (the bounding box of its leaves' images), folded into the
+// thread's image of its job's layer.
+inline void Rasteriser::rasterise(Context& cx, ThreadState& st, WaveVertices& w) {
+    const Plan& p = cx.plan;
+    const Job& job = p.jobs[w.job];
+    double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
+    for (const auto& lv : leaf_verts_)
+        for (int v : lv)
+            if (w.ok[v]) {
+                lo_x = std::min(lo_x, w.fx[v]);
+                hi_x = std::max(hi_x, w.fx[v]);
+                lo_y = std::min(lo_y, w.fy[v]);
+                hi_y = std::max(hi_y, w.fy[v]);
+            }
+    if (!tile_.reset(lo_x, hi_x, lo_y, hi_y, p.grid.width, p.grid.height)) return;
+    const double t0 = now_ns();
+    const JobVertices view{lx_.data(),   ly_.data(),  step_mm_,   w.fx.data(),
+                           w.fy.data(),  w.rho.data(), w.cos.data(), w.ok.data(),
+                           w.cons.data(), n_cons_,     w.iris.data(), n_iris_};
+    TriangleRaster triangle(cx, view, w.weight, job.jac >= 0, tile_, st.counters[w.job]);
+    for (size_t i = 0; i < triangles_.size(); ++i) {
+        if ((i & 1023) == 0 && cx.cancelled()) break;
+        const auto& t = triangles_[i];
+        triangle(t[0], t[1], t[2]);
     }
     const double t1 = now_ns();
     st.raster_ns += t1 - t0;

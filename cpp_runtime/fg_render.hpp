@@ -1,15 +1,17 @@
 // The renderer core: a checked Plan in, layer images and statistics out. Plain C++17, so it
 // builds and is tested without Python (tests/cpp/); the bindings add the Python face.
 //
-// Two phases, each split into units that threads take statically (unit u goes to thread
-// u % T; thread images are summed in a fixed order), so a render is deterministic for a seed
-// and a thread count: (1) the pupil pre-pass per (path, emitter group) (fg_prepass.hpp);
-// (2) per job: the splat method's sample units (fg_splat.hpp) or the raster method's
-// (job, emitter) units (fg_raster.hpp), as each job says. The calling thread waits and calls `poll` every
-// 50 ms with the units done; `poll` returning false cancels the render (workers stop within
-// a unit's work, and `render` throws Cancelled).
+// Two phases, each split into units that threads take statically (a unit's thread follows
+// from the plan alone, see assign_units; thread images are summed in a fixed order), so a
+// render is deterministic for a seed and a thread count: (1) the pupil pre-pass per (path,
+// emitter group) (fg_prepass.hpp); (2) per job the splat method's sample units
+// (fg_splat.hpp), or per path the raster method's (path, emitter) units (fg_raster.hpp: one
+// quadtree for the path's wavelengths), as each job says. The calling thread waits and
+// calls `poll` every 50 ms with the units done; `poll` returning false cancels the render
+// (workers stop within a unit's work, and `render` throws Cancelled).
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <condition_variable>
 #include <exception>
@@ -37,10 +39,35 @@ struct RenderOutput {
     std::vector<long> kept_cells;            // per (path, group)
     double kernel_seconds = 0.0, raster_seconds = 0.0, accumulate_seconds = 0.0;
     double prepass_seconds = 0.0, tree_seconds = 0.0;  // thread-seconds, kernels excluded
+    double busy_seconds = 0.0, busiest_seconds = 0.0;  // in units: all threads, the busiest
     int threads = 1;
 };
 
 using PollFn = std::function<bool(long done, long total)>;
+
+namespace detail {
+
+// Threads for units: the first n_round units (many small ones) round-robin, the rest (one
+// path's raster each, few and uneven) longest first to the least loaded thread by their
+// `cost`, ties to the lower index: deterministic for a plan and a thread count.
+template <typename Unit>
+std::vector<int> assign_units(const std::vector<Unit>& units, size_t n_round, int threads) {
+    std::vector<int> owner(units.size());
+    for (size_t u = 0; u < n_round; ++u) owner[u] = int(u % threads);
+    std::vector<size_t> order;
+    for (size_t u = n_round; u < units.size(); ++u) order.push_back(u);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](size_t a, size_t b) { return units[a].cost > units[b].cost; });
+    std::vector<double> load(threads, 0.0);
+    for (size_t u : order) {
+        const int t = int(std::min_element(load.begin(), load.end()) - load.begin());
+        owner[u] = t;
+        load[t] += units[u].cost;
+    }
+    return owner;
+}
+
+}  // namespace detail
 
 inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& shapes,
                            EvaluatorFactory make, const PollFn& poll) {
@@ -60,7 +87,8 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     std::atomic<long> done{0}, total{n_pre};
     std::exception_ptr error;
     std::mutex error_lock;
-    auto run_phase = [&](long count, auto&& work) {
+    // unit u runs on thread owner[u] (without owners: u % threads), in the order of u
+    auto run_phase = [&](long count, const std::vector<int>* owner, auto&& work) {
         std::vector<std::thread> pool;
         int running = threads;
         std::mutex lock;
@@ -68,8 +96,11 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         for (int t = 0; t < threads; ++t)
             pool.emplace_back([&, t]() {
                 try {
-                    for (long u = t; u < count && !cancel; u += threads) {
+                    for (long u = 0; u < count && !cancel; ++u) {
+                        if ((owner ? (*owner)[u] : int(u % threads)) != t) continue;
+                        const double t0 = now_ns();
                         work(states[t], u);
+                        states[t].busy_ns += now_ns() - t0;
                         ++done;
                     }
                 } catch (...) {
@@ -90,39 +121,49 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         hold.unlock();
         for (auto& th : pool) th.join();
     };
-    run_phase(n_pre, [&](ThreadState& st, long u) {
+    run_phase(n_pre, nullptr, [&](ThreadState& st, long u) {
         const double t0 = now_ns(), k0 = st.kernel_ns;
         prepass(cx, st, int(u / groups), int(u % groups));
         st.prepass_ns += now_ns() - t0 - (st.kernel_ns - k0);
     });
     struct Unit {
-        int job, group;
-        long c0, c1;  // splat: cell range (c0 < 0: sparse); raster: c0 = emitter
+        int job, group;  // raster: job = path
+        long c0, c1;     // splat: cell range (c0 < 0: sparse); raster: c0 = emitter
+        double cost;     // an estimate, for the raster units' assignment
     };
     std::vector<Unit> units;
+    std::vector<std::vector<int>> raster_jobs(plan.n_paths);  // per path, in job order
     if (!cancel && !error) {
         for (size_t j = 0; j < plan.jobs.size(); ++j) {
             const int path = plan.jobs[j].path_id;
             if (plan.jobs[j].method == Method::Raster) {
-                for (size_t e = 0; e < plan.emitters.size(); ++e)
-                    if (plan.emitters[e].role != 1 &&
-                        cx.mask(path, plan.emitters[e].group).count() > 0)
-                        units.push_back({int(j), plan.emitters[e].group, long(e), 0});
+                raster_jobs[path].push_back(int(j));
                 continue;
             }
             for (int g = 0; g < groups; ++g) {
                 const long K = cx.mask(path, g).count();
                 for (long c = 0; c < K; c += plan.cells_per_unit)
-                    units.push_back({int(j), g, c, std::min(K, c + plan.cells_per_unit)});
-                if (K > 0) units.push_back({int(j), g, -1, -1});
+                    units.push_back({int(j), g, c, std::min(K, c + plan.cells_per_unit), 0.0});
+                if (K > 0) units.push_back({int(j), g, -1, -1, 0.0});
             }
         }
+        const size_t n_splat = units.size();
+        for (int path = 0; path < plan.n_paths; ++path) {
+            if (raster_jobs[path].empty()) continue;
+            for (size_t e = 0; e < plan.emitters.size(); ++e) {
+                const Mask& m = cx.mask(path, plan.emitters[e].group);
+                if (plan.emitters[e].role != 1 && m.count() > 0)
+                    units.push_back({path, plan.emitters[e].group, long(e), 0,
+                                     double(m.roots.size()) * raster_jobs[path].size()});
+            }
+        }
+        std::vector<int> owner = detail::assign_units(units, n_splat, threads);
         total = n_pre + long(units.size());
         std::vector<Rasteriser> rasterisers(threads);
-        run_phase(long(units.size()), [&](ThreadState& st, long u) {
+        run_phase(long(units.size()), &owner, [&](ThreadState& st, long u) {
             const Unit& w = units[u];
-            if (plan.jobs[w.job].method == Method::Raster)
-                rasterisers[&st - states.data()].run(cx, st, w.job, size_t(w.c0));
+            if (size_t(u) >= n_splat)
+                rasterisers[&st - states.data()].run(cx, st, raster_jobs[w.job], size_t(w.c0));
             else if (w.c0 < 0)
                 splat_sparse(cx, st, w.job, w.group);
             else
@@ -178,6 +219,8 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         out.accumulate_seconds += s.accum_ns * 1e-9;
         out.prepass_seconds += s.prepass_ns * 1e-9;
         out.tree_seconds += s.tree_ns * 1e-9;
+        out.busy_seconds += s.busy_ns * 1e-9;
+        out.busiest_seconds = std::max(out.busiest_seconds, s.busy_ns * 1e-9);
     }
     for (int p = 0; p < plan.n_paths; ++p)
         for (int g = 0; g < groups; ++g) out.kept_cells.push_back(cx.mask(p, g).count());

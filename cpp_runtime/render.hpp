@@ -289,6 +289,8 @@ inline py::tuple render_py(const KernelLibrary& library,
     stats["accumulate_seconds"] = out.accumulate_seconds;
     stats["prepass_seconds"] = out.prepass_seconds;
     stats["tree_seconds"] = out.tree_seconds;
+    stats["busy_seconds"] = out.busy_seconds;
+    stats["busiest_thread_seconds"] = out.busiest_seconds;
     stats["threads"] = out.threads;
     return py::make_tuple(layers, stats);
 }

@@ -52,6 +52,8 @@ def native_stats(raw: dict, jobs: np.ndarray, paths: list) -> dict:
         "accumulate_seconds": raw["accumulate_seconds"], "threads": raw["threads"],
         "prepass_seconds": raw.get("prepass_seconds", 0.0),
         "tree_seconds": raw.get("tree_seconds", 0.0),
+        "busy_seconds": raw.get("busy_seconds", 0.0),
+        "busiest_thread_seconds": raw.get("busiest_thread_seconds", 0.0),
         "evaluated": int(evaluated.sum()), "prepass": int(prepass.sum()),
         "landed": int(landed.sum()), "outside": int(np.sum(raw["outside"])),
         "triangles": int(np.sum(raw["triangles"])), "splats": int(np.sum(raw["splats"])),
