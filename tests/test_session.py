@@ -85,6 +85,7 @@ def test_bench_frames_writes_its_split(tmp_path, capsys):
     assert set(report["native_thread_ms"]) == {"prepass_seconds", "kernel_seconds",
                                                "tree_seconds", "raster_seconds",
                                                "accumulate_seconds"}
+    assert report["cpu_ms"] > 0 and 1.0 <= report["balance"] <= report["threads"]
     assert "ms per frame" in capsys.readouterr().out
 
 

@@ -6,15 +6,18 @@ ghost, 12 wavelengths); renders the light along an ellipse through the field
 frame (the session's setup: kernels looked up, tables built), and reports the median time
 per frame with its split: Python (everything outside the native call), the native call's
 wall time, and the native thread-seconds per part (pre-pass, kernels, quadtree, triangles
-with their pixels, accumulation). Checks one frame against :func:`flaregen.render_scene`
-of the same settings (cosine, energy ratio) and records the machine's load average, since
-other work on a shared machine shows in every time.
+with their pixels, accumulation), the process's CPU time per frame (less sensitive to other
+work on the machine than wall time) and how evenly the threads were loaded. Checks one
+frame against :func:`flaregen.render_scene` of the same settings (cosine, energy ratio) and
+records the machine's load average, since other work on a shared machine shows in every
+time.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import resource
 import statistics
 import time
 from dataclasses import asdict, dataclass, field
@@ -49,6 +52,8 @@ class FramesBench:
     python_ms: float             # median Python time per frame (outside the native call)
     native_ms: float             # median wall time of the native call
     native_thread_ms: dict       # median thread-milliseconds per native part
+    cpu_ms: float                # median process CPU time (user + system) per frame
+    balance: float               # median busiest thread's work over the mean thread's
     first_frame_ms: float        # the warm-up frame (setup included)
     triangles: int               # of the median frame
     pixels: int                  # covered pixel-wavelengths of the median frame
@@ -73,10 +78,12 @@ def run_frames_bench(frames: int = 24, width: int = 960, threads: int | None = N
     t0 = time.perf_counter()
     session.render(lights[0])
     first = time.perf_counter() - t0
-    stats = []
+    stats, cpu = [], []
     for i, light in enumerate(lights):
         say(f"frame {i + 1}/{frames}")
+        c0 = _cpu_seconds()
         result = session.render(light)
+        cpu.append(_cpu_seconds() - c0)
         stats.append(result.stats)
     load_after = os.getloadavg()[0]
     walls = [s["wall_seconds"] for s in stats]
@@ -100,6 +107,19 @@ def run_frames_bench(frames: int = 24, width: int = 960, threads: int | None = N
         native_ms=ms * statistics.median(s["native_seconds"] for s in stats),
         native_thread_ms={k: ms * statistics.median(s.get(k, 0.0) for s in stats)
                           for k in NATIVE_PARTS},
+        cpu_ms=ms * statistics.median(cpu),
+        balance=statistics.median(_balance(s) for s in stats),
         first_frame_ms=ms * first, triangles=int(mid["triangles"]), pixels=int(mid["pixels"]),
         check_cosine=cosine, check_energy_ratio=energy,
         load_average=(load_before, load_after), per_frame_ms=[ms * w for w in walls])
+
+
+def _cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _balance(stats: dict) -> float:
+    """The busiest thread's work over the mean thread's (1: evenly loaded)."""
+    busy, threads = stats.get("busy_seconds", 0.0), int(stats["threads"])
+    return stats["busiest_thread_seconds"] * threads / busy if busy > 0 else 1.0

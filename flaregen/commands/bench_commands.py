@@ -171,7 +171,8 @@ def _frames_bench(args) -> int:
           "after)")
     print(f"{r.ms_per_frame:.1f} ms per frame (median; first frame with setup "
           f"{r.first_frame_ms:.0f} ms): Python {r.python_ms:.1f} ms, native {r.native_ms:.1f} "
-          f"ms; native thread-ms: {parts}; {r.triangles} triangles, {r.pixels} covered "
+          f"ms; native thread-ms: {parts}; process CPU {r.cpu_ms:.1f} ms; busiest thread "
+          f"{r.balance:.3f} x the mean; {r.triangles} triangles, {r.pixels} covered "
           "pixel-wavelengths")
     print(f"a frame against render_scene of the same settings: cosine {r.check_cosine:.7f}, "
           f"energy {r.check_energy_ratio:.6f}")
