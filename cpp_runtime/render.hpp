@@ -295,7 +295,28 @@ inline py::tuple render_py(const KernelLibrary& library,
     return py::make_tuple(layers, stats);
 }
 
+// In place, flaregen.render.spectrum.gamut_fix of a float32 (H, W, 3) image: each channel
+// at least `floor` times the pixel's largest channel (and that at least 0), with numpy's
+// maximum (the second operand when they compare equal, NaN propagated), so bit for bit.
+inline void gamut_fix_py(py::array image, float floor) {
+    // (a py::array_t argument would convert a float64 array to a copy and fix that instead)
+    if (!image.dtype().is(py::dtype::of<float>()) || image.ndim() != 3 || image.shape(2) != 3 ||
+        !(image.flags() & py::array::c_style) || !image.writeable())
+        throw std::invalid_argument("gamut_fix: needs a writeable C-contiguous float32 (H, W, "
+                                    "3) array");
+    float* px = static_cast<float*>(image.mutable_data());
+    const size_t n = size_t(image.shape(0)) * size_t(image.shape(1));
+    py::gil_scoped_release release;
+    auto most = [](float a, float b) { return (a > b || a != a) ? a : b; };
+    for (size_t i = 0; i < n; ++i, px += 3) {
+        const float top = most(most(most(px[0], px[1]), px[2]), 0.0f) * floor;
+        for (int c = 0; c < 3; ++c) px[c] = most(px[c], top);
+    }
+}
+
 inline void bind_module(py::module_& m, py::class_<KernelLibrary>& library) {
+    m.def("gamut_fix", &gamut_fix_py, py::arg("image"), py::arg("floor"),
+          "in place: each channel >= floor * the pixel's largest (float32 (H, W, 3))");
     py::register_exception<PlanError>(m, "PlanError", PyExc_ValueError);
     py::register_exception<Cancelled>(m, "Cancelled", PyExc_RuntimeError);
     library.def("render", &render_py, py::arg("config"), py::arg("jobs"), py::arg("emitters"),

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["XYZ_TO_SRGB", "channel_weights", "cie_xyz", "gamut_fix", "rgb_to_spectra"]
+__all__ = ["GAMUT_FLOOR", "XYZ_TO_SRGB", "channel_weights", "cie_xyz", "gamut_fix",
+           "rgb_to_spectra"]
 
 XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
                         [-0.9692660, 1.8760108, 0.0415560],
@@ -29,6 +30,9 @@ _LOBES = {
     "y": ((0.821, 568.8, 46.9, 40.5), (0.286, 530.9, 16.3, 31.1)),
     "z": ((1.217, 437.0, 11.8, 36.0), (0.681, 459.0, 26.0, 13.8)),
 }
+
+
+GAMUT_FLOOR = 0.02  # gamut_fix: each channel >= this times the pixel's largest
 
 
 def _lobe(wl: np.ndarray, centre: float, below: float, above: float) -> np.ndarray:
@@ -66,7 +70,8 @@ def rgb_to_spectra(rgb, weights: np.ndarray) -> np.ndarray:
     return colours @ np.linalg.pinv(weights)
 
 
-def gamut_fix(image: np.ndarray, floor: float = 0.02, out: np.ndarray | None = None) -> np.ndarray:
+def gamut_fix(image: np.ndarray, floor: float = GAMUT_FLOOR,
+              out: np.ndarray | None = None) -> np.ndarray:
     """The seed's fix for negative RGB from pure wavelengths: each channel >= floor * max
     (and >= 0); ``out=image`` works in place."""
     top = np.maximum(np.maximum(image[..., 0], image[..., 1]), image[..., 2])  # (a reduction

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..._version import __version__
+from ...build.core import core
 from ...fitting.perlight import fitted_route
-from ..spectrum import gamut_fix
+from ..spectrum import GAMUT_FLOOR, gamut_fix
 from .bursts import add_starbursts
 from .lights import PreparedRender
 from .run import native_stats
@@ -45,7 +46,7 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
     layers = [sum(layer) for layer in zip(*(q.layers for q in passes), strict=True)]
     if settings.gamut_fix:
         for layer in layers:
-            gamut_fix(layer, out=layer)
+            _gamut_fix(layer)
     image = layers[0].copy()
     for layer in layers[1:]:
         image += layer
@@ -72,6 +73,15 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
                         ghost_image=ghost_image)
+
+
+def _gamut_fix(layer: np.ndarray) -> None:
+    """:func:`~flaregen.render.spectrum.gamut_fix` in place; natively (bit for bit, several
+    times faster) for a float32 C-contiguous layer."""
+    if layer.dtype == np.float32 and layer.flags.c_contiguous and layer.ndim == 3:
+        core().gamut_fix(layer, GAMUT_FLOOR)
+    else:
+        gamut_fix(layer, GAMUT_FLOOR, out=layer)
 
 
 def _merged_stats(parts: list[dict]) -> dict:
