@@ -40,6 +40,7 @@ struct PrepassConfig {
     double coarse_margin_mm = 0.0, fine_margin_mm = 0.0;
     bool restrict_pupil = true;
     int scan = 128;                       // grid over the domain square that finds that square
+    bool exhaustive = false;              // evaluate every scan and fine point (no pruning)
 };
 
 struct RasterConfig {

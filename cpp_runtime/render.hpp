@@ -81,7 +81,8 @@ inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array&
     p.aperture_area = scalar<double>(c, "aperture_area");
     p.prepass = {scalar<int>(c, "coarse"), scalar<int>(c, "fine"),
                  scalar<double>(c, "coarse_margin_mm"), scalar<double>(c, "fine_margin_mm"),
-                 scalar<bool>(c, "restrict_pupil"), scalar<int>(c, "scan")};
+                 scalar<bool>(c, "restrict_pupil"), scalar<int>(c, "scan"),
+                 scalar<bool>(c, "exhaustive")};
     p.raster = {scalar<int>(c, "max_depth"), scalar<double>(c, "max_cell_px"),
                 scalar<double>(c, "max_bend_px"), scalar<double>(c, "max_density"),
                 scalar<double>(c, "edge_cell_px"), scalar<double>(c, "splat_area_px"),

@@ -78,6 +78,7 @@ class PrepassSpec:
     fine_margin_mm: float = 0.0
     restrict_pupil: bool = True
     scan: int = 128
+    exhaustive: bool = False
 
 
 @dataclass(frozen=True)
