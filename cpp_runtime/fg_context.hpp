@@ -20,14 +20,16 @@ using EvaluatorFactory = std::function<std::unique_ptr<Evaluator>(const Job&)>;
 
 // Kept cells of the pre-pass for one (path, emitter group): fine cells (ix, iy) of a G x G
 // grid over the square where the group's rays can pass (lower-left corner x0, y0), with
-// G = coarse * fine; cell (ix, iy) spans x0 + ix * cell .. x0 + (ix + 1) * cell.
+// G = coarse * fine; cell (ix, iy) spans x0 + ix * cell .. x0 + (ix + 1) * cell. The cells
+// themselves are listed only for a path with a splat job (the raster needs the roots).
 struct Mask {
-    std::vector<int> cells;
+    std::vector<int> cells;     // kept fine cells (ix, iy), row by row (splat paths)
     std::vector<int> roots;     // coarse cells (bx, by) holding a kept cell (the raster's roots)
     double x0 = 0.0, y0 = 0.0;  // the grid's lower-left corner (mm)
     double cell = 0.0;          // fine cell size (mm)
     int grid = 0;               // G
-    long count() const { return long(cells.size() / 2); }
+    long kept = 0;              // kept fine cells
+    long count() const { return kept; }
 };
 
 struct JobCounters {
@@ -49,6 +51,7 @@ struct Context {
     Reflectance reflectance;
     EvaluatorFactory make_evaluator;
     std::vector<std::vector<int>> probe_jobs;      // per path: jobs the pre-pass evaluates
+    std::vector<char> splats;                      // per path: a job of it splats
     std::vector<std::vector<size_t>> members;      // per emitter group: the splat's emitters
     std::vector<Mask> masks;                       // per (path, group)
     const std::atomic<bool>* cancel = nullptr;
@@ -56,8 +59,11 @@ struct Context {
     Context(const Plan& p, EvaluatorFactory make)
         : plan(p), aperture(p), reflectance(p), make_evaluator(std::move(make)) {
         probe_jobs.resize(p.n_paths);
-        for (size_t j = 0; j < p.jobs.size(); ++j)
+        splats.assign(p.n_paths, 0);
+        for (size_t j = 0; j < p.jobs.size(); ++j) {
             if (p.jobs[j].probe) probe_jobs[p.jobs[j].path_id].push_back(int(j));
+            if (p.jobs[j].method == Method::Splat) splats[p.jobs[j].path_id] = 1;
+        }
         members.resize(p.n_groups());
         for (size_t e = 0; e < p.emitters.size(); ++e)
             if (p.emitters[e].role != 2) members[p.emitters[e].group].push_back(e);

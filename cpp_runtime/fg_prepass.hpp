@@ -24,6 +24,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "fg_context.hpp"
@@ -39,43 +41,84 @@ struct PassTest {
 
 using Points = std::vector<std::array<double, 2>>;
 
+// One eval's constraint values of the bound test at every point (positive fails).
+struct Values {
+    int K = 0;
+    long n = 0;
+    std::vector<double> v;      // [k * n + point]
+    std::vector<double> worst;  // per point: the largest value (NaN if any is NaN)
+    std::vector<int> worst_k;   // per point: its constraint
+    const double* row(int k) const { return v.data() + size_t(k) * n; }
+};
+
 // The path's probe kernels at some points, per "eval" (a probe job and a probe of the group).
 struct Probed {
     std::vector<std::vector<char>> any;   // [test][point]: some eval passes the test
     std::vector<std::vector<char>> last;  // [eval][point]: passes the last test (if asked)
-    // [eval][constraint][point]: the bound test's constraint values (if asked)
-    std::vector<std::vector<std::vector<double>>> values;
+    std::vector<Values> values;           // per eval: the bound test's values (if asked)
 };
-
-// Constraint values of ray r for test t, dimensionless, positive fails: the sensor's four
-// sides, |s|^2 at each iris point against (stop radius * slack)^2 (the circle holds the
-// polygon) and each rim; pass_mask passes a ray only where all are <= 0.
-inline void constraint_values(const Plan& p, const Job& job, const Packet& pk, long r,
-                              const PassTest& t, double* c) {
-    int k = 0;
-    const double hw = float(p.grid.half_w() + t.margin), hh = float(p.grid.half_h() + t.margin);
-    const double ox = pk.out[job.out_x][r], oy = pk.out[job.out_y][r];
-    c[k++] = (ox - hw) / hw;
-    c[k++] = (-ox - hw) / hw;
-    c[k++] = (oy - hh) / hh;
-    c[k++] = (-oy - hh) / hh;
-    const double rs2 = p.iris.stop_radius * t.slack * p.iris.stop_radius * t.slack;
-    auto iris = [&](double sx, double sy) { c[k++] = (sx * sx + sy * sy) / rs2 - 1.0; };
-    if (p.iris.has_stop) {
-        for (int s = 0; s < job.n_stops; ++s)
-            iris(pk.out[job.stop_cols[2 * s]][r], pk.out[job.stop_cols[2 * s + 1]][r]);
-    } else if (p.iris.blades >= 3) {
-        iris(pk.in[0][r], pk.in[1][r]);
-    }
-    for (int m = 0; m < job.n_rims; ++m) {
-        const double limit = job.rim_r2[m] * t.slack * t.slack;
-        c[k++] = limit > 0.0 ? pk.out[job.rim_cols[m]][r] / limit - 1.0 : 0.0;
-    }
-}
 
 inline int constraint_count(const Plan& p, const Job& job) {
     const int irises = p.iris.has_stop ? job.n_stops : (p.iris.blades >= 3 ? 1 : 0);
     return 4 + irises + job.n_rims;
+}
+
+// Constraint values of the packet's rays for test t, dimensionless, positive fails, into
+// rows of `to` (point `at` on): the sensor's four sides, |s|^2 at each iris point against
+// (stop radius * slack)^2 (the circle holds the polygon) and each rim; pass_mask passes a
+// ray only where all are <= 0.
+inline void constraint_rows(const Plan& p, const Job& job, const Packet& pk, const PassTest& t,
+                            Values& to, long at) {
+    const long n = pk.size;
+    int k = 0;
+    auto row = [&]() { return to.v.data() + size_t(k++) * to.n + at; };
+    const double hw = float(p.grid.half_w() + t.margin), hh = float(p.grid.half_h() + t.margin);
+    const float* ox = pk.out[job.out_x];
+    const float* oy = pk.out[job.out_y];
+    for (const auto& [o, h] : {std::pair{ox, hw}, std::pair{oy, hh}}) {
+        double* plus = row();
+        double* minus = row();
+        const double inv = 1.0 / h;
+        for (long r = 0; r < n; ++r) {
+            plus[r] = o[r] * inv - 1.0;
+            minus[r] = -o[r] * inv - 1.0;
+        }
+    }
+    const double rs = p.iris.stop_radius * t.slack, inv_rs2 = 1.0 / (rs * rs);
+    auto iris = [&](const float* sx, const float* sy) {
+        double* c = row();
+        for (long r = 0; r < n; ++r)
+            c[r] = (double(sx[r]) * sx[r] + double(sy[r]) * sy[r]) * inv_rs2 - 1.0;
+    };
+    if (p.iris.has_stop) {
+        for (int s = 0; s < job.n_stops; ++s)
+            iris(pk.out[job.stop_cols[2 * s]], pk.out[job.stop_cols[2 * s + 1]]);
+    } else if (p.iris.blades >= 3) {
+        iris(pk.in[0], pk.in[1]);
+    }
+    for (int m = 0; m < job.n_rims; ++m) {
+        const double limit = job.rim_r2[m] * t.slack * t.slack;
+        const float* r2 = pk.out[job.rim_cols[m]];
+        double* c = row();
+        if (limit > 0.0)
+            for (long r = 0; r < n; ++r) c[r] = r2[r] / limit - 1.0;
+        else
+            std::fill(c, c + n, 0.0);  // a rim of no radius: no bound from it
+    }
+}
+
+// Fills the per-point largest values of `to` (its rows complete).
+inline void find_worst(Values& to) {
+    to.worst.assign(to.row(0), to.row(0) + to.n);
+    to.worst_k.assign(to.n, 0);
+    for (int k = 1; k < to.K; ++k) {
+        const double* c = to.row(k);
+        for (long r = 0; r < to.n; ++r)
+            if (!(c[r] <= to.worst[r])) {  // larger, or NaN
+                to.worst[r] = std::isnan(to.worst[r]) ? to.worst[r] : c[r];
+                to.worst_k[r] = k;
+            }
+    }
 }
 
 // The probe kernels of `path` at pts, every point evaluated once for all the tests; with
@@ -88,18 +131,20 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
     Probed out;
     out.any.assign(T, std::vector<char>(pts.size(), 0));
     if (n == 0) return out;
-    std::vector<double> c;
     for (int j : cx.probe_jobs[path]) {
         const Job& job = p.jobs[j];
         auto ev = cx.make_evaluator(job);
         Packet pk;  // no larger than the points: a call per refined cell must stay cheap
         pk.reset(job.n_inputs, job.n_outputs, std::min(p.packet, n));
-        const int K = constraint_count(p, job);
-        c.resize(K);
         for (const Probe& pr : p.probes) {
             if (pr.group != group) continue;
             std::vector<char> flags(last ? pts.size() : 0, 0);
-            std::vector<std::vector<double>> values(bound ? K : 0, std::vector<double>(n));
+            Values values;
+            if (bound) {
+                values.K = constraint_count(p, job);
+                values.n = n;
+                values.v.resize(size_t(values.K) * n);
+            }
             for (long s = 0; s < n; s += p.packet) {
                 pk.size = std::min(p.packet, n - s);
                 for (long r = 0; r < pk.size; ++r) {
@@ -120,32 +165,31 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
                         if (last && t + 1 == T) flags[s + r] = f;
                     }
                 }
-                if (bound)
-                    for (long r = 0; r < pk.size; ++r) {
-                        constraint_values(p, job, pk, r, *bound, c.data());
-                        for (int k = 0; k < K; ++k) values[k][s + r] = c[k];
-                    }
+                if (bound) constraint_rows(p, job, pk, *bound, values, s);
             }
             if (last) out.last.push_back(std::move(flags));
-            if (bound) out.values.push_back(std::move(values));
+            if (bound) {
+                find_worst(values);
+                out.values.push_back(std::move(values));
+            }
         }
     }
     return out;
 }
 
-// A lower bound of a smooth f over cell (i, j) of an n x n lattice of its values (corners
-// (i..i+1, j..j+1), row-major): the smallest corner value less twice the largest second
-// differences along x and y at the corners and a quarter of the corner range. NaN where a
-// value it uses is not finite.
-inline double lower_bound(const std::vector<double>& f, int n, int i, int j) {
+constexpr double kFailBy = 1e-4;  // a bound above this fails (float rounding is below it)
+
+inline double lower_bound(const double* f, int n, int i, int j) {
     auto at = [&](int x, int y) { return f[size_t(y) * n + x]; };
-    double lo = at(i, j), hi = lo, dxx = 0.0, dyy = 0.0;
+    const double c[4] = {at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)};
+    for (double v : c)
+        if (!std::isfinite(v)) return NAN;
+    const double lo = std::min(std::min(c[0], c[1]), std::min(c[2], c[3]));
+    if (lo <= kFailBy) return lo;  // a corner passes, or nearly
+    const double hi = std::max(std::max(c[0], c[1]), std::max(c[2], c[3]));
+    double dxx = 0.0, dyy = 0.0;
     for (int b = j; b <= j + 1; ++b)
         for (int a = i; a <= i + 1; ++a) {
-            const double v = at(a, b);
-            if (!std::isfinite(v)) return NAN;
-            lo = std::min(lo, v);
-            hi = std::max(hi, v);
             const int x = std::clamp(a, 1, n - 2), y = std::clamp(b, 1, n - 2);
             const double sx = at(x - 1, b) - 2.0 * at(x, b) + at(x + 1, b);
             const double sy = at(a, y - 1) - 2.0 * at(a, y) + at(a, y + 1);
@@ -160,9 +204,14 @@ inline double lower_bound(const std::vector<double>& f, int n, int i, int j) {
 // eval fails some constraint everywhere on the cell (by more than float rounding).
 inline bool cannot_pass(const Probed& pr, int n, int i, int j) {
     if (n < 3) return false;  // no second differences
-    for (const auto& eval : pr.values) {
-        bool fails = false;
-        for (size_t k = 0; k < eval.size() && !fails; ++k) fails = lower_bound(eval[k], n, i, j) > 1e-4;
+    const size_t c = size_t(j) * n + i;
+    for (const Values& eval : pr.values) {
+        // the constraint that fails most at the first corner first: usually it fails all over
+        if (!(eval.worst[c] > kFailBy)) return false;  // passes there, or nearly, or NaN
+        const int worst = eval.worst_k[c];
+        bool fails = lower_bound(eval.row(worst), n, i, j) > kFailBy;
+        for (int k = 0; k < eval.K && !fails; ++k)
+            fails = k != worst && lower_bound(eval.row(k), n, i, j) > kFailBy;
         if (!fails) return false;
     }
     return true;
@@ -239,13 +288,80 @@ inline Square passing_square(Context& cx, ThreadState& st, int path, int group) 
     return {-R + x * h, -R + y * h, side * h};
 }
 
+// Flags of an n x n grid, a row of 64-bit words per grid row.
+struct Bits {
+    int n, words;
+    std::vector<uint64_t> w;
+    explicit Bits(int size) : n(size), words((size + 63) / 64), w(size_t(size) * words, 0) {}
+    void set(int x, int y) { w[size_t(y) * words + x / 64] |= uint64_t(1) << (x % 64); }
+    uint64_t* row(int y) { return w.data() + size_t(y) * words; }
+    const uint64_t* row(int y) const { return w.data() + size_t(y) * words; }
+    uint64_t last_mask() const { return n % 64 ? (uint64_t(1) << (n % 64)) - 1 : ~uint64_t(0); }
+    // whether a flag of row y in columns x0..x1 - 1 is set
+    bool any(int x0, int x1, int y) const {
+        const uint64_t* r = row(y);
+        for (int i = x0 / 64; i <= (x1 - 1) / 64; ++i) {
+            const int a = std::max(x0 - 64 * i, 0), b = std::min(x1 - 64 * i, 64);
+            const uint64_t mask = (b == 64 ? ~uint64_t(0) : (uint64_t(1) << b) - 1) &
+                                  ~((uint64_t(1) << a) - 1);
+            if (r[i] & mask) return true;
+        }
+        return false;
+    }
+    void fill() {
+        for (int y = 0; y < n; ++y) {
+            std::fill(row(y), row(y) + words, ~uint64_t(0));
+            row(y)[words - 1] &= last_mask();
+        }
+    }
+};
+
+// `k` dilated by one cell (in each row, then across rows).
+inline Bits dilated(const Bits& k) {
+    Bits h(k.n), out(k.n);
+    const int W = k.words;
+    for (int y = 0; y < k.n; ++y) {
+        const uint64_t* r = k.row(y);
+        uint64_t* o = h.row(y);
+        for (int i = 0; i < W; ++i) {
+            const uint64_t left = r[i] << 1 | (i > 0 ? r[i - 1] >> 63 : 0);
+            const uint64_t right = r[i] >> 1 | (i + 1 < W ? r[i + 1] << 63 : 0);
+            o[i] = r[i] | left | right;
+        }
+        o[W - 1] &= k.last_mask();
+    }
+    for (int y = 0; y < k.n; ++y) {
+        uint64_t* o = out.row(y);
+        for (int d = -1; d <= 1; ++d)
+            if (y + d >= 0 && y + d < k.n)
+                for (int i = 0; i < W; ++i) o[i] |= h.row(y + d)[i];
+    }
+    return out;
+}
+
+// Clears the cells of mask m's grid that do not meet the domain disc (radius R). A row's
+// cells that meet it are one run, so each row tests its cells inwards from both ends.
+inline void clip_to_disc(Bits& k, const Mask& m, double R) {
+    for (int iy = 0; iy < k.n; ++iy) {
+        const double y0 = m.y0 + iy * m.cell, ny = std::clamp(0.0, y0, y0 + m.cell);
+        auto meets = [&](int ix) {
+            const double x0 = m.x0 + ix * m.cell, nx = std::clamp(0.0, x0, x0 + m.cell);
+            return nx * nx + ny * ny <= R * R;
+        };
+        uint64_t* r = k.row(iy);
+        int lo = 0, hi = k.n - 1;
+        for (; lo <= hi && !meets(lo); ++lo) r[lo / 64] &= ~(uint64_t(1) << (lo % 64));
+        for (; hi > lo && !meets(hi); --hi) r[hi / 64] &= ~(uint64_t(1) << (hi % 64));
+    }
+}
+
 // Fine cells kept before the dilation (G x G): the whole of each full coarse cell, and in
 // each refined coarse cell the fine cells with a passing corner.
-inline std::vector<char> kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
+inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
                                          const Mask& m, double side) {
     const Plan& p = cx.plan;
     const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
-    std::vector<char> keep(size_t(G) * G, 0);
+    Bits keep(G);
     const int nc = G0 + 1;
     const double hc = side / G0;
     Points pts;
@@ -283,8 +399,7 @@ inline std::vector<char> kept_fine_cells(Context& cx, ThreadState& st, int path,
         for (int cxi = 0; cxi < G0; ++cxi) {
             if (full[cy * G0 + cxi]) {
                 for (int iy = 0; iy < G1; ++iy)
-                    for (int ix = 0; ix < G1; ++ix)
-                        keep[size_t(cy * G1 + iy) * G + cxi * G1 + ix] = 1;
+                    for (int ix = 0; ix < G1; ++ix) keep.set(cxi * G1 + ix, cy * G1 + iy);
                 continue;
             }
             if (!refine[cy * G0 + cxi]) continue;
@@ -308,7 +423,7 @@ inline std::vector<char> kept_fine_cells(Context& cx, ThreadState& st, int path,
             for (int ix = 0; ix < G1; ++ix) {
                 const int X = cxi * G1 + ix, Y = cy * G1 + iy;
                 if (fine(X, Y) | fine(X + 1, Y) | fine(X, Y + 1) | fine(X + 1, Y + 1))
-                    keep[size_t(Y) * G + X] = 1;
+                    keep.set(X, Y);
             }
     }
     return keep;
@@ -323,6 +438,7 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     const double R = p.domain_radius;
     m.cells.clear();
     m.roots.clear();
+    m.kept = 0;
     m.grid = G;
     const bool restricted = p.prepass.restrict_pupil && !cx.probe_jobs[path].empty();
     const detail::Square sq = restricted ? detail::passing_square(cx, st, path, group)
@@ -331,35 +447,29 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     m.x0 = sq.x0;
     m.y0 = sq.y0;
     m.cell = sq.side / G;
-    const std::vector<char> keep = restricted ? detail::kept_fine_cells(cx, st, path, group, m, sq.side)
-                                              : std::vector<char>(size_t(G) * G, 1);
-    // dilate by one fine cell (rows, then columns) and keep the cells that meet the disc
-    std::vector<char> rows(size_t(G) * G, 0);
+    detail::Bits keep = restricted ? detail::kept_fine_cells(cx, st, path, group, m, sq.side)
+                                   : detail::Bits(G);
+    if (!restricted) keep.fill();
+    // dilate by one fine cell and keep the cells that meet the domain disc
+    detail::Bits grown = detail::dilated(keep);
+    detail::clip_to_disc(grown, m, R);
     for (int iy = 0; iy < G; ++iy)
-        for (int ix = 0; ix < G; ++ix)
-            if (keep[size_t(iy) * G + ix])
-                for (int x = std::max(ix - 1, 0); x <= std::min(ix + 1, G - 1); ++x)
-                    rows[size_t(iy) * G + x] = 1;
-    for (int iy = 0; iy < G; ++iy)
-        for (int ix = 0; ix < G; ++ix) {
-            bool any = false;
-            for (int y = std::max(iy - 1, 0); y <= std::min(iy + 1, G - 1) && !any; ++y)
-                any = rows[size_t(y) * G + ix];
-            if (!any) continue;
-            const double x0 = m.x0 + ix * m.cell, y0 = m.y0 + iy * m.cell;
-            const double nx = std::clamp(0.0, x0, x0 + m.cell), ny = std::clamp(0.0, y0, y0 + m.cell);
-            if (nx * nx + ny * ny <= R * R) m.cells.insert(m.cells.end(), {ix, iy});
-        }
+        for (int i = 0; i < grown.words; ++i) m.kept += __builtin_popcountll(grown.row(iy)[i]);
+    if (cx.splats[path])
+        for (int iy = 0; iy < G; ++iy)
+            for (int i = 0; i < grown.words; ++i)
+                for (uint64_t b = grown.row(iy)[i]; b; b &= b - 1)
+                    m.cells.insert(m.cells.end(), {64 * i + __builtin_ctzll(b), iy});
     // the coarse cells holding a kept cell, in the order of their first kept cell
     std::vector<char> seen(size_t(G0) * G0, 0);
-    for (long c = 0; c < m.count(); ++c) {
-        const int bx = m.cells[2 * c] / G1, by = m.cells[2 * c + 1] / G1;
-        char& s = seen[size_t(by) * G0 + bx];
-        if (!s) {
-            s = 1;
-            m.roots.insert(m.roots.end(), {bx, by});
+    for (int iy = 0; iy < G; ++iy)
+        for (int bx = 0; bx < G0; ++bx) {
+            char& s = seen[size_t(iy / G1) * G0 + bx];
+            if (!s && grown.any(bx * G1, bx * G1 + G1, iy)) {
+                s = 1;
+                m.roots.insert(m.roots.end(), {bx, iy / G1});
+            }
         }
-    }
 }
 
 }  // namespace flaregen_render
