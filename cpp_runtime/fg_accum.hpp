@@ -101,7 +101,8 @@ public:
         y0_ = int(ya);
         w_ = int(xb) - x0_ + 1;
         h_ = int(yb) - y0_ + 1;
-        if (data_.size() < size_t(w_) * h_) data_.resize(size_t(w_) * h_, 0.0f);
+        // (8 floats past the last row: a span may be added in blocks of 8 lanes)
+        if (data_.size() < size_t(w_) * h_ + 8) data_.resize(size_t(w_) * h_ + 8, 0.0f);
         lo_.assign(h_, w_);
         hi_.assign(h_, -1);
         return true;

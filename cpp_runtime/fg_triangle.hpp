@@ -12,6 +12,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#endif
 
 #include "fg_context.hpp"
 
@@ -32,6 +37,219 @@ inline double inside_fraction(double a, double b, double c) {
     const double n = a <= 0 ? a : b <= 0 ? b : c;  // the one corner inside
     const double q = a <= 0 ? b : a, r = c <= 0 ? b : c;
     return (n / (n - q)) * (n / (n - r));
+}
+
+// a * b + c, rounded the same way wherever it is written: fused where the target has FMA
+// (std::fma is then one instruction), else unfused (nothing can be contracted without FMA).
+inline double mul_add(double a, double b, double c) {
+#ifdef __FMA__
+    return std::fma(a, b, c);
+#else
+    return a * b + c;
+#endif
+}
+
+// One side of a triangle as its edge function w(x, y) = ex x + ey y + e0, positive on the
+// triangle's side. It is computed from the side's endpoints in one fixed order (the lower
+// by y, then by x, first) and negated for the other direction, so that the two triangles
+// sharing a side evaluate exactly opposite values at every point: with the top-left rule
+// where w = 0, a pixel centre on the side goes to exactly one of them.
+struct Edge {
+    double ex = 0.0, ey = 0.0, e0 = 0.0;
+    bool top_left = false;
+    Edge() = default;
+    // the side from p to q, with the triangle on its left (counter-clockwise)
+    Edge(double px, double py, double qx, double qy) {
+        const bool flip = qy < py || (qy == py && qx < px);
+        const double ax = flip ? qx : px, ay = flip ? qy : py;
+        const double bx = flip ? px : qx, by = flip ? py : qy;
+        ex = -(by - ay);
+        ey = bx - ax;
+        e0 = -mul_add(ex, ax, ey * ay);
+        if (flip) {
+            ex = -ex;
+            ey = -ey;
+            e0 = -e0;
+        }
+        top_left = (qy == py && qx < px) || (qy > py);
+    }
+    // Whether the point (a pixel centre) is inside this side: the exact test.
+    bool inside(double px, double py) const {
+        const double w = mul_add(ex, px, mul_add(ey, py, e0));
+        return w > 0 || (w == 0 && top_left);
+    }
+};
+
+// Each row's span of pixel centres inside a triangle (columns x_lo..x_hi of rows y0..y1).
+// A side that is not horizontal crosses row py at x = t(py) + 1/2, t = s py + c: a pixel x is
+// inside a side bounding from the left (ex > 0) when x > t, from the right when x < t. The
+// estimate of t is trusted when it is farther than `tol` from an integer, `tol` bounding
+// both its rounding error and that of the edge function (in pixels): then every pixel
+// takes the side the exact test would give it. Otherwise (rarely) the one pixel in doubt
+// takes the exact test, and a side too steep for the estimate is searched by exact tests.
+class RowSpans {
+public:
+    RowSpans(const Edge (&edges)[3], int x_lo, int x_hi, int y0, int y1)
+        : x_lo_(x_lo), x_hi_(x_hi) {
+        const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
+        const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
+        for (const Edge& e : edges) {
+            if (e.ex == 0.0) {
+                horizontal_[n_horizontal_++] = &e;
+                continue;
+            }
+            Side side{&e, -e.ey / e.ex, -e.e0 / e.ex - 0.5, 0.0, false};
+            side.tol = 16.0 * kUlp * (X + std::fabs(side.s) * Y + std::fabs(side.c) + 1.0);
+            side.steep = !(side.tol < 0.25);  // (also a side whose numbers are not finite)
+            if (e.ex > 0) left_[n_left_++] = side;
+            else right_[n_right_++] = side;
+        }
+        // the fast path takes two sides each way; an absent one bounds nothing
+        slow_ = n_left_ > 2 || n_right_ > 2;
+        for (int k = 0; k < n_left_; ++k) slow_ |= left_[k].steep;
+        for (int k = 0; k < n_right_; ++k) slow_ |= right_[k].steep;
+        for (int k = n_left_; k < 2; ++k) left_[k] = Side{nullptr, 0.0, -1e300, 0.0, false};
+        for (int k = n_right_; k < 2; ++k) right_[k] = Side{nullptr, 0.0, 1e300, 0.0, false};
+        lo_t_ = x_lo - 1.5;
+        hi_t_ = x_hi + 1.5;
+        const Side* lanes[4] = {&left_[0], &left_[1], &right_[0], &right_[1]};
+        for (int k = 0; k < 4; ++k) {
+            lane_s_[k] = lanes[k]->s;
+            lane_c_[k] = lanes[k]->c;
+            lane_tol_[k] = lanes[k]->tol;
+        }
+    }
+
+    // The spans of rows y .. y + n - 1: pixels x0[i]..x1[i] of row y + i are inside (none
+    // when x0[i] > x1[i]); the arrays hold n rounded up to a multiple of 4.
+    void rows(int y, int n, int* x0, int* x1) const {
+        if (slow_ || n_horizontal_ > 0) {
+            for (int i = 0; i < n; ++i) exact_row(y + i + 0.5, &x0[i], &x1[i]);
+            return;
+        }
+#if defined(__AVX2__) && defined(__FMA__)
+        // four rows at a time, lane i row y + i: both left sides raise x0, both right sides
+        // lower x1
+        const __m256d lo_t = _mm256_set1_pd(lo_t_), hi_t = _mm256_set1_pd(hi_t_);
+        const __m256d one = _mm256_set1_pd(1.0);
+        for (int i = 0; i < n; i += 4) {
+            const __m256d py = _mm256_add_pd(_mm256_set1_pd(y + i + 0.5),
+                                             _mm256_setr_pd(0.0, 1.0, 2.0, 3.0));
+            __m128i lo = _mm_set1_epi32(x_lo_), hi = _mm_set1_epi32(x_hi_);
+            __m256d doubt = _mm256_setzero_pd();
+            for (int k = 0; k < 4; ++k) {
+                const __m256d t = _mm256_min_pd(
+                    _mm256_max_pd(_mm256_fmadd_pd(_mm256_set1_pd(lane_s_[k]), py,
+                                                  _mm256_set1_pd(lane_c_[k])), lo_t),
+                    hi_t);
+                const __m256d f = _mm256_floor_pd(t), d = _mm256_sub_pd(t, f);
+                const __m256d tol = _mm256_set1_pd(lane_tol_[k]);
+                doubt = _mm256_or_pd(doubt, _mm256_cmp_pd(d, tol, _CMP_LT_OQ));
+                doubt = _mm256_or_pd(doubt, _mm256_cmp_pd(_mm256_sub_pd(one, d), tol, _CMP_LT_OQ));
+                const __m128i fi = _mm256_cvttpd_epi32(f);
+                if (k < 2) lo = _mm_max_epi32(lo, _mm_add_epi32(fi, _mm_set1_epi32(1)));
+                else hi = _mm_min_epi32(hi, fi);
+            }
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(x0 + i), lo);
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(x1 + i), hi);
+            for (int mask = _mm256_movemask_pd(doubt); mask != 0; mask &= mask - 1) {
+                const int r = i + __builtin_ctz(unsigned(mask));
+                if (r < n) exact_row(y + r + 0.5, &x0[r], &x1[r]);
+            }
+        }
+#else
+        for (int i = 0; i < n; ++i) {
+            const double py = y + i + 0.5;
+            bool doubt = false;
+            int lo = x_lo_, hi = x_hi_;
+            for (int k = 0; k < 2; ++k) {
+                const Side& l = left_[k];
+                const double t = clamp(l.s * py + l.c), f = std::floor(t), d = t - f;
+                doubt |= (d < l.tol) | (1.0 - d < l.tol);
+                lo = std::max(lo, int(f) + 1);
+                const Side& r = right_[k];
+                const double u = clamp(r.s * py + r.c), g = std::floor(u), e = u - g;
+                doubt |= (e < r.tol) | (1.0 - e < r.tol);
+                hi = std::min(hi, int(g));
+            }
+            x0[i] = lo;
+            x1[i] = hi;
+            if (doubt) exact_row(py, &x0[i], &x1[i]);
+        }
+#endif
+    }
+
+private:
+    static constexpr double kUlp = 1.1102230246251565e-16;  // 2^-53, a rounding's relative error
+    struct Side {
+        const Edge* edge;
+        double s, c, tol;
+        bool steep;  // the estimate cannot be trusted: exact tests only
+    };
+    double clamp(double t) const { return std::min(std::max(t, lo_t_), hi_t_); }
+    // Row py side by side, every doubt settled by the exact test.
+    void exact_row(double py, int* x0, int* x1) const {
+        *x0 = x_lo_;
+        *x1 = x_hi_;
+        for (int k = 0; k < n_horizontal_; ++k)
+            if (!horizontal_[k]->inside(0.0, py)) *x1 = *x0 - 1;
+        for (int k = 0; k < n_left_ && *x0 <= *x1; ++k) *x0 = std::max(*x0, first(left_[k], py));
+        for (int k = 0; k < n_right_ && *x0 <= *x1; ++k) *x1 = std::min(*x1, last(right_[k], py));
+    }
+    // The first pixel inside a left side (x_hi + 1 if none), and the last inside a right one
+    // (x_lo - 1 if none), within x_lo..x_hi.
+    int first(const Side& side, double py) const {
+        if (side.steep) return search(*side.edge, py, true);
+        const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
+        if (std::fabs(t - n) >= side.tol) return int(std::floor(t)) + 1;
+        return side.edge->inside(n + 0.5, py) ? int(n) : int(n) + 1;
+    }
+    int last(const Side& side, double py) const {
+        if (side.steep) return search(*side.edge, py, false);
+        const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
+        if (std::fabs(t - n) >= side.tol) return int(std::floor(t));
+        return side.edge->inside(n + 0.5, py) ? int(n) : int(n) - 1;
+    }
+    // Bisection on exact tests (inside is monotonic along the row): the first pixel inside
+    // a left side, or the last inside a right one.
+    int search(const Edge& e, double py, bool left) const {
+        int a = x_lo_, b = x_hi_ + 1;  // left: first inside in [a, b); right: first outside
+        while (a < b) {
+            const int m = a + (b - a) / 2;
+            if (e.inside(m + 0.5, py) == left) b = m;
+            else a = m + 1;
+        }
+        return left ? a : a - 1;
+    }
+    int x_lo_, x_hi_;
+    double lo_t_ = 0.0, hi_t_ = 0.0;
+    Side left_[3], right_[3];
+    // the fast path's sides as lanes (left 0, left 1, right 0, right 1)
+    double lane_s_[4], lane_c_[4], lane_tol_[4];
+    const Edge* horizontal_[3];
+    int n_left_ = 0, n_right_ = 0, n_horizontal_ = 0;
+    bool slow_ = false;
+};
+
+// row[i] += max(0, v0 + dv i) for i < n (the irradiance plane along a span, in float).
+// With AVX2, in blocks of 8 whose lanes past the span add zero, which leaves a value as it
+// was (tile values are never -0): the row must be followed by 7 writable floats.
+inline void add_ramp(float* __restrict row, int n, float v0, float dv) {
+#if defined(__AVX2__) && defined(__FMA__)
+    const __m256 base = _mm256_set1_ps(v0), step = _mm256_set1_ps(dv);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (int i = 0; i < n; i += 8) {
+        const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(i), lane);
+        const __m256 in = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(n), idx));
+        const __m256 v = _mm256_fmadd_ps(step, _mm256_cvtepi32_ps(idx), base);
+        // max(v, 0) is 0 for a NaN, as std::max(0.0f, v)
+        const __m256 add = _mm256_and_ps(_mm256_max_ps(v, zero), in);
+        _mm256_storeu_ps(row + i, _mm256_add_ps(_mm256_loadu_ps(row + i), add));
+    }
+#else
+    for (int i = 0; i < n; ++i) row[i] += std::max(0.0f, v0 + dv * float(i));
+#endif
 }
 
 }  // namespace detail
@@ -134,8 +352,27 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     // A constraint whose distance (value / gradient, in pixels) stays at or beyond 0.5 over
     // the triangle leaves every pixel fully outside, at or below -0.5 fully inside (an
     // affine function takes its extremes at the corners): decided on squares, without a
-    // root or a division; only an edge that crosses becomes a per-pixel plane.
+    // root or a division; only an edge that crosses becomes a per-pixel plane. Most are
+    // decided first without their gradient: an affine function's gradient is at most its
+    // range over the triangle's least width (area2 / longest side), so the bound (with 1 %
+    // to spare for rounding) settles every constraint far from its edge, in one pass that
+    // vectorises; the rest take the exact test below, in order.
+    const double l2 = std::max({(bx - ax) * (bx - ax) + (by - ay) * (by - ay),
+                                (cxv - bx) * (cxv - bx) + (cy - by) * (cy - by),
+                                (ax - cxv) * (ax - cxv) + (ay - cy) * (ay - cy)});
+    const double q = 0.2525 * l2 / (area2 * area2);  // 1.01 / 4 x (longest side / area2)^2
+    int64_t undecided[kMaxRims + 8 * 64 + 2];  // (as wide as a double: the loop vectorises)
+    int64_t excluded = 0;
     for (int k = 0; k < v.n_cons; ++k) {
+        const double va = ca[k], vb = cb[k], vc = cc[k];
+        const double lo = std::min(std::min(va, vb), vc), hi = std::max(std::max(va, vb), vc);
+        const double bound = q * (hi - lo) * (hi - lo);  // >= g2 / 4, g2 the squared gradient
+        excluded |= int64_t(lo > 0.0) & int64_t(lo * lo >= bound);
+        undecided[k] = int64_t(!(hi <= 0.0)) | int64_t(!(hi * hi >= bound));
+    }
+    if (excluded) return;  // the whole triangle is outside
+    for (int k = 0; k < v.n_cons; ++k) {
+        if (!undecided[k]) continue;
         const double va = ca[k], vb = cb[k], vc = cc[k];
         const double lo = std::min({va, vb, vc}), hi = std::max({va, vb, vc});
         const double gx = ((vb - va) * (cy - ay) - (vc - va) * (by - ay)) * inv2;
@@ -163,63 +400,39 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const int y1 = std::min(tile_.y1(), int(std::ceil(std::max({ay, by, cy}) - 0.5)));
     const double xmin = std::min({ax, bx, cxv}), xmax = std::max({ax, bx, cxv});
     if (y0 > y1 || xmax < 0.0 || xmin > W || H <= 0) return;
-    struct Edge {
-        double ex, ey, e0, inv_ex;
-        bool top_left;
-        bool inside(double px, double py) const {
-            const double w = ex * px + ey * py + e0;
-            return w > 0 || (w == 0 && top_left);
-        }
-    };
-    auto edge = [](double px, double py, double qx, double qy) {
-        // inside is where (q - p) x (P - p) > 0, the third vertex's side (area2 > 0)
-        const double ex = -(qy - py), ey = (qx - px);
-        const bool top_left = (qy == py && qx < px) || (qy > py);
-        return Edge{ex, ey, -(ex * px + ey * py), ex != 0.0 ? 1.0 / ex : 0.0, top_left};
-    };
-    const Edge edges[3] = {edge(bx, by, cxv, cy), edge(cxv, cy, ax, ay), edge(ax, ay, bx, by)};
-    const double x_lo = std::max(double(tile_.x0()), std::floor(xmin - 0.5));
-    const double x_hi = std::min(double(tile_.x1()), std::ceil(xmax - 0.5));
-    // edges that bound a row's span from the left (their function grows with x) and from the
-    // right: a pixel between the span's ends is inside both kinds when the ends are
-    const Edge* left[3];
-    const Edge* right[3];
-    int n_left = 0, n_right = 0;
-    for (const Edge& e : edges) {
-        if (e.ex > 0) left[n_left++] = &e;
-        else if (e.ex < 0) right[n_right++] = &e;
-    }
+    const detail::Edge edges[3] = {{bx, by, cxv, cy}, {cxv, cy, ax, ay}, {ax, ay, bx, by}};
+    const int x_lo = int(std::max(double(tile_.x0()), std::floor(xmin - 0.5)));
+    const int x_hi = int(std::min(double(tile_.x1()), std::ceil(xmax - 0.5)));
+    const detail::RowSpans spans(edges, x_lo, x_hi, y0, y1);
     long pixels = 0;
-    for (int y = y0; y <= y1; ++y) {
-        const double py = y + 0.5;
-        // the span of x where every edge function is >= 0 (then exact tests at its ends)
-        double lo = x_lo, hi = x_hi;
-        for (const Edge& e : edges) {
-            const double c = e.ey * py + e.e0;  // e(x) = ex * x + c
-            if (e.ex > 0) lo = std::max(lo, std::floor(-c * e.inv_ex - 0.5));
-            else if (e.ex < 0) hi = std::min(hi, std::ceil(-c * e.inv_ex - 0.5));
-            else if (c < 0 || (c == 0 && !e.top_left)) hi = -1;
+    const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
+    constexpr int kRows = 32;  // rows whose spans are found together
+    int x0s[kRows], x1s[kRows];
+    for (int y = y0; y <= y1; y += kRows) {
+        const int n = std::min(kRows, y1 - y + 1);
+        spans.rows(y, n, x0s, x1s);
+        for (int i = 0; i < n; ++i) {
+            const int x0 = x0s[i], x1 = x1s[i];
+            if (x0 > x1) continue;
+            const double py = y + i + 0.5;
+            if (plain) {  // the plane alone, in float
+                const double r0 = rho.gy * py + rho.g0;
+                detail::add_ramp(tile_.row(y + i) + (x0 - tile_.x0()), x1 - x0 + 1,
+                                 float(rho.gx * (x0 + 0.5) + r0), float(rho.gx));
+            } else {
+                span(tile_.row(y + i), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
+                     &iris[0].gx);
+            }
+            tile_.touch(y + i, x0, x1);
+            pixels += x1 - x0 + 1;
         }
-        int x0 = int(lo), x1 = int(hi);
-        auto in = [&](const Edge* const* side, int n, int x) {
-            const double px = x + 0.5;
-            for (int k = 0; k < n; ++k)
-                if (!side[k]->inside(px, py)) return false;
-            return true;
-        };
-        while (x0 <= x1 && !in(left, n_left, x0)) ++x0;
-        while (x1 >= x0 && !in(right, n_right, x1)) --x1;
-        if (x0 > x1) continue;
-        span(tile_.row(y), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
-             &iris[0].gx);
-        tile_.touch(y, x0, x1);
-        pixels += x1 - x0 + 1;
     }
     count.pixels += pixels;
 }
 
 // Add the triangle's irradiance x coverage at pixels x0..x1 of a row (centre py) to `row`
-// (pixel x at row[x - ox]): planes are (gx, gy, g0) triples.
+// (pixel x at row[x - ox]) where some constraint's edge crosses the triangle or an iris
+// texture applies: planes are (gx, gy, g0) triples.
 inline void TriangleRaster::span(float* row, int ox, int x0, int x1, double py,
                                  const double* rho, int n_active, const double* active,
                                  const double* iris) const {
@@ -227,11 +440,6 @@ inline void TriangleRaster::span(float* row, int ox, int x0, int x1, double py,
     row -= ox - x0;  // pixel x at row[x - x0]
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
-    if (n_active == 0 && v_.n_iris == 0) {  // inside every constraint: the plane alone (float)
-        const float v0 = float(rx * px0 + r0), dv = float(rx);
-        for (int i = 0; i < n; ++i) row[i] += std::max(0.0f, v0 + dv * float(i));
-        return;
-    }
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = active[3 * k + 1] * py + active[3 * k + 2];
     for (int i = 0; i < n; ++i) {
