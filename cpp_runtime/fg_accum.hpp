@@ -146,11 +146,16 @@ public:
             const int lo = lo_[y], n = hi_[y] - lo + 1;
             if (n <= 0) continue;
             float* __restrict t = data_.data() + size_t(y) * w_ + lo;
-            for (int ch = 0; ch < 3; ++ch) {
-                float* __restrict p = layer.row(ch, y0_ + y) + x0_ + lo;
-                for (int x = 0; x < n; ++x) p[x] += t[x] * w[ch];
+            float* __restrict r = layer.row(0, y0_ + y) + x0_ + lo;
+            float* __restrict g = layer.row(1, y0_ + y) + x0_ + lo;
+            float* __restrict b = layer.row(2, y0_ + y) + x0_ + lo;
+            for (int x = 0; x < n; ++x) {  // the three planes in one pass, the tile zeroed
+                const float v = t[x];
+                r[x] += v * w[0];
+                g[x] += v * w[1];
+                b[x] += v * w[2];
+                t[x] = 0.0f;
             }
-            std::fill(t, t + n, 0.0f);
         }
     }
 

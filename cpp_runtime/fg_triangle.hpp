@@ -90,40 +90,45 @@ struct Edge {
 class RowSpans {
 public:
     RowSpans(const Edge (&edges)[3], int x_lo, int x_hi, int y0, int y1)
-        : x_lo_(x_lo), x_hi_(x_hi) {
+        : x_lo_(x_lo), x_hi_(x_hi), lo_t_(x_lo - 1.5), hi_t_(x_hi + 1.5) {
         const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
         const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
-        for (const Edge& e : edges) {
-            if (e.ex == 0.0) {
-                horizontal_[n_horizontal_++] = &e;
-                continue;
-            }
-            Side side{&e, -e.ey / e.ex, -e.e0 / e.ex - 0.5, 0.0, false};
+        // The fast path's lanes: 0 and 1 bound from the left, 2 and 3 from the right (a
+        // triangle has one or two sides of each kind), 4 takes the horizontal side; a lane
+        // left unused bounds nothing. Filled without branches (a side's kind is a coin toss).
+        for (int k = 0; k < 5; ++k) {
+            lane_s_[k] = 0.0;
+            lane_c_[k] = k < 2 ? -1e300 : 1e300;
+            lane_tol_[k] = 0.0;
+        }
+        int n_left = 0, n_right = 0;
+        bool steep = false;
+        for (int k = 0; k < 3; ++k) {
+            const Edge& e = edges[k];
+            const double inv = 1.0 / e.ex;
+            Side& side = sides_[k];
+            side.edge = &e;
+            side.s = -e.ey * inv;
+            side.c = -e.e0 * inv - 0.5;
             side.tol = 16.0 * kUlp * (X + std::fabs(side.s) * Y + std::fabs(side.c) + 1.0);
-            side.steep = !(side.tol < 0.25);  // (also a side whose numbers are not finite)
-            if (e.ex > 0) left_[n_left_++] = side;
-            else right_[n_right_++] = side;
+            side.kind = e.ex > 0 ? kLeft : e.ex < 0 ? kRight : kHorizontal;
+            const int lane = side.kind == kLeft ? n_left : side.kind == kRight ? 2 + n_right : 4;
+            n_left += side.kind == kLeft;
+            n_right += side.kind == kRight;
+            lane_s_[lane] = side.s;
+            lane_c_[lane] = side.c;
+            lane_tol_[lane] = side.tol;
+            // a horizontal side, or one whose estimate cannot be trusted (also where its
+            // numbers are not finite), takes the exact path
+            steep |= side.kind == kHorizontal || !(side.tol < 0.25);
         }
-        // the fast path takes two sides each way; an absent one bounds nothing
-        slow_ = n_left_ > 2 || n_right_ > 2;
-        for (int k = 0; k < n_left_; ++k) slow_ |= left_[k].steep;
-        for (int k = 0; k < n_right_; ++k) slow_ |= right_[k].steep;
-        for (int k = n_left_; k < 2; ++k) left_[k] = Side{nullptr, 0.0, -1e300, 0.0, false};
-        for (int k = n_right_; k < 2; ++k) right_[k] = Side{nullptr, 0.0, 1e300, 0.0, false};
-        lo_t_ = x_lo - 1.5;
-        hi_t_ = x_hi + 1.5;
-        const Side* lanes[4] = {&left_[0], &left_[1], &right_[0], &right_[1]};
-        for (int k = 0; k < 4; ++k) {
-            lane_s_[k] = lanes[k]->s;
-            lane_c_[k] = lanes[k]->c;
-            lane_tol_[k] = lanes[k]->tol;
-        }
+        slow_ = steep || n_left > 2 || n_right > 2;
     }
 
     // The spans of rows y .. y + n - 1: pixels x0[i]..x1[i] of row y + i are inside (none
     // when x0[i] > x1[i]); the arrays hold n rounded up to a multiple of 4.
     void rows(int y, int n, int* x0, int* x1) const {
-        if (slow_ || n_horizontal_ > 0) {
+        if (slow_) {
             for (int i = 0; i < n; ++i) exact_row(y + i + 0.5, &x0[i], &x1[i]);
             return;
         }
@@ -162,15 +167,11 @@ public:
             const double py = y + i + 0.5;
             bool doubt = false;
             int lo = x_lo_, hi = x_hi_;
-            for (int k = 0; k < 2; ++k) {
-                const Side& l = left_[k];
-                const double t = clamp(l.s * py + l.c), f = std::floor(t), d = t - f;
-                doubt |= (d < l.tol) | (1.0 - d < l.tol);
-                lo = std::max(lo, int(f) + 1);
-                const Side& r = right_[k];
-                const double u = clamp(r.s * py + r.c), g = std::floor(u), e = u - g;
-                doubt |= (e < r.tol) | (1.0 - e < r.tol);
-                hi = std::min(hi, int(g));
+            for (int k = 0; k < 4; ++k) {
+                const double t = clamp(lane_s_[k] * py + lane_c_[k]), f = std::floor(t), d = t - f;
+                doubt |= (d < lane_tol_[k]) | (1.0 - d < lane_tol_[k]);
+                if (k < 2) lo = std::max(lo, int(f) + 1);
+                else hi = std::min(hi, int(f));
             }
             x0[i] = lo;
             x1[i] = hi;
@@ -181,31 +182,35 @@ public:
 
 private:
     static constexpr double kUlp = 1.1102230246251565e-16;  // 2^-53, a rounding's relative error
+    enum Kind { kLeft, kRight, kHorizontal };
     struct Side {
         const Edge* edge;
         double s, c, tol;
-        bool steep;  // the estimate cannot be trusted: exact tests only
+        Kind kind;
+        bool steep() const { return !(tol < 0.25); }  // exact tests only
     };
     double clamp(double t) const { return std::min(std::max(t, lo_t_), hi_t_); }
     // Row py side by side, every doubt settled by the exact test.
     void exact_row(double py, int* x0, int* x1) const {
         *x0 = x_lo_;
         *x1 = x_hi_;
-        for (int k = 0; k < n_horizontal_; ++k)
-            if (!horizontal_[k]->inside(0.0, py)) *x1 = *x0 - 1;
-        for (int k = 0; k < n_left_ && *x0 <= *x1; ++k) *x0 = std::max(*x0, first(left_[k], py));
-        for (int k = 0; k < n_right_ && *x0 <= *x1; ++k) *x1 = std::min(*x1, last(right_[k], py));
+        for (const Side& side : sides_) {
+            if (side.kind == kHorizontal && !side.edge->inside(0.0, py)) *x1 = *x0 - 1;
+            if (*x0 > *x1) return;
+            if (side.kind == kLeft) *x0 = std::max(*x0, first(side, py));
+            if (side.kind == kRight) *x1 = std::min(*x1, last(side, py));
+        }
     }
     // The first pixel inside a left side (x_hi + 1 if none), and the last inside a right one
     // (x_lo - 1 if none), within x_lo..x_hi.
     int first(const Side& side, double py) const {
-        if (side.steep) return search(*side.edge, py, true);
+        if (side.steep()) return search(*side.edge, py, true);
         const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
         if (std::fabs(t - n) >= side.tol) return int(std::floor(t)) + 1;
         return side.edge->inside(n + 0.5, py) ? int(n) : int(n) + 1;
     }
     int last(const Side& side, double py) const {
-        if (side.steep) return search(*side.edge, py, false);
+        if (side.steep()) return search(*side.edge, py, false);
         const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
         if (std::fabs(t - n) >= side.tol) return int(std::floor(t));
         return side.edge->inside(n + 0.5, py) ? int(n) : int(n) - 1;
@@ -222,12 +227,9 @@ private:
         return left ? a : a - 1;
     }
     int x_lo_, x_hi_;
-    double lo_t_ = 0.0, hi_t_ = 0.0;
-    Side left_[3], right_[3];
-    // the fast path's sides as lanes (left 0, left 1, right 0, right 1)
-    double lane_s_[4], lane_c_[4], lane_tol_[4];
-    const Edge* horizontal_[3];
-    int n_left_ = 0, n_right_ = 0, n_horizontal_ = 0;
+    double lo_t_, hi_t_;
+    Side sides_[3];
+    double lane_s_[5], lane_c_[5], lane_tol_[5];
     bool slow_ = false;
 };
 
@@ -239,7 +241,7 @@ inline void add_ramp(float* __restrict row, int n, float v0, float dv) {
     const __m256 base = _mm256_set1_ps(v0), step = _mm256_set1_ps(dv);
     const __m256 zero = _mm256_setzero_ps();
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    for (int i = 0; i < n; i += 8) {
+    for (int i = 0; i < n; i += 8) {  // (n > 0)
         const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(i), lane);
         const __m256 in = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(n), idx));
         const __m256 v = _mm256_fmadd_ps(step, _mm256_cvtepi32_ps(idx), base);
@@ -360,18 +362,19 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const double l2 = std::max({(bx - ax) * (bx - ax) + (by - ay) * (by - ay),
                                 (cxv - bx) * (cxv - bx) + (cy - by) * (cy - by),
                                 (ax - cxv) * (ax - cxv) + (ay - cy) * (ay - cy)});
-    const double q = 0.2525 * l2 / (area2 * area2);  // 1.01 / 4 x (longest side / area2)^2
+    const double q = 0.2525 * l2 * inv2 * inv2;  // 1.01 / 4 x (longest side / area2)^2
     int64_t undecided[kMaxRims + 8 * 64 + 2];  // (as wide as a double: the loop vectorises)
-    int64_t excluded = 0;
+    int64_t excluded = 0, any = 0;
     for (int k = 0; k < v.n_cons; ++k) {
         const double va = ca[k], vb = cb[k], vc = cc[k];
         const double lo = std::min(std::min(va, vb), vc), hi = std::max(std::max(va, vb), vc);
         const double bound = q * (hi - lo) * (hi - lo);  // >= g2 / 4, g2 the squared gradient
         excluded |= int64_t(lo > 0.0) & int64_t(lo * lo >= bound);
         undecided[k] = int64_t(!(hi <= 0.0)) | int64_t(!(hi * hi >= bound));
+        any |= undecided[k];
     }
     if (excluded) return;  // the whole triangle is outside
-    for (int k = 0; k < v.n_cons; ++k) {
+    for (int k = 0; k < v.n_cons && any; ++k) {
         if (!undecided[k]) continue;
         const double va = ca[k], vb = cb[k], vc = cc[k];
         const double lo = std::min({va, vb, vc}), hi = std::max({va, vb, vc});
