@@ -11,18 +11,47 @@ from __future__ import annotations
 
 from . import errors
 from ._version import __version__
-from .accuracy import AccuracyReport, measure_accuracy
-from .build import Module, build
-from .codegen import GeneratedSources, generate
-from .ghosts import Ghost, enumerate_ghosts, path_transmission
-from .jit import compile_systems as compile
-from .kernels import lens_kernels
-from .lens import Lens, glass_index, load_lens
-from .passes import apply_passes, bake, prune, refit
-from .poly import PolySystem, ghost_system
-from .render import PointLight, RenderSettings, Session, rank_ghosts, render_image, render_scene
-from .sequence import Shot, render_sequence
-from .trace import TraceResult, trace
+from .lazy import lazy_exports
+
+#: public name -> (module, attribute): imported on first use (PEP 562), so that a command
+#: imports only what it runs (``flaregen render`` needs neither the code generator nor the
+#: accuracy tools)
+_LAZY = {
+    "AccuracyReport": ("accuracy", "AccuracyReport"),
+    "measure_accuracy": ("accuracy", "measure_accuracy"),
+    "GeneratedSources": ("codegen", "GeneratedSources"),
+    "generate": ("codegen", "generate"),
+    "Ghost": ("ghosts", "Ghost"),
+    "enumerate_ghosts": ("ghosts", "enumerate_ghosts"),
+    "path_transmission": ("ghosts", "path_transmission"),
+    "compile": ("jit", "compile_systems"),
+    "lens_kernels": ("kernels", "lens_kernels"),
+    "Lens": ("lens", "Lens"),
+    "glass_index": ("lens", "glass_index"),
+    "load_lens": ("lens", "load_lens"),
+    "apply_passes": ("passes", "apply_passes"),
+    "bake": ("passes", "bake"),
+    "prune": ("passes", "prune"),
+    "refit": ("passes", "refit"),
+    "PolySystem": ("poly", "PolySystem"),
+    "ghost_system": ("poly", "ghost_system"),
+    "PointLight": ("render", "PointLight"),
+    "RenderSettings": ("render", "RenderSettings"),
+    "Session": ("render", "Session"),
+    "rank_ghosts": ("render", "rank_ghosts"),
+    "render_image": ("render", "render_image"),
+    "render_scene": ("render", "render_scene"),
+    "Shot": ("sequence", "Shot"),
+    "render_sequence": ("sequence", "render_sequence"),
+}
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
+
+# functions named like their modules are bound now: importing the module later (as the
+# render does) would otherwise leave the module under the name
+from .build import Module, build  # noqa: E402
+from .trace import TraceResult, trace  # noqa: E402
 
 __all__ = [
     "AccuracyReport",

@@ -22,7 +22,9 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"flaregen: warning: {message}", file=sys.stderr)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The CLI's parser: every subcommand, or with ``command`` (the first word of the command
+    line) only the subcommands of its module, so that running one imports no other."""
     from .commands import register_all
 
     parser = argparse.ArgumentParser(prog="flaregen", description=(
@@ -30,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         "physically based lens flares."))
     parser.add_argument("--version", action="version", version=f"flaregen {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    register_all(sub)
+    register_all(sub, command)
     return parser
 
 
@@ -87,8 +89,8 @@ def _renamed_flag(argv: list[str]) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     warnings.showwarning = _show_warning
-    parser = build_parser()
     raw = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(raw[0] if raw else None)
     renamed = _renamed_flag(raw)
     if renamed is not None:
         parser.exit(2, f"flaregen: error: {renamed}\n")

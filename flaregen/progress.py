@@ -12,15 +12,70 @@ __all__ = ["Progress", "StageProgress"]
 DELAY = 2.0  # seconds of work before a bar shows: short work shows none
 
 
-def _bar(label: str, total, enabled: bool, stream, delay: float, bar_format=None):
-    """A ``tqdm.auto`` bar (a widget in Jupyter, a line on a terminal); off a terminal it
-    redraws at most every 5 s."""
+def _tqdm(label: str, total, stream, bar_format, initial: int):
+    """A ``tqdm.auto`` bar (a widget in Jupyter, a line on a terminal), shown now; off a
+    terminal it redraws at most every 5 s."""
     from tqdm.auto import tqdm
 
-    stream = stream or sys.stderr
     tty = hasattr(stream, "isatty") and stream.isatty()
-    return tqdm(total=total, desc=label, disable=not enabled, file=stream, delay=delay,
+    return tqdm(total=total, desc=label, file=stream, initial=initial,
                 mininterval=0.1 if tty else 5.0, bar_format=bar_format, dynamic_ncols=True)
+
+
+class _Bar:
+    """The part of a ``tqdm`` bar that :class:`Progress` and :class:`StageProgress` use, made
+    a real bar (:func:`_tqdm`) at the first update ``delay`` seconds or more after the start,
+    as ``tqdm(delay=...)`` would first show it: work shorter than that neither shows nor
+    imports ``tqdm`` (0.1 s of imports, a tenth of a warm render's fixed cost)."""
+
+    def __init__(self, label: str, total, enabled: bool, stream, delay: float,
+                 bar_format=None):
+        self.label, self.enabled, self.delay = label, enabled, delay
+        self.stream, self.bar_format = stream or sys.stderr, bar_format
+        self.start = time.perf_counter()
+        self._total, self.n, self.shown = total, 0, None
+        self._text: dict[str, tuple[str, bool]] = {}
+
+    @property
+    def total(self):
+        return self._total
+
+    @total.setter
+    def total(self, value) -> None:
+        self._total = value
+        if self.shown is not None:
+            self.shown.total = value
+
+    def _live(self):
+        """The real bar, made once the delay has passed (None before, or when disabled)."""
+        if (self.shown is None and self.enabled
+                and time.perf_counter() - self.start >= self.delay):
+            self.shown = _tqdm(self.label, self._total, self.stream, self.bar_format, self.n)
+            for method, (text, _) in self._text.items():
+                getattr(self.shown, method)(text, refresh=False)
+        return self.shown
+
+    def update(self, steps: int) -> None:
+        bar = self._live()
+        self.n += steps
+        if bar is not None:
+            bar.update(steps)
+
+    def _set(self, method: str, text: str, refresh: bool) -> None:
+        self._text[method] = (text, refresh)
+        bar = self._live()
+        if bar is not None:
+            getattr(bar, method)(text, refresh=refresh)
+
+    def set_postfix_str(self, text: str, refresh: bool = True) -> None:
+        self._set("set_postfix_str", text, refresh)
+
+    def set_description_str(self, text: str, refresh: bool = True) -> None:
+        self._set("set_description_str", text, refresh)
+
+    def close(self) -> None:
+        if self.shown is not None:
+            self.shown.close()
 
 
 class Progress:
@@ -30,7 +85,7 @@ class Progress:
                  delay: float = DELAY):
         self.label = label
         self.done = 0
-        self._bar = _bar(label, max(int(total), 1), enabled, stream, delay)
+        self._bar = _Bar(label, max(int(total), 1), enabled, stream, delay)
 
     @property
     def total(self) -> int:
@@ -72,7 +127,7 @@ class StageProgress:
         self.stream = stream or sys.stderr
         self.enabled = enabled
         self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
-        self._bar = _bar(label, None, enabled, self.stream, delay, "{desc}")
+        self._bar = _Bar(label, None, enabled, self.stream, delay, "{desc}")
         self.start = time.perf_counter()
         self.counts = dict.fromkeys(self.ORDER, 0)
         self.detail = dict.fromkeys(self.ORDER, "")

@@ -56,3 +56,29 @@ def test_negative_numbers_are_values(argv, dest, value):
         assert (got[0].theta_x_deg, got[0].theta_y_deg) == (-8.5, -4.7)
     else:
         assert got == value
+
+
+def _names(parser: argparse.ArgumentParser) -> set[str]:
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return set(action.choices)
+
+
+def test_each_command_builds_from_its_own_module():
+    from flaregen.commands import COMMANDS
+
+    assert _names(cli.build_parser()) == set(COMMANDS)
+    for command in COMMANDS:
+        assert command in _names(cli.build_parser(command)), command
+    assert _names(cli.build_parser("nonsense")) == set(COMMANDS)  # argparse lists them all
+
+
+def test_render_parser_imports_neither_codegen_nor_bench():
+    import subprocess
+    import sys
+
+    code = ("import sys; from flaregen.cli import build_parser; build_parser('render'); "
+            "print(' '.join(sorted(sys.modules)))")
+    loaded = set(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                check=True).stdout.split())
+    for heavy in ("flaregen.accuracy", "flaregen.bench", "flaregen.sequence", "sympy", "dask"):
+        assert heavy not in loaded, heavy

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import io
+import time
 
 import numpy as np
 import pytest
@@ -51,10 +52,19 @@ def test_progress_is_tqdm_auto_and_short_work_shows_nothing():
     stream = io.StringIO()
     with Progress(10, "render", stream=stream) as bar:  # done long before the delay
         bar.advance(10)
-    assert isinstance(bar._bar, tqdm) and stream.getvalue() == ""
+    assert bar._bar.shown is None and stream.getvalue() == ""
     with Progress(4, "render", stream=stream, delay=0) as bar:
-        bar.advance(4, "last")
+        bar.advance(1)
+        bar.advance(3, "last")
+    assert isinstance(bar._bar.shown, tqdm)
     assert "render" in stream.getvalue() and "4/4" in stream.getvalue()
+    late = io.StringIO()
+    with Progress(5, "fit", stream=late, delay=0.05) as bar:
+        bar.advance(2)  # before the delay: nothing shown
+        assert bar._bar.shown is None
+        time.sleep(0.06)
+        bar.advance(1, "third")
+    assert "3/5" in late.getvalue() and "third" in late.getvalue()
     stages = io.StringIO()
     with StageProgress("build", 2, stream=stages, delay=0) as bar:
         bar.stage("derive", "g2_0")

@@ -1,11 +1,28 @@
-"""Rendering: light sources, spectra, the native renderer's driver, images and metrics."""
+"""Rendering: light sources, spectra, the native renderer's driver, images and metrics.
 
-from .compare import ImageMetrics, compare_images, difference_image
-from .driver import RenderResult, RenderSettings, render_image, render_scene
-from .images import read_exr, read_exr_header, tone_map, write_exr, write_png
-from .ranking import GhostRanking, rank_ghosts
-from .scene import PointLight
-from .session import Session
+The names below are imported on first use (:mod:`flaregen.lazy`)."""
+
+from ..lazy import lazy_exports
+
+_LAZY = {
+    "ImageMetrics": ("compare", "ImageMetrics"),
+    "compare_images": ("compare", "compare_images"),
+    "difference_image": ("compare", "difference_image"),
+    "RenderResult": ("driver", "RenderResult"),
+    "RenderSettings": ("driver", "RenderSettings"),
+    "render_image": ("driver", "render_image"),
+    "render_scene": ("driver", "render_scene"),
+    "read_exr": ("images", "read_exr"),
+    "read_exr_header": ("images", "read_exr_header"),
+    "tone_map": ("images", "tone_map"),
+    "write_exr": ("images", "write_exr"),
+    "write_png": ("images", "write_png"),
+    "GhostRanking": ("ranking", "GhostRanking"),
+    "rank_ghosts": ("ranking", "rank_ghosts"),
+    "PointLight": ("scene", "PointLight"),
+    "Session": ("session", "Session"),
+}
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
 __all__ = ["GhostRanking", "ImageMetrics", "PointLight", "RenderResult", "RenderSettings",
            "Session", "compare_images", "difference_image", "rank_ghosts", "read_exr",

@@ -21,11 +21,35 @@ import math
 
 import numpy as np
 
-__all__ = ["AUTO_KEY", "auto_exposure_ev", "pixel_scale"]
+__all__ = ["AUTO_KEY", "auto_exposure_ev", "luminance", "percentile", "pixel_scale"]
 
 AUTO_KEY = 1.2  # display value (before the tone curve) of the ghosts' bright pixels
 PERCENTILE = 99.9
 EVEN = 0.3  # a frame whose median is this fraction of its bright level counts as half veil
+
+
+def luminance(image: np.ndarray) -> np.ndarray:
+    """The mean of the three channels in float64, ``((r + g) + b) / 3``: the value (and the
+    order of the additions) of ``image.astype(float64).mean(axis=-1)``, five times faster."""
+    rgb = np.asarray(image)
+    lum = np.add(rgb[..., 0], rgb[..., 1], dtype=np.float64)
+    lum += rgb[..., 2]
+    lum /= 3.0
+    return lum
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """The ``q``-th percentile of a non-empty 1-D float64 array, numpy's default (linear)
+    method to the last bit, by one partition (``np.percentile`` also imports ``numpy.ma``,
+    0.02 s, on its first call)."""
+    n = values.size
+    virtual = (n - 1) * (q / 100.0)
+    below = min(max(math.floor(virtual), 0), n - 1)
+    above = min(below + 1, n - 1)
+    part = np.partition(values, (below, above) if above != below else below)
+    a, b = float(part[below]), float(part[above])
+    t = virtual - below
+    return b - (b - a) * (1.0 - t) if t >= 0.5 else a + (b - a) * t
 
 
 def _reference(ghost_image, image) -> tuple[float, float]:
@@ -33,10 +57,10 @@ def _reference(ghost_image, image) -> tuple[float, float]:
     for candidate in (ghost_image, image):
         if candidate is None:
             continue
-        lum = np.asarray(candidate, dtype=np.float64).mean(axis=-1)
+        lum = luminance(candidate)
         lit = lum[lum > 0]
         if lit.size:
-            return float(np.percentile(lit, PERCENTILE)), float(np.median(lum))
+            return percentile(lit, PERCENTILE), float(np.median(lum))
     return 1.0, 0.0
 
 

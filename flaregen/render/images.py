@@ -276,15 +276,35 @@ def filmic(x: np.ndarray) -> np.ndarray:
 
 def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     """8-bit sRGB preview: ``image * exposure`` (default: the 99.9th percentile of non-zero
-    luminance maps to 1), the :func:`filmic` curve, sRGB encoding. Zero stays black."""
-    img = np.maximum(np.asarray(image, dtype=np.float32), 0.0)
+    luminance maps to 1), the :func:`filmic` curve, sRGB encoding. Zero stays black.
+
+    The float32 operations of :func:`filmic` and of the sRGB formula, done in place on three
+    buffers (half the time of a temporary per operation; the same pixels)."""
+    x = np.maximum(np.asarray(image, dtype=np.float32), np.float32(0.0))
     if exposure is None:
-        lum = img.mean(axis=-1)
+        lum = x.mean(axis=-1)
         nonzero = lum[lum > 0]
         exposure = 1.0 / float(np.percentile(nonzero, 99.9)) if nonzero.size else 1.0
-    x = filmic(img * np.float32(exposure))
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, np.float32(1 / 2.4)) - 0.055)
-    return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
+    x *= np.float32(exposure)
+    den = np.multiply(x, np.float32(2.43))  # filmic: x (2.51 x + 0.03) / (x (2.43 x + 0.59)
+    den += np.float32(0.59)                 # + 0.14), clipped to [0, 1]
+    den *= x
+    den += np.float32(0.14)
+    num = np.multiply(x, np.float32(2.51))
+    num += np.float32(0.03)
+    num *= x
+    num /= den
+    np.clip(num, 0.0, 1.0, out=num)
+    linear = num <= np.float32(0.0031308)  # sRGB: 12.92 x there, 1.055 x^(1/2.4) - 0.055 above
+    np.multiply(num, np.float32(12.92), out=den)
+    np.power(num, np.float32(1 / 2.4), out=num)
+    num *= np.float32(1.055)
+    num -= np.float32(0.055)
+    np.copyto(num, den, where=linear)
+    num *= np.float32(255.0)
+    np.rint(num, out=num)
+    np.clip(num, 0, 255, out=num)
+    return num.astype(np.uint8)
 
 
 def encode_png(rgb8: np.ndarray, level: int = 6) -> bytes:

@@ -11,6 +11,7 @@ recorded exposure to the EXR shows the PNG.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,11 +76,15 @@ def save_render(result, path: str | Path, png: str | Path | bool = True, *,
               "pixel_units": PIXEL_UNITS}
     image = result.image * np.float32(scale)
     layers = {name: layer * np.float32(scale) for name, layer in result.layers.items()}
-    types = write_exr_layers(out, image, stored, layers, half, compression, colorspace)
+    png_path = None if not png else out.with_suffix(".png") if png is True else Path(png)
+    # the EXR's compression runs outside the GIL: the preview is tone-mapped and written
+    # meanwhile (0.2 s of a warm default render's 1920 px)
+    with ThreadPoolExecutor(1) as pool:
+        exr = pool.submit(write_exr_layers, out, image, stored, layers, half, compression,
+                          colorspace)
+        if png_path is not None:
+            write_png(png_path, preview(result, ev + shift))
+        types = exr.result()
     floats = tuple(k for k, t in types.items() if t == "float") if half else ()
-    png_path = None
-    if png:
-        png_path = out.with_suffix(".png") if png is True else Path(png)
-        write_png(png_path, preview(result, ev + shift))
     return SavedRender(out, png_path, ev, scale, floats)
 

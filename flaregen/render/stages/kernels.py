@@ -10,7 +10,6 @@ import numpy as np
 
 from ...build import build_recipe, no_kernels
 from ...build.autoform import resolve_forms
-from ...codegen import generate
 from ...fitting.perlight import fitted_recipe, fitted_route, per_light_kernels, piecewise_kernels
 from ...kernels import kernel_name, lens_kernels
 from ...lens.identity import optical_key
@@ -101,6 +100,8 @@ def kernel_module(optics: Optics, emitters: Emitters, jacobian: bool, progress: 
         forms, _ = resolve_forms(systems, settings.form, settings.dtype,
                                  say=lambda text: pipe.stage("generate", text))
         pipe.stage("generate", f"{len(systems)} kernels")
+        from ...codegen.emit import generate  # jinja2: only a cache miss needs it
+
         return generate(systems, form=forms, dtype=settings.dtype)
 
     with StageProgress("build", len(paths), enabled=progress) as bar:
