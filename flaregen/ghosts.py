@@ -71,12 +71,15 @@ def enumerate_ghosts(lens: Lens, bounces: int = 2) -> list[Ghost]:
     return ghosts
 
 
-def path_transmission(lens: Lens, ghost, wavelength_nm=550.0, reflections: bool = True):
+def path_transmission(lens: Lens, ghost, wavelength_nm=550.0, reflections: bool = True,
+                      factors: dict | None = None):
     """Fraction of the light that follows the path at normal incidence (float or array).
 
     ``ghost`` is None (primary path: the product of transmittances), a reflection tuple or a
     :class:`Ghost`. ``reflections=False`` leaves the reflections' factors out (the refractions'
     transmission alone: the renderer takes the reflections at each ray's angle).
+    ``factors``: a dict kept across calls for one lens and one ``wavelength_nm``, holding
+    each event's factor once computed (the paths of a render share their refractions).
     """
     refl = reflections_of(ghost)
     wl = checked_wavelengths(wavelength_nm)
@@ -86,7 +89,12 @@ def path_transmission(lens: Lens, ghost, wavelength_nm=550.0, reflections: bool 
             continue
         if ev.reflect and not reflections:
             continue
-        r = reflectance(ev.medium_in.index(wl), ev.medium_out.index(wl),
-                        lens.surfaces[ev.surface].coating, wl)
-        total = total * (r if ev.reflect else 1.0 - r)
+        factor = None if factors is None else factors.get(ev)
+        if factor is None:
+            r = reflectance(ev.medium_in.index(wl), ev.medium_out.index(wl),
+                            lens.surfaces[ev.surface].coating, wl)
+            factor = r if ev.reflect else 1.0 - r
+            if factors is not None:
+                factors[ev] = factor
+        total = total * factor
     return float(total) if total.ndim == 0 else total

@@ -134,3 +134,35 @@ def test_cli_writes_the_same_file_as_save(result, saved, tmp_path, capsys):
     mine, theirs = read_exr_layers(out), read_exr_layers(saved["half"].exr)
     for name in theirs:
         np.testing.assert_allclose(mine[name], theirs[name], rtol=1e-5, atol=1e-6)
+
+
+def _tone_reference(image, exposure):
+    """The preview's formula written out whole (filmic, then sRGB), one temporary per step."""
+    x = np.maximum(image.astype(np.float32), 0.0) * np.float32(exposure)
+    x = np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, np.float32(1 / 2.4)) - 0.055)
+    return np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def test_tone_map_in_blocks_gives_the_formulas_pixels():
+    rng = np.random.default_rng(7)
+    image = (rng.standard_normal((150, 37, 3)) * 10.0 ** rng.uniform(-4, 2, (150, 37, 1))
+             ).astype(np.float32)  # more rows than a block, negatives, 6 decades
+    for exposure in (1.0, 37.5, 1e-3):
+        assert np.array_equal(tone_map(image, exposure), _tone_reference(image, exposure))
+    assert tone_map(np.zeros((2, 2, 3), np.float32), 5.0).max() == 0  # zero stays black
+
+
+def test_luminance_and_percentile_are_numpys_to_the_last_bit():
+    from flaregen.render.exposure import luminance, percentile
+
+    # (a + b) + c and a + (b + c) differ here: the order must be numpy's
+    rgb = np.array([[[2.0 ** 30, 3 * 2.0 ** -25, 3 * 2.0 ** -25]] * 4], np.float32)
+    rng = np.random.default_rng(3)
+    rgb = np.concatenate([rgb, rng.random((1, 4, 3), np.float32)], axis=1)
+    assert np.array_equal(luminance(rgb), rgb.astype(np.float64).mean(axis=-1))
+    for n in (1, 2, 3, 10, 1001):
+        for q in (0.0, 37.3, 50.0, 99.9, 100.0):
+            values = rng.standard_normal(n)
+            values[: n // 2] = values[0]  # ties
+            assert percentile(values.copy(), q) == np.percentile(values, q), (n, q)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 
+import numpy as np
 import pytest
 
 import flaregen as fg
@@ -66,3 +67,16 @@ def test_quarter_wave_coating_cancels_at_design_wavelength():
     # textbook: R = ((n0 ns - nc^2) / (n0 ns + nc^2))^2 at the design wavelength
     assert coated == pytest.approx(((1.52 - 1.38**2) / (1.52 + 1.38**2)) ** 2, rel=1e-12)
     assert coated < bare
+
+
+def test_path_transmission_with_shared_factors_is_the_same(double_gauss):
+    from flaregen.ghosts import enumerate_ghosts, path_transmission
+
+    wl = np.array([450.0, 550.0, 650.0])
+    shared: dict = {}
+    for path in [None, *[g.reflections for g in enumerate_ghosts(double_gauss)[:12]]]:
+        for reflections in (True, False):
+            alone = path_transmission(double_gauss, path, wl, reflections)
+            assert np.array_equal(path_transmission(double_gauss, path, wl, reflections,
+                                                    factors=shared), alone)
+    assert shared  # the refractions were computed once and kept

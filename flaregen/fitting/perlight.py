@@ -40,7 +40,6 @@ from ..poly.jacobian import with_jacobian
 from ..poly.piecewise import PiecewiseSystem
 from ..poly.system import PolySystem
 from ..vignetting import clipping_events
-from ..workers import ordered_map
 from .costmodel import PIECE_RUN_FLOPS, flops_per_ray
 from .errormap import sensor_errors_px
 from .fitdata import box_samples
@@ -243,6 +242,8 @@ def _fitted(paths: list, n_wavelengths: int, job_fn, jobs: list, jacobian: bool,
             on_path, workers) -> dict:
     """Every path's kernels by ``job_fn(job)`` (one system per wavelength and a warning or
     None), fitted in worker processes, named in path order."""
+    from ..workers import ordered_map  # multiprocessing: not for a render that fits nothing
+
     systems: dict = {}
     found = ordered_map(job_fn, jobs, workers, "per-path fit")
     for i, (path, (path_systems, note)) in enumerate(zip(paths, found, strict=True)):

@@ -40,14 +40,14 @@ def luminance(image: np.ndarray) -> np.ndarray:
 
 def percentile(values: np.ndarray, q: float) -> float:
     """The ``q``-th percentile of a non-empty 1-D float64 array, numpy's default (linear)
-    method to the last bit, by one partition (``np.percentile`` also imports ``numpy.ma``,
-    0.02 s, on its first call)."""
+    method to the last bit, by one partition in place (``values`` is reordered;
+    ``np.percentile`` copies it and imports ``numpy.ma``, 0.02 s, on its first call)."""
     n = values.size
     virtual = (n - 1) * (q / 100.0)
     below = min(max(math.floor(virtual), 0), n - 1)
     above = min(below + 1, n - 1)
-    part = np.partition(values, (below, above) if above != below else below)
-    a, b = float(part[below]), float(part[above])
+    values.partition((below, above) if above != below else below)
+    a, b = float(values[below]), float(values[above])
     t = virtual - below
     return b - (b - a) * (1.0 - t) if t >= 0.5 else a + (b - a) * t
 
@@ -60,7 +60,7 @@ def _reference(ghost_image, image) -> tuple[float, float]:
         lum = luminance(candidate)
         lit = lum[lum > 0]
         if lit.size:
-            return percentile(lit, PERCENTILE), float(np.median(lum))
+            return percentile(lit, PERCENTILE), float(np.median(lum, overwrite_input=True))
     return 1.0, 0.0
 
 

@@ -274,23 +274,42 @@ def filmic(x: np.ndarray) -> np.ndarray:
     return np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
 
 
+TONE_ROWS = 64  # rows tone-mapped at a time: buffers that stay in cache, none page-faulted
+
+
 def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     """8-bit sRGB preview: ``image * exposure`` (default: the 99.9th percentile of non-zero
     luminance maps to 1), the :func:`filmic` curve, sRGB encoding. Zero stays black.
 
-    The float32 operations of :func:`filmic` and of the sRGB formula, done in place on three
-    buffers (half the time of a temporary per operation; the same pixels)."""
-    x = np.maximum(np.asarray(image, dtype=np.float32), np.float32(0.0))
+    The float32 operations of :func:`filmic` and of the sRGB formula, done in place on
+    :data:`TONE_ROWS` rows at a time (a third of the time of a temporary image per
+    operation; the same pixels)."""
+    img = np.asarray(image, dtype=np.float32)
     if exposure is None:
-        lum = x.mean(axis=-1)
+        lum = np.maximum(img, 0.0).mean(axis=-1)
         nonzero = lum[lum > 0]
         exposure = 1.0 / float(np.percentile(nonzero, 99.9)) if nonzero.size else 1.0
-    x *= np.float32(exposure)
-    den = np.multiply(x, np.float32(2.43))  # filmic: x (2.51 x + 0.03) / (x (2.43 x + 0.59)
-    den += np.float32(0.59)                 # + 0.14), clipped to [0, 1]
+    out = np.empty(img.shape, dtype=np.uint8)
+    rows = img.reshape(img.shape[0], -1) if img.ndim > 1 else img.reshape(1, -1)
+    flat = out.reshape(rows.shape)
+    scratch = np.empty((3, min(TONE_ROWS, rows.shape[0]), rows.shape[1]), np.float32)
+    for start in range(0, rows.shape[0], TONE_ROWS):
+        block = rows[start:start + TONE_ROWS]
+        x, den, num = scratch[:, :block.shape[0]]
+        _tone_block(block, np.float32(exposure), x, den, num)
+        flat[start:start + TONE_ROWS] = num
+    return out
+
+
+def _tone_block(block, exposure, x, den, num) -> None:
+    """:func:`tone_map` of one block into ``num`` (``x``, ``den``: scratch of its shape)."""
+    np.maximum(block, np.float32(0.0), out=x)
+    x *= exposure
+    np.multiply(x, np.float32(2.43), out=den)  # filmic: x (2.51 x + 0.03) / (x (2.43 x
+    den += np.float32(0.59)                    # + 0.59) + 0.14), clipped to [0, 1]
     den *= x
     den += np.float32(0.14)
-    num = np.multiply(x, np.float32(2.51))
+    np.multiply(x, np.float32(2.51), out=num)
     num += np.float32(0.03)
     num *= x
     num /= den
@@ -304,7 +323,6 @@ def tone_map(image: np.ndarray, exposure: float | None = None) -> np.ndarray:
     num *= np.float32(255.0)
     np.rint(num, out=num)
     np.clip(num, 0, 255, out=num)
-    return num.astype(np.uint8)
 
 
 def encode_png(rgb8: np.ndarray, level: int = 6) -> bytes:
@@ -319,7 +337,7 @@ def encode_png(rgb8: np.ndarray, level: int = 6) -> bytes:
             ">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
     return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + chunk(b"IEND", b""))
+            + chunk(b"IDAT", zlib.compress(raw, level)) + chunk(b"IEND", b""))
 
 
 def write_png(path: str | Path, rgb8: np.ndarray) -> Path:

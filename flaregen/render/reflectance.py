@@ -85,6 +85,7 @@ def reflectance_tables(lens: Lens, paths: list, wavelengths_nm) -> ReflectanceTa
     keys: dict[tuple, int] = {}
     blocks: list[np.ndarray] = []
     rows, events, transmission = [], [], []
+    factors: dict = {}  # the refractions' factors, shared by the paths
     for path in paths:
         evs = path_events(lens, path)
         reflect = tuple(k for k, ev in enumerate(evs) if ev.reflect)
@@ -100,7 +101,8 @@ def reflectance_tables(lens: Lens, paths: list, wavelengths_nm) -> ReflectanceTa
         rows.append(per_wl)
         events.append(reflect)
         transmission.append(np.atleast_1d(path_transmission(lens, path, wl,
-                                                            reflections=False)))
+                                                            reflections=False,
+                                                            factors=factors)))
     if blocks:
         table = np.ascontiguousarray(np.clip(np.concatenate(blocks, axis=0), 0.0, 1.0))
     else:

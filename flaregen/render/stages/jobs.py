@@ -82,6 +82,7 @@ def job_table(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings
     jobs = empty_jobs(len(paths) * len(wls))
     index = {k.name: k for k in module.kernels} if module is not None else {}
     stop = lens.stop_index
+    factors: dict = {}  # the events' Fresnel factors, shared by the paths
     row = 0
     for path_id, path in enumerate(paths):
         events = path_events(lens, path)
@@ -92,8 +93,11 @@ def job_table(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings
         else:
             outputs, rim_events = _kernel_outputs(index, path, settings, n_stop, len(events),
                                                   jacobian, cosines)
-        transmission = np.atleast_1d(path_transmission(lens, path, wls) if tables is None
-                                     else tables.transmission[path_id])
+        transmission = np.atleast_1d(
+            path_transmission(lens, path, wls, factors=factors) if tables is None
+            else tables.transmission[path_id])
+        names = tuple(o.name for o in outputs)  # the same for each wavelength of the path
+        col = {(o.role.value, o.index): i for i, o in enumerate(outputs)}
         for li, wl in enumerate(wls):
             b = jobs[row]
             if settings.exact:
@@ -101,17 +105,15 @@ def job_table(lens: Lens, paths: list, wls: np.ndarray, settings: RenderSettings
             else:
                 wl_index = None if settings.layout == "spectral" else li
                 kernel = index[kernel_name(path, wl_index)]
-                if tuple(kernel.outputs) != tuple(o.name for o in outputs):
+                if tuple(kernel.outputs) != names:
                     raise OptionError(f"kernel {kernel.name!r} has outputs {kernel.outputs}; "
-                                      "this render needs "
-                                      f"{tuple(o.name for o in outputs)}")
+                                      f"this render needs {names}")
                 b["kernel"] = kernel.index
             b["n_inputs"] = 5 if settings.layout == "spectral" and not settings.exact else 4
             b["n_outputs"] = len(outputs)
             b["wavelength_nm"], b["lambda_index"] = float(wl), li
             b["transmission"] = float(transmission[li])
             b["path_id"], b["layer"], b["probe"] = path_id, layer_of[path_id], li in probed
-            col = {(o.role.value, o.index): i for i, o in enumerate(outputs)}
             b["out_x"], b["out_y"] = col[("x", 0)], col[("y", 0)]
             b["out_dx"], b["out_dy"] = col[("dx", 0)], col[("dy", 0)]
             b["jac"] = col.get(("jacobian", 0), -1)

@@ -39,10 +39,11 @@ def finish_pass(p: PreparedRender, layers: list[np.ndarray], raw: dict) -> Rende
 
 def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
              t_start: float) -> RenderResult:
-    """The result of a render's passes: their layers summed (and gamut-fixed), the image,
-    statistics (with ``times`` and the wall time since ``t_start``) and metadata."""
+    """The result of a render's passes: their layers summed (and gamut-fixed, in the
+    arrays of the first pass), the image, statistics (with ``times`` and the wall time since
+    ``t_start``) and metadata."""
     p = passes[0].prepared
-    layers = [sum(layer) for layer in zip(*(q.layers for q in passes), strict=True)]
+    layers = [_summed(parts) for parts in zip(*(q.layers for q in passes), strict=True)]
     if settings.gamut_fix:
         for layer in layers:
             gamut_fix(layer, out=layer)
@@ -72,6 +73,15 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
     named = dict(zip(p.layer_names, layers, strict=True)) if settings.layers > 0 else {}
     return RenderResult(image=image, metadata=metadata, stats=stats, layers=named,
                         ghost_image=ghost_image)
+
+
+def _summed(parts) -> np.ndarray:
+    """``sum(parts)`` (0 + a + b + ...: -0.0 becomes 0.0) in the first pass's array: a fresh
+    24 MB array costs a warm 1920 px render 0.02-0.03 s of page faults."""
+    total = np.add(parts[0], 0.0, out=parts[0])
+    for part in parts[1:]:
+        total += part
+    return total
 
 
 def _merged_stats(parts: list[dict]) -> dict:
