@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...build.core import core
 from ...lens.adjust import pupil_radius
 from ...lens.model import Lens
 from ...trace import trace
@@ -32,24 +33,35 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
         chief = trace(lens, np.array([[0.0, 0.0, d[0], d[1]]]), 550.0, clip=False).rays[0]
         if not np.all(np.isfinite(chief[:2])):
             continue
-        burst = _burst(lens, plan, settings, wls, plan.spectra[e] * emitters.cos_in[e])
+        burst, gain = _burst(lens, plan, settings, wls, plan.spectra[e] * emitters.cos_in[e])
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
-        place(image, burst.astype(np.float32), x, y)
+        _place(image, burst, gain, x, y)
+
+
+def _place(image: np.ndarray, burst: np.ndarray, gain: np.float32, x: float, y: float) -> None:
+    """:func:`~..starburst.place` of ``burst * gain``; natively (bit for bit, without the
+    temporary arrays: 4 of a 960 px frame's 5 ms) for a float32 image."""
+    if image.dtype == np.float32 and image.flags.c_contiguous and image.flags.writeable:
+        core().place_burst(image, burst, gain, x, y)
+    else:
+        place(image, burst * gain, x, y)
 
 
 def _burst(lens: Lens, plan: RenderPlan, settings: RenderSettings, wls: np.ndarray,
-           spectrum: np.ndarray) -> np.ndarray:
-    """One light's starburst: the pattern of its spectrum's shape (from the array cache:
-    computed once per iris and colour), times its power (a pattern is linear in it)."""
+           spectrum: np.ndarray) -> tuple[np.ndarray, np.float32]:
+    """One light's starburst as a float32 pattern and its gain: the pattern of its
+    spectrum's shape (from the array cache: computed once per iris and colour) and its power
+    (a pattern is linear in it)."""
     args = (STARBURST_SIZE, settings.blades, 2.0 * pupil_radius(lens), abs(lens.efl),
             plan.grid.pixel_mm, wls, plan.rgb)
     options = {"rotation_deg": settings.iris_rotation_deg, "texture": plan.texture}
     norm = float(np.abs(spectrum).sum())
     if not norm > 0.0:
-        return starburst(*args, spectrum, settings.starburst, **options)
+        return starburst(*args, spectrum, settings.starburst, **options).astype(np.float32), \
+            np.float32(1.0)
     shape = np.round(spectrum / norm, 12)
     inputs = (*args, shape, settings.starburst, settings.iris_rotation_deg, plan.texture)
     burst = cached_array("starburst", inputs,
                          lambda: starburst(*args, shape, settings.starburst, **options),
                          ("render/starburst.py",), np.float32)
-    return burst * np.float32(norm)
+    return burst, np.float32(norm)

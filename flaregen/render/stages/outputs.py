@@ -4,7 +4,9 @@ gamut-fixed, the image, statistics and metadata)."""
 
 from __future__ import annotations
 
+import contextlib
 import time
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,14 +46,9 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
     arrays of the first pass), the image, statistics (with ``times`` and the wall time since
     ``t_start``) and metadata."""
     p = passes[0].prepared
-    layers = [_summed(parts) for parts in zip(*(q.layers for q in passes), strict=True)]
-    if settings.gamut_fix:
-        for layer in layers:
-            _gamut_fix(layer)
-    image = layers[0].copy()
-    for layer in layers[1:]:
-        image += layer
-    ghost_image = image - layers[0] if len(layers) > 1 else np.zeros_like(image)
+    layers = [_summed(parts) if len(parts) > 1 else parts[0]
+              for parts in zip(*(q.layers for q in passes), strict=True)]
+    image, ghost_image = _image_and_ghosts(layers, settings.gamut_fix, settings.layers > 0)
     times = {"wall_seconds": time.perf_counter() - t_start, **times}
     stats = {**_merged_stats([q.stats for q in passes]), **times}
     paths = list(dict.fromkeys(path for q in passes for path in q.prepared.paths))
@@ -76,13 +73,34 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
                         ghost_image=ghost_image)
 
 
-def _gamut_fix(layer: np.ndarray) -> None:
-    """:func:`~flaregen.render.spectrum.gamut_fix` in place; natively (bit for bit, several
-    times faster) for a float32 C-contiguous layer."""
-    if layer.dtype == np.float32 and layer.flags.c_contiguous and layer.ndim == 3:
-        core().gamut_fix(layer, GAMUT_FLOOR)
-    else:
-        gamut_fix(layer, GAMUT_FLOOR, out=layer)
+def _image_and_ghosts(layers: list[np.ndarray], fix: bool,
+                      keep: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The image (the layers plus 0, gamut-fixed with ``fix``, summed in order) and the
+    ghosts' image (the image less the primary layer). ``keep``: the layers are returned, so
+    they keep their fixed values and the images are new arrays; else the images take the
+    layers' arrays. Natively in one pass for float32 layers (bit for bit with the numpy
+    path: a 960 px frame's 3.5 ms of array work in 1)."""
+    if not all(x.dtype == np.float32 and x.flags.c_contiguous and x.ndim == 3
+               and x.shape[2] == 3 for x in layers):
+        return _numpy_image_and_ghosts(layers, fix)
+    two = len(layers) > 1
+    image = np.empty_like(layers[0]) if keep else layers[-1]
+    ghost = (np.empty_like(image) if keep else layers[0]) if two else None
+    core().combine_layers(layers, GAMUT_FLOOR if fix else -1.0, image, ghost, keep)
+    return image, ghost if two else np.zeros_like(image)
+
+
+def _numpy_image_and_ghosts(layers: list[np.ndarray],
+                            fix: bool) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_image_and_ghosts` in numpy (the layers fixed in place, the images new)."""
+    for layer in layers:
+        np.add(layer, 0.0, out=layer)
+        if fix:
+            gamut_fix(layer, GAMUT_FLOOR, out=layer)
+    image = layers[0].copy()
+    for layer in layers[1:]:
+        image += layer
+    return image, image - layers[0] if len(layers) > 1 else np.zeros_like(image)
 
 
 def _summed(parts) -> np.ndarray:
@@ -107,11 +125,29 @@ def _merged_stats(parts: list[dict]) -> dict:
     return merged
 
 
+_FORM_TALLIES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _form_tally(module) -> dict[str, int]:
+    """How many of ``module``'s kernels are in each form (kept per module: a session's
+    frames share it)."""
+    try:
+        return _FORM_TALLIES[module]
+    except (KeyError, TypeError):
+        pass
+    tally: dict[str, int] = {}
+    for kernel in getattr(module, "kernels", ()):
+        tally[kernel.form] = tally.get(kernel.form, 0) + 1
+    with contextlib.suppress(TypeError):  # (None, as exact renders have, is not kept)
+        _FORM_TALLIES[module] = tally
+    return tally
+
+
 def _kernel_forms(modules) -> str:
     """The forms the kernels of a render ran in, as ``form:count`` (``auto`` picks per
     kernel); ``none`` without kernels."""
     tally: dict[str, int] = {}
     for module in modules:
-        for kernel in getattr(module, "kernels", ()):
-            tally[kernel.form] = tally.get(kernel.form, 0) + 1
+        for form, count in _form_tally(module).items():
+            tally[form] = tally.get(form, 0) + count
     return ",".join(f"{form}:{n}" for form, n in sorted(tally.items())) or "none"
