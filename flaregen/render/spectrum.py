@@ -63,11 +63,12 @@ def channel_weights(wavelengths_nm) -> np.ndarray:
     return xyz @ XYZ_TO_SRGB.T
 
 
-def rgb_to_spectra(rgb, weights: np.ndarray) -> np.ndarray:
+def rgb_to_spectra(rgb, weights: np.ndarray, inverse: np.ndarray | None = None) -> np.ndarray:
     """Minimum-norm spectra (N, L) whose rendering ``spectra @ weights`` is exactly ``rgb``
-    (N, 3) (least squares when fewer than three wavelengths cannot reach every colour)."""
+    (N, 3) (least squares when fewer than three wavelengths cannot reach every colour);
+    ``inverse``: ``numpy.linalg.pinv(weights)`` if the caller keeps it."""
     colours = np.atleast_2d(np.asarray(rgb, dtype=float))
-    return colours @ np.linalg.pinv(weights)
+    return colours @ (np.linalg.pinv(weights) if inverse is None else inverse)
 
 
 def gamut_fix(image: np.ndarray, floor: float = GAMUT_FLOOR,

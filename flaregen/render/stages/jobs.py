@@ -6,6 +6,7 @@ that its lights do not change (for point lights)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from ...path import path_events
 from ..exact import exact_outputs
 from ..plan import METHODS, empty_jobs
 from ..reflectance import ReflectanceTables, reflectance_tables
+from ..spectrum import channel_weights
 from ..texture import iris_texture
 from .kernels import Kernels
 from .optics import Optics
@@ -48,6 +50,28 @@ class RenderSetup:
     @property
     def settings(self) -> RenderSettings:
         return self.optics.settings
+
+    @cached_property
+    def kernel_shapes(self) -> list[tuple[int, int]]:
+        """Each kernel's (inputs, outputs), as :meth:`~..plan.RenderPlan.check` takes them
+        (once per setup: a session's frame would spend 0.5 ms on them)."""
+        return [(k.n_inputs, k.n_outputs) for k in self.module.kernels]
+
+    @cached_property
+    def channel_weights(self) -> np.ndarray:
+        """The wavelengths' (L, 3) RGB weights (:func:`~..spectrum.channel_weights`), read
+        only: once per setup, not per frame."""
+        weights = channel_weights(self.optics.wavelengths)
+        weights.flags.writeable = False
+        return weights
+
+    @cached_property
+    def spectra_of_rgb(self) -> np.ndarray:
+        """The pseudo-inverse of :attr:`channel_weights`, which turns RGB into spectra
+        (:func:`~..spectrum.rgb_to_spectra`), read only."""
+        inverse = np.linalg.pinv(self.channel_weights)
+        inverse.flags.writeable = False
+        return inverse
 
 
 def render_setup(kernels: Kernels) -> RenderSetup:

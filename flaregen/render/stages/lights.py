@@ -24,7 +24,7 @@ from ..scene import (
     emitters_from_lights,
     sample_counts,
 )
-from ..spectrum import channel_weights, rgb_to_spectra
+from ..spectrum import rgb_to_spectra
 from .jobs import RenderSetup
 from .values import RenderSettings
 
@@ -110,10 +110,10 @@ def light_plan(setup: RenderSetup, emitters: Emitters, check_jobs: bool = True) 
     width = s.width or lens.sensor.width_px
     height = s.height or round(width * lens.sensor.height_px / lens.sensor.width_px)
     pixel_mm = lens.sensor.width_mm / width
-    weights = channel_weights(o.wavelengths)
+    weights, inverse = setup.channel_weights, setup.spectra_of_rgb
     stop = lens.stop_index
     records, probes = _emitter_records(emitters, sample_counts(emitters, s.samples))
-    spectra = rgb_to_spectra(emitters.rgb, weights)
+    spectra = rgb_to_spectra(emitters.rgb, weights, inverse)
     if s.method == "auto" and np.any(emitters.jitter) and setup.method != "splat":
         # an image source whose ghosts are rasterised: its pixels are splatted (the primary
         # image), its ghosts rasterised per block of pixels
@@ -121,7 +121,7 @@ def light_plan(setup: RenderSetup, emitters: Emitters, check_jobs: bool = True) 
         extra, _ = _emitter_records(blocks, np.zeros(blocks.count, dtype=np.int64))
         records["role"], extra["role"] = 1, 2
         records = np.concatenate([records, extra])
-        spectra = np.vstack([spectra, rgb_to_spectra(blocks.rgb, weights)])
+        spectra = np.vstack([spectra, rgb_to_spectra(blocks.rgb, weights, inverse)])
     plan = RenderPlan(
         grid=SensorGrid(width, height, pixel_mm),
         iris=IrisSpec(s.blades, math.radians(s.iris_rotation_deg),
@@ -139,7 +139,7 @@ def light_plan(setup: RenderSetup, emitters: Emitters, check_jobs: bool = True) 
         n_layers=len(setup.layer_names),
         reflectance=None if setup.tables is None else setup.tables.table,
         texture=setup.texture)
-    plan.check([(k.n_inputs, k.n_outputs) for k in setup.module.kernels], jobs=check_jobs)
+    plan.check(setup.kernel_shapes, jobs=check_jobs)
     return plan
 
 
