@@ -25,9 +25,10 @@ def test_place_burst_is_place_of_the_scaled_burst(x, y):
     gain = np.float32(11.395439)
     x, y = np.float64(x), np.float64(y)  # as the chief ray's pixel comes (float64 weights)
     expected = place(image.copy(), burst * gain, x, y)
-    native = image.copy()
-    core().place_burst(native, burst, gain, x, y)
-    assert np.array_equal(_bits(native), _bits(expected))
+    for threads in (1, 2, 7):  # bands of rows: each pixel's four offsets still in order
+        native = image.copy()
+        core().place_burst(native, burst, gain, x, y, threads)
+        assert np.array_equal(_bits(native), _bits(expected))
 
 
 def test_place_burst_refuses_what_it_cannot_write():
@@ -48,14 +49,14 @@ def _layers(rng, count: int) -> list[np.ndarray]:
     return layers
 
 
-@pytest.mark.parametrize("count", [1, 2, 3, 5])
+@pytest.mark.parametrize("count, threads", [(1, 1), (2, 1), (2, 2), (3, 5), (5, 1)])
 @pytest.mark.parametrize("fix", [True, False])
 @pytest.mark.parametrize("keep", [True, False])
-def test_combine_layers_is_numpys(count, fix, keep):
+def test_combine_layers_is_numpys(count, threads, fix, keep):
     layers = _layers(np.random.default_rng(count), count)
     reference = [layer.copy() for layer in layers]
     image, ghosts = _numpy_image_and_ghosts(reference, fix)
-    native_image, native_ghosts = _image_and_ghosts(layers, fix, keep)
+    native_image, native_ghosts = _image_and_ghosts(layers, fix, keep, threads)
     assert np.array_equal(_bits(native_image), _bits(image))
     assert np.array_equal(_bits(native_ghosts), _bits(ghosts))
     if keep:  # the layers are returned: fixed as numpy fixes them, the images apart

@@ -35,14 +35,16 @@ def add_starbursts(image: np.ndarray, lens: Lens, emitters: Emitters, plan: Rend
             continue
         burst, gain = _burst(lens, plan, settings, wls, plan.spectra[e] * emitters.cos_in[e])
         x, y = sensor_to_pixel(chief[0], chief[1], g.width, g.height, g.pixel_mm)
-        _place(image, burst, gain, x, y)
+        _place(image, burst, gain, x, y, plan.threads)
 
 
-def _place(image: np.ndarray, burst: np.ndarray, gain: np.float32, x: float, y: float) -> None:
-    """:func:`~..starburst.place` of ``burst * gain``; natively (bit for bit, without the
-    temporary arrays: 4 of a 960 px frame's 5 ms) for a float32 image."""
+def _place(image: np.ndarray, burst: np.ndarray, gain: np.float32, x, y,
+           threads: int = 1) -> None:
+    """:func:`~..starburst.place` of ``burst * gain`` at ``x, y`` (float64, as the chief
+    ray's pixel comes); natively for a float32 image (bit for bit, without the temporary
+    arrays, its rows shared by ``threads``: 4 of a 960 px frame's 5 ms)."""
     if image.dtype == np.float32 and image.flags.c_contiguous and image.flags.writeable:
-        core().place_burst(image, burst, gain, x, y)
+        core().place_burst(image, burst, gain, x, y, threads)
     else:
         place(image, burst * gain, x, y)
 

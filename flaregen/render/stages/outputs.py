@@ -48,7 +48,8 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
     p = passes[0].prepared
     layers = [_summed(parts) if len(parts) > 1 else parts[0]
               for parts in zip(*(q.layers for q in passes), strict=True)]
-    image, ghost_image = _image_and_ghosts(layers, settings.gamut_fix, settings.layers > 0)
+    image, ghost_image = _image_and_ghosts(layers, settings.gamut_fix, settings.layers > 0,
+                                           p.plan.threads)
     times = {"wall_seconds": time.perf_counter() - t_start, **times}
     stats = {**_merged_stats([q.stats for q in passes]), **times}
     paths = list(dict.fromkeys(path for q in passes for path in q.prepared.paths))
@@ -73,20 +74,20 @@ def assemble(passes: list[RenderPass], settings: RenderSettings, times: dict,
                         ghost_image=ghost_image)
 
 
-def _image_and_ghosts(layers: list[np.ndarray], fix: bool,
-                      keep: bool) -> tuple[np.ndarray, np.ndarray]:
+def _image_and_ghosts(layers: list[np.ndarray], fix: bool, keep: bool,
+                      threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The image (the layers plus 0, gamut-fixed with ``fix``, summed in order) and the
     ghosts' image (the image less the primary layer). ``keep``: the layers are returned, so
     they keep their fixed values and the images are new arrays; else the images take the
-    layers' arrays. Natively in one pass for float32 layers (bit for bit with the numpy
-    path: a 960 px frame's 3.5 ms of array work in 1)."""
+    layers' arrays. Natively in one pass for float32 layers, shared by ``threads`` (bit for
+    bit with the numpy path: a 960 px frame's 3.5 ms of array work in 1)."""
     if not all(x.dtype == np.float32 and x.flags.c_contiguous and x.ndim == 3
                and x.shape[2] == 3 for x in layers):
         return _numpy_image_and_ghosts(layers, fix)
     two = len(layers) > 1
     image = np.empty_like(layers[0]) if keep else layers[-1]
     ghost = (np.empty_like(image) if keep else layers[0]) if two else None
-    core().combine_layers(layers, GAMUT_FLOOR if fix else -1.0, image, ghost, keep)
+    core().combine_layers(layers, GAMUT_FLOOR if fix else -1.0, image, ghost, keep, threads)
     return image, ghost if two else np.zeros_like(image)
 
 
