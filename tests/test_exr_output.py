@@ -166,3 +166,33 @@ def test_luminance_and_percentile_are_numpys_to_the_last_bit():
             values = rng.standard_normal(n)
             values[: n // 2] = values[0]  # ties
             assert percentile(values.copy(), q) == np.percentile(values, q), (n, q)
+
+
+def test_zip_level_changes_the_size_not_the_pixels_and_is_restored(tmp_path):
+    import ctypes
+
+    import OpenEXR
+
+    from flaregen.render.exr_zip import zip_level
+    from flaregen.render.images import write_exr
+
+    y, x = np.mgrid[0:96, 0:128] / 40.0  # smooth, as renders are: the deflate level matters
+    image = np.stack([np.exp(-(x - 1.5) ** 2 - y ** 2), np.exp(-x ** 2 - (y - 1.0) ** 2),
+                      np.sin(x * y) ** 2], axis=-1).astype(np.float32)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    get = ctypes.CDLL(OpenEXR.__file__).exr_get_default_zip_compression_level
+    before = ctypes.c_int()
+    get(ctypes.byref(before))
+    sizes = {}
+    for level in (1, 9):
+        with zip_level(OpenEXR, level), OpenEXR.File(header, {"RGB": image}) as f:
+            f.write(str(tmp_path / f"z{level}.exr"))
+        sizes[level] = (tmp_path / f"z{level}.exr").stat().st_size
+        back = read_exr(tmp_path / f"z{level}.exr")
+        assert np.array_equal(back.view(np.uint32), image.view(np.uint32))
+    assert sizes[9] < sizes[1]
+    ours = write_exr(tmp_path / "ours.exr", image)
+    assert np.array_equal(read_exr(ours).view(np.uint32), image.view(np.uint32))
+    after = ctypes.c_int()
+    get(ctypes.byref(after))
+    assert after.value == before.value

@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import ImageError
 from ..settings import COMPRESSIONS
 from .colorspace import COLORSPACES
+from .exr_zip import zip_level
 
 __all__ = ["CHROMATICITIES", "COMPRESSIONS", "encode_png", "exr_layout", "filmic", "half_holds",
            "read_exr", "read_exr_header", "read_exr_layers", "tone_map", "write_exr",
@@ -96,7 +97,8 @@ def write_exr_layers(path: str | Path, image: np.ndarray, metadata: dict | None 
     half floats for every layer that half floats hold (:func:`exr_layout`; the others stay
     float and are listed in ``flaregen_float_layers``). ``compression``: one of
     :data:`COMPRESSIONS`; ``colorspace``: ``rec709`` or ``acescg`` (pixels converted, the
-    ``chromaticities`` attribute set to match). Metadata become ``flaregen_*`` attributes
+    ``chromaticities`` attribute set to match; ``zip`` at deflate level
+    :data:`~.exr_zip.ZIP_LEVEL`). Metadata become ``flaregen_*`` attributes
     (a key already so named keeps its name), numbers as numbers. The file appears
     atomically (written beside it, then renamed). Returns each layer's pixel type."""
     import OpenEXR
@@ -132,7 +134,7 @@ def write_exr_layers(path: str | Path, image: np.ndarray, metadata: dict | None 
     threads = getattr(OpenEXR, "set_global_thread_count", lambda count: None)
     threads(os.cpu_count() or 1)
     try:
-        with OpenEXR.File(header, channels) as f:
+        with OpenEXR.File(header, channels) as f, zip_level(OpenEXR):
             f.write(str(tmp))
         tmp.replace(out)
     except (OSError, RuntimeError) as exc:
