@@ -98,3 +98,25 @@ def test_bench_rows_carry_spreads_and_numba_of_the_same_form():
             assert (r.numba_form_ns_per_ray is not None) == (r.form in ("horner", "invariant"))
     invariant = next(r for r in report.rows if r.form == "invariant")
     assert invariant.fmas + invariant.muls < 0.6 * ghost.terms  # its own cost, not Horner's
+
+
+def test_cli_costs_splits_a_probed_run():
+    from flaregen.bench.cli_costs import PARTS, _medians, _split, report
+
+    probe = {"import": 0.2, "main": 1.5, "t_import": 10.2, "t_end": 11.7,
+             "spans": {"render": [[10.3, 11.2]], "files": [[11.2, 11.6]],
+                       "exr": [[11.21, 11.55]], "tone_map": [[11.22, 11.3]],
+                       "png": [[11.3, 11.4]]},
+             "stats": {"setup_seconds": 0.1, "native_seconds": 0.7, "kernel_seconds": 0.2,
+                       "raster_seconds": 1.0}}
+    run = {"wall": 1.8, "cpu": 2.0, "probe": probe}
+    parts = _split(run)
+    assert parts["start_exit"] == pytest.approx(0.1) and parts["parse"] == pytest.approx(0.1)
+    assert parts["assemble"] == pytest.approx(0.1) and parts["files"] == pytest.approx(0.4)
+    assert parts["rest"] == pytest.approx(0.1) and parts["native_thread"] == pytest.approx(1.2)
+    assert sum(parts[k] for k in PARTS if k not in ("exr", "tone_map", "png")) == \
+        pytest.approx(run["wall"])
+    run["parts"] = parts
+    result = {"plain": [run], "probed": [run]}
+    assert _medians(result)["fixed_wall"] == pytest.approx(1.1)
+    assert "fixed CPU" in report({"/x/venv/bin/python": result})

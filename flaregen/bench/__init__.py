@@ -10,6 +10,8 @@ per module:
   polynomial one (``flaregen bench --render``);
 - :mod:`.builds`: cold and warm ``flaregen render`` processes with the compiler's CPU
   seconds (``flaregen bench --build``);
+- :mod:`.cli_costs`: a warm ``flaregen render``'s fixed costs split by part, side by side
+  for several installs (``python -m flaregen.bench.cli_costs PYTHON ...``);
 - :mod:`.piecewise`: per path the cheapest kernel within a target, timed
   (``python -m flaregen.bench.piecewise``);
 - :mod:`.targets`: the bench ghost's kernels compiled for other CPUs, their instructions
