@@ -42,7 +42,7 @@ def _place(image: np.ndarray, burst: np.ndarray, gain: np.float32, x, y,
            threads: int = 1) -> None:
     """:func:`~..starburst.place` of ``burst * gain`` at ``x, y`` (float64, as the chief
     ray's pixel comes); natively for a float32 image (bit for bit, without the temporary
-    arrays, its rows shared by ``threads``: 4 of a 960 px frame's 5 ms)."""
+    arrays, its rows shared by ``threads``: a 960 px frame's 5 ms in 1.6 on one thread)."""
     if image.dtype == np.float32 and image.flags.c_contiguous and image.flags.writeable:
         core().place_burst(image, burst, gain, x, y, threads)
     else:

@@ -80,7 +80,7 @@ def _image_and_ghosts(layers: list[np.ndarray], fix: bool, keep: bool,
     ghosts' image (the image less the primary layer). ``keep``: the layers are returned, so
     they keep their fixed values and the images are new arrays; else the images take the
     layers' arrays. Natively in one pass for float32 layers, shared by ``threads`` (bit for
-    bit with the numpy path: a 960 px frame's 3.5 ms of array work in 1)."""
+    bit with the numpy path, a quarter of its memory traffic)."""
     if not all(x.dtype == np.float32 and x.flags.c_contiguous and x.ndim == 3
                and x.shape[2] == 3 for x in layers):
         return _numpy_image_and_ghosts(layers, fix)
