@@ -104,9 +104,9 @@ def test_cli_costs_splits_a_probed_run():
     from flaregen.bench.cli_costs import PARTS, _medians, _split, report
 
     probe = {"import": 0.2, "main": 1.5, "t_import": 10.2, "t_end": 11.7,
-             "spans": {"render": [[10.3, 11.2]], "files": [[11.2, 11.6]],
-                       "exr": [[11.21, 11.55]], "tone_map": [[11.22, 11.3]],
-                       "png": [[11.3, 11.4]]},
+             "spans": {"render": [[10.3, 11.2, 0.3, 1.9]], "native": [[10.4, 11.1, 0.4, 1.8]],
+                       "files": [[11.2, 11.6, 1.9, 2.3]], "exr": [[11.21, 11.55, 0, 0]],
+                       "tone_map": [[11.22, 11.3, 0, 0]], "png": [[11.3, 11.4, 0, 0]]},
              "stats": {"setup_seconds": 0.1, "native_seconds": 0.7, "kernel_seconds": 0.2,
                        "raster_seconds": 1.0}}
     run = {"wall": 1.8, "cpu": 2.0, "probe": probe}
@@ -118,5 +118,7 @@ def test_cli_costs_splits_a_probed_run():
         pytest.approx(run["wall"])
     run["parts"] = parts
     result = {"plain": [run], "probed": [run]}
+    assert parts["native_cpu"] == pytest.approx(1.4)
     assert _medians(result)["fixed_wall"] == pytest.approx(1.1)
+    assert _medians(result)["fixed_cpu"] == pytest.approx(0.6)
     assert "fixed CPU" in report({"/x/venv/bin/python": result})

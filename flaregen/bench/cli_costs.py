@@ -6,7 +6,9 @@ render`` (the default scene, no options) with each, alternating, each run in a n
 folder, after one warm-up run per install (kernels built, tables cached, ``.pyc`` files
 written: ``PYTHONDONTWRITEBYTECODE`` is dropped from the runs' environment, as users have
 ``.pyc`` files). Every run is made twice, as the plain console command (its wall and CPU
-seconds, measured from outside) and under a probe (:data:`PROBE`) that splits its wall time:
+seconds, measured from outside) and under a probe (:data:`PROBE`) that splits its wall time
+(and takes the process's CPU seconds during the native render, so that the fixed CPU cost
+is the rest; the render's own thread-seconds are wall time in its threads):
 the interpreter's start and exit, importing the code a render needs, parsing the command
 line, the setup (lens, kernels, tables, plan), the native render, the rest of
 ``render_scene`` (starbursts, assembly), the files (EXR and PNG, with the EXR write, the tone
@@ -42,19 +44,21 @@ for name in MODULES:
         importlib.import_module(name)
 t_import = time.perf_counter()
 spans, stats, inside = {}, {}, set()
-TARGETS = {"render_scene": "render", "save_render": "files", "write_exr_layers": "exr",
-           "write_exr": "exr", "tone_map": "tone_map", "write_png": "png"}
+TARGETS = {"render_scene": "render", "run_native": "native", "save_render": "files",
+           "write_exr_layers": "exr", "write_exr": "exr", "tone_map": "tone_map",
+           "write_png": "png"}
 
 def timed(label, f):
     def wrapper(*args, **kwargs):
         if label in inside:  # (write_exr calling write_exr_layers: one span)
             return f(*args, **kwargs)
         inside.add(label)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         try:
             result = f(*args, **kwargs)
         finally:
-            spans.setdefault(label, []).append((start, time.perf_counter()))
+            spans.setdefault(label, []).append((start, time.perf_counter(), cpu,
+                                                time.process_time()))
             inside.discard(label)
         if label == "render":
             stats.update((k, v) for k, v in result.stats.items() if isinstance(v, (int, float)))
@@ -119,10 +123,11 @@ def _split(run: dict) -> dict:
     p = run["probe"]
     spans, stats = p["spans"], p["stats"]
 
-    def total(label: str) -> float:
-        return sum(end - start for start, end in spans.get(label, []))
+    def total(label: str, cpu: bool = False) -> float:
+        return sum(span[3] - span[2] if cpu else span[1] - span[0]
+                   for span in spans.get(label, []))
 
-    (r0, r1), = spans["render"]
+    (r0, r1, _, _), = spans["render"]
     setup, native = stats.get("setup_seconds", 0.0), stats.get("native_seconds", 0.0)
     files = total("files") or p["t_end"] - r1  # without save_render: all after the render
     parts = {"start_exit": run["wall"] - (p["import"] + p["main"]), "import": p["import"],
@@ -133,6 +138,7 @@ def _split(run: dict) -> dict:
                                                          "setup", "native", "assemble",
                                                          "files"))
     parts["native_thread"] = sum(stats.get(k, 0.0) for k in NATIVE_PARTS)
+    parts["native_cpu"] = total("native", cpu=True)  # the process's, all threads
     return parts
 
 
@@ -161,12 +167,12 @@ def _medians(result: dict) -> dict:
     plain, probed = result["plain"], result["probed"]
     med = {"wall": statistics.median(r["wall"] for r in plain),
            "cpu": statistics.median(r["cpu"] for r in plain)}
-    for part in (*PARTS, "native_thread"):
+    for part in (*PARTS, "native_thread", "native_cpu"):
         med[part] = statistics.median(r["parts"][part] for r in probed)
     med["fixed_wall"] = statistics.median(
         r["wall"] - r["parts"]["native"] for r in probed)
     med["fixed_cpu"] = statistics.median(
-        r["cpu"] - r["parts"]["native_thread"] for r in probed)
+        r["cpu"] - r["parts"]["native_cpu"] for r in probed)
     return med
 
 
@@ -176,8 +182,9 @@ def report(results: dict) -> str:
     meds = {py: _medians(results[py]) for py in names}
     rows = [("wall (plain run)", "wall"), ("CPU (plain run)", "cpu"),
             ("fixed wall (probed: wall - native)", "fixed_wall"),
-            ("fixed CPU (probed: CPU - native thread-s)", "fixed_cpu"),
-            *((f"  {part}", part) for part in PARTS), ("  native thread-s", "native_thread")]
+            ("fixed CPU (probed: CPU - native CPU)", "fixed_cpu"),
+            *((f"  {part}", part) for part in PARTS), ("  native CPU (all threads)", "native_cpu"),
+            ("  native thread-s (its stats)", "native_thread")]
     width = max(len(label) for label, _ in rows)
     head = " ".join(f"{Path(py).parent.parent.name or py:>14}" for py in names)
     lines = [f"{'seconds (median of ' + str(len(results[names[0]]['plain'])) + ')':<{width}} "
