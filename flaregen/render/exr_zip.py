@@ -6,7 +6,7 @@ for the level, but the library's C API sets the process's default
 :func:`zip_level` sets :data:`ZIP_LEVEL` for the ``with`` block and restores the level it found;
 where the symbols cannot be found it changes nothing. The level only trades file size for time:
 the pixels read back are the same. Measured on a warm default render (1920 x 1080 float RGB):
-level 1 takes 0.25 CPU-s instead of 0.37 for a 3 % larger file (19.0 MB instead of 18.5).
+level 1 takes 0.25 CPU-s instead of 0.35 for a 3 % larger file (19.06 MB instead of 18.50).
 """
 
 from __future__ import annotations
