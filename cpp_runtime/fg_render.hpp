@@ -67,6 +67,38 @@ std::vector<int> assign_units(const std::vector<Unit>& units, size_t n_round, in
     return owner;
 }
 
+// Layer l of the image, (pixels, 3) interleaved: the threads' images summed in double, thread
+// by thread (splat image, then raster image), a chunk of pixels at a time into a plane of
+// sums per colour (no image-sized double buffer; the raster images' planes add in contiguous
+// loops).
+inline std::vector<float> sum_layer(const std::vector<ThreadState>& states, int l,
+                                    size_t pixels) {
+    constexpr size_t chunk = 2048;  // pixels
+    std::vector<double> sum(3 * chunk);  // plane c at c * chunk
+    std::vector<float> image(3 * pixels);
+    for (size_t p0 = 0; p0 < pixels; p0 += chunk) {
+        const size_t n = std::min(chunk, pixels - p0);
+        std::fill(sum.begin(), sum.end(), 0.0);
+        for (const auto& s : states) {
+            if (!s.layers[l].empty()) {
+                const double* src = s.layers[l].data().data() + 3 * p0;
+                for (int c = 0; c < 3; ++c)
+                    for (size_t i = 0; i < n; ++i) sum[c * chunk + i] += src[3 * i + c];
+            }
+            if (!s.raster_layers[l].empty())
+                for (int c = 0; c < 3; ++c) {
+                    const float* __restrict src = s.raster_layers[l].plane(c) + p0;
+                    double* __restrict dst = sum.data() + c * chunk;
+                    for (size_t i = 0; i < n; ++i) dst[i] += src[i];
+                }
+        }
+        float* out = image.data() + 3 * p0;
+        for (size_t i = 0; i < n; ++i)
+            for (int c = 0; c < 3; ++c) out[3 * i + c] = float(sum[c * chunk + i]);
+    }
+    return image;
+}
+
 }  // namespace detail
 
 inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& shapes,
@@ -175,31 +207,9 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     RenderOutput out;
     out.threads = threads;
     const double t_sum = now_ns();
-    const size_t pixels = size_t(plan.grid.width) * plan.grid.height * 3;
-    // each layer summed in double, thread by thread (splat image, then raster image), a
-    // chunk of pixels at a time: no image-sized double buffer
-    constexpr size_t chunk = 2048;  // pixels
-    std::vector<double> sum(3 * chunk);
-    for (int l = 0; l < plan.n_layers; ++l) {
-        std::vector<float> image(pixels);
-        for (size_t p0 = 0; p0 < pixels / 3; p0 += chunk) {
-            const size_t n = std::min(chunk, pixels / 3 - p0);
-            std::fill(sum.begin(), sum.end(), 0.0);
-            for (const auto& s : states) {
-                if (!s.layers[l].empty()) {
-                    const double* src = s.layers[l].data().data() + 3 * p0;
-                    for (size_t i = 0; i < 3 * n; ++i) sum[i] += src[i];
-                }
-                if (!s.raster_layers[l].empty())
-                    for (int c = 0; c < 3; ++c) {
-                        const float* plane = s.raster_layers[l].plane(c) + p0;
-                        for (size_t i = 0; i < n; ++i) sum[3 * i + c] += plane[i];
-                    }
-            }
-            std::copy(sum.begin(), sum.begin() + 3 * n, image.begin() + 3 * p0);
-        }
-        out.layers.push_back(std::move(image));
-    }
+    const size_t pixels = size_t(plan.grid.width) * plan.grid.height;
+    for (int l = 0; l < plan.n_layers; ++l)
+        out.layers.push_back(detail::sum_layer(states, l, pixels));
     out.accumulate_seconds += (now_ns() - t_sum) * 1e-9;
     out.counters.assign(plan.jobs.size(), {});
     for (const auto& s : states) {

@@ -433,23 +433,60 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     count.pixels += pixels;
 }
 
+namespace detail {
+
+#if defined(__AVX2__) && defined(__FMA__)
+// TriangleRaster::span's pixels without an iris texture, four at a time, each lane computed
+// as the scalar loop computes its pixel (the same operations, fused where it fuses); lanes
+// past the span, and pixels of no irradiance, add zero (tile values are never -0): the row
+// must be followed by 3 writable floats.
+inline void span_lanes(float* row, int n, double px0, double rx, double r0, int n_active,
+                       const double* active, const double* c) {
+    const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
+    const __m256d one = _mm256_set1_pd(1.0), lane = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
+    const __m256d end = _mm256_set1_pd(double(n));
+    for (int i = 0; i < n; i += 4) {
+        const __m256d at = _mm256_add_pd(_mm256_set1_pd(double(i)), lane);  // (exact)
+        const __m256d px = _mm256_add_pd(_mm256_set1_pd(px0), at);
+        __m256d d = _mm256_set1_pd(-0.5);
+        for (int k = 0; k < n_active; ++k)  // max(d, distance): d unless the distance is larger
+            d = _mm256_max_pd(_mm256_fmadd_pd(_mm256_set1_pd(active[3 * k]), px,
+                                              _mm256_set1_pd(c[k])), d);
+        const __m256d cover = _mm256_min_pd(_mm256_sub_pd(half, d), one);  // min(1, 0.5 - d)
+        const __m256d v = _mm256_mul_pd(
+            _mm256_fmadd_pd(_mm256_set1_pd(rx), px, _mm256_set1_pd(r0)), cover);
+        // the scalar loop skips v <= 0 (and adds a NaN)
+        const __m256d add = _mm256_and_pd(_mm256_cmp_pd(v, zero, _CMP_NLE_UQ),
+                                          _mm256_cmp_pd(at, end, _CMP_LT_OQ));
+        const __m128 f = _mm256_cvtpd_ps(_mm256_and_pd(v, add));
+        _mm_storeu_ps(row + i, _mm_add_ps(_mm_loadu_ps(row + i), f));
+    }
+}
+#endif
+
+}  // namespace detail
+
 // Add the triangle's irradiance x coverage at pixels x0..x1 of a row (centre py) to `row`
 // (pixel x at row[x - ox]) where some constraint's edge crosses the triangle or an iris
 // texture applies: planes are (gx, gy, g0) triples.
 inline void TriangleRaster::span(float* row, int ox, int x0, int x1, double py,
                                  const double* rho, int n_active, const double* active,
                                  const double* iris) const {
-    const double r0 = rho[1] * py + rho[2], rx = rho[0];
+    using detail::mul_add;
+    const double r0 = mul_add(rho[1], py, rho[2]), rx = rho[0];
     row -= ox - x0;  // pixel x at row[x - x0]
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
-    for (int k = 0; k < n_active; ++k) c[k] = active[3 * k + 1] * py + active[3 * k + 2];
+    for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
+#if defined(__AVX2__) && defined(__FMA__)
+    if (v_.n_iris == 0) return detail::span_lanes(row, n, px0, rx, r0, n_active, active, c);
+#endif
     for (int i = 0; i < n; ++i) {
         const double px = px0 + i;
         double d = -0.5;
-        for (int k = 0; k < n_active; ++k) d = std::max(d, active[3 * k] * px + c[k]);
-        double v = (rx * px + r0) * std::min(1.0, 0.5 - d);
+        for (int k = 0; k < n_active; ++k) d = std::max(d, mul_add(active[3 * k], px, c[k]));
+        double v = mul_add(rx, px, r0) * std::min(1.0, 0.5 - d);
         if (v <= 0.0) continue;
         for (int k = 0; k < v_.n_iris; ++k)
             v *= cx_.aperture.transmission(iris[6 * k] * px + iris[6 * k + 1] * py + iris[6 * k + 2],
