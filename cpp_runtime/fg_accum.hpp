@@ -5,9 +5,12 @@
 // single precision, which halves its memory traffic. Every write is bounds-checked: what
 // falls outside the image is counted, never written. (A per-job mono buffer over the whole
 // frame folded into RGB was measured slower for the splat method: a wide ghost's fold
-// touches the whole frame once per job, more than its samples do.) The raster method
-// accumulates a job into a mono tile over the bounding box of its triangles (contiguous
-// float spans, one add per pixel), folded into the RGB layer once per job. Plain C++.
+// touches the whole frame once per job, more than its samples do.) The raster method adds
+// its triangles' spans straight into the float planes of the layer (LayerTarget), a
+// triangle at every wavelength in turn, so that the layer's pixels stay in cache across the
+// wavelengths (a job's mono tile folded into the layer once per job streamed the layer
+// through the cache once per wavelength); its splats are summed in a mono tile and folded.
+// Plain C++.
 #pragma once
 
 #include <algorithm>
@@ -69,9 +72,13 @@ public:
     void reset(int width, int height) {
         w_ = width;
         h_ = height;
-        data_.assign(size_t(w_) * h_ * 3, 0.0f);
+        // (8 floats past the last plane: a span may be added in blocks of 8 lanes, those past
+        // it adding zero)
+        data_.assign(size_t(w_) * h_ * 3 + 8, 0.0f);
     }
     bool empty() const { return data_.empty(); }
+    int width() const { return w_; }
+    int height() const { return h_; }
     size_t pixels() const { return size_t(w_) * h_; }
     // Row y of channel c.
     float* row(int c, int y) { return data_.data() + (size_t(c) * h_ + y) * w_; }
@@ -170,6 +177,52 @@ private:
     int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0, W_ = 0, H_ = 0;
     std::vector<float> data_;
     std::vector<int> lo_, hi_;  // per row: the columns written (tile coordinates)
+};
+
+// A raster job's accumulation: its triangles' pixels straight into the three planes of its
+// layer through the job's colour weights (float: plane c gets v x w[c]); its splats, which
+// meet by the hundred at the pixels of a small ghost, are kept and summed in a mono tile
+// first (fold_splats), so that each pixel's sum does not lose the small splats one by one
+// against a large value.
+class LayerTarget {
+public:
+    LayerTarget(PlanarImage& layer, const double* c, long* outside)
+        : layer_(&layer), c_(c), outside_(outside),
+          w_{float(c[0]), float(c[1]), float(c[2])} {}
+    int width() const { return layer_->width(); }
+    int height() const { return layer_->height(); }
+    float* row(int c, int y) { return layer_->row(c, y); }
+    const float* weights() const { return w_; }
+    // A bilinear splat of energy v at (fx, fy), as MonoTile::splat, once folded.
+    void splat(double fx, double fy, double v) { splats_.push_back({fx, fy, v}); }
+    // The splats (in order) into `tile` over their box, folded into the layer.
+    void fold_splats(MonoTile& tile) {
+        double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
+        for (const Splat& s : splats_)
+            if (std::fabs(s.fx - 0.5) < 1e9 && std::fabs(s.fy - 0.5) < 1e9) {
+                lo_x = std::min(lo_x, s.fx);
+                hi_x = std::max(hi_x, s.fx);
+                lo_y = std::min(lo_y, s.fy);
+                hi_y = std::max(hi_y, s.fy);
+            }
+        if (tile.reset(lo_x, hi_x, lo_y, hi_y, width(), height())) {
+            for (const Splat& s : splats_) tile.splat(s.fx, s.fy, s.v, outside_);
+            tile.fold(*layer_, c_);
+        } else {
+            *outside_ += long(splats_.size());  // (every one off the image, or not finite)
+        }
+        splats_.clear();
+    }
+
+private:
+    struct Splat {
+        double fx, fy, v;
+    };
+    PlanarImage* layer_;
+    const double* c_;
+    long* outside_;
+    float w_[3];
+    std::vector<Splat> splats_;
 };
 
 }  // namespace flaregen_render

@@ -11,9 +11,11 @@
 // leaf is cut into a fan of triangles from its centre through its corners and the midpoints
 // its finer neighbours created, so the triangulation has no cracks.
 //
-// The tree's vertices are evaluated at every wavelength; each wavelength's triangles are then
-// rasterised into its job's mono tile (fg_triangle.hpp), which is folded into the thread's
-// layer image through the job's colour weights.
+// The tree's vertices are evaluated at every wavelength; the triangles are then rasterised
+// (fg_triangle.hpp) each at every wavelength in turn, straight into the thread's layer image
+// through the jobs' colour weights: the wavelengths' images of a triangle nearly coincide,
+// so the layer's pixels stay in cache across the wavelengths, where a wavelength after
+// another would stream the layer through the cache each time.
 #pragma once
 
 #include <algorithm>
@@ -76,7 +78,10 @@ private:
     std::vector<Verts> verts_, next_verts_, leaf_verts_, kept_verts_, split_verts_;
     std::vector<char> checked_, kept_checked_;
     std::vector<std::array<int, 3>> triangles_;  // the leaves' fans
-    MonoTile tile_;                      // the job's accumulation
+    MonoTile tile_;                      // a job's splats, summed before they are folded
+    std::vector<JobVertices> views_;     // per wave: its vertices, as the triangles see them
+    std::vector<LayerTarget> targets_;   // per wave: its accumulation
+    std::vector<WaveVertices*> landed_;  // the waves rasterised (views_, targets_ in order)
     int n_cons_ = 0, levels_ = 0, n_iris_ = 0;
     double step_mm_ = 0.0, origin_x_ = 0.0, origin_y_ = 0.0;
     Packet pk_;
@@ -121,7 +126,8 @@ private:
     bool split(const Context& cx, const detail::Cell& c, const int v[5], bool* cull) const;
     void build_tree(Context& cx, ThreadState& st, const Mask& m, const Emitter& em);
     void make_triangles();
-    void rasterise(Context& cx, ThreadState& st, WaveVertices& w);
+    void rasterise(Context& cx, ThreadState& st);
+    bool lands(const Context& cx, const WaveVertices& w) const;
     int size_of(int level) const { return 1 << (levels_ + 1 - level); }
 };
 
@@ -351,8 +357,8 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, const std::vector<int>
         const double t0 = now_ns(), k0 = st.kernel_ns;
         evaluate(cx, st, w, em);  // the wavelengths that did not decide: every vertex
         st.tree_ns += now_ns() - t0 - (st.kernel_ns - k0);
-        rasterise(cx, st, w);
     }
+    rasterise(cx, st);
 }
 
 // The shared quadtree over the mask's coarse cells (leaves_, leaf_verts_), balanced 2:1.
@@ -490,11 +496,9 @@ inline void Rasteriser::make_triangles() {
     }
 }
 
-// Wave w's triangles into its tile (the bounding box of its leaves' images), folded into the
-// thread's image of its job's layer.
-inline void Rasteriser::rasterise(Context& cx, ThreadState& st, WaveVertices& w) {
-    const Plan& p = cx.plan;
-    const Job& job = p.jobs[w.job];
+// Whether some pixel of the image is within 2 of the box of wave w's leaves' finite vertices
+// (a wave that does not land is not rasterised, nor are its triangles counted).
+inline bool Rasteriser::lands(const Context& cx, const WaveVertices& w) const {
     double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
     for (const auto& lv : leaf_verts_)
         for (int v : lv)
@@ -504,20 +508,45 @@ inline void Rasteriser::rasterise(Context& cx, ThreadState& st, WaveVertices& w)
                 lo_y = std::min(lo_y, w.fy[v]);
                 hi_y = std::max(hi_y, w.fy[v]);
             }
-    if (!tile_.reset(lo_x, hi_x, lo_y, hi_y, p.grid.width, p.grid.height)) return;
+    const double W = cx.plan.grid.width, H = cx.plan.grid.height;
+    return lo_x <= hi_x && lo_y <= hi_y && std::floor(lo_x) - 2.0 <= W - 1.0 &&
+           std::ceil(hi_x) + 2.0 >= 0.0 && std::floor(lo_y) - 2.0 <= H - 1.0 &&
+           std::ceil(hi_y) + 2.0 >= 0.0;
+}
+
+// The triangles, each at every wave that lands in the waves' order, into the thread's images
+// of the waves' layers; then each wave's splats.
+inline void Rasteriser::rasterise(Context& cx, ThreadState& st) {
+    const Plan& p = cx.plan;
+    const double t_alloc = now_ns();
+    views_.clear();
+    targets_.clear();
+    landed_.clear();
+    for (WaveVertices& w : waves_) {  // (both filled before the rasters refer to them)
+        if (!lands(cx, w)) continue;
+        landed_.push_back(&w);
+        const Job& job = p.jobs[w.job];
+        views_.push_back({lx_.data(), ly_.data(), step_mm_, w.fx.data(), w.fy.data(),
+                          w.rho.data(), w.cos.data(), w.ok.data(), w.cons.data(), n_cons_,
+                          w.iris.data(), n_iris_});
+        targets_.emplace_back(cx.raster_image(st, job), cx.colour(job),
+                              &st.counters[w.job].outside);
+    }
     const double t0 = now_ns();
-    const JobVertices view{lx_.data(),   ly_.data(),  step_mm_,   w.fx.data(),
-                           w.fy.data(),  w.rho.data(), w.cos.data(), w.ok.data(),
-                           w.cons.data(), n_cons_,     w.iris.data(), n_iris_};
-    TriangleRaster triangle(cx, view, w.weight, job.jac >= 0, tile_, st.counters[w.job]);
+    st.accum_ns += t0 - t_alloc;  // (the layers' images, at their first job)
+    std::vector<TriangleRaster> raster;
+    raster.reserve(landed_.size());
+    for (size_t k = 0; k < landed_.size(); ++k)
+        raster.emplace_back(cx, views_[k], landed_[k]->weight, p.jobs[landed_[k]->job].jac >= 0,
+                            targets_[k], st.counters[landed_[k]->job]);
     for (size_t i = 0; i < triangles_.size(); ++i) {
-        if ((i & 1023) == 0 && cx.cancelled()) break;
+        if ((i & 255) == 0 && cx.cancelled()) break;
         const auto& t = triangles_[i];
-        triangle(t[0], t[1], t[2]);
+        for (auto& triangle : raster) triangle(t[0], t[1], t[2]);
     }
     const double t1 = now_ns();
     st.raster_ns += t1 - t0;
-    tile_.fold(cx.raster_image(st, job), cx.colour(job));
+    for (auto& target : targets_) target.fold_splats(tile_);
     st.accum_ns += now_ns() - t1;
 }
 

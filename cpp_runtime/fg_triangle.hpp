@@ -48,6 +48,13 @@ inline double mul_add(double a, double b, double c) {
     return a * b + c;
 #endif
 }
+inline float mul_add(float a, float b, float c) {
+#ifdef __FMA__
+    return std::fma(a, b, c);
+#else
+    return a * b + c;
+#endif
+}
 
 // One side of a triangle as its edge function w(x, y) = ex x + ey y + e0, positive on the
 // triangle's side. It is computed from the side's endpoints in one fixed order (the lower
@@ -233,24 +240,34 @@ private:
     bool slow_ = false;
 };
 
-// row[i] += max(0, v0 + dv i) for i < n (the irradiance plane along a span, in float).
-// With AVX2, in blocks of 8 whose lanes past the span add zero, which leaves a value as it
-// was (tile values are never -0): the row must be followed by 7 writable floats.
-inline void add_ramp(float* __restrict row, int n, float v0, float dv) {
+// plane c [i] += m(i) w[c] for i < n and c < 3, m(i) = max(0, v0 + dv i): the irradiance
+// plane along a span, in float, into the three colour planes of a row. With AVX2, in blocks
+// of 8 whose lanes past the span add zero, which leaves a value as it was (layer values are
+// never -0): each plane's row must be followed by 7 writable floats.
+inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict b, int n,
+                     float v0, float dv, const float* w) {
 #if defined(__AVX2__) && defined(__FMA__)
     const __m256 base = _mm256_set1_ps(v0), step = _mm256_set1_ps(dv);
     const __m256 zero = _mm256_setzero_ps();
+    const __m256 wr = _mm256_set1_ps(w[0]), wg = _mm256_set1_ps(w[1]), wb = _mm256_set1_ps(w[2]);
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     for (int i = 0; i < n; i += 8) {  // (n > 0)
         const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(i), lane);
         const __m256 in = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(n), idx));
         const __m256 v = _mm256_fmadd_ps(step, _mm256_cvtepi32_ps(idx), base);
         // max(v, 0) is 0 for a NaN, as std::max(0.0f, v)
-        const __m256 add = _mm256_and_ps(_mm256_max_ps(v, zero), in);
-        _mm256_storeu_ps(row + i, _mm256_add_ps(_mm256_loadu_ps(row + i), add));
+        const __m256 m = _mm256_and_ps(_mm256_max_ps(v, zero), in);
+        _mm256_storeu_ps(r + i, _mm256_fmadd_ps(m, wr, _mm256_loadu_ps(r + i)));
+        _mm256_storeu_ps(g + i, _mm256_fmadd_ps(m, wg, _mm256_loadu_ps(g + i)));
+        _mm256_storeu_ps(b + i, _mm256_fmadd_ps(m, wb, _mm256_loadu_ps(b + i)));
     }
 #else
-    for (int i = 0; i < n; ++i) row[i] += std::max(0.0f, v0 + dv * float(i));
+    for (int i = 0; i < n; ++i) {
+        const float m = std::max(0.0f, mul_add(dv, float(i), v0));
+        r[i] = mul_add(m, w[0], r[i]);
+        g[i] = mul_add(m, w[1], g[i]);
+        b[i] = mul_add(m, w[2], b[i]);
+    }
 #endif
 }
 
@@ -274,23 +291,23 @@ struct JobVertices {
     int n_iris = 0;
 };
 
-// Rasterises triangles of one (job, emitter) into its tile, counting into the job's counters.
+// Rasterises triangles of one (job, emitter) into its layer, counting into the job's counters.
 class TriangleRaster {
 public:
     TriangleRaster(const Context& cx, const JobVertices& v, double weight, bool jacobian,
-                   MonoTile& tile, JobCounters& count)
-        : cx_(cx), v_(v), weight_(weight), jacobian_(jacobian), tile_(tile), count_(count) {}
+                   LayerTarget& target, JobCounters& count)
+        : cx_(cx), v_(v), weight_(weight), jacobian_(jacobian), target_(target), count_(count) {}
     // The triangle of vertices a, b, c (either orientation).
     void operator()(int a, int b, int c);
 
 private:
-    void span(float* row, int ox, int x0, int x1, double py, const double* rho, int n_active,
-              const double* active, const double* iris) const;
+    void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
+              const double* iris) const;
     const Context& cx_;
     const JobVertices& v_;
     double weight_;
     bool jacobian_;
-    MonoTile& tile_;
+    LayerTarget& target_;
     JobCounters& count_;
 };
 
@@ -342,7 +359,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                                                (pa[1] + pb[1] + pc[1]) / 3.0);
         }
         ++count.splats;
-        tile_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside, &count.outside);
+        target_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -399,13 +416,13 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                         v.iris[size_t(ic) * 2 * v.n_iris + k]);
     // pixel centres inside, top-left rule; each row's span from the edge functions
     const int W = p.grid.width, H = p.grid.height;
-    const int y0 = std::max(tile_.y0(), int(std::floor(std::min({ay, by, cy}) - 0.5)));
-    const int y1 = std::min(tile_.y1(), int(std::ceil(std::max({ay, by, cy}) - 0.5)));
+    const int y0 = std::max(0, int(std::floor(std::min({ay, by, cy}) - 0.5)));
+    const int y1 = std::min(H - 1, int(std::ceil(std::max({ay, by, cy}) - 0.5)));
     const double xmin = std::min({ax, bx, cxv}), xmax = std::max({ax, bx, cxv});
     if (y0 > y1 || xmax < 0.0 || xmin > W || H <= 0) return;
     const detail::Edge edges[3] = {{bx, by, cxv, cy}, {cxv, cy, ax, ay}, {ax, ay, bx, by}};
-    const int x_lo = int(std::max(double(tile_.x0()), std::floor(xmin - 0.5)));
-    const int x_hi = int(std::min(double(tile_.x1()), std::ceil(xmax - 0.5)));
+    const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
+    const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
     const detail::RowSpans spans(edges, x_lo, x_hi, y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
@@ -417,16 +434,14 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         for (int i = 0; i < n; ++i) {
             const int x0 = x0s[i], x1 = x1s[i];
             if (x0 > x1) continue;
-            const double py = y + i + 0.5;
             if (plain) {  // the plane alone, in float
-                const double r0 = rho.gy * py + rho.g0;
-                detail::add_ramp(tile_.row(y + i) + (x0 - tile_.x0()), x1 - x0 + 1,
-                                 float(rho.gx * (x0 + 0.5) + r0), float(rho.gx));
+                const double r0 = rho.gy * (y + i + 0.5) + rho.g0;
+                detail::add_ramp(target_.row(0, y + i) + x0, target_.row(1, y + i) + x0,
+                                 target_.row(2, y + i) + x0, x1 - x0 + 1,
+                                 float(rho.gx * (x0 + 0.5) + r0), float(rho.gx), target_.weights());
             } else {
-                span(tile_.row(y + i), tile_.x0(), x0, x1, py, &rho.gx, n_active, &active[0].gx,
-                     &iris[0].gx);
+                span(y + i, x0, x1, &rho.gx, n_active, &active[0].gx, &iris[0].gx);
             }
-            tile_.touch(y + i, x0, x1);
             pixels += x1 - x0 + 1;
         }
     }
@@ -438,10 +453,12 @@ namespace detail {
 #if defined(__AVX2__) && defined(__FMA__)
 // TriangleRaster::span's pixels without an iris texture, four at a time, each lane computed
 // as the scalar loop computes its pixel (the same operations, fused where it fuses); lanes
-// past the span, and pixels of no irradiance, add zero (tile values are never -0): the row
-// must be followed by 3 writable floats.
-inline void span_lanes(float* row, int n, double px0, double rx, double r0, int n_active,
-                       const double* active, const double* c) {
+// past the span, and pixels of no irradiance, add zero (layer values are never -0): each
+// plane's row must be followed by 3 writable floats.
+inline void span_lanes(float* r, float* g, float* b, const float* w, int n, double px0,
+                       double rx, double r0, int n_active, const double* active,
+                       const double* c) {
+    const __m128 wr = _mm_set1_ps(w[0]), wg = _mm_set1_ps(w[1]), wb = _mm_set1_ps(w[2]);
     const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
     const __m256d one = _mm256_set1_pd(1.0), lane = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
     const __m256d end = _mm256_set1_pd(double(n));
@@ -459,28 +476,33 @@ inline void span_lanes(float* row, int n, double px0, double rx, double r0, int 
         const __m256d add = _mm256_and_pd(_mm256_cmp_pd(v, zero, _CMP_NLE_UQ),
                                           _mm256_cmp_pd(at, end, _CMP_LT_OQ));
         const __m128 f = _mm256_cvtpd_ps(_mm256_and_pd(v, add));
-        _mm_storeu_ps(row + i, _mm_add_ps(_mm_loadu_ps(row + i), f));
+        _mm_storeu_ps(r + i, _mm_fmadd_ps(f, wr, _mm_loadu_ps(r + i)));
+        _mm_storeu_ps(g + i, _mm_fmadd_ps(f, wg, _mm_loadu_ps(g + i)));
+        _mm_storeu_ps(b + i, _mm_fmadd_ps(f, wb, _mm_loadu_ps(b + i)));
     }
 }
 #endif
 
 }  // namespace detail
 
-// Add the triangle's irradiance x coverage at pixels x0..x1 of a row (centre py) to `row`
-// (pixel x at row[x - ox]) where some constraint's edge crosses the triangle or an iris
-// texture applies: planes are (gx, gy, g0) triples.
-inline void TriangleRaster::span(float* row, int ox, int x0, int x1, double py,
-                                 const double* rho, int n_active, const double* active,
-                                 const double* iris) const {
+// Add the triangle's irradiance x coverage at pixels x0..x1 of row y where some
+// constraint's edge crosses the triangle or an iris texture applies: planes are (gx, gy, g0)
+// triples.
+inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n_active,
+                                 const double* active, const double* iris) const {
     using detail::mul_add;
+    const double py = y + 0.5;
     const double r0 = mul_add(rho[1], py, rho[2]), rx = rho[0];
-    row -= ox - x0;  // pixel x at row[x - x0]
+    float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
+    float* g = target_.row(1, y) + x0;
+    float* b = target_.row(2, y) + x0;
+    const float* w = target_.weights();
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
 #if defined(__AVX2__) && defined(__FMA__)
-    if (v_.n_iris == 0) return detail::span_lanes(row, n, px0, rx, r0, n_active, active, c);
+    if (v_.n_iris == 0) return detail::span_lanes(r, g, b, w, n, px0, rx, r0, n_active, active, c);
 #endif
     for (int i = 0; i < n; ++i) {
         const double px = px0 + i;
@@ -492,7 +514,10 @@ inline void TriangleRaster::span(float* row, int ox, int x0, int x1, double py,
             v *= cx_.aperture.transmission(iris[6 * k] * px + iris[6 * k + 1] * py + iris[6 * k + 2],
                                           iris[6 * k + 3] * px + iris[6 * k + 4] * py +
                                               iris[6 * k + 5]);
-        row[i] += float(v);
+        const float f = float(v);
+        r[i] = mul_add(f, w[0], r[i]);
+        g[i] = mul_add(f, w[1], g[i]);
+        b[i] = mul_add(f, w[2], b[i]);
     }
 }
 
