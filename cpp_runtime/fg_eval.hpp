@@ -3,6 +3,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -54,7 +55,8 @@ private:
 
 // Rays of one packet: inputs, outputs and per-ray weights (SoA).
 struct Packet {
-    std::vector<float> in_data, out_data, weight, pass;
+    std::vector<float> in_data, out_data, weight;
+    std::vector<uint32_t> pass;  // 0/1 per ray (Aperture::pass_mask)
     std::vector<float*> in, out;
     long size = 0, capacity = 0;
     void reset(int n_in, int n_out, long cap) {
@@ -63,7 +65,7 @@ struct Packet {
         in_data.assign(size_t(n_in) * cap, 0.0f);
         out_data.assign(size_t(n_out) * cap, 0.0f);
         weight.assign(cap, 0.0f);
-        pass.assign(cap, 0.0f);
+        pass.assign(cap, 0u);
         in.resize(n_in);
         out.resize(n_out);
         for (int i = 0; i < n_in; ++i) in[i] = in_data.data() + size_t(i) * cap;

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 #include "fg_eval.hpp"
@@ -73,26 +74,27 @@ public:
     // pass[r] = 1 for a ray that lands on the sensor (bounds widened by margin, mm), passes
     // the iris at every stop crossing (the polygon only when slack is 1, else a circle of the
     // stop radius times slack) and every vignetting rim (radius times slack), with finite
-    // outputs; else 0 (NaN fails every comparison).
+    // outputs; else 0 (NaN fails every comparison). Integer flags ANDed test by test: each
+    // loop vectorises (float products of 0/1 did not: the compiler kept a branch per ray).
     void pass_mask(const Job& job, const Packet& pk, double margin, double slack,
-                   float* __restrict pass) const {
+                   uint32_t* __restrict pass) const {
         const long n = pk.size;
         const float* __restrict ox = pk.out[job.out_x];
         const float* __restrict oy = pk.out[job.out_y];
         const float hw = float(grid_.half_w() + margin), hh = float(grid_.half_h() + margin);
         for (long r = 0; r < n; ++r)
-            pass[r] = float(std::fabs(ox[r]) <= hw) * float(std::fabs(oy[r]) <= hh);
+            pass[r] = uint32_t(std::fabs(ox[r]) <= hw) & uint32_t(std::fabs(oy[r]) <= hh);
         const bool polygon = !normals_.empty() && slack == 1.0;
         auto iris = [&](const float* __restrict sx, const float* __restrict sy, double radius) {
             const float rs = float(radius * slack), ap = float(rs * apothem_);
             if (!polygon) {
                 for (long r = 0; r < n; ++r)
-                    pass[r] *= float(sx[r] * sx[r] + sy[r] * sy[r] <= rs * rs);
+                    pass[r] &= uint32_t(sx[r] * sx[r] + sy[r] * sy[r] <= rs * rs);
                 return;
             }
             for (const auto& nv : normals_) {
                 const float a = float(nv[0]), b = float(nv[1]);
-                for (long r = 0; r < n; ++r) pass[r] *= float(a * sx[r] + b * sy[r] <= ap);
+                for (long r = 0; r < n; ++r) pass[r] &= uint32_t(a * sx[r] + b * sy[r] <= ap);
             }
         };
         if (iris_.has_stop) {
@@ -105,7 +107,7 @@ public:
         for (int m = 0; m < job.n_rims; ++m) {
             const float* __restrict r2 = pk.out[job.rim_cols[m]];
             const float limit = float(job.rim_r2[m] * slack * slack);
-            for (long r = 0; r < n; ++r) pass[r] *= float(r2[r] <= limit);
+            for (long r = 0; r < n; ++r) pass[r] &= uint32_t(r2[r] <= limit);
         }
     }
 

@@ -160,7 +160,7 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
                     cx.aperture.pass_mask(job, pk, tests[t].margin, tests[t].slack,
                                           pk.pass.data());
                     for (long r = 0; r < pk.size; ++r) {
-                        const char f = pk.pass[r] > 0.0f;
+                        const char f = char(pk.pass[r]);
                         out.any[t][s + r] |= f;
                         if (last && t + 1 == T) flags[s + r] = f;
                     }
@@ -175,6 +175,51 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
         }
     }
     return out;
+}
+
+// Test t at pts, eval by eval (as `probe`), where only `any` matters: point i is evaluated
+// only while it has not passed and needed(i) holds (checked as it joins a packet, so a pass
+// in one packet can spare points of the next); passed(i) is called at its first pass.
+// Whatever needed() spares, every point that can change the caller's result is evaluated.
+template <typename Needed, typename Passed>
+inline void probe_while(Context& cx, ThreadState& st, int path, int group, const Points& pts,
+                        const PassTest& t, Needed&& needed, Passed&& passed) {
+    const Plan& p = cx.plan;
+    const long n = long(pts.size());
+    if (n == 0) return;
+    std::vector<char> done(pts.size(), 0);
+    std::vector<long> batch;
+    for (int j : cx.probe_jobs[path]) {
+        const Job& job = p.jobs[j];
+        auto ev = cx.make_evaluator(job);
+        Packet pk;
+        pk.reset(job.n_inputs, job.n_outputs, std::min(p.packet, n));
+        for (const Probe& pr : p.probes) {
+            if (pr.group != group) continue;
+            for (long i = 0; i < n;) {
+                batch.clear();
+                for (; i < n && long(batch.size()) < pk.capacity; ++i)
+                    if (!done[i] && needed(i)) batch.push_back(i);
+                if (batch.empty()) break;
+                pk.size = long(batch.size());
+                for (long r = 0; r < pk.size; ++r) {
+                    pk.in[0][r] = float(pts[batch[r]][0]);
+                    pk.in[1][r] = float(pts[batch[r]][1]);
+                    pk.in[2][r] = float(pr.dx);
+                    pk.in[3][r] = float(pr.dy);
+                    if (job.n_inputs > 4) pk.in[4][r] = float(job.wavelength_nm);
+                }
+                cx.evaluate(st, *ev, pk);
+                st.counters[j].prepass += pk.size;
+                cx.aperture.pass_mask(job, pk, t.margin, t.slack, pk.pass.data());
+                for (long r = 0; r < pk.size; ++r)
+                    if (pk.pass[r]) {
+                        done[batch[r]] = 1;
+                        passed(batch[r]);
+                    }
+            }
+        }
+    }
 }
 
 constexpr double kFailBy = 1e-4;  // a bound above this fails (float rounding is below it)
@@ -276,9 +321,11 @@ inline Square passing_square(Context& cx, ThreadState& st, int path, int group) 
                         at.push_back({ix, iy});
                     }
             }
-        const Probed fill = probe(cx, st, path, group, pts, {near}, false, nullptr);
-        for (size_t i = 0; i < at.size(); ++i)
-            if (fill.any[0][i]) box.add(at[i][0], at[i][1]);
+        // a corner that cannot widen the square (as it has grown so far) cannot change it
+        probe_while(
+            cx, st, path, group, pts, near,
+            [&](long i) { return box.widens(at[i][0], at[i][0], at[i][1], at[i][1]); },
+            [&](long i) { box.add(at[i][0], at[i][1]); });
     }
     if (box.hi_x < 0) return {};
     const int lo_x = std::max(box.lo_x, 0), lo_y = std::max(box.lo_y, 0);
@@ -355,6 +402,102 @@ inline void clip_to_disc(Bits& k, const Mask& m, double R) {
     }
 }
 
+// The fine cells of the refined coarse cells (`refined`) with a corner that passes the fine
+// test, set in `keep`: every fine lattice point evaluated once for every eval (the reference
+// for keep_passing_corners).
+inline void keep_every_passing_corner(Context& cx, ThreadState& st, int path, int group,
+                                      const Mask& m, const PassTest& test,
+                                      const std::vector<int>& refined, Bits& keep) {
+    const Plan& p = cx.plan;
+    const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
+    std::vector<int> point_of(size_t(G + 1) * (G + 1), -1);  // lattice point -> pts index
+    Points pts;
+    for (int c : refined) {
+        const int X0 = (c % G0) * G1, Y0 = (c / G0) * G1;
+        for (int Y = Y0; Y <= Y0 + G1; ++Y)
+            for (int X = X0; X <= X0 + G1; ++X) {
+                int& at = point_of[size_t(Y) * (G + 1) + X];
+                if (at >= 0) continue;
+                at = int(pts.size());
+                pts.push_back({m.x0 + X * m.cell, m.y0 + Y * m.cell});
+            }
+    }
+    const std::vector<char> pass = probe(cx, st, path, group, pts, {test}, false, nullptr).any[0];
+    auto fine = [&](int X, int Y) { return pass[point_of[size_t(Y) * (G + 1) + X]]; };
+    for (int c : refined) {
+        const int X0 = (c % G0) * G1, Y0 = (c / G0) * G1;
+        for (int Y = Y0; Y < Y0 + G1; ++Y)
+            for (int X = X0; X < X0 + G1; ++X)
+                if (fine(X, Y) | fine(X + 1, Y) | fine(X, Y + 1) | fine(X + 1, Y + 1))
+                    keep.set(X, Y);
+    }
+}
+
+// The fine cells of the refined coarse cells (`refined`) with a corner that passes the fine
+// test, set in `keep`. A corner is evaluated only while a refined cell at it is not kept yet:
+// first the corners with even lattice coordinates (one per fine cell), then those with odd
+// ones (the opposite corner), then the rest, each eval by eval; a corner shared with the
+// coarse grid (spacing hc) takes its flag (`coarse_pass`, any eval) from there.
+inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int group,
+                                 const Mask& m, const PassTest& test, double hc,
+                                 const std::vector<char>& coarse_pass,
+                                 const std::vector<int>& refined, Bits& keep) {
+    const Plan& p = cx.plan;
+    const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1, nc = G0 + 1;
+    // open[(Y + 1) * W + X + 1]: fine cell (X, Y) is refined and not kept yet (a border of
+    // closed cells around the grid)
+    const int W = G + 2;
+    std::vector<char> open(size_t(W) * W, 0);
+    for (int c : refined) {
+        const int X0 = (c % G0) * G1, Y0 = (c / G0) * G1;
+        for (int Y = Y0; Y < Y0 + G1; ++Y)
+            std::fill_n(open.begin() + (size_t(Y) + 1) * W + X0 + 1, G1, char(1));
+    }
+    // the cells at lattice point (X, Y): (X - 1, Y - 1) .. (X, Y), from index (Y * W + X)
+    const size_t around[4] = {0, 1, size_t(W), size_t(W) + 1};
+    auto keep_around = [&](int X, int Y) {
+        for (size_t d : around) {
+            const size_t i = size_t(Y) * W + X + d;
+            if (open[i]) {
+                open[i] = 0;
+                keep.set(int(i % W) - 1, int(i / W) - 1);
+            }
+        }
+    };
+    auto needed = [&](int X, int Y) {
+        const char* o = open.data() + size_t(Y) * W + X;
+        return (o[0] | o[1] | o[W] | o[W + 1]) != 0;
+    };
+    std::vector<char> seen(size_t(G + 1) * (G + 1), 0);
+    std::array<std::vector<std::array<int, 2>>, 3> phase;  // lattice points per phase
+    for (int c : refined) {
+        const int X0 = (c % G0) * G1, Y0 = (c / G0) * G1;
+        for (int Y = Y0; Y <= Y0 + G1; ++Y)
+            for (int X = X0; X <= X0 + G1; ++X) {
+                char& s = seen[size_t(Y) * (G + 1) + X];
+                if (s) continue;
+                s = 1;
+                const double x = m.x0 + X * m.cell, y = m.y0 + Y * m.cell;
+                if (X % G1 == 0 && Y % G1 == 0 && x == m.x0 + (X / G1) * hc &&
+                    y == m.y0 + (Y / G1) * hc) {  // the very point the coarse grid evaluated
+                    if (coarse_pass[size_t(Y / G1) * nc + X / G1]) keep_around(X, Y);
+                    continue;
+                }
+                phase[X % 2 == Y % 2 ? Y % 2 : 2].push_back({X, Y});
+            }
+    }
+    Points pts;
+    for (const auto& at : phase) {
+        if (cx.cancelled()) return;
+        pts.clear();
+        for (const auto& [X, Y] : at) pts.push_back({m.x0 + X * m.cell, m.y0 + Y * m.cell});
+        probe_while(
+            cx, st, path, group, pts, test,
+            [&](long i) { return needed(at[i][0], at[i][1]); },
+            [&](long i) { keep_around(at[i][0], at[i][1]); });
+    }
+}
+
 // Fine cells kept before the dilation (G x G): the whole of each full coarse cell, and in
 // each refined coarse cell the fine cells with a passing corner.
 inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
@@ -389,12 +532,7 @@ inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
                     if (x >= 0 && y >= 0 && x < G0 && y < G0) refine[y * G0 + x] = 1;
                 }
         }
-    // the fine grids of the refined coarse cells where a point can pass, evaluated in one
-    // batch, each point once (neighbouring cells share their edges)
-    const int nf = G1 + 1;
-    std::vector<int> refined;  // coarse cell indices, in order
-    std::vector<int> point_of(size_t(G + 1) * (G + 1), -1);  // lattice point -> pts index
-    pts.clear();
+    std::vector<int> refined;  // coarse cells whose fine grid is evaluated, in order
     for (int cy = 0; cy < G0; ++cy)
         for (int cxi = 0; cxi < G0; ++cxi) {
             if (full[cy * G0 + cxi]) {
@@ -405,27 +543,13 @@ inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
             if (!refine[cy * G0 + cxi]) continue;
             if (!p.prepass.exhaustive && cannot_pass(coarse, nc, cxi, cy)) continue;
             refined.push_back(cy * G0 + cxi);
-            for (int iy = 0; iy < nf; ++iy)
-                for (int ix = 0; ix < nf; ++ix) {
-                    int& at = point_of[size_t(cy * G1 + iy) * (G + 1) + cxi * G1 + ix];
-                    if (at >= 0) continue;
-                    at = int(pts.size());
-                    pts.push_back({m.x0 + (cxi * G1 + ix) * m.cell, m.y0 + (cy * G1 + iy) * m.cell});
-                }
         }
     if (refined.empty() || cx.cancelled()) return keep;
-    const std::vector<char> fine_pass =
-        probe(cx, st, path, group, pts, {fine_test}, false, nullptr).any[0];
-    auto fine = [&](int X, int Y) { return fine_pass[point_of[size_t(Y) * (G + 1) + X]]; };
-    for (int c : refined) {
-        const int cy = c / G0, cxi = c % G0;
-        for (int iy = 0; iy < G1; ++iy)
-            for (int ix = 0; ix < G1; ++ix) {
-                const int X = cxi * G1 + ix, Y = cy * G1 + iy;
-                if (fine(X, Y) | fine(X + 1, Y) | fine(X, Y + 1) | fine(X + 1, Y + 1))
-                    keep.set(X, Y);
-            }
+    if (p.prepass.exhaustive) {
+        keep_every_passing_corner(cx, st, path, group, m, fine_test, refined, keep);
+        return keep;
     }
+    keep_passing_corners(cx, st, path, group, m, fine_test, hc, coarse.any[1], refined, keep);
     return keep;
 }
 

@@ -49,7 +49,7 @@ inline void flush(Context& cx, ThreadState& st, int j, Evaluator& ev, Packet& pk
     count.evaluated += pk.size;
     const long n = pk.size;
     float* __restrict w = pk.weight.data();
-    float* __restrict pass = pk.pass.data();
+    uint32_t* __restrict pass = pk.pass.data();
     const float* __restrict ox = pk.out[job.out_x];
     const float* __restrict oy = pk.out[job.out_y];
     const float* __restrict odx = pk.out[job.out_dx];
@@ -66,7 +66,7 @@ inline void flush(Context& cx, ThreadState& st, int j, Evaluator& ev, Packet& pk
     RgbImage<double>& img = cx.image(st, job);
     const double* colour = cx.colour(job);
     for (long r = 0; r < n; ++r) {
-        if (pass[r] == 0.0f) continue;
+        if (!pass[r]) continue;
         ++count.landed;
         img.splat(ox[r] * inv + cxp, -oy[r] * inv + cyp, w[r], colour, &count.outside);
     }

@@ -48,6 +48,32 @@ private:
     double f_, k_;
 };
 
+// A defocused thin lens whose stop sits behind it, off the axis: the stop crossing is the
+// entrance point less shift * (dx, dy), bent by a small quadratic term (a real lens's map
+// is not linear), so off axis and stopped down a small, off-centre patch passes.
+class ShiftedStop : public Evaluator {
+public:
+    ShiftedStop(double f, double defocus, double shift) : f_(f), k_(-defocus / f), s_(shift) {}
+    void eval(float* const* in, float* const* out, long n) override {
+        for (long r = 0; r < n; ++r) {
+            const double x = in[0][r], y = in[1][r], dx = in[2][r], dy = in[3][r];
+            out[0][r] = float(f_ * dx + k_ * x);
+            out[1][r] = float(f_ * dy + k_ * y);
+            out[2][r] = float(dx);
+            out[3][r] = float(dy);
+            out[4][r] = float(x - s_ * dx + 0.01 * (x * x - y * y));
+            out[5][r] = float(y - s_ * dy + 0.02 * x * y);
+            out[6][r] = float(k_);
+            out[7][r] = 0.0f;
+            out[8][r] = 0.0f;
+            out[9][r] = float(k_);
+        }
+    }
+
+private:
+    double f_, k_, s_;
+};
+
 static Plan scene(Method method, int blades) {
     Plan p;
     p.grid = {160, 90, 0.1};
@@ -140,10 +166,10 @@ static void test_iris_mask_geometry() {
         pk.out[4][r] = float(pts[r][0]);
         pk.out[5][r] = float(pts[r][1]);
     }
-    std::vector<float> pass(4);
+    std::vector<uint32_t> pass(4);
     ap.pass_mask(p.jobs[0], pk, 0.0, 1.0, pass.data());
-    CHECK(pass[0] == 1.0f && pass[1] == 0.0f && pass[2] == 1.0f && pass[3] == 0.0f,
-          "pass %g %g %g %g", pass[0], pass[1], pass[2], pass[3]);
+    CHECK(pass[0] == 1 && pass[1] == 0 && pass[2] == 1 && pass[3] == 0, "pass %u %u %u %u",
+          pass[0], pass[1], pass[2], pass[3]);
 }
 
 static void test_accumulation_at_borders() {
@@ -248,6 +274,55 @@ static void test_bad_plans_are_refused() {
     CHECK(refused, "a probe of an unknown group was accepted");
 }
 
+// The pruned pre-pass keeps exactly the mask of the exhaustive one (every scan and fine point
+// evaluated for every probe wavelength), off axis and stopped down, with the spot in the
+// image or cut by its edge, for both methods and two probe wavelengths; and it evaluates
+// fewer points.
+static void test_pruned_prepass_keeps_every_cell() {
+    int cases = 0;
+    for (Method method : {Method::Raster, Method::Splat})
+        for (double radius : {0.3, 1.0, 2.5})
+            for (double d : {0.02, 0.15, 0.17})  // 0.15, 0.17: the spot on the image's edge
+                for (int blades : {0, 5}) {
+                    Plan p = scene(method, blades);
+                    p.iris.stop_radius = radius;
+                    p.emitters[0].dx = d;
+                    p.emitters[0].dy = -0.4 * d;
+                    p.probes[0] = {d, -0.4 * d, 0};
+                    p.jobs.push_back(p.jobs[0]);  // a second probe wavelength: a wider spot
+                    p.jobs[1].lambda_index = 0;
+                    check_plan(p, {{4, 10}});
+                    const double defocus = 400.0 / (1.0 + 4.0 * radius);  // spots of ~1-4 mm
+                    Mask masks[2];
+                    long evaluations[2] = {0, 0};
+                    for (int exhaustive = 0; exhaustive < 2; ++exhaustive) {
+                        Plan q = p;
+                        q.prepass.exhaustive = exhaustive;
+                        Context cx(q, [&](const Job& job) {
+                            return std::make_unique<ShiftedStop>(
+                                50.0, defocus * (&job == &q.jobs[0] ? 1.0 : 1.2), 20.0);
+                        });
+                        ThreadState st;
+                        st.counters.assign(q.jobs.size(), {});
+                        prepass(cx, st, 0, 0);
+                        masks[exhaustive] = cx.mask(0, 0);
+                        for (const auto& c : st.counters) evaluations[exhaustive] += c.prepass;
+                    }
+                    const Mask &a = masks[0], &b = masks[1];
+                    const bool same = a.roots == b.roots && a.cells == b.cells &&
+                                      a.kept == b.kept && a.x0 == b.x0 && a.y0 == b.y0 &&
+                                      a.cell == b.cell;
+                    CHECK(same && b.kept > 0, "radius %g d %g blades %d method %d: kept %ld of %ld",
+                          radius, d, blades, int(method), a.kept, b.kept);
+                    CHECK(evaluations[0] < evaluations[1],
+                          "radius %g d %g: pruned %ld evaluations, exhaustive %ld", radius, d,
+                          evaluations[0], evaluations[1]);
+                    CHECK(method == Method::Splat || a.cells.empty(), "raster paths list no cells");
+                    ++cases;
+                }
+    CHECK(cases == 36, "%d cases", cases);
+}
+
 int main() {
     test_energy_both_methods();
     test_threads_give_the_same_image();
@@ -257,6 +332,7 @@ int main() {
     test_bad_plans_are_refused();
     test_reflectance_and_texture_weight_the_power();
     test_emitter_roles_pick_the_method();
+    test_pruned_prepass_keeps_every_cell();
     std::printf("%s: %d failure(s)\n", failures ? "FAILED" : "ok", failures);
     return failures ? 1 : 0;
 }
