@@ -68,6 +68,9 @@ private:
     std::vector<uint32_t> finite_;       // per ray of the packet: every output finite
     std::vector<WaveVertices> waves_;
     std::vector<int> pending_;
+    std::vector<int> used_;              // the vertices the leaves and their fans use, in order
+    std::vector<char> is_used_;
+    std::vector<int> ids_;               // the vertices of the packet being evaluated
     detail::LatticeMap map_;
     // the quadtree's cells and their vertices (corners, then the centre), kept from run to
     // run so that their storage is not allocated per run
@@ -114,7 +117,11 @@ private:
         out[4] = fresh(c.ix + bx * h + h / 2, c.iy + by * h + h / 2);
         return out;
     }
-    void evaluate(Context& cx, ThreadState& st, WaveVertices& w, const Emitter& em);
+    void evaluate(Context& cx, ThreadState& st, WaveVertices& w, const Emitter& em,
+                  const std::vector<int>* used = nullptr);
+    void evaluate_packet(Context& cx, ThreadState& st, WaveVertices& w, const Emitter& em,
+                         size_t size);
+    void list_used();
     void evaluate_pending(Context& cx, ThreadState& st, const Emitter& em);
     bool needs_split(const Context& cx, const WaveVertices& w, const detail::Cell& c,
                      const int v[5], bool* cull) const;
@@ -125,13 +132,20 @@ private:
     int size_of(int level) const { return 1 << (levels_ + 1 - level); }
 };
 
-// Evaluate wave w at the vertices it has not seen.
+// Evaluate wave w at the vertices it has not seen; with `used` (the vertices the triangles
+// need, in increasing order, for a wave that has seen none) only at those.
+//
+// A kernel evaluates the rays of a packet but its last (size % lanes) one by one, and the
+// two paths may round differently: a vertex's attributes depend on its place in a packet.
+// Every vertex keeps the place class it had when all were evaluated in packets of
+// p.packet: the used vertices before the last packet go in packets padded to a multiple
+// of 16 rays (all in vector code, as they were in full packets, for any lane count up to
+// 16 that divides p.packet), and the last packet is evaluated as it was, whole.
 inline void Rasteriser::evaluate(Context& cx, ThreadState& st, WaveVertices& w,
-                                 const Emitter& em) {
+                                 const Emitter& em, const std::vector<int>* used) {
     const Plan& p = cx.plan;
     const Job& job = p.jobs[w.job];
-    const size_t base = w.evaluated;
-    const size_t total = lx_.size();
+    const size_t total = lx_.size(), base = w.evaluated;
     if (base >= total) return;
     w.evaluated = total;
     w.fx.resize(total);
@@ -144,55 +158,83 @@ inline void Rasteriser::evaluate(Context& cx, ThreadState& st, WaveVertices& w,
     if (pk_.capacity != p.packet || int(pk_.in.size()) != job.n_inputs ||
         int(pk_.out.size()) != job.n_outputs)
         pk_.reset(job.n_inputs, job.n_outputs, p.packet);
+    const size_t cap = size_t(pk_.capacity);
+    size_t s = base;
+    if (used && base == 0 && cap % 16 == 0) {
+        const size_t last = (total - 1) / cap * cap;  // the last packet's first vertex
+        ids_.clear();
+        for (int v : *used) {
+            if (size_t(v) >= last) break;
+            ids_.push_back(v);
+            if (ids_.size() == cap) {
+                evaluate_packet(cx, st, w, em, ids_.size());
+                ids_.clear();
+            }
+        }
+        if (!ids_.empty()) evaluate_packet(cx, st, w, em, (ids_.size() + 15) / 16 * 16);
+        s = last;
+    }
+    for (; s < total; s += cap) {
+        ids_.clear();
+        for (size_t v = s; v < std::min(total, s + cap); ++v) ids_.push_back(int(v));
+        evaluate_packet(cx, st, w, em, ids_.size());
+    }
+}
+
+// Evaluate wave w at the vertices ids_, in a packet of `size` rays (the last vertex repeated).
+inline void Rasteriser::evaluate_packet(Context& cx, ThreadState& st, WaveVertices& w,
+                                        const Emitter& em, size_t size) {
+    const Plan& p = cx.plan;
+    const Job& job = p.jobs[w.job];
     const double inv = 1.0 / p.grid.pixel_mm, px2 = p.grid.pixel_mm * p.grid.pixel_mm;
     const double cxp = 0.5 * p.grid.width, cyp = 0.5 * p.grid.height;
-    for (size_t s = base; s < total; s += size_t(pk_.capacity)) {
-        pk_.size = long(std::min(total - s, size_t(pk_.capacity)));
-        for (long r = 0; r < pk_.size; ++r) {
-            pk_.in[0][r] = float(origin_x_ + lx_[s + r] * step_mm_);
-            pk_.in[1][r] = float(origin_y_ + ly_[s + r] * step_mm_);
-            pk_.in[2][r] = float(em.dx);
-            pk_.in[3][r] = float(em.dy);
-            if (job.n_inputs > 4) pk_.in[4][r] = float(job.wavelength_nm);
+    const long n = long(ids_.size());
+    pk_.size = long(size);
+    for (long r = 0; r < pk_.size; ++r) {
+        const int v = ids_[std::min(r, n - 1)];
+        pk_.in[0][r] = float(origin_x_ + lx_[v] * step_mm_);
+        pk_.in[1][r] = float(origin_y_ + ly_[v] * step_mm_);
+        pk_.in[2][r] = float(em.dx);
+        pk_.in[3][r] = float(em.dy);
+        if (job.n_inputs > 4) pk_.in[4][r] = float(job.wavelength_nm);
+    }
+    cx.evaluate(st, *w.ev, pk_);
+    st.counters[w.job].evaluated += n;
+    finite_.assign(size_t(n), 1u);
+    for (int o = 0; o < job.n_outputs; ++o) {  // output by output: contiguous, vectorised
+        // finite: the exponent bits are not all ones (an integer test, which vectorises
+        // where std::isfinite on floats did not)
+        const float* __restrict col = pk_.out[o];
+        uint32_t* __restrict f = finite_.data();
+        for (long r = 0; r < n; ++r) {
+            uint32_t bits;
+            std::memcpy(&bits, col + r, sizeof bits);
+            f[r] &= uint32_t((bits & 0x7f800000u) != 0x7f800000u);
         }
-        cx.evaluate(st, *w.ev, pk_);
-        st.counters[w.job].evaluated += pk_.size;
-        finite_.assign(size_t(pk_.size), 1u);
-        for (int o = 0; o < job.n_outputs; ++o) {  // output by output: contiguous, vectorised
-            // finite: the exponent bits are not all ones (an integer test, which vectorises
-            // where std::isfinite on floats did not)
-            const float* __restrict col = pk_.out[o];
-            uint32_t* __restrict f = finite_.data();
-            for (long r = 0; r < pk_.size; ++r) {
-                uint32_t bits;
-                std::memcpy(&bits, col + r, sizeof bits);
-                f[r] &= uint32_t((bits & 0x7f800000u) != 0x7f800000u);
-            }
+    }
+    for (long r = 0; r < n; ++r) {
+        const size_t v = size_t(ids_[r]);
+        w.ok[v] = finite_[r] != 0u;
+        w.fx[v] = pk_.out[job.out_x][r] * inv + cxp;
+        w.fy[v] = -pk_.out[job.out_y][r] * inv + cyp;
+        double cosine = 1.0;
+        if (p.lambert) {
+            const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
+            cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
         }
-        for (long r = 0; r < pk_.size; ++r) {
-            const size_t v = s + r;
-            w.ok[v] = finite_[r] != 0u;
-            w.fx[v] = pk_.out[job.out_x][r] * inv + cxp;
-            w.fy[v] = -pk_.out[job.out_y][r] * inv + cyp;
-            double cosine = 1.0;
-            if (p.lambert) {
-                const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
-                cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
-            }
-            cosine *= cx.reflectance.at(job, pk_.out.data(), r);
-            w.cos[v] = cosine;
-            w.rho[v] = 1.0;
-            if (job.jac >= 0) {
-                const double det = double(pk_.out[job.jac][r]) * pk_.out[job.jac + 3][r] -
-                                   double(pk_.out[job.jac + 1][r]) * pk_.out[job.jac + 2][r];
-                w.rho[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
-                w.ok[v] &= std::isfinite(det);
-            }
-            cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &w.cons[v * n_cons_]);
-            if (n_iris_ > 0)
-                cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
-                                        &w.iris[v * 2 * n_iris_]);
+        cosine *= cx.reflectance.at(job, pk_.out.data(), r);
+        w.cos[v] = cosine;
+        w.rho[v] = 1.0;
+        if (job.jac >= 0) {
+            const double det = double(pk_.out[job.jac][r]) * pk_.out[job.jac + 3][r] -
+                               double(pk_.out[job.jac + 1][r]) * pk_.out[job.jac + 2][r];
+            w.rho[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
+            w.ok[v] &= std::isfinite(det);
         }
+        cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &w.cons[v * n_cons_]);
+        if (n_iris_ > 0)
+            cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
+                                    &w.iris[v * 2 * n_iris_]);
     }
 }
 
@@ -345,11 +387,12 @@ inline void Rasteriser::run(Context& cx, ThreadState& st, const std::vector<int>
     build_tree(cx, st, m, em);
     if (cx.cancelled()) return;  // (vertices made for the next level are not evaluated)
     make_triangles();
+    list_used();
     st.tree_ns += now_ns() - t_run - (st.kernel_ns - kernel_before);
     for (auto& w : waves_) {
         if (cx.cancelled()) return;
         const double t0 = now_ns(), k0 = st.kernel_ns;
-        evaluate(cx, st, w, em);  // the wavelengths that did not decide: every vertex
+        evaluate(cx, st, w, em, &used_);  // the wavelengths that did not decide
         st.tree_ns += now_ns() - t0 - (st.kernel_ns - k0);
         rasterise(cx, st, w);
     }
@@ -461,6 +504,19 @@ inline void Rasteriser::build_tree(Context& cx, ThreadState& st, const Mask& m,
         checked.swap(kept_checked_);
         limit = split_.empty() ? 0 : finest;
     }
+}
+
+// The vertices that the leaves (their corners and centres bound the tile) and their fans
+// use: the other vertices (of culled cells, and centres of split ones) only decided the tree.
+inline void Rasteriser::list_used() {
+    is_used_.assign(lx_.size(), 0);
+    for (const auto& lv : leaf_verts_)
+        for (int v : lv) is_used_[v] = 1;
+    for (const auto& t : triangles_)
+        for (int v : t) is_used_[v] = 1;
+    used_.clear();
+    for (size_t v = 0; v < is_used_.size(); ++v)
+        if (is_used_[v]) used_.push_back(int(v));
 }
 
 // The leaves' fans of triangles from their centres, through their corners and the midpoints
