@@ -71,6 +71,42 @@ public:
         c[k++] = x * x + y * y - domain_ * domain_;
     }
 
+    // constraints() of rays 0..n-1 of a packet, ray r's values from c[r * stride] on: one
+    // constraint at a time over the rays (the same arithmetic per value).
+    void constraints(const Job& job, const float* const* in, const float* const* out, long n,
+                     double* c, int stride) const {
+        int k = 0;
+        auto iris = [&](const float* sx, const float* sy, double radius) {
+            if (normals_.empty()) {
+                for (long r = 0; r < n; ++r) {
+                    const double x = sx[r], y = sy[r];
+                    c[r * stride + k] = x * x + y * y - radius * radius;
+                }
+                ++k;
+                return;
+            }
+            for (const auto& nv : normals_) {
+                for (long r = 0; r < n; ++r) {
+                    const double x = sx[r], y = sy[r];
+                    c[r * stride + k] = nv[0] * x + nv[1] * y - apothem_ * radius;
+                }
+                ++k;
+            }
+        };
+        if (iris_.has_stop) {
+            for (int s = 0; s < job.n_stops; ++s)
+                iris(out[job.stop_cols[2 * s]], out[job.stop_cols[2 * s + 1]], iris_.stop_radius);
+        } else if (!normals_.empty()) {
+            iris(in[0], in[1], iris_.stop_radius);
+        }
+        for (int m = 0; m < job.n_rims; ++m, ++k)
+            for (long r = 0; r < n; ++r) c[r * stride + k] = out[job.rim_cols[m]][r] - job.rim_r2[m];
+        for (long r = 0; r < n; ++r) {
+            const double x = in[0][r], y = in[1][r];
+            c[r * stride + k] = x * x + y * y - domain_ * domain_;
+        }
+    }
+
     // pass[r] = 1 for a ray that lands on the sensor (bounds widened by margin, mm), passes
     // the iris at every stop crossing (the polygon only when slack is 1, else a circle of the
     // stop radius times slack) and every vignetting rim (radius times slack), with finite

@@ -21,6 +21,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <vector>
@@ -71,6 +72,7 @@ private:
     std::vector<int> used_;              // the vertices the leaves and their fans use, in order
     std::vector<char> is_used_;
     std::vector<int> ids_;               // the vertices of the packet being evaluated
+    std::vector<double> cons_, cosine_, rho_;  // their constraint values, weights, densities
     detail::LatticeMap map_;
     // the quadtree's cells and their vertices (corners, then the centre), kept from run to
     // run so that their storage is not allocated per run
@@ -212,30 +214,52 @@ inline void Rasteriser::evaluate_packet(Context& cx, ThreadState& st, WaveVertic
             f[r] &= uint32_t((bits & 0x7f800000u) != 0x7f800000u);
         }
     }
+    // the power weight (Lambert cosine times reflectance) and the density, ray by ray in
+    // loops of their own (the square roots and divisions vectorise)
+    cosine_.assign(size_t(n), 1.0);
+    rho_.assign(size_t(n), 1.0);
+    double* __restrict cosine = cosine_.data();
+    double* __restrict rho = rho_.data();
+    uint32_t* __restrict finite = finite_.data();
+    if (p.lambert) {
+        const float* __restrict odx = pk_.out[job.out_dx];
+        const float* __restrict ody = pk_.out[job.out_dy];
+        for (long r = 0; r < n; ++r) {
+            const double dx = odx[r], dy = ody[r];
+            cosine[r] = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
+        }
+    }
+    for (long r = 0; r < n; ++r) cosine[r] *= cx.reflectance.at(job, pk_.out.data(), r);
+    if (job.jac >= 0) {
+        const float* __restrict j0 = pk_.out[job.jac];
+        const float* __restrict j1 = pk_.out[job.jac + 1];
+        const float* __restrict j2 = pk_.out[job.jac + 2];
+        const float* __restrict j3 = pk_.out[job.jac + 3];
+        for (long r = 0; r < n; ++r) {
+            const double det = double(j0[r]) * j3[r] - double(j1[r]) * j2[r];
+            rho[r] = cosine[r] * px2 / std::max(std::fabs(det), 1e-30);
+            finite[r] &= uint32_t(std::fabs(det) <= std::numeric_limits<double>::max());
+        }
+    }
     for (long r = 0; r < n; ++r) {
         const size_t v = size_t(ids_[r]);
-        w.ok[v] = finite_[r] != 0u;
+        w.ok[v] = finite[r] != 0u;
         w.fx[v] = pk_.out[job.out_x][r] * inv + cxp;
         w.fy[v] = -pk_.out[job.out_y][r] * inv + cyp;
-        double cosine = 1.0;
-        if (p.lambert) {
-            const double dx = pk_.out[job.out_dx][r], dy = pk_.out[job.out_dy][r];
-            cosine = std::sqrt(std::max(0.0, 1.0 - dx * dx - dy * dy));
-        }
-        cosine *= cx.reflectance.at(job, pk_.out.data(), r);
-        w.cos[v] = cosine;
-        w.rho[v] = 1.0;
-        if (job.jac >= 0) {
-            const double det = double(pk_.out[job.jac][r]) * pk_.out[job.jac + 3][r] -
-                               double(pk_.out[job.jac + 1][r]) * pk_.out[job.jac + 2][r];
-            w.rho[v] = cosine * px2 / std::max(std::fabs(det), 1e-30);
-            w.ok[v] &= std::isfinite(det);
-        }
-        cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), r, &w.cons[v * n_cons_]);
+        w.cos[v] = cosine[r];
+        w.rho[v] = rho[r];
         if (n_iris_ > 0)
             cx.aperture.iris_points(job, pk_.in.data(), pk_.out.data(), r,
                                     &w.iris[v * 2 * n_iris_]);
     }
+    // the constraint values, straight into place when the vertices are consecutive
+    const bool consecutive = ids_[n - 1] - ids_[0] == n - 1;
+    double* cons = consecutive ? &w.cons[size_t(ids_[0]) * n_cons_]
+                               : (cons_.resize(size_t(n) * n_cons_), cons_.data());
+    cx.aperture.constraints(job, pk_.in.data(), pk_.out.data(), n, cons, n_cons_);
+    if (!consecutive)
+        for (long r = 0; r < n; ++r)
+            std::copy_n(cons + r * n_cons_, n_cons_, &w.cons[size_t(ids_[r]) * n_cons_]);
 }
 
 // Evaluate the deciding wavelengths at the vertices made since the last call.
