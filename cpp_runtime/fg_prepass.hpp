@@ -453,16 +453,16 @@ inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int gro
         for (int Y = Y0; Y < Y0 + G1; ++Y)
             std::fill_n(open.begin() + (size_t(Y) + 1) * W + X0 + 1, G1, char(1));
     }
-    // the cells at lattice point (X, Y): (X - 1, Y - 1) .. (X, Y), from index (Y * W + X)
-    const size_t around[4] = {0, 1, size_t(W), size_t(W) + 1};
+    // the cells at lattice point (X, Y): (X - 1, Y - 1) .. (X, Y)
     auto keep_around = [&](int X, int Y) {
-        for (size_t d : around) {
-            const size_t i = size_t(Y) * W + X + d;
-            if (open[i]) {
-                open[i] = 0;
-                keep.set(int(i % W) - 1, int(i / W) - 1);
+        for (int y = Y - 1; y <= Y; ++y)
+            for (int x = X - 1; x <= X; ++x) {
+                char& o = open[size_t(y + 1) * W + x + 1];
+                if (o) {
+                    o = 0;
+                    keep.set(x, y);
+                }
             }
-        }
     };
     auto needed = [&](int X, int Y) {
         const char* o = open.data() + size_t(Y) * W + X;
@@ -471,16 +471,18 @@ inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int gro
     std::vector<char> seen(size_t(G + 1) * (G + 1), 0);
     std::array<std::vector<std::array<int, 2>>, 3> phase;  // lattice points per phase
     for (int c : refined) {
-        const int X0 = (c % G0) * G1, Y0 = (c / G0) * G1;
-        for (int Y = Y0; Y <= Y0 + G1; ++Y)
-            for (int X = X0; X <= X0 + G1; ++X) {
+        const int cxi = c % G0, cy = c / G0, X0 = cxi * G1, Y0 = cy * G1;
+        for (int iy = 0; iy <= G1; ++iy)
+            for (int ix = 0; ix <= G1; ++ix) {
+                const int X = X0 + ix, Y = Y0 + iy;
                 char& s = seen[size_t(Y) * (G + 1) + X];
                 if (s) continue;
                 s = 1;
-                const double x = m.x0 + X * m.cell, y = m.y0 + Y * m.cell;
-                if (X % G1 == 0 && Y % G1 == 0 && x == m.x0 + (X / G1) * hc &&
-                    y == m.y0 + (Y / G1) * hc) {  // the very point the coarse grid evaluated
-                    if (coarse_pass[size_t(Y / G1) * nc + X / G1]) keep_around(X, Y);
+                const bool corner = (ix == 0 || ix == G1) && (iy == 0 || iy == G1);
+                const int bx = cxi + (ix == G1), by = cy + (iy == G1);
+                if (corner && m.x0 + X * m.cell == m.x0 + bx * hc &&
+                    m.y0 + Y * m.cell == m.y0 + by * hc) {  // the coarse grid evaluated it
+                    if (coarse_pass[size_t(by) * nc + bx]) keep_around(X, Y);
                     continue;
                 }
                 phase[X % 2 == Y % 2 ? Y % 2 : 2].push_back({X, Y});
