@@ -129,8 +129,10 @@ struct Plan {
 };
 
 namespace detail {
-inline void require(bool ok, const std::string& what) {
-    if (!ok) throw PlanError("render plan: " + what);
+[[noreturn]] inline void fail(const std::string& what) { throw PlanError("render plan: " + what); }
+// (a literal, not a std::string: the checks run per value of the plan's tables, every frame)
+inline void require(bool ok, const char* what) {
+    if (!ok) fail(what);
 }
 inline bool finite(double v) { return std::isfinite(v); }
 }  // namespace detail
@@ -147,8 +149,8 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     using detail::require;
     check_plan_fields(p, static_cast<long long>(kernels.size()));
     const long cells = long(p.prepass.coarse) * p.prepass.fine;
-    require(cells <= 2048, "prepass.coarse * prepass.fine must be <= 2048, got " +
-                               std::to_string(cells));
+    if (cells > 2048)
+        detail::fail("prepass.coarse * prepass.fine must be <= 2048, got " + std::to_string(cells));
     require(p.n_lambda >= 1, "n_lambda must be >= 1");
     require(p.spectra.size() == p.emitters.size() * size_t(p.n_lambda),
             "spectra must hold emitters x n_lambda values");
@@ -157,9 +159,9 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
     for (double v : p.rgb) require(finite(v), "rgb weights must be finite");
     for (size_t e = 0; e < p.emitters.size(); ++e) {
         const Emitter& m = p.emitters[e];
-        require(m.dx * m.dx + m.dy * m.dy < 1.0,
-                "emitters[" + std::to_string(e) + "]: dx^2 + dy^2 must be < 1, got dx " +
-                    detail::value_text(m.dx) + ", dy " + detail::value_text(m.dy));
+        if (!(m.dx * m.dx + m.dy * m.dy < 1.0))
+            detail::fail("emitters[" + std::to_string(e) + "]: dx^2 + dy^2 must be < 1, got dx " +
+                         detail::value_text(m.dx) + ", dy " + detail::value_text(m.dy));
     }
     require(p.reflect_samples == 0 ||
                 (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
@@ -177,11 +179,11 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
         const Job& b = p.jobs[j];
         if (b.kernel < 0) continue;
         const KernelShape& k = kernels[b.kernel];
-        require(k.n_inputs == b.n_inputs && k.n_outputs == b.n_outputs,
-                "jobs[" + std::to_string(j) + "]: " + std::to_string(b.n_inputs) +
-                    " inputs / " + std::to_string(b.n_outputs) + " outputs differ from kernel " +
-                    std::to_string(b.kernel) + "'s " + std::to_string(k.n_inputs) + " / " +
-                    std::to_string(k.n_outputs));
+        if (k.n_inputs != b.n_inputs || k.n_outputs != b.n_outputs)
+            detail::fail("jobs[" + std::to_string(j) + "]: " + std::to_string(b.n_inputs) +
+                         " inputs / " + std::to_string(b.n_outputs) + " outputs differ from kernel " +
+                         std::to_string(b.kernel) + "'s " + std::to_string(k.n_inputs) + " / " +
+                         std::to_string(k.n_outputs));
     }
 }
 
