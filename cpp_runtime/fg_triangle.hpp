@@ -41,14 +41,8 @@ inline double inside_fraction(double a, double b, double c) {
 
 // a * b + c, rounded the same way wherever it is written: fused where the target has FMA
 // (std::fma is then one instruction), else unfused (nothing can be contracted without FMA).
-inline double mul_add(double a, double b, double c) {
-#ifdef __FMA__
-    return std::fma(a, b, c);
-#else
-    return a * b + c;
-#endif
-}
-inline float mul_add(float a, float b, float c) {
+template <typename T>  // float or double
+inline T mul_add(T a, T b, T c) {
 #ifdef __FMA__
     return std::fma(a, b, c);
 #else
