@@ -89,9 +89,10 @@ private:
     std::vector<float> data_;
 };
 
-// A job's mono accumulation over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H image. Each
-// row remembers the columns written (`touch`), so that the fold reads, and then zeroes,
-// only those: the buffer is all zero between jobs and is kept from job to job.
+// A raster job's splats summed in mono over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H
+// image, then folded into the layer. Each row remembers the columns written, so that the
+// fold reads, and then zeroes, only those: the buffer is all zero between jobs and is kept
+// from job to job.
 class MonoTile {
 public:
     // Cover the pixels of the image (W x H) within the box, zeroed; false if none.
@@ -108,25 +109,11 @@ public:
         y0_ = int(ya);
         w_ = int(xb) - x0_ + 1;
         h_ = int(yb) - y0_ + 1;
-        // (8 floats past the last row: a span may be added in blocks of 8 lanes)
-        if (data_.size() < size_t(w_) * h_ + 8) data_.resize(size_t(w_) * h_ + 8, 0.0f);
+        if (data_.size() < size_t(w_) * h_) data_.resize(size_t(w_) * h_, 0.0f);
         lo_.assign(h_, w_);
         hi_.assign(h_, -1);
         return true;
     }
-    // Columns x0..x1 (image columns) of row y are written.
-    void touch(int y, int x0, int x1) {
-        int& lo = lo_[y - y0_];
-        int& hi = hi_[y - y0_];
-        lo = std::min(lo, x0 - x0_);
-        hi = std::max(hi, x1 - x0_);
-    }
-    int x0() const { return x0_; }
-    int x1() const { return x0_ + w_ - 1; }
-    int y0() const { return y0_; }
-    int y1() const { return y0_ + h_ - 1; }
-    // Row y's values, indexed by x - x0().
-    float* row(int y) { return data_.data() + size_t(y - y0_) * w_; }
 
     // Bilinear splat as RgbImage::splat (pixel centres at integer + 0.5): the parts outside
     // the image are dropped and counted; the tile covers every pixel of the image near it.
@@ -171,7 +158,8 @@ private:
         if (x < 0 || y < 0 || x >= W_ || y >= H_) return false;
         if (x < x0_ || y < y0_ || x >= x0_ + w_ || y >= y0_ + h_) return false;  // (never)
         data_[size_t(y - y0_) * w_ + (x - x0_)] += float(v);
-        touch(y, x, x);
+        lo_[y - y0_] = std::min(lo_[y - y0_], x - x0_);
+        hi_[y - y0_] = std::max(hi_[y - y0_], x - x0_);
         return true;
     }
     int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0, W_ = 0, H_ = 0;

@@ -47,32 +47,9 @@ public:
         return irises * per_iris + job.n_rims + 1;  // + the domain disc
     }
 
-    // Constraint values of ray r (outputs `out` of the job's kernel, inputs `in`), in mm for
-    // the blades (n . s - apothem * radius) and in mm^2 for circles (|s|^2 - radius^2).
-    void constraints(const Job& job, const float* const* in, const float* const* out, long r,
-                     double* c) const {
-        int k = 0;
-        auto iris = [&](double sx, double sy, double radius) {
-            if (normals_.empty()) {
-                c[k++] = sx * sx + sy * sy - radius * radius;
-                return;
-            }
-            for (const auto& n : normals_) c[k++] = n[0] * sx + n[1] * sy - apothem_ * radius;
-        };
-        if (iris_.has_stop) {
-            for (int s = 0; s < job.n_stops; ++s)
-                iris(out[job.stop_cols[2 * s]][r], out[job.stop_cols[2 * s + 1]][r],
-                     iris_.stop_radius);
-        } else if (!normals_.empty()) {
-            iris(in[0][r], in[1][r], iris_.stop_radius);
-        }
-        for (int m = 0; m < job.n_rims; ++m) c[k++] = out[job.rim_cols[m]][r] - job.rim_r2[m];
-        const double x = in[0][r], y = in[1][r];
-        c[k++] = x * x + y * y - domain_ * domain_;
-    }
-
-    // constraints() of rays 0..n-1 of a packet, ray r's values from c[r * stride] on: one
-    // constraint at a time over the rays (the same arithmetic per value).
+    // Constraint values of rays 0..n-1 of a packet (outputs `out` of the job's kernel, inputs
+    // `in`), ray r's from c[r * stride] on, in mm for the blades (n . s - apothem * radius) and
+    // in mm^2 for circles (|s|^2 - radius^2): one constraint at a time over the rays.
     void constraints(const Job& job, const float* const* in, const float* const* out, long n,
                      double* c, int stride) const {
         int k = 0;

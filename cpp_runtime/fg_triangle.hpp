@@ -1,4 +1,4 @@
-// One triangle of the raster method into a job's mono tile. Plain C++.
+// One triangle of the raster method into the colour planes of its job's layer. Plain C++.
 //
 // A triangle carries the power that enters its pupil triangle (exact, from lattice
 // coordinates). Irradiance inside it is the linear interpolation of the vertices' analytic
