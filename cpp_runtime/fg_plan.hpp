@@ -45,7 +45,7 @@ struct PrepassConfig {
 
 struct RasterConfig {
     int max_depth = 6;              // quadtree levels below a coarse pre-pass cell
-    double max_cell_px = 64.0;      // refine cells whose sensor image is larger
+    double max_cell_px = 128.0;     // refine cells whose sensor image is larger
     double max_bend_px = 0.25;      // refine where the centre (of the map or an edge) bends
     double max_density = 0.004;     // refine where the density leaves linear by this fraction
     double edge_cell_px = 6.0;      // refine cells crossed by a bent edge down to this size

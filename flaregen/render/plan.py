@@ -93,10 +93,15 @@ class RasterSpec:
     (the triangles anti-alias it per pixel), and a cell outside at all its samples, yet
     excluded by no single constraint, is dropped once its image spans ``outside_cell_px``:
     at 960 px that draws the default scene's ghosts with 0.37 of the triangles (L1 change
-    2.2e-4, against 3.0e-3 between 6 px and 1 px edge cells)."""
+    2.2e-4, against 3.0e-3 between 6 px and 1 px edge cells). Where neither the map bends
+    nor the irradiance departs from linear, a cell may span ``max_cell_px`` = 128 px: against
+    a render with 8 px cells, 1.5 px edge cells and a 0.05 px bend, six scenes of four lenses
+    are as close as with 64 px (default scene L1 3.9e-4 against 3.7e-4, cosine unchanged at
+    1 - 9e-7) with 0.83 of the triangles (0.53 at f/2.8), and the interactive frame costs
+    0.8 of its time."""
 
     max_depth: int = 6
-    max_cell_px: float = 64.0
+    max_cell_px: float = 128.0
     max_bend_px: float = 0.25
     max_density: float = 0.004
     edge_cell_px: float = 6.0
