@@ -67,25 +67,35 @@ private:
 };
 
 // A float RGB image as three planes (row-major each), so that folds are contiguous loops.
+// Rows are padded to an odd number of 64-byte lines, and each plane by one more line: a row
+// stride that is a multiple of 256 bytes (960 floats are 15 x 256) would put a column's
+// rows, in all three planes, into a quarter of the L1 cache's sets, and a triangle's rows
+// at twelve wavelengths would evict one another.
 class PlanarImage {
 public:
     void reset(int width, int height) {
         w_ = width;
         h_ = height;
+        stride_ = (size_t(w_) + 15) / 16 * 16;
+        if ((stride_ / 16) % 2 == 0) stride_ += 16;
+        plane_ = stride_ * h_ + 16;
         // (8 floats past the last plane: a span may be added in blocks of 8 lanes, those past
         // it adding zero)
-        data_.assign(size_t(w_) * h_ * 3 + 8, 0.0f);
+        data_.assign(plane_ * 3 + 8, 0.0f);
     }
     bool empty() const { return data_.empty(); }
     int width() const { return w_; }
     int height() const { return h_; }
     size_t pixels() const { return size_t(w_) * h_; }
-    // Row y of channel c.
-    float* row(int c, int y) { return data_.data() + (size_t(c) * h_ + y) * w_; }
-    const float* plane(int c) const { return data_.data() + size_t(c) * h_ * w_; }
+    // Row y of channel c (width() floats).
+    float* row(int c, int y) { return data_.data() + size_t(c) * plane_ + size_t(y) * stride_; }
+    const float* row(int c, int y) const {
+        return data_.data() + size_t(c) * plane_ + size_t(y) * stride_;
+    }
 
 private:
     int w_ = 0, h_ = 0;
+    size_t stride_ = 0, plane_ = 0;
     std::vector<float> data_;
 };
 

@@ -68,33 +68,32 @@ std::vector<int> assign_units(const std::vector<Unit>& units, size_t n_round, in
 }
 
 // Layer l of the image, (pixels, 3) interleaved: the threads' images summed in double, thread
-// by thread (splat image, then raster image), a chunk of pixels at a time into a plane of
-// sums per colour (no image-sized double buffer; the raster images' planes add in contiguous
-// loops).
-inline std::vector<float> sum_layer(const std::vector<ThreadState>& states, int l,
-                                    size_t pixels) {
-    constexpr size_t chunk = 2048;  // pixels
-    std::vector<double> sum(3 * chunk);  // plane c at c * chunk
-    std::vector<float> image(3 * pixels);
-    for (size_t p0 = 0; p0 < pixels; p0 += chunk) {
-        const size_t n = std::min(chunk, pixels - p0);
+// by thread (splat image, then raster image), a row at a time into a plane of sums per
+// colour (no image-sized double buffer; the raster images' rows add in contiguous loops).
+inline std::vector<float> sum_layer(const std::vector<ThreadState>& states, int l, int width,
+                                    int height) {
+    const size_t n = size_t(width);
+    std::vector<double> sum(3 * n);  // plane c at c * n
+    std::vector<float> image(3 * n * height);
+    for (int y = 0; y < height; ++y) {
+        const size_t p0 = size_t(y) * n;
         std::fill(sum.begin(), sum.end(), 0.0);
         for (const auto& s : states) {
             if (!s.layers[l].empty()) {
                 const double* src = s.layers[l].data().data() + 3 * p0;
                 for (int c = 0; c < 3; ++c)
-                    for (size_t i = 0; i < n; ++i) sum[c * chunk + i] += src[3 * i + c];
+                    for (size_t i = 0; i < n; ++i) sum[c * n + i] += src[3 * i + c];
             }
             if (!s.raster_layers[l].empty())
                 for (int c = 0; c < 3; ++c) {
-                    const float* __restrict src = s.raster_layers[l].plane(c) + p0;
-                    double* __restrict dst = sum.data() + c * chunk;
+                    const float* __restrict src = s.raster_layers[l].row(c, y);
+                    double* __restrict dst = sum.data() + c * n;
                     for (size_t i = 0; i < n; ++i) dst[i] += src[i];
                 }
         }
         float* out = image.data() + 3 * p0;
         for (size_t i = 0; i < n; ++i)
-            for (int c = 0; c < 3; ++c) out[3 * i + c] = float(sum[c * chunk + i]);
+            for (int c = 0; c < 3; ++c) out[3 * i + c] = float(sum[c * n + i]);
     }
     return image;
 }
@@ -207,9 +206,8 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     RenderOutput out;
     out.threads = threads;
     const double t_sum = now_ns();
-    const size_t pixels = size_t(plan.grid.width) * plan.grid.height;
     for (int l = 0; l < plan.n_layers; ++l)
-        out.layers.push_back(detail::sum_layer(states, l, pixels));
+        out.layers.push_back(detail::sum_layer(states, l, plan.grid.width, plan.grid.height));
     out.accumulate_seconds += (now_ns() - t_sum) * 1e-9;
     out.counters.assign(plan.jobs.size(), {});
     for (const auto& s : states) {
