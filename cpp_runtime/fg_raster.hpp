@@ -82,7 +82,9 @@ private:
     std::vector<detail::Cell> level_, next_, leaves_, kept_, split_;
     std::vector<Verts> verts_, next_verts_, leaf_verts_, kept_verts_, split_verts_;
     std::vector<char> checked_, kept_checked_;
-    std::vector<std::array<int, 3>> triangles_;  // the leaves' fans
+    // the leaves' fans: triangles (a, b, c, -1), and (r0, r1, r2, r3) for a leaf's two
+    // triangles (r0, r1, r2), (r0, r2, r3) where it has no finer neighbour
+    std::vector<std::array<int, 4>> triangles_;
     MonoTile tile_;                      // a job's splats, summed before they are folded
     std::vector<JobVertices> views_;     // per wave: its vertices, as the triangles see them
     std::vector<LayerTarget> targets_;   // per wave: its accumulation
@@ -543,7 +545,8 @@ inline void Rasteriser::list_used() {
     for (const auto& lv : leaf_verts_)
         for (int v : lv) is_used_[v] = 1;
     for (const auto& t : triangles_)
-        for (int v : t) is_used_[v] = 1;
+        for (int v : t)
+            if (v >= 0) is_used_[v] = 1;
     used_.clear();
     for (size_t v = 0; v < is_used_.size(); ++v)
         if (is_used_[v]) used_.push_back(int(v));
@@ -568,11 +571,10 @@ inline void Rasteriser::make_triangles() {
             if (vtx >= 0) ring[n++] = vtx;
         }
         if (n == 4) {  // no finer neighbour: two triangles (the centre lies on their plane)
-            triangles_.push_back({ring[0], ring[1], ring[2]});
-            triangles_.push_back({ring[0], ring[2], ring[3]});
+            triangles_.push_back({ring[0], ring[1], ring[2], ring[3]});
             continue;
         }
-        for (int k = 0; k < n; ++k) triangles_.push_back({centre, ring[k], ring[(k + 1) % n]});
+        for (int k = 0; k < n; ++k) triangles_.push_back({centre, ring[k], ring[(k + 1) % n], -1});
     }
 }
 
@@ -622,7 +624,10 @@ inline void Rasteriser::rasterise(Context& cx, ThreadState& st) {
     for (size_t i = 0; i < triangles_.size(); ++i) {
         if ((i & 255) == 0 && cx.cancelled()) break;
         const auto& t = triangles_[i];
-        for (auto& triangle : raster) triangle(t[0], t[1], t[2]);
+        if (t[3] >= 0)
+            for (auto& triangle : raster) triangle.quad(t[0], t[1], t[2], t[3]);
+        else
+            for (auto& triangle : raster) triangle(t[0], t[1], t[2]);
     }
     const double t1 = now_ns();
     st.raster_ns += t1 - t0;

@@ -90,21 +90,24 @@ struct Edge {
 // takes the exact test, and a side too steep for the estimate is searched by exact tests.
 class RowSpans {
 public:
-    RowSpans(const Edge (&edges)[3], int x_lo, int x_hi, int y0, int y1)
-        : x_lo_(x_lo), x_hi_(x_hi), lo_t_(x_lo - 1.5), hi_t_(x_hi + 1.5) {
+    // The sides of a triangle or of a convex quadrilateral (n = 3 or 4).
+    RowSpans(const Edge* edges, int n, int x_lo, int x_hi, int y0, int y1)
+        : x_lo_(x_lo), x_hi_(x_hi), lo_t_(x_lo - 1.5), hi_t_(x_hi + 1.5), n_sides_(n) {
         const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
         const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
         // The fast path's lanes: 0 and 1 bound from the left, 2 and 3 from the right (a
-        // triangle has one or two sides of each kind), 4 takes the horizontal side; a lane
-        // left unused bounds nothing. Filled without branches (a side's kind is a coin toss).
-        for (int k = 0; k < 5; ++k) {
+        // triangle has one or two sides of each kind, a convex quadrilateral up to three: it
+        // then takes the exact path), 4 takes a horizontal side and 5 a third of one kind; a
+        // lane left unused bounds nothing. Filled without branches (a side's kind is a coin
+        // toss).
+        for (int k = 0; k < kLanes; ++k) {
             lane_s_[k] = 0.0;
             lane_c_[k] = k < 2 ? -1e300 : 1e300;
             lane_tol_[k] = 0.0;
         }
         int n_left = 0, n_right = 0;
         bool steep = false;
-        for (int k = 0; k < 3; ++k) {
+        for (int k = 0; k < n; ++k) {
             const Edge& e = edges[k];
             const double inv = 1.0 / e.ex;
             Side& side = sides_[k];
@@ -113,7 +116,9 @@ public:
             side.c = -e.e0 * inv - 0.5;
             side.tol = 16.0 * kUlp * (X + std::fabs(side.s) * Y + std::fabs(side.c) + 1.0);
             side.kind = e.ex > 0 ? kLeft : e.ex < 0 ? kRight : kHorizontal;
-            const int lane = side.kind == kLeft ? n_left : side.kind == kRight ? 2 + n_right : 4;
+            const int lane = side.kind == kLeft    ? (n_left < 2 ? n_left : 5)
+                             : side.kind == kRight ? (n_right < 2 ? 2 + n_right : 5)
+                                                   : 4;
             n_left += side.kind == kLeft;
             n_right += side.kind == kRight;
             lane_s_[lane] = side.s;
@@ -195,7 +200,8 @@ private:
     void exact_row(double py, int* x0, int* x1) const {
         *x0 = x_lo_;
         *x1 = x_hi_;
-        for (const Side& side : sides_) {
+        for (int k = 0; k < n_sides_; ++k) {
+            const Side& side = sides_[k];
             if (side.kind == kHorizontal && !side.edge->inside(0.0, py)) *x1 = *x0 - 1;
             if (*x0 > *x1) return;
             if (side.kind == kLeft) *x0 = std::max(*x0, first(side, py));
@@ -229,10 +235,26 @@ private:
     }
     int x_lo_, x_hi_;
     double lo_t_, hi_t_;
-    Side sides_[3];
-    double lane_s_[5], lane_c_[5], lane_tol_[5];
+    static constexpr int kLanes = 6;
+    Side sides_[4];
+    double lane_s_[kLanes], lane_c_[kLanes], lane_tol_[kLanes];
+    int n_sides_;
     bool slow_ = false;
 };
+
+// An affine function over the image, d(x, y) = gx x + gy y + g0.
+struct PlaneD {
+    double gx, gy, g0;
+};
+
+// The affine function over triangle a, b, c (counter-clockwise, inv2 = 1 / twice its area)
+// with the values va, vb, vc at its corners.
+inline PlaneD affine(double ax, double ay, double bx, double by, double cx, double cy,
+                     double inv2, double va, double vb, double vc) {
+    const double gx = ((vb - va) * (cy - ay) - (vc - va) * (by - ay)) * inv2;
+    const double gy = ((vc - va) * (bx - ax) - (vb - va) * (cx - ax)) * inv2;
+    return PlaneD{gx, gy, va - gx * ax - gy * ay};
+}
 
 // plane c [i] += m(i) w[c] for i < n and c < 3, m(i) = max(0, v0 + dv i): the irradiance
 // plane along a span, in float, into the three colour planes of a row. With AVX2, in blocks
@@ -258,6 +280,41 @@ inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict
 #else
     for (int i = 0; i < n; ++i) {
         const float m = std::max(0.0f, mul_add(dv, float(i), v0));
+        r[i] = mul_add(m, w[0], r[i]);
+        g[i] = mul_add(m, w[1], g[i]);
+        b[i] = mul_add(m, w[2], b[i]);
+    }
+#endif
+}
+
+// As add_ramp, with m(i) = max(0, side(i) > 0 ? v0 + dv i : u0 + du i), side(i) = s0 + ds i:
+// a row across two triangles, each pixel taking the plane of the side of their common edge
+// it lies on (side > 0: the first).
+inline void add_ramp2(float* __restrict r, float* __restrict g, float* __restrict b, int n,
+                      float v0, float dv, float u0, float du, float s0, float ds,
+                      const float* w) {
+#if defined(__AVX2__) && defined(__FMA__)
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 wr = _mm256_set1_ps(w[0]), wg = _mm256_set1_ps(w[1]), wb = _mm256_set1_ps(w[2]);
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (int i = 0; i < n; i += 8) {  // (n > 0)
+        const __m256i idx = _mm256_add_epi32(_mm256_set1_epi32(i), lane);
+        const __m256 in = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(n), idx));
+        const __m256 at = _mm256_cvtepi32_ps(idx);
+        const __m256 first = _mm256_cmp_ps(
+            _mm256_fmadd_ps(_mm256_set1_ps(ds), at, _mm256_set1_ps(s0)), zero, _CMP_GT_OQ);
+        const __m256 v = _mm256_blendv_ps(
+            _mm256_fmadd_ps(_mm256_set1_ps(du), at, _mm256_set1_ps(u0)),
+            _mm256_fmadd_ps(_mm256_set1_ps(dv), at, _mm256_set1_ps(v0)), first);
+        const __m256 m = _mm256_and_ps(_mm256_max_ps(v, zero), in);
+        _mm256_storeu_ps(r + i, _mm256_fmadd_ps(m, wr, _mm256_loadu_ps(r + i)));
+        _mm256_storeu_ps(g + i, _mm256_fmadd_ps(m, wg, _mm256_loadu_ps(g + i)));
+        _mm256_storeu_ps(b + i, _mm256_fmadd_ps(m, wb, _mm256_loadu_ps(b + i)));
+    }
+#else
+    for (int i = 0; i < n; ++i) {
+        const bool first = mul_add(ds, float(i), s0) > 0.0f;
+        const float m = std::max(0.0f, first ? mul_add(dv, float(i), v0) : mul_add(du, float(i), u0));
         r[i] = mul_add(m, w[0], r[i]);
         g[i] = mul_add(m, w[1], g[i]);
         b[i] = mul_add(m, w[2], b[i]);
@@ -293,8 +350,14 @@ public:
         : cx_(cx), v_(v), weight_(weight), jacobian_(jacobian), target_(target), count_(count) {}
     // The triangle of vertices a, b, c (either orientation).
     void operator()(int a, int b, int c);
+    // The triangles (r0, r1, r2) and (r0, r2, r3) of a leaf cell without finer neighbours
+    // (its corners in ring order): as the two triangles, rasterised together where they can.
+    void quad(int r0, int r1, int r2, int r3);
 
 private:
+    double energy(int a, int b, int c) const;
+    detail::PlaneD irradiance(int a, int b, int c, double area2, double energy) const;
+    bool plain_quad(int r0, int r1, int r2, int r3);
     void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
               const double* iris) const;
     const Context& cx_;
@@ -310,13 +373,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     if (!v.ok[a] || !v.ok[b] || !v.ok[c]) return;
     const Plan& p = cx_.plan;
     JobCounters& count = count_;
-    const double weight = weight_;
-    // power through the pupil triangle (exact: lattice coordinates)
-    const double ux = (v.lx[b] - v.lx[a]) * v.step_mm, uy = (v.ly[b] - v.ly[a]) * v.step_mm;
-    const double vx = (v.lx[c] - v.lx[a]) * v.step_mm, vy = (v.ly[c] - v.ly[a]) * v.step_mm;
-    const double pupil_area = 0.5 * std::fabs(ux * vy - uy * vx);
-    double ra = v.rho[a], rb = v.rho[b], rc = v.rho[c];
-    const double energy = weight * pupil_area / p.aperture_area * (v.cos[a] + v.cos[b] + v.cos[c]) / 3.0;
+    const double energy = this->energy(a, b, c);
     // image triangle, oriented counter-clockwise in image coordinates
     double ax = v.fx[a], ay = v.fy[a], bx = v.fx[b], by = v.fy[b], cxv = v.fx[c], cy = v.fy[c];
     double area2 = (bx - ax) * (cy - ay) - (by - ay) * (cxv - ax);
@@ -325,15 +382,12 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         std::swap(bx, cxv);
         std::swap(by, cy);
         std::swap(ib, ic);
-        std::swap(rb, rc);
         area2 = -area2;
     }
     const double area = 0.5 * area2;
     ++count.triangles;
     // constraints: signed distances in pixels, planes d(x, y) = gx x + gy y + g0
-    struct PlaneD {
-        double gx, gy, g0;
-    };
+    using detail::PlaneD;
     PlaneD active[kMaxRims + 8 * 64 + 2];
     int n_active = 0;
     const double* ca = &v.cons[size_t(a) * v.n_cons];
@@ -358,9 +412,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     }
     const double inv2 = 1.0 / area2;
     auto plane = [&](double va, double vb, double vc) {  // affine interpolation over the triangle
-        const double gx = ((vb - va) * (cy - ay) - (vc - va) * (by - ay)) * inv2;
-        const double gy = ((vc - va) * (bx - ax) - (vb - va) * (cxv - ax)) * inv2;
-        return PlaneD{gx, gy, va - gx * ax - gy * ay};
+        return detail::affine(ax, ay, bx, by, cxv, cy, inv2, va, vb, vc);
     };
     // A constraint whose distance (value / gradient, in pixels) stays at or beyond 0.5 over
     // the triangle leaves every pixel fully outside, at or below -0.5 fully inside (an
@@ -398,12 +450,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         const double ig = 1.0 / std::sqrt(g2);
         active[n_active++] = {gx * ig, gy * ig, (va - gx * ax - gy * ay) * ig};
     }
-    // irradiance plane, scaled so that the triangle deposits `energy` over its area
-    double sa = ra, sb = rb, sc = rc;
-    const double mean = (sa + sb + sc) / 3.0;
-    if (!jacobian_ || !(mean > 0.0) || !std::isfinite(mean)) sa = sb = sc = 1.0;
-    const double scale = energy / (area * (sa + sb + sc) / 3.0);
-    const PlaneD rho = plane(sa * scale, sb * scale, sc * scale);
+    const PlaneD rho = irradiance(a, ib, ic, area2, energy);
     PlaneD iris[2 * kMaxStops];  // the iris points' coordinates over the triangle
     for (int k = 0; k < 2 * v.n_iris; ++k)
         iris[k] = plane(v.iris[size_t(a) * 2 * v.n_iris + k], v.iris[size_t(ib) * 2 * v.n_iris + k],
@@ -417,7 +464,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const detail::Edge edges[3] = {{bx, by, cxv, cy}, {cxv, cy, ax, ay}, {ax, ay, bx, by}};
     const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
-    const detail::RowSpans spans(edges, x_lo, x_hi, y0, y1);
+    const detail::RowSpans spans(edges, 3, x_lo, x_hi, y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
     constexpr int kRows = 32;  // rows whose spans are found together
@@ -440,6 +487,136 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         }
     }
     count.pixels += pixels;
+}
+
+// The power through the pupil triangle a, b, c (exact: lattice coordinates).
+inline double TriangleRaster::energy(int a, int b, int c) const {
+    const JobVertices& v = v_;
+    const double ux = (v.lx[b] - v.lx[a]) * v.step_mm, uy = (v.ly[b] - v.ly[a]) * v.step_mm;
+    const double vx = (v.lx[c] - v.lx[a]) * v.step_mm, vy = (v.ly[c] - v.ly[a]) * v.step_mm;
+    const double pupil_area = 0.5 * std::fabs(ux * vy - uy * vx);
+    return weight_ * pupil_area / cx_.plan.aperture_area * (v.cos[a] + v.cos[b] + v.cos[c]) / 3.0;
+}
+
+// The irradiance plane over the image triangle a, b, c (counter-clockwise, twice its area
+// area2 > 0): the vertices' irradiance shapes interpolated (flat without Jacobian outputs),
+// scaled so that the triangle deposits `energy` over its area.
+inline detail::PlaneD TriangleRaster::irradiance(int a, int b, int c, double area2,
+                                                 double energy) const {
+    const JobVertices& v = v_;
+    double sa = v.rho[a], sb = v.rho[b], sc = v.rho[c];
+    const double mean = (sa + sb + sc) / 3.0;
+    if (!jacobian_ || !(mean > 0.0) || !std::isfinite(mean)) sa = sb = sc = 1.0;
+    const double scale = energy / (0.5 * area2 * (sa + sb + sc) / 3.0);
+    return detail::affine(v.fx[a], v.fy[a], v.fx[b], v.fy[b], v.fx[c], v.fy[c], 1.0 / area2,
+                          sa * scale, sb * scale, sc * scale);
+}
+
+inline void TriangleRaster::quad(int r0, int r1, int r2, int r3) {
+    const JobVertices& v = v_;
+    if (v.n_iris == 0 && v.ok[r0] && v.ok[r1] && v.ok[r2] && v.ok[r3] &&
+        plain_quad(r0, r1, r2, r3))
+        return;
+    (*this)(r0, r1, r2);
+    (*this)(r0, r2, r3);
+}
+
+// The quad's two triangles in one pass, where its image is strictly convex, both triangles
+// are drawn (not splatted) and every constraint leaves all of it inside (or one leaves all
+// of it outside): one set of row spans over the quad's four sides, each pixel taking the
+// irradiance plane of the triangle on its side of the diagonal (the planes agree there to
+// within the triangles' difference in mean irradiance, so where a pixel centre on the
+// diagonal goes changes nothing visible). The outer sides are the triangles' sides, so the
+// pixels covered are theirs. False, having drawn nothing, where that does not hold.
+inline bool TriangleRaster::plain_quad(int r0, int r1, int r2, int r3) {
+    using detail::PlaneD;
+    const JobVertices& v = v_;
+    const Plan& p = cx_.plan;
+    int q[4] = {r0, r1, r2, r3};
+    double x[4], y[4];
+    for (int k = 0; k < 4; ++k) {
+        x[k] = v.fx[q[k]];
+        y[k] = v.fy[q[k]];
+    }
+    double turn[4];  // twice the signed area of the corners' turns
+    for (int k = 0; k < 4; ++k) {
+        const int j = (k + 1) & 3, l = (k + 2) & 3;
+        turn[k] = (x[j] - x[k]) * (y[l] - y[j]) - (y[j] - y[k]) * (x[l] - x[j]);
+    }
+    const bool ccw = turn[0] > 0.0;
+    for (int k = 0; k < 4; ++k)
+        if (!(ccw ? turn[k] > 0.0 : turn[k] < 0.0)) return false;  // (also a NaN)
+    const double e_012 = energy(r0, r1, r2), e_023 = energy(r0, r2, r3);
+    if (!ccw) {  // counter-clockwise: r0, r3, r2, r1
+        std::swap(q[1], q[3]);
+        std::swap(x[1], x[3]);
+        std::swap(y[1], y[3]);
+    }
+    // the triangles (q0, q1, q2) and (q0, q2, q3), counter-clockwise, as operator() orients them
+    const double area2_1 = (x[1] - x[0]) * (y[2] - y[0]) - (y[1] - y[0]) * (x[2] - x[0]);
+    const double area2_2 = (x[2] - x[0]) * (y[3] - y[0]) - (y[2] - y[0]) * (x[3] - x[0]);
+    if (!(0.5 * area2_1 >= p.raster.splat_area_px && 0.5 * area2_2 >= p.raster.splat_area_px))
+        return false;
+    // Constraints decided as operator() decides them, over the quad: a constraint's range and
+    // extremes over the quad bound those over each triangle, and the larger of the triangles'
+    // gradient factors bounds both.
+    auto sq = [&](int a, int b) { return (x[b] - x[a]) * (x[b] - x[a]) + (y[b] - y[a]) * (y[b] - y[a]); };
+    const double l2_1 = std::max({sq(0, 1), sq(1, 2), sq(2, 0)});
+    const double l2_2 = std::max({sq(0, 2), sq(2, 3), sq(3, 0)});
+    const double f = 0.2525 * std::max(l2_1 / (area2_1 * area2_1), l2_2 / (area2_2 * area2_2));
+    const double* c0 = &v.cons[size_t(q[0]) * v.n_cons];
+    const double* c1 = &v.cons[size_t(q[1]) * v.n_cons];
+    const double* c2 = &v.cons[size_t(q[2]) * v.n_cons];
+    const double* c3 = &v.cons[size_t(q[3]) * v.n_cons];
+    int64_t excluded = 0, undecided = 0;
+    for (int k = 0; k < v.n_cons; ++k) {
+        const double lo = std::min(std::min(c0[k], c1[k]), std::min(c2[k], c3[k]));
+        const double hi = std::max(std::max(c0[k], c1[k]), std::max(c2[k], c3[k]));
+        const double bound = f * (hi - lo) * (hi - lo);
+        excluded |= int64_t(lo > 0.0) & int64_t(lo * lo >= bound);
+        undecided |= int64_t(!(hi <= 0.0)) | int64_t(!(hi * hi >= bound));
+    }
+    if (!excluded && undecided) return false;
+    JobCounters& count = count_;
+    count.triangles += 2;
+    if (excluded) return true;  // the whole quad is outside
+    const PlaneD rho1 = irradiance(q[0], q[1], q[2], area2_1, ccw ? e_012 : e_023);
+    const PlaneD rho2 = irradiance(q[0], q[2], q[3], area2_2, ccw ? e_023 : e_012);
+    const int W = p.grid.width, H = p.grid.height;
+    const double ylo = std::min(std::min(y[0], y[1]), std::min(y[2], y[3]));
+    const double yhi = std::max(std::max(y[0], y[1]), std::max(y[2], y[3]));
+    const double xmin = std::min(std::min(x[0], x[1]), std::min(x[2], x[3]));
+    const double xmax = std::max(std::max(x[0], x[1]), std::max(x[2], x[3]));
+    const int y0 = std::max(0, int(std::floor(ylo - 0.5)));
+    const int y1 = std::min(H - 1, int(std::ceil(yhi - 0.5)));
+    if (y0 > y1 || xmax < 0.0 || xmin > W || H <= 0) return true;
+    const detail::Edge edges[4] = {{x[0], y[0], x[1], y[1]}, {x[1], y[1], x[2], y[2]},
+                                   {x[2], y[2], x[3], y[3]}, {x[3], y[3], x[0], y[0]}};
+    const detail::Edge diagonal(x[2], y[2], x[0], y[0]);  // positive on (q0, q1, q2)'s side
+    const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
+    const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
+    const detail::RowSpans spans(edges, 4, x_lo, x_hi, y0, y1);
+    long pixels = 0;
+    constexpr int kRows = 32;  // rows whose spans are found together
+    int x0s[kRows], x1s[kRows];
+    for (int y = y0; y <= y1; y += kRows) {
+        const int n = std::min(kRows, y1 - y + 1);
+        spans.rows(y, n, x0s, x1s);
+        for (int i = 0; i < n; ++i) {
+            const int x0 = x0s[i], x1 = x1s[i];
+            if (x0 > x1) continue;
+            const double py = y + i + 0.5, px = x0 + 0.5;
+            detail::add_ramp2(
+                target_.row(0, y + i) + x0, target_.row(1, y + i) + x0, target_.row(2, y + i) + x0,
+                x1 - x0 + 1, float(rho1.gx * px + (rho1.gy * py + rho1.g0)), float(rho1.gx),
+                float(rho2.gx * px + (rho2.gy * py + rho2.g0)), float(rho2.gx),
+                float(diagonal.ex * px + (diagonal.ey * py + diagonal.e0)), float(diagonal.ex),
+                target_.weights());
+            pixels += x1 - x0 + 1;
+        }
+    }
+    count.pixels += pixels;
+    return true;
 }
 
 namespace detail {
