@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <initializer_list>
 #include <vector>
 
 #include "fg_plan_fields.hpp"
@@ -94,6 +95,36 @@ struct Probe {
     int group = 0;
 };
 
+// A plan's table of values: its own (filled like a vector), or lent by the caller for as
+// long as the plan is used (the bindings lend numpy's arrays: a session's frames read their
+// reflectance table, 14 MB by default, in place instead of copying it).
+template <typename T>
+class Table {
+public:
+    Table() = default;
+    Table(std::initializer_list<T> values) : own_(values) {}
+    Table& operator=(std::initializer_list<T> values) {
+        own_ = values;
+        lent_ = nullptr;
+        return *this;
+    }
+    void lend(const T* values, size_t n) {
+        own_.clear();
+        lent_ = values;
+        n_ = n;
+    }
+    const T* data() const { return lent_ ? lent_ : own_.data(); }
+    size_t size() const { return lent_ ? n_ : own_.size(); }
+    bool empty() const { return size() == 0; }
+    const T* begin() const { return data(); }
+    const T* end() const { return data() + size(); }
+
+private:
+    std::vector<T> own_;
+    const T* lent_ = nullptr;
+    size_t n_ = 0;
+};
+
 struct Plan {
     SensorGrid grid;
     Iris iris;
@@ -115,9 +146,9 @@ struct Plan {
     std::vector<double> spectra;  // emitters x n_lambda
     std::vector<double> rgb;      // n_lambda x 3
     int reflect_samples = 0;          // cosines per reflectance table row
-    std::vector<double> reflectance;  // rows x 2 (Rs, Rp) x reflect_samples
+    Table<double> reflectance;        // rows x 2 (Rs, Rp) x reflect_samples
     int texture_w = 0, texture_h = 0; // iris transmission texture (0: none)
-    std::vector<float> texture;       // texture_h x texture_w, row 0 at +y, values in [0, 1]
+    Table<float> texture;             // texture_h x texture_w, row 0 at +y, values in [0, 1]
     long reflect_rows() const {
         return reflect_samples > 0 ? long(reflectance.size()) / (2L * reflect_samples) : 0;
     }
@@ -135,6 +166,14 @@ inline void require(bool ok, const char* what) {
     if (!ok) fail(what);
 }
 inline bool finite(double v) { return std::isfinite(v); }
+// Whether every value lies in [0, 1] (a NaN or an infinity does not): without a branch per
+// value, so that the loop vectorises (the reflectance table has millions).
+template <typename Values>
+inline bool all_in_unit(const Values& values) {
+    bool ok = true;
+    for (auto v : values) ok &= (v >= 0) & (v <= 1);
+    return ok;
+}
 }  // namespace detail
 
 // Kernel shapes the plan's jobs may name: (inputs, outputs) of registry entry i.
@@ -167,14 +206,12 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
                 (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
                  p.reflectance.size() % (2 * size_t(p.reflect_samples)) == 0),
             "reflectance must hold rows x 2 x reflect_samples values, reflect_samples 2..65536");
-    for (double v : p.reflectance)
-        require(finite(v) && v >= 0.0 && v <= 1.0, "reflectance values must lie in [0, 1]");
+    require(detail::all_in_unit(p.reflectance), "reflectance values must lie in [0, 1]");
     require((p.texture_w == 0 && p.texture_h == 0 && p.texture.empty()) ||
                 (p.texture_w >= 2 && p.texture_h >= 2 && p.texture_w <= 8192 &&
                  p.texture_h <= 8192 && p.texture.size() == size_t(p.texture_w) * p.texture_h),
             "texture must be empty or texture_h x texture_w values, 2..8192 each way");
-    for (float v : p.texture)
-        require(std::isfinite(v) && v >= 0.0f && v <= 1.0f, "texture values must lie in [0, 1]");
+    require(detail::all_in_unit(p.texture), "texture values must lie in [0, 1]");
     for (size_t j = 0; j < p.jobs.size(); ++j) {
         const Job& b = p.jobs[j];
         if (b.kernel < 0) continue;

@@ -16,12 +16,14 @@
 #include <condition_variable>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
 #include <vector>
 
 #include "fg_context.hpp"
+#include "fg_parallel.hpp"
 #include "fg_prepass.hpp"
 #include "fg_raster.hpp"
 #include "fg_splat.hpp"
@@ -33,8 +35,30 @@ public:
     Cancelled() : std::runtime_error("render cancelled") {}
 };
 
+// A layer image, (height, width, 3) floats, left unwritten until the threads that sum it
+// write it (so that they, not one thread, first touch its pages).
+class LayerImage {
+public:
+    explicit LayerImage(size_t n) : data_(new float[n]), n_(n) {}
+    float* data() { return data_.get(); }
+    const float* data() const { return data_.get(); }
+    size_t size() const { return n_; }
+    float operator[](size_t i) const { return data_[i]; }
+    const float* begin() const { return data_.get(); }
+    const float* end() const { return data_.get() + n_; }
+    // The pixels, handed over: the caller frees them with delete[].
+    float* release() {
+        n_ = 0;
+        return data_.release();
+    }
+
+private:
+    std::unique_ptr<float[]> data_;
+    size_t n_;
+};
+
 struct RenderOutput {
-    std::vector<std::vector<float>> layers;  // n_layers images, (height, width, 3)
+    std::vector<LayerImage> layers;  // n_layers images, (height, width, 3)
     std::vector<JobCounters> counters;       // per job
     std::vector<long> kept_cells;            // per (path, group)
     double kernel_seconds = 0.0, raster_seconds = 0.0, accumulate_seconds = 0.0;
@@ -67,15 +91,14 @@ std::vector<int> assign_units(const std::vector<Unit>& units, size_t n_round, in
     return owner;
 }
 
-// Layer l of the image, (pixels, 3) interleaved: the threads' images summed in double, thread
-// by thread (splat image, then raster image), a row at a time into a plane of sums per
-// colour (no image-sized double buffer; the raster images' rows add in contiguous loops).
-inline std::vector<float> sum_layer(const std::vector<ThreadState>& states, int l, int width,
-                                    int height) {
+// Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved): the threads'
+// images summed in double, thread by thread (splat image, then raster image), a row at a
+// time into a plane of sums per colour (the raster images' rows add in contiguous loops).
+inline void sum_layer_rows(const std::vector<ThreadState>& states, int l, int width, int y0,
+                           int y1, float* image) {
     const size_t n = size_t(width);
     std::vector<double> sum(3 * n);  // plane c at c * n
-    std::vector<float> image(3 * n * height);
-    for (int y = 0; y < height; ++y) {
+    for (int y = y0; y < y1; ++y) {
         const size_t p0 = size_t(y) * n;
         std::fill(sum.begin(), sum.end(), 0.0);
         for (const auto& s : states) {
@@ -91,11 +114,10 @@ inline std::vector<float> sum_layer(const std::vector<ThreadState>& states, int 
                     for (size_t i = 0; i < n; ++i) dst[i] += src[i];
                 }
         }
-        float* out = image.data() + 3 * p0;
+        float* out = image + 3 * p0;
         for (size_t i = 0; i < n; ++i)
             for (int c = 0; c < 3; ++c) out[3 * i + c] = float(sum[c * n + i]);
     }
-    return image;
 }
 
 }  // namespace detail
@@ -206,8 +228,12 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     RenderOutput out;
     out.threads = threads;
     const double t_sum = now_ns();
-    for (int l = 0; l < plan.n_layers; ++l)
-        out.layers.push_back(detail::sum_layer(states, l, plan.grid.width, plan.grid.height));
+    const int W = plan.grid.width, H = plan.grid.height;
+    for (int l = 0; l < plan.n_layers; ++l) out.layers.emplace_back(size_t(W) * H * 3);
+    split_range(size_t(H), threads, [&](size_t y0, size_t y1) {  // (rows are independent)
+        for (int l = 0; l < plan.n_layers; ++l)
+            detail::sum_layer_rows(states, l, W, int(y0), int(y1), out.layers[l].data());
+    });
     out.accumulate_seconds += (now_ns() - t_sum) * 1e-9;
     out.counters.assign(plan.jobs.size(), {});
     for (const auto& s : states) {

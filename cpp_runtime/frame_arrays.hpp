@@ -11,8 +11,9 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
+
+#include "fg_parallel.hpp"
 
 namespace flaregen_render {
 
@@ -52,19 +53,6 @@ inline float* rgb_pixels(const py::array& a, const char* what, bool read_only = 
 
 inline bool same_shape(const py::array& a, const py::array& b) {
     return a.shape(0) == b.shape(0) && a.shape(1) == b.shape(1);
-}
-
-// fn(begin, end) over [0, count) in up to `threads` contiguous parts, one per thread (the
-// calling thread takes the first), for parts that are independent: every element is then
-// computed as without the split.
-template <typename Fn>
-inline void split_range(size_t count, int threads, Fn&& fn) {
-    const size_t parts = std::max<size_t>(1, std::min<size_t>(size_t(std::max(threads, 1)), count));
-    std::vector<std::thread> pool;
-    for (size_t p = 1; p < parts; ++p)
-        pool.emplace_back([&fn, count, parts, p] { fn(count * p / parts, count * (p + 1) / parts); });
-    fn(0, count / parts);
-    for (auto& t : pool) t.join();
 }
 
 // out = a + b, total += b, out = a - b and out = a + 0 (as sum() gives it: -0 becomes +0),

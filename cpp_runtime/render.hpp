@@ -55,14 +55,20 @@ py::array_t<T, py::array::c_style | py::array::forcecast> field(const py::array&
     return a;
 }
 
-// Optional tables: reflectance (rows, 2, samples) float64 and texture (h, w) float32.
-inline void read_tables(Plan& p, const py::object& reflectance, const py::object& texture) {
+// Optional tables: reflectance (rows, 2, samples) float64 and texture (h, w) float32, lent
+// to the plan: the arrays returned must outlive its use.
+struct LentTables {
+    py::object reflectance, texture;
+};
+inline LentTables read_tables(Plan& p, const py::object& reflectance, const py::object& texture) {
+    LentTables lent;
     if (!reflectance.is_none()) {
         auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(reflectance);
         if (!a || a.ndim() != 3 || a.shape(1) != 2)
             throw PlanError("render plan: reflectance must be a (rows, 2, samples) float array");
         p.reflect_samples = int(a.shape(2));
-        p.reflectance.assign(a.data(), a.data() + a.size());
+        p.reflectance.lend(a.data(), size_t(a.size()));
+        lent.reflectance = a;
     }
     if (!texture.is_none()) {
         auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(texture);
@@ -70,8 +76,10 @@ inline void read_tables(Plan& p, const py::object& reflectance, const py::object
             throw PlanError("render plan: texture must be a 2-D float array");
         p.texture_h = int(a.shape(0));
         p.texture_w = int(a.shape(1));
-        p.texture.assign(a.data(), a.data() + a.size());
+        p.texture.lend(a.data(), size_t(a.size()));
+        lent.texture = a;
     }
+    return lent;
 }
 
 inline Plan read_plan(const py::dict& c, const py::array& jobs, const py::array& emitters,
@@ -221,7 +229,7 @@ inline py::tuple render_py(const KernelLibrary& library,
                            py::array spectra, py::array rgb, py::object exact,
                            py::object progress, py::object reflectance, py::object texture) {
     Plan plan = bind::read_plan(config, jobs, emitters, probes, spectra, rgb);
-    bind::read_tables(plan, reflectance, texture);
+    const bind::LentTables lent = bind::read_tables(plan, reflectance, texture);
     const int count = library.count();
     const fg_kernel_info* registry = library.kernels();
     std::vector<KernelShape> shapes;
@@ -264,10 +272,11 @@ inline py::tuple render_py(const KernelLibrary& library,
     }
     if (!progress.is_none()) progress(1, 1);
     py::list layers;
-    for (const auto& layer : out.layers) {
-        py::array_t<float> image({long(plan.grid.height), long(plan.grid.width), 3L});
-        std::copy(layer.begin(), layer.end(), image.mutable_data());
-        layers.append(image);
+    for (auto& layer : out.layers) {  // handed to numpy as they are (no copy)
+        py::capsule owner(layer.data(), [](void* p) { delete[] static_cast<float*>(p); });
+        float* pixels = layer.release();  // (the capsule frees them now)
+        layers.append(py::array_t<float>({long(plan.grid.height), long(plan.grid.width), 3L},
+                                         pixels, owner));
     }
     py::dict stats;
     std::vector<long> evaluated, landed, prepass, outside, triangles, splats, pixels;
