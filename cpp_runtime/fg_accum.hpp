@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 namespace flaregen_render {
@@ -67,10 +68,11 @@ private:
 };
 
 // A float RGB image as three planes (row-major each), so that folds are contiguous loops.
-// Rows are padded to an odd number of 64-byte lines, and each plane by one more line: a row
-// stride that is a multiple of 256 bytes (960 floats are 15 x 256) would put a column's
-// rows, in all three planes, into a quarter of the L1 cache's sets, and a triangle's rows
-// at twelve wavelengths would evict one another.
+// Rows start on 64-byte lines (spans are added in aligned blocks of 8 floats) and are
+// padded to an odd number of lines, each plane by one more line: a row stride that is a
+// multiple of 256 bytes (960 floats are 15 x 256) would put a column's rows, in all three
+// planes, into a quarter of the L1 cache's sets, and a triangle's rows at twelve
+// wavelengths would evict one another.
 class PlanarImage {
 public:
     void reset(int width, int height) {
@@ -79,23 +81,25 @@ public:
         stride_ = (size_t(w_) + 15) / 16 * 16;
         if ((stride_ / 16) % 2 == 0) stride_ += 16;
         plane_ = stride_ * h_ + 16;
-        // (8 floats past the last plane: a span may be added in blocks of 8 lanes, those past
-        // it adding zero)
-        data_.assign(plane_ * 3 + 8, 0.0f);
+        // (16 floats to align the first row on a line; a row's padding holds the lanes past
+        // its last pixel that an aligned block of 8 may add zero to)
+        data_.assign(plane_ * 3 + 16, 0.0f);
+        const size_t misaligned = reinterpret_cast<uintptr_t>(data_.data()) % 64;
+        first_ = misaligned ? (64 - misaligned) / sizeof(float) : 0;
     }
     bool empty() const { return data_.empty(); }
     int width() const { return w_; }
     int height() const { return h_; }
     size_t pixels() const { return size_t(w_) * h_; }
     // Row y of channel c (width() floats).
-    float* row(int c, int y) { return data_.data() + size_t(c) * plane_ + size_t(y) * stride_; }
+    float* row(int c, int y) { return data_.data() + first_ + c * plane_ + y * stride_; }
     const float* row(int c, int y) const {
-        return data_.data() + size_t(c) * plane_ + size_t(y) * stride_;
+        return data_.data() + first_ + c * plane_ + y * stride_;
     }
 
 private:
     int w_ = 0, h_ = 0;
-    size_t stride_ = 0, plane_ = 0;
+    size_t stride_ = 0, plane_ = 0, first_ = 0;
     std::vector<float> data_;
 };
 
