@@ -85,6 +85,7 @@ private:
     // the leaves' fans: triangles (a, b, c, -1), and (r0, r1, r2, r3) for a leaf's two
     // triangles (r0, r1, r2), (r0, r2, r3) where it has no finer neighbour
     std::vector<std::array<int, 4>> triangles_;
+    std::vector<char> started_;  // per landed wave: whether the current quad is set up
     MonoTile tile_;                      // a job's splats, summed before they are folded
     std::vector<JobVertices> views_;     // per wave: its vertices, as the triangles see them
     std::vector<LayerTarget> targets_;   // per wave: its accumulation
@@ -618,16 +619,32 @@ inline void Rasteriser::rasterise(Context& cx, ThreadState& st) {
     st.accum_ns += t0 - t_alloc;  // (the layers' images, at their first job)
     std::vector<TriangleRaster> raster;
     raster.reserve(landed_.size());
+    started_.assign(landed_.size(), 0);
     for (size_t k = 0; k < landed_.size(); ++k)
         raster.emplace_back(cx, views_[k], landed_[k]->weight, p.jobs[landed_[k]->job].jac >= 0,
                             targets_[k], st.counters[landed_[k]->job]);
     for (size_t i = 0; i < triangles_.size(); ++i) {
         if ((i & 255) == 0 && cx.cancelled()) break;
         const auto& t = triangles_[i];
-        if (t[3] >= 0)
-            for (auto& triangle : raster) triangle.quad(t[0], t[1], t[2], t[3]);
-        else
+        if (t[3] < 0) {
             for (auto& triangle : raster) triangle(t[0], t[1], t[2]);
+            continue;
+        }
+        // a quad's wavelengths band by band of rows, so that the rows' pixels stay in the
+        // L1 cache from wavelength to wavelength (a whole quad's rows in three colour planes
+        // at twelve slightly shifted wavelengths do not)
+        int lo = std::numeric_limits<int>::max(), hi = std::numeric_limits<int>::min();
+        for (size_t k = 0; k < raster.size(); ++k) {
+            started_[k] = raster[k].start_quad(t[0], t[1], t[2], t[3]);
+            if (started_[k]) {
+                lo = std::min(lo, raster[k].quad_y0());
+                hi = std::max(hi, raster[k].quad_y1());
+            }
+        }
+        constexpr int kBand = 16;  // rows
+        for (int y = lo; y <= hi; y += kBand)
+            for (size_t k = 0; k < raster.size(); ++k)
+                if (started_[k]) raster[k].quad_rows(y, y + kBand - 1);
     }
     const double t1 = now_ns();
     st.raster_ns += t1 - t0;

@@ -90,6 +90,7 @@ struct Edge {
 // takes the exact test, and a side too steep for the estimate is searched by exact tests.
 class RowSpans {
 public:
+    RowSpans() = default;
     // The sides of a triangle or of a convex quadrilateral (n = 3 or 4).
     RowSpans(const Edge* edges, int n, int x_lo, int x_hi, int y0, int y1)
         : x_lo_(x_lo), x_hi_(x_hi), lo_t_(x_lo - 1.5), hi_t_(x_hi + 1.5), n_sides_(n) {
@@ -111,7 +112,7 @@ public:
             const Edge& e = edges[k];
             const double inv = 1.0 / e.ex;
             Side& side = sides_[k];
-            side.edge = &e;
+            side.edge = e;
             side.s = -e.ey * inv;
             side.c = -e.e0 * inv - 0.5;
             side.tol = 16.0 * kUlp * (X + std::fabs(side.s) * Y + std::fabs(side.c) + 1.0);
@@ -190,7 +191,7 @@ private:
     static constexpr double kUlp = 1.1102230246251565e-16;  // 2^-53, a rounding's relative error
     enum Kind { kLeft, kRight, kHorizontal };
     struct Side {
-        const Edge* edge;
+        Edge edge;
         double s, c, tol;
         Kind kind;
         bool steep() const { return !(tol < 0.25); }  // exact tests only
@@ -202,7 +203,7 @@ private:
         *x1 = x_hi_;
         for (int k = 0; k < n_sides_; ++k) {
             const Side& side = sides_[k];
-            if (side.kind == kHorizontal && !side.edge->inside(0.0, py)) *x1 = *x0 - 1;
+            if (side.kind == kHorizontal && !side.edge.inside(0.0, py)) *x1 = *x0 - 1;
             if (*x0 > *x1) return;
             if (side.kind == kLeft) *x0 = std::max(*x0, first(side, py));
             if (side.kind == kRight) *x1 = std::min(*x1, last(side, py));
@@ -211,16 +212,16 @@ private:
     // The first pixel inside a left side (x_hi + 1 if none), and the last inside a right one
     // (x_lo - 1 if none), within x_lo..x_hi.
     int first(const Side& side, double py) const {
-        if (side.steep()) return search(*side.edge, py, true);
+        if (side.steep()) return search(side.edge, py, true);
         const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
         if (std::fabs(t - n) >= side.tol) return int(std::floor(t)) + 1;
-        return side.edge->inside(n + 0.5, py) ? int(n) : int(n) + 1;
+        return side.edge.inside(n + 0.5, py) ? int(n) : int(n) + 1;
     }
     int last(const Side& side, double py) const {
-        if (side.steep()) return search(*side.edge, py, false);
+        if (side.steep()) return search(side.edge, py, false);
         const double t = clamp(side.s * py + side.c), n = std::floor(t + 0.5);
         if (std::fabs(t - n) >= side.tol) return int(std::floor(t));
-        return side.edge->inside(n + 0.5, py) ? int(n) : int(n) - 1;
+        return side.edge.inside(n + 0.5, py) ? int(n) : int(n) - 1;
     }
     // Bisection on exact tests (inside is monotonic along the row): the first pixel inside
     // a left side, or the last inside a right one.
@@ -233,13 +234,13 @@ private:
         }
         return left ? a : a - 1;
     }
-    int x_lo_, x_hi_;
-    double lo_t_, hi_t_;
+    int x_lo_ = 0, x_hi_ = -1;
+    double lo_t_ = 0.0, hi_t_ = 0.0;
     static constexpr int kLanes = 6;
     Side sides_[4];
     double lane_s_[kLanes], lane_c_[kLanes], lane_tol_[kLanes];
-    int n_sides_;
-    bool slow_ = false;
+    int n_sides_ = 0;
+    bool slow_ = true;
 };
 
 // An affine function over the image, d(x, y) = gx x + gy y + g0.
@@ -359,11 +360,27 @@ public:
     // The triangles (r0, r1, r2) and (r0, r2, r3) of a leaf cell without finer neighbours
     // (its corners in ring order): as the two triangles, rasterised together where they can.
     void quad(int r0, int r1, int r2, int r3);
+    // quad() in two steps, so that a leaf's wavelengths can take its rows band by band (see
+    // Rasteriser::rasterise): start_quad draws the triangles one by one where they cannot be
+    // drawn together (false), or sets the quad up (true) for quad_rows, which draws its rows
+    // ya..yb; its rows are quad_y0()..quad_y1().
+    bool start_quad(int r0, int r1, int r2, int r3);
+    void quad_rows(int ya, int yb);
+    int quad_y0() const { return quad_.y0; }
+    int quad_y1() const { return quad_.y1; }
 
 private:
+    // A quad set up for its rows: its triangles' irradiance planes, the diagonal between them
+    // and the row spans of its four sides.
+    struct QuadSetup {
+        detail::PlaneD rho1{}, rho2{};
+        detail::Edge diagonal;
+        detail::RowSpans spans;
+        int y0 = 0, y1 = -1;
+    };
     double energy(int a, int b, int c) const;
     detail::PlaneD irradiance(int a, int b, int c, double area2, double energy) const;
-    bool plain_quad(int r0, int r1, int r2, int r3);
+    bool set_up_quad(int r0, int r1, int r2, int r3);
     void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
               const double* iris) const;
     const Context& cx_;
@@ -372,6 +389,7 @@ private:
     bool jacobian_;
     LayerTarget& target_;
     JobCounters& count_;
+    QuadSetup quad_;
 };
 
 inline void TriangleRaster::operator()(int a, int b, int c) {
@@ -519,22 +537,28 @@ inline detail::PlaneD TriangleRaster::irradiance(int a, int b, int c, double are
 }
 
 inline void TriangleRaster::quad(int r0, int r1, int r2, int r3) {
-    const JobVertices& v = v_;
-    if (v.n_iris == 0 && v.ok[r0] && v.ok[r1] && v.ok[r2] && v.ok[r3] &&
-        plain_quad(r0, r1, r2, r3))
-        return;
-    (*this)(r0, r1, r2);
-    (*this)(r0, r2, r3);
+    if (start_quad(r0, r1, r2, r3)) quad_rows(quad_.y0, quad_.y1);
 }
 
-// The quad's two triangles in one pass, where its image is strictly convex, both triangles
-// are drawn (not splatted) and every constraint leaves all of it inside (or one leaves all
-// of it outside): one set of row spans over the quad's four sides, each pixel taking the
-// irradiance plane of the triangle on its side of the diagonal (the planes agree there to
-// within the triangles' difference in mean irradiance, so where a pixel centre on the
-// diagonal goes changes nothing visible). The outer sides are the triangles' sides, so the
-// pixels covered are theirs. False, having drawn nothing, where that does not hold.
-inline bool TriangleRaster::plain_quad(int r0, int r1, int r2, int r3) {
+inline bool TriangleRaster::start_quad(int r0, int r1, int r2, int r3) {
+    const JobVertices& v = v_;
+    if (v.n_iris == 0 && v.ok[r0] && v.ok[r1] && v.ok[r2] && v.ok[r3] &&
+        set_up_quad(r0, r1, r2, r3))
+        return true;
+    (*this)(r0, r1, r2);
+    (*this)(r0, r2, r3);
+    return false;
+}
+
+// Sets up the quad's two triangles to be drawn in one pass, where its image is strictly
+// convex, both triangles are drawn (not splatted) and every constraint leaves all of it
+// inside (or one leaves all of it outside: then it has no rows): one set of row spans over
+// the quad's four sides, each pixel taking the irradiance plane of the triangle on its side
+// of the diagonal (the planes agree there to within the triangles' difference in mean
+// irradiance, so where a pixel centre on the diagonal goes changes nothing visible). The
+// outer sides are the triangles' sides, so the pixels covered are theirs. False, having
+// drawn nothing, where that does not hold.
+inline bool TriangleRaster::set_up_quad(int r0, int r1, int r2, int r3) {
     using detail::PlaneD;
     const JobVertices& v = v_;
     const Plan& p = cx_.plan;
@@ -583,11 +607,11 @@ inline bool TriangleRaster::plain_quad(int r0, int r1, int r2, int r3) {
         undecided |= int64_t(!(hi <= 0.0)) | int64_t(!(hi * hi >= bound));
     }
     if (!excluded && undecided) return false;
-    JobCounters& count = count_;
-    count.triangles += 2;
+    count_.triangles += 2;
+    QuadSetup& quad = quad_;
+    quad.y0 = 0;
+    quad.y1 = -1;  // (no rows)
     if (excluded) return true;  // the whole quad is outside
-    const PlaneD rho1 = irradiance(q[0], q[1], q[2], area2_1, ccw ? e_012 : e_023);
-    const PlaneD rho2 = irradiance(q[0], q[2], q[3], area2_2, ccw ? e_023 : e_012);
     const int W = p.grid.width, H = p.grid.height;
     const double ylo = std::min(std::min(y[0], y[1]), std::min(y[2], y[3]));
     const double yhi = std::max(std::max(y[0], y[1]), std::max(y[2], y[3]));
@@ -598,16 +622,28 @@ inline bool TriangleRaster::plain_quad(int r0, int r1, int r2, int r3) {
     if (y0 > y1 || xmax < 0.0 || xmin > W || H <= 0) return true;
     const detail::Edge edges[4] = {{x[0], y[0], x[1], y[1]}, {x[1], y[1], x[2], y[2]},
                                    {x[2], y[2], x[3], y[3]}, {x[3], y[3], x[0], y[0]}};
-    const detail::Edge diagonal(x[2], y[2], x[0], y[0]);  // positive on (q0, q1, q2)'s side
     const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
-    const detail::RowSpans spans(edges, 4, x_lo, x_hi, y0, y1);
+    quad.spans = detail::RowSpans(edges, 4, x_lo, x_hi, y0, y1);
+    quad.diagonal = detail::Edge(x[2], y[2], x[0], y[0]);  // positive on (q0, q1, q2)'s side
+    quad.rho1 = irradiance(q[0], q[1], q[2], area2_1, ccw ? e_012 : e_023);
+    quad.rho2 = irradiance(q[0], q[2], q[3], area2_2, ccw ? e_023 : e_012);
+    quad.y0 = y0;
+    quad.y1 = y1;
+    return true;
+}
+
+inline void TriangleRaster::quad_rows(int ya, int yb) {
+    const QuadSetup& quad = quad_;
+    const detail::PlaneD &rho1 = quad.rho1, &rho2 = quad.rho2;
+    const detail::Edge& diagonal = quad.diagonal;
+    const int lo = std::max(ya, quad.y0), hi = std::min(yb, quad.y1);
     long pixels = 0;
     constexpr int kRows = 32;  // rows whose spans are found together
     int x0s[kRows], x1s[kRows];
-    for (int y = y0; y <= y1; y += kRows) {
-        const int n = std::min(kRows, y1 - y + 1);
-        spans.rows(y, n, x0s, x1s);
+    for (int y = lo; y <= hi; y += kRows) {
+        const int n = std::min(kRows, hi - y + 1);
+        quad.spans.rows(y, n, x0s, x1s);
         for (int i = 0; i < n; ++i) {
             const int x0 = x0s[i], x1 = x1s[i];
             if (x0 > x1) continue;
@@ -621,8 +657,7 @@ inline bool TriangleRaster::plain_quad(int r0, int r1, int r2, int r3) {
             pixels += x1 - x0 + 1;
         }
     }
-    count.pixels += pixels;
-    return true;
+    count_.pixels += pixels;
 }
 
 namespace detail {
