@@ -16,6 +16,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <memory>
+#include <new>
 #include <vector>
 
 namespace flaregen_render {
@@ -82,25 +85,31 @@ public:
         if ((stride_ / 16) % 2 == 0) stride_ += 16;
         plane_ = stride_ * h_ + 16;
         // (16 floats to align the first row on a line; a row's padding holds the lanes past
-        // its last pixel that an aligned block of 8 may add zero to)
-        data_.assign(plane_ * 3 + 16, 0.0f);
-        const size_t misaligned = reinterpret_cast<uintptr_t>(data_.data()) % 64;
+        // its last pixel that an aligned block of 8 may add zero to.) Zeroed by calloc: an
+        // image this large comes as fresh zero pages, and the pages a layer never touches (a
+        // thread's primary layer, where the light's image is a few pixels) are never written.
+        data_.reset(static_cast<float*>(std::calloc(plane_ * 3 + 16, sizeof(float))));
+        if (!data_) throw std::bad_alloc();
+        const size_t misaligned = reinterpret_cast<uintptr_t>(data_.get()) % 64;
         first_ = misaligned ? (64 - misaligned) / sizeof(float) : 0;
     }
-    bool empty() const { return data_.empty(); }
+    bool empty() const { return !data_; }
     int width() const { return w_; }
     int height() const { return h_; }
     size_t pixels() const { return size_t(w_) * h_; }
     // Row y of channel c (width() floats).
-    float* row(int c, int y) { return data_.data() + first_ + c * plane_ + y * stride_; }
+    float* row(int c, int y) { return data_.get() + first_ + c * plane_ + y * stride_; }
     const float* row(int c, int y) const {
-        return data_.data() + first_ + c * plane_ + y * stride_;
+        return data_.get() + first_ + c * plane_ + y * stride_;
     }
 
 private:
+    struct Free {
+        void operator()(float* p) const { std::free(p); }
+    };
     int w_ = 0, h_ = 0;
     size_t stride_ = 0, plane_ = 0, first_ = 0;
-    std::vector<float> data_;
+    std::unique_ptr<float[], Free> data_;
 };
 
 // A raster job's splats summed in mono over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H
