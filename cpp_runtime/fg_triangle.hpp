@@ -247,6 +247,59 @@ struct PlaneD {
     double gx, gy, g0;
 };
 
+// Where an active constraint puts a pixel wholly outside (its distance, as the span
+// computes it, >= 0.5: coverage <= 0), the span adds nothing there if the irradiance is
+// >= 0: this narrows each row's span by the constraints' edges, shifted by a margin far above
+// the distances' rounding errors (1e-12 of their terms' size against 2^-52), to pixels that
+// may add something. The span's own tests then decide each of those as before, so the image
+// does not change. A constraint whose crossing cannot be bounded so (an edge nearly along the
+// rows, or numbers that are not finite) cuts nothing.
+class OutsideCut {
+public:
+    // The active constraints' planes (unit gradients) over pixels x_lo..x_hi, rows y0..y1.
+    OutsideCut(const PlaneD* active, int n, int x_lo, int x_hi, int y0, int y1)
+        : lo_t_(x_lo - 2.0), hi_t_(x_hi + 2.0) {
+        const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
+        const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
+        for (int k = 0; k < n && n_ < kMax; ++k) {
+            const double gx = active[k].gx, gy = active[k].gy, g0 = active[k].g0;
+            const double margin =
+                1e-12 * (std::fabs(gx) * X + std::fabs(gy) * Y + std::fabs(g0) + 1.0);
+            // pixel centres x + 1/2 beyond the shifted edge: x >= t (gx > 0) or x <= t (gx < 0),
+            // t = s y + c, within `tol` of the exact crossing
+            const double s = -gy / gx, c = (0.5 + margin - g0) / gx - 0.5;
+            const double tol =
+                1e-12 * (std::fabs(s) * Y + (std::fabs(g0) + 1.0) / std::fabs(gx) + X + 1.0);
+            if (!(tol < 0.25) || !std::isfinite(s) || !std::isfinite(c)) continue;
+            cuts_[n_++] = {s, gx > 0.0 ? c + tol : c - tol, gx > 0.0};
+        }
+    }
+    // Row py's span x0..x1 narrowed, where the irradiance rho (gx, gy, g0), evaluated as the
+    // span evaluates it, is >= 0 at both its ends (then all along it: it is monotonic).
+    void narrow(double py, const PlaneD& rho, int* x0, int* x1) const {
+        if (n_ == 0) return;
+        const double r0 = mul_add(rho.gy, py, rho.g0);
+        if (!(mul_add(rho.gx, *x0 + 0.5, r0) >= 0.0 && mul_add(rho.gx, *x1 + 0.5, r0) >= 0.0))
+            return;
+        for (int k = 0; k < n_; ++k) {
+            const Cut& cut = cuts_[k];
+            const double t = std::min(std::max(cut.s * py + cut.c, lo_t_), hi_t_);
+            if (cut.right) *x1 = std::min(*x1, int(std::ceil(t)) - 1);
+            else *x0 = std::max(*x0, int(std::floor(t)) + 1);
+        }
+    }
+
+private:
+    struct Cut {
+        double s, c;
+        bool right;  // bounds the span from the right
+    };
+    static constexpr int kMax = 4;  // (further constraints cut nothing)
+    Cut cuts_[kMax];
+    int n_ = 0;
+    double lo_t_, hi_t_;
+};
+
 // The affine function over triangle a, b, c (counter-clockwise, inv2 = 1 / twice its area)
 // with the values va, vb, vc at its corners.
 inline PlaneD affine(double ax, double ay, double bx, double by, double cx, double cy,
@@ -465,6 +518,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
     const detail::RowSpans spans(edges, 3, x_lo, x_hi, y0, y1);
+    const detail::OutsideCut cut(active, n_active, x_lo, x_hi, y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
     constexpr int kRows = 32;  // rows whose spans are found together
@@ -481,7 +535,9 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                                  target_.row(2, y + i) + x0, x1 - x0 + 1,
                                  float(rho.gx * (x0 + 0.5) + r0), float(rho.gx), target_.weights());
             } else {
-                span(y + i, x0, x1, &rho.gx, n_active, &active[0].gx, &iris[0].gx);
+                int lo = x0, hi = x1;
+                cut.narrow(y + i + 0.5, rho, &lo, &hi);
+                if (lo <= hi) span(y + i, lo, hi, &rho.gx, n_active, &active[0].gx, &iris[0].gx);
             }
             pixels += x1 - x0 + 1;
         }
