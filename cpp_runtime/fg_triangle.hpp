@@ -681,10 +681,14 @@ namespace detail {
 // TriangleRaster::span's pixels without an iris texture, four at a time, each lane computed
 // as the scalar loop computes its pixel (the same operations, fused where it fuses); lanes
 // past the span, and pixels of no irradiance, add zero (layer values are never -0): each
-// plane's row must be followed by 3 writable floats.
+// plane's row must be followed by 3 writable floats. kActive > 0 fixes n_active (most spans
+// cross one edge: its constants then stay in registers along the row).
+template <int kActive>
 inline void span_lanes(float* r, float* g, float* b, const float* w, int n, double px0,
-                       double rx, double r0, int n_active, const double* active,
-                       const double* c) {
+                       double rx, double r0, double py, int n_active, const double* active) {
+    if (kActive > 0) n_active = kActive;
+    double c[kActive > 0 ? kActive : kMaxRims + 8 * 64 + 2];  // each distance at x = 0
+    for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
     const __m128 wr = _mm_set1_ps(w[0]), wg = _mm_set1_ps(w[1]), wb = _mm_set1_ps(w[2]);
     const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
     const __m256d one = _mm256_set1_pd(1.0), lane = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
@@ -726,11 +730,14 @@ inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n
     const float* w = target_.weights();
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
+#if defined(__AVX2__) && defined(__FMA__)
+    if (v_.n_iris == 0) {
+        if (n_active == 1) return detail::span_lanes<1>(r, g, b, w, n, px0, rx, r0, py, 1, active);
+        return detail::span_lanes<0>(r, g, b, w, n, px0, rx, r0, py, n_active, active);
+    }
+#endif
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
-#if defined(__AVX2__) && defined(__FMA__)
-    if (v_.n_iris == 0) return detail::span_lanes(r, g, b, w, n, px0, rx, r0, n_active, active, c);
-#endif
     for (int i = 0; i < n; ++i) {
         const double px = px0 + i;
         double d = -0.5;
