@@ -256,8 +256,10 @@ struct PlaneD {
 // rows, or numbers that are not finite) cuts nothing.
 class OutsideCut {
 public:
-    // The active constraints' planes (unit gradients) over pixels x_lo..x_hi, rows y0..y1.
-    OutsideCut(const PlaneD* active, int n, int x_lo, int x_hi, int y0, int y1)
+    // The active constraints' planes (unit gradients) over pixels x_lo..x_hi, rows y0..y1,
+    // and the irradiance rho there.
+    OutsideCut(const PlaneD* active, int n, const PlaneD& rho, int x_lo, int x_hi, int y0,
+               int y1)
         : lo_t_(x_lo - 2.0), hi_t_(x_hi + 2.0) {
         const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
         const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
@@ -273,14 +275,15 @@ public:
             if (!(tol < 0.25) || !std::isfinite(s) || !std::isfinite(c)) continue;
             cuts_[n_++] = {s, gx > 0.0 ? c + tol : c - tol, gx > 0.0};
         }
+        // the irradiance as the span evaluates it is monotonic along rows and columns, so it
+        // is >= 0 over the box where it is at its corners; else each row is checked
+        rho_ok_ = n_ > 0 && at_least_zero(rho, y0 + 0.5, x_lo, x_hi) &&
+                  at_least_zero(rho, y1 + 0.5, x_lo, x_hi);
     }
-    // Row py's span x0..x1 narrowed, where the irradiance rho (gx, gy, g0), evaluated as the
-    // span evaluates it, is >= 0 at both its ends (then all along it: it is monotonic).
+    // Row py's span x0..x1 narrowed, where the irradiance rho as the span evaluates it is
+    // >= 0 all along it: over the box, or at the row's ends (it is monotonic along the row).
     void narrow(double py, const PlaneD& rho, int* x0, int* x1) const {
-        if (n_ == 0) return;
-        const double r0 = mul_add(rho.gy, py, rho.g0);
-        if (!(mul_add(rho.gx, *x0 + 0.5, r0) >= 0.0 && mul_add(rho.gx, *x1 + 0.5, r0) >= 0.0))
-            return;
+        if (n_ == 0 || !(rho_ok_ || at_least_zero(rho, py, *x0, *x1))) return;
         for (int k = 0; k < n_; ++k) {
             const Cut& cut = cuts_[k];
             const double t = std::min(std::max(cut.s * py + cut.c, lo_t_), hi_t_);
@@ -294,6 +297,12 @@ private:
         double s, c;
         bool right;  // bounds the span from the right
     };
+    // Whether rho, evaluated as the span evaluates it, is >= 0 at pixels x0 and x1 of row py.
+    static bool at_least_zero(const PlaneD& rho, double py, int x0, int x1) {
+        const double r0 = mul_add(rho.gy, py, rho.g0);
+        return mul_add(rho.gx, x0 + 0.5, r0) >= 0.0 && mul_add(rho.gx, x1 + 0.5, r0) >= 0.0;
+    }
+    bool rho_ok_ = false;
     static constexpr int kMax = 4;  // (further constraints cut nothing)
     Cut cuts_[kMax];
     int n_ = 0;
@@ -518,7 +527,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
     const detail::RowSpans spans(edges, 3, x_lo, x_hi, y0, y1);
-    const detail::OutsideCut cut(active, n_active, x_lo, x_hi, y0, y1);
+    const detail::OutsideCut cut(active, n_active, rho, x_lo, x_hi, y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
     constexpr int kRows = 32;  // rows whose spans are found together
