@@ -422,6 +422,8 @@ private:
     bool plain_quad(int r0, int r1, int r2, int r3);
     void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
               const double* iris) const;
+    void span_pixels(int y, int x0, int x1, const double* rho, int n_active,
+                     const double* active, const double* iris) const;
     const Context& cx_;
     const JobVertices& v_;
     double weight_;
@@ -730,6 +732,26 @@ inline void span_lanes(float* r, float* g, float* b, const float* w, int n, doub
 // triples.
 inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n_active,
                                  const double* active, const double* iris) const {
+#if defined(__AVX2__) && defined(__FMA__)
+    if (v_.n_iris == 0) {
+        const double py = y + 0.5;
+        const double r0 = detail::mul_add(rho[1], py, rho[2]), rx = rho[0];
+        float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
+        float* g = target_.row(1, y) + x0;
+        float* b = target_.row(2, y) + x0;
+        const float* w = target_.weights();
+        const int n = x1 - x0 + 1;
+        const double px0 = x0 + 0.5;
+        if (n_active == 1) return detail::span_lanes<1>(r, g, b, w, n, px0, rx, r0, py, 1, active);
+        return detail::span_lanes<0>(r, g, b, w, n, px0, rx, r0, py, n_active, active);
+    }
+#endif
+    span_pixels(y, x0, x1, rho, n_active, active, iris);
+}
+
+// TriangleRaster::span pixel by pixel (with an iris texture, or without AVX2).
+inline void TriangleRaster::span_pixels(int y, int x0, int x1, const double* rho, int n_active,
+                                        const double* active, const double* iris) const {
     using detail::mul_add;
     const double py = y + 0.5;
     const double r0 = mul_add(rho[1], py, rho[2]), rx = rho[0];
@@ -739,12 +761,6 @@ inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n
     const float* w = target_.weights();
     const int n = x1 - x0 + 1;
     const double px0 = x0 + 0.5;
-#if defined(__AVX2__) && defined(__FMA__)
-    if (v_.n_iris == 0) {
-        if (n_active == 1) return detail::span_lanes<1>(r, g, b, w, n, px0, rx, r0, py, 1, active);
-        return detail::span_lanes<0>(r, g, b, w, n, px0, rx, r0, py, n_active, active);
-    }
-#endif
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
     for (int i = 0; i < n; ++i) {
