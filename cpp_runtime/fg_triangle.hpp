@@ -437,7 +437,6 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     if (!v.ok[a] || !v.ok[b] || !v.ok[c]) return;
     const Plan& p = cx_.plan;
     JobCounters& count = count_;
-    const double energy = this->energy(a, b, c);
     // image triangle, oriented counter-clockwise in image coordinates
     double ax = v.fx[a], ay = v.fy[a], bx = v.fx[b], by = v.fy[b], cxv = v.fx[c], cy = v.fy[c];
     double area2 = (bx - ax) * (cy - ay) - (by - ay) * (cxv - ax);
@@ -471,7 +470,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                                                (pa[1] + pb[1] + pc[1]) / 3.0);
         }
         ++count.splats;
-        target_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside);
+        target_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy(a, b, c) * inside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -514,7 +513,8 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         const double ig = 1.0 / std::sqrt(g2);
         active[n_active++] = {gx * ig, gy * ig, (va - gx * ax - gy * ay) * ig};
     }
-    const PlaneD rho = irradiance(a, ib, ic, area2, energy);
+    // (the power only now: a quarter of the triangles end above, wholly outside)
+    const PlaneD rho = irradiance(a, ib, ic, area2, energy(a, b, c));
     PlaneD iris[2 * kMaxStops];  // the iris points' coordinates over the triangle
     for (int k = 0; k < 2 * v.n_iris; ++k)
         iris[k] = plane(v.iris[size_t(a) * 2 * v.n_iris + k], v.iris[size_t(ib) * 2 * v.n_iris + k],
