@@ -248,6 +248,68 @@ struct PlaneD {
     double gx, gy, g0;
 };
 
+// Where an active constraint puts a pixel wholly outside (its distance, as the span
+// computes it, >= 0.5: coverage <= 0), the span adds nothing there if the irradiance is
+// >= 0: this narrows each row's span by the constraints' edges, shifted by a margin far above
+// the distances' rounding errors (1e-12 of their terms' size against 2^-52), to pixels that
+// may add something. The span's own tests then decide each of those as before, so the image
+// does not change. A constraint whose crossing cannot be bounded so (an edge nearly along the
+// rows, or numbers that are not finite) cuts nothing.
+class OutsideCut {
+public:
+    // The active constraints' planes (unit gradients) over pixels x_lo..x_hi, rows y0..y1,
+    // and the irradiance rho there.
+    OutsideCut(const PlaneD* active, int n, const PlaneD& rho, int x_lo, int x_hi, int y0,
+               int y1)
+        : lo_t_(x_lo - 2.0), hi_t_(x_hi + 2.0) {
+        const double X = std::max(std::fabs(x_lo), std::fabs(x_hi)) + 1.0;
+        const double Y = std::max(std::fabs(y0), std::fabs(y1)) + 1.0;
+        for (int k = 0; k < n && n_ < kMax; ++k) {
+            const double gx = active[k].gx, gy = active[k].gy, g0 = active[k].g0;
+            const double margin =
+                1e-12 * (std::fabs(gx) * X + std::fabs(gy) * Y + std::fabs(g0) + 1.0);
+            // pixel centres x + 1/2 beyond the shifted edge: x >= t (gx > 0) or x <= t (gx < 0),
+            // t = s y + c, within `tol` of the exact crossing
+            const double s = -gy / gx, c = (0.5 + margin - g0) / gx - 0.5;
+            const double tol =
+                1e-12 * (std::fabs(s) * Y + (std::fabs(g0) + 1.0) / std::fabs(gx) + X + 1.0);
+            if (!(tol < 0.25) || !std::isfinite(s) || !std::isfinite(c)) continue;
+            cuts_[n_++] = {s, gx > 0.0 ? c + tol : c - tol, gx > 0.0};
+        }
+        // the irradiance as the span evaluates it is monotonic along rows and columns, so it
+        // is >= 0 over the box where it is at its corners; else each row is checked
+        rho_ok_ = n_ > 0 && at_least_zero(rho, y0 + 0.5, x_lo, x_hi) &&
+                  at_least_zero(rho, y1 + 0.5, x_lo, x_hi);
+    }
+    // Row py's span x0..x1 narrowed, where the irradiance rho as the span evaluates it is
+    // >= 0 all along it: over the box, or at the row's ends (it is monotonic along the row).
+    void narrow(double py, const PlaneD& rho, int* x0, int* x1) const {
+        if (n_ == 0 || !(rho_ok_ || at_least_zero(rho, py, *x0, *x1))) return;
+        for (int k = 0; k < n_; ++k) {
+            const Cut& cut = cuts_[k];
+            const double t = std::min(std::max(cut.s * py + cut.c, lo_t_), hi_t_);
+            if (cut.right) *x1 = std::min(*x1, int(std::ceil(t)) - 1);
+            else *x0 = std::max(*x0, int(std::floor(t)) + 1);
+        }
+    }
+
+private:
+    struct Cut {
+        double s, c;
+        bool right;  // bounds the span from the right
+    };
+    // Whether rho, evaluated as the span evaluates it, is >= 0 at pixels x0 and x1 of row py.
+    static bool at_least_zero(const PlaneD& rho, double py, int x0, int x1) {
+        const double r0 = mul_add(rho.gy, py, rho.g0);
+        return mul_add(rho.gx, x0 + 0.5, r0) >= 0.0 && mul_add(rho.gx, x1 + 0.5, r0) >= 0.0;
+    }
+    bool rho_ok_ = false;
+    static constexpr int kMax = 4;  // (further constraints cut nothing)
+    Cut cuts_[kMax];
+    int n_ = 0;
+    double lo_t_, hi_t_;
+};
+
 // The affine function over triangle a, b, c (counter-clockwise, inv2 = 1 / twice its area)
 // with the values va, vb, vc at its corners.
 inline PlaneD affine(double ax, double ay, double bx, double by, double cx, double cy,
@@ -383,6 +445,8 @@ private:
     bool set_up_quad(int r0, int r1, int r2, int r3);
     void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
               const double* iris) const;
+    void span_pixels(int y, int x0, int x1, const double* rho, int n_active,
+                     const double* active, const double* iris) const;
     const Context& cx_;
     const JobVertices& v_;
     double weight_;
@@ -397,7 +461,6 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     if (!v.ok[a] || !v.ok[b] || !v.ok[c]) return;
     const Plan& p = cx_.plan;
     JobCounters& count = count_;
-    const double energy = this->energy(a, b, c);
     // image triangle, oriented counter-clockwise in image coordinates
     double ax = v.fx[a], ay = v.fy[a], bx = v.fx[b], by = v.fy[b], cxv = v.fx[c], cy = v.fy[c];
     double area2 = (bx - ax) * (cy - ay) - (by - ay) * (cxv - ax);
@@ -431,7 +494,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                                                (pa[1] + pb[1] + pc[1]) / 3.0);
         }
         ++count.splats;
-        target_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy * inside);
+        target_.splat((ax + bx + cxv) / 3.0, (ay + by + cy) / 3.0, energy(a, b, c) * inside);
         return;
     }
     const double inv2 = 1.0 / area2;
@@ -474,7 +537,8 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
         const double ig = 1.0 / std::sqrt(g2);
         active[n_active++] = {gx * ig, gy * ig, (va - gx * ax - gy * ay) * ig};
     }
-    const PlaneD rho = irradiance(a, ib, ic, area2, energy);
+    // (the power only now: a quarter of the triangles end above, wholly outside)
+    const PlaneD rho = irradiance(a, ib, ic, area2, energy(a, b, c));
     PlaneD iris[2 * kMaxStops];  // the iris points' coordinates over the triangle
     for (int k = 0; k < 2 * v.n_iris; ++k)
         iris[k] = plane(v.iris[size_t(a) * 2 * v.n_iris + k], v.iris[size_t(ib) * 2 * v.n_iris + k],
@@ -489,6 +553,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const int x_lo = int(std::max(0.0, std::floor(xmin - 0.5)));
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
     const detail::RowSpans spans(edges, 3, x_lo, x_hi, y0, y1);
+    const detail::OutsideCut cut(active, n_active, rho, x_lo, x_hi, y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
     constexpr int kRows = 32;  // rows whose spans are found together
@@ -505,7 +570,9 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
                                  target_.row(2, y + i), x0, x1,
                                  float(rho.gx * (x0 + 0.5) + r0), float(rho.gx), target_.weights());
             } else {
-                span(y + i, x0, x1, &rho.gx, n_active, &active[0].gx, &iris[0].gx);
+                int lo = x0, hi = x1;
+                cut.narrow(y + i + 0.5, rho, &lo, &hi);
+                if (lo <= hi) span(y + i, lo, hi, &rho.gx, n_active, &active[0].gx, &iris[0].gx);
             }
             pixels += x1 - x0 + 1;
         }
@@ -666,10 +733,14 @@ namespace detail {
 // TriangleRaster::span's pixels without an iris texture, four at a time, each lane computed
 // as the scalar loop computes its pixel (the same operations, fused where it fuses); lanes
 // past the span, and pixels of no irradiance, add zero (layer values are never -0): each
-// plane's row must be followed by 3 writable floats.
+// plane's row must be followed by 3 writable floats. kActive > 0 fixes n_active (most spans
+// cross one edge: its constants then stay in registers along the row).
+template <int kActive>
 inline void span_lanes(float* r, float* g, float* b, const float* w, int n, double px0,
-                       double rx, double r0, int n_active, const double* active,
-                       const double* c) {
+                       double rx, double r0, double py, int n_active, const double* active) {
+    if (kActive > 0) n_active = kActive;
+    double c[kActive > 0 ? kActive : kMaxRims + 8 * 64 + 2];  // each distance at x = 0
+    for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
     const __m128 wr = _mm_set1_ps(w[0]), wg = _mm_set1_ps(w[1]), wb = _mm_set1_ps(w[2]);
     const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
     const __m256d one = _mm256_set1_pd(1.0), lane = _mm256_setr_pd(0.0, 1.0, 2.0, 3.0);
@@ -702,6 +773,26 @@ inline void span_lanes(float* r, float* g, float* b, const float* w, int n, doub
 // triples.
 inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n_active,
                                  const double* active, const double* iris) const {
+#if defined(__AVX2__) && defined(__FMA__)
+    if (v_.n_iris == 0) {
+        const double py = y + 0.5;
+        const double r0 = detail::mul_add(rho[1], py, rho[2]), rx = rho[0];
+        float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
+        float* g = target_.row(1, y) + x0;
+        float* b = target_.row(2, y) + x0;
+        const float* w = target_.weights();
+        const int n = x1 - x0 + 1;
+        const double px0 = x0 + 0.5;
+        if (n_active == 1) return detail::span_lanes<1>(r, g, b, w, n, px0, rx, r0, py, 1, active);
+        return detail::span_lanes<0>(r, g, b, w, n, px0, rx, r0, py, n_active, active);
+    }
+#endif
+    span_pixels(y, x0, x1, rho, n_active, active, iris);
+}
+
+// TriangleRaster::span pixel by pixel (with an iris texture, or without AVX2).
+inline void TriangleRaster::span_pixels(int y, int x0, int x1, const double* rho, int n_active,
+                                        const double* active, const double* iris) const {
     using detail::mul_add;
     const double py = y + 0.5;
     const double r0 = mul_add(rho[1], py, rho[2]), rx = rho[0];
@@ -713,9 +804,6 @@ inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n
     const double px0 = x0 + 0.5;
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
-#if defined(__AVX2__) && defined(__FMA__)
-    if (v_.n_iris == 0) return detail::span_lanes(r, g, b, w, n, px0, rx, r0, n_active, active, c);
-#endif
     for (int i = 0; i < n; ++i) {
         const double px = px0 + i;
         double d = -0.5;
