@@ -8,7 +8,6 @@
 #pragma once
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
@@ -16,7 +15,6 @@
 #include <initializer_list>
 #include <vector>
 
-#include "fg_parallel.hpp"
 #include "fg_plan_fields.hpp"
 
 namespace flaregen_render {
@@ -168,20 +166,13 @@ inline void require(bool ok, const char* what) {
     if (!ok) fail(what);
 }
 inline bool finite(double v) { return std::isfinite(v); }
-// Whether every value of `table` lies in [0, 1] (a NaN or an infinity does not): without a
-// branch per value, so that the loop vectorises, and in parts on `threads` threads (the
-// reflectance table has millions of values, read from memory once per frame).
-template <typename T>
-inline bool all_in_unit(const Table<T>& table, int threads) {
-    const T* values = table.data();
-    std::atomic<bool> all{true};
-    const int parts = table.size() > (size_t(1) << 18) ? threads : 1;  // (else not worth a thread)
-    split_range(table.size(), parts, [&](size_t begin, size_t end) {
-        bool ok = true;
-        for (size_t i = begin; i < end; ++i) ok &= (values[i] >= 0) & (values[i] <= 1);
-        if (!ok) all = false;
-    });
-    return all;
+// Whether every value lies in [0, 1] (a NaN or an infinity does not): without a branch per
+// value, so that the loop vectorises (the reflectance table has millions).
+template <typename Values>
+inline bool all_in_unit(const Values& values) {
+    bool ok = true;
+    for (auto v : values) ok &= (v >= 0) & (v <= 1);
+    return ok;
 }
 }  // namespace detail
 
@@ -215,12 +206,12 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
                 (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
                  p.reflectance.size() % (2 * size_t(p.reflect_samples)) == 0),
             "reflectance must hold rows x 2 x reflect_samples values, reflect_samples 2..65536");
-    require(detail::all_in_unit(p.reflectance, p.threads), "reflectance values must lie in [0, 1]");
+    require(detail::all_in_unit(p.reflectance), "reflectance values must lie in [0, 1]");
     require((p.texture_w == 0 && p.texture_h == 0 && p.texture.empty()) ||
                 (p.texture_w >= 2 && p.texture_h >= 2 && p.texture_w <= 8192 &&
                  p.texture_h <= 8192 && p.texture.size() == size_t(p.texture_w) * p.texture_h),
             "texture must be empty or texture_h x texture_w values, 2..8192 each way");
-    require(detail::all_in_unit(p.texture, p.threads), "texture values must lie in [0, 1]");
+    require(detail::all_in_unit(p.texture), "texture values must lie in [0, 1]");
     for (size_t j = 0; j < p.jobs.size(); ++j) {
         const Job& b = p.jobs[j];
         if (b.kernel < 0) continue;
