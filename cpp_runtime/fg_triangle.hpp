@@ -319,15 +319,44 @@ inline PlaneD affine(double ax, double ay, double bx, double by, double cx, doub
     return PlaneD{gx, gy, va - gx * ax - gy * ay};
 }
 
-// plane c [x] += m(x - x0) w[c] for x0 <= x <= x1 and c < 3, m(i) = max(0, v0 + dv i): the
-// irradiance plane along a span, in float, into the three colour planes of a row (r, g, b:
-// the rows' first pixels). With AVX2, in aligned blocks of 8 whose lanes outside the span
-// add zero, which leaves a value as it was (layer values are never -0): rows must start on
-// 32-byte boundaries and be followed by padding to the next multiple of 8 floats.
-inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict b, int x0,
-                     int x1, float v0, float dv, const float* w) {
+// The irradiance along a row's span, before it is clamped at 0, at pixel x0 + i: one plane,
+// v0 + dv i.
+struct OnePlane {
+    float v0, dv;
 #if defined(__AVX2__) && defined(__FMA__)
-    const __m256 base = _mm256_set1_ps(v0), step = _mm256_set1_ps(dv);
+    __m256 lanes(__m256 i) const {
+        return _mm256_fmadd_ps(_mm256_set1_ps(dv), i, _mm256_set1_ps(v0));
+    }
+#endif
+    float at(float i) const { return mul_add(dv, i, v0); }
+};
+
+// As OnePlane across two triangles, each pixel taking the plane of the side of their common
+// edge it lies on: side(i) = s0 + ds i > 0 takes the first, v0 + dv i, else u0 + du i.
+struct TwoPlanes {
+    float v0, dv, u0, du, s0, ds;
+#if defined(__AVX2__) && defined(__FMA__)
+    __m256 lanes(__m256 i) const {
+        const __m256 on_first = _mm256_cmp_ps(_mm256_fmadd_ps(_mm256_set1_ps(ds), i, _mm256_set1_ps(s0)),
+                                              _mm256_setzero_ps(), _CMP_GT_OQ);
+        return _mm256_blendv_ps(_mm256_fmadd_ps(_mm256_set1_ps(du), i, _mm256_set1_ps(u0)),
+                                _mm256_fmadd_ps(_mm256_set1_ps(dv), i, _mm256_set1_ps(v0)),
+                                on_first);
+    }
+#endif
+    float at(float i) const { return mul_add(ds, i, s0) > 0.0f ? mul_add(dv, i, v0) : mul_add(du, i, u0); }
+};
+
+// plane c [x] += m(x - x0) w[c] for x0 <= x <= x1 and c < 3, m(i) = max(0, ramp(i)): the
+// irradiance (OnePlane or TwoPlanes) along a span, in float, into the three colour planes of
+// a row (r, g, b: the rows' first pixels). With AVX2, in aligned blocks of 8 whose lanes
+// outside the span add zero, which leaves a value as it was (layer values are never -0):
+// rows must start on 32-byte boundaries and be followed by padding to the next multiple of
+// 8 floats.
+template <typename Ramp>
+inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict b, int x0,
+                     int x1, const Ramp& ramp, const float* w) {
+#if defined(__AVX2__) && defined(__FMA__)
     const __m256 zero = _mm256_setzero_ps();
     const __m256 wr = _mm256_set1_ps(w[0]), wg = _mm256_set1_ps(w[1]), wb = _mm256_set1_ps(w[2]);
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -336,7 +365,7 @@ inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict
         const __m256i px = _mm256_add_epi32(_mm256_set1_epi32(x), lane);
         const __m256 in = _mm256_castsi256_ps(
             _mm256_andnot_si256(_mm256_cmpgt_epi32(first, px), _mm256_cmpgt_epi32(end, px)));
-        const __m256 v = _mm256_fmadd_ps(step, _mm256_cvtepi32_ps(_mm256_sub_epi32(px, first)), base);
+        const __m256 v = ramp.lanes(_mm256_cvtepi32_ps(_mm256_sub_epi32(px, first)));
         // max(v, 0) is 0 for a NaN, as std::max(0.0f, v)
         const __m256 m = _mm256_and_ps(_mm256_max_ps(v, zero), in);
         _mm256_store_ps(r + x, _mm256_fmadd_ps(m, wr, _mm256_load_ps(r + x)));
@@ -345,45 +374,7 @@ inline void add_ramp(float* __restrict r, float* __restrict g, float* __restrict
     }
 #else
     for (int x = x0; x <= x1; ++x) {
-        const float m = std::max(0.0f, mul_add(dv, float(x - x0), v0));
-        r[x] = mul_add(m, w[0], r[x]);
-        g[x] = mul_add(m, w[1], g[x]);
-        b[x] = mul_add(m, w[2], b[x]);
-    }
-#endif
-}
-
-// As add_ramp, with m(i) = max(0, side(i) > 0 ? v0 + dv i : u0 + du i), side(i) = s0 + ds i:
-// a row across two triangles, each pixel taking the plane of the side of their common edge
-// it lies on (side > 0: the first).
-inline void add_ramp2(float* __restrict r, float* __restrict g, float* __restrict b, int x0,
-                      int x1, float v0, float dv, float u0, float du, float s0, float ds,
-                      const float* w) {
-#if defined(__AVX2__) && defined(__FMA__)
-    const __m256 zero = _mm256_setzero_ps();
-    const __m256 wr = _mm256_set1_ps(w[0]), wg = _mm256_set1_ps(w[1]), wb = _mm256_set1_ps(w[2]);
-    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m256i first = _mm256_set1_epi32(x0), end = _mm256_set1_epi32(x1 + 1);
-    for (int x = x0 & ~7; x <= x1; x += 8) {
-        const __m256i px = _mm256_add_epi32(_mm256_set1_epi32(x), lane);
-        const __m256 in = _mm256_castsi256_ps(
-            _mm256_andnot_si256(_mm256_cmpgt_epi32(first, px), _mm256_cmpgt_epi32(end, px)));
-        const __m256 at = _mm256_cvtepi32_ps(_mm256_sub_epi32(px, first));
-        const __m256 on_first = _mm256_cmp_ps(
-            _mm256_fmadd_ps(_mm256_set1_ps(ds), at, _mm256_set1_ps(s0)), zero, _CMP_GT_OQ);
-        const __m256 v = _mm256_blendv_ps(
-            _mm256_fmadd_ps(_mm256_set1_ps(du), at, _mm256_set1_ps(u0)),
-            _mm256_fmadd_ps(_mm256_set1_ps(dv), at, _mm256_set1_ps(v0)), on_first);
-        const __m256 m = _mm256_and_ps(_mm256_max_ps(v, zero), in);
-        _mm256_store_ps(r + x, _mm256_fmadd_ps(m, wr, _mm256_load_ps(r + x)));
-        _mm256_store_ps(g + x, _mm256_fmadd_ps(m, wg, _mm256_load_ps(g + x)));
-        _mm256_store_ps(b + x, _mm256_fmadd_ps(m, wb, _mm256_load_ps(b + x)));
-    }
-#else
-    for (int x = x0; x <= x1; ++x) {
-        const float i = float(x - x0);
-        const bool on_first = mul_add(ds, i, s0) > 0.0f;
-        const float m = std::max(0.0f, on_first ? mul_add(dv, i, v0) : mul_add(du, i, u0));
+        const float m = std::max(0.0f, ramp.at(float(x - x0)));
         r[x] = mul_add(m, w[0], r[x]);
         g[x] = mul_add(m, w[1], g[x]);
         b[x] = mul_add(m, w[2], b[x]);
@@ -566,9 +557,9 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
             if (x0 > x1) continue;
             if (plain) {  // the plane alone, in float
                 const double r0 = rho.gy * (y + i + 0.5) + rho.g0;
+                const detail::OnePlane ramp{float(rho.gx * (x0 + 0.5) + r0), float(rho.gx)};
                 detail::add_ramp(target_.row(0, y + i), target_.row(1, y + i),
-                                 target_.row(2, y + i), x0, x1,
-                                 float(rho.gx * (x0 + 0.5) + r0), float(rho.gx), target_.weights());
+                                 target_.row(2, y + i), x0, x1, ramp, target_.weights());
             } else {
                 int lo = x0, hi = x1;
                 cut.narrow(y + i + 0.5, rho, &lo, &hi);
@@ -715,12 +706,12 @@ inline void TriangleRaster::quad_rows(int ya, int yb) {
             const int x0 = x0s[i], x1 = x1s[i];
             if (x0 > x1) continue;
             const double py = y + i + 0.5, px = x0 + 0.5;
-            detail::add_ramp2(
-                target_.row(0, y + i), target_.row(1, y + i), target_.row(2, y + i), x0, x1,
+            const detail::TwoPlanes ramp{
                 float(rho1.gx * px + (rho1.gy * py + rho1.g0)), float(rho1.gx),
                 float(rho2.gx * px + (rho2.gy * py + rho2.g0)), float(rho2.gx),
-                float(diagonal.ex * px + (diagonal.ey * py + diagonal.e0)), float(diagonal.ex),
-                target_.weights());
+                float(diagonal.ex * px + (diagonal.ey * py + diagonal.e0)), float(diagonal.ex)};
+            detail::add_ramp(target_.row(0, y + i), target_.row(1, y + i), target_.row(2, y + i),
+                             x0, x1, ramp, target_.weights());
             pixels += x1 - x0 + 1;
         }
     }
