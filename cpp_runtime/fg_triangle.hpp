@@ -411,12 +411,11 @@ public:
     // The triangle of vertices a, b, c (either orientation).
     void operator()(int a, int b, int c);
     // The triangles (r0, r1, r2) and (r0, r2, r3) of a leaf cell without finer neighbours
-    // (its corners in ring order): as the two triangles, rasterised together where they can.
-    void quad(int r0, int r1, int r2, int r3);
-    // quad() in two steps, so that a leaf's wavelengths can take its rows band by band (see
-    // Rasteriser::rasterise): start_quad draws the triangles one by one where they cannot be
-    // drawn together (false), or sets the quad up (true) for quad_rows, which draws its rows
-    // ya..yb; its rows are quad_y0()..quad_y1().
+    // (its corners in ring order), rasterised together where they can, in two steps so that
+    // a leaf's wavelengths can take its rows band by band (see Rasteriser::rasterise):
+    // start_quad draws the triangles one by one where they cannot be drawn together (false),
+    // or sets the quad up (true) for quad_rows, which draws its rows ya..yb; its rows are
+    // quad_y0()..quad_y1().
     bool start_quad(int r0, int r1, int r2, int r3);
     void quad_rows(int ya, int yb);
     int quad_y0() const { return quad_.y0; }
@@ -592,10 +591,6 @@ inline detail::PlaneD TriangleRaster::irradiance(int a, int b, int c, double are
     const double scale = energy / (0.5 * area2 * (sa + sb + sc) / 3.0);
     return detail::affine(v.fx[a], v.fy[a], v.fx[b], v.fy[b], v.fx[c], v.fy[c], 1.0 / area2,
                           sa * scale, sb * scale, sc * scale);
-}
-
-inline void TriangleRaster::quad(int r0, int r1, int r2, int r3) {
-    if (start_quad(r0, r1, r2, r3)) quad_rows(quad_.y0, quad_.y1);
 }
 
 inline bool TriangleRaster::start_quad(int r0, int r1, int r2, int r3) {
