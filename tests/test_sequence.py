@@ -9,7 +9,6 @@ import os
 import signal
 import struct
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +84,9 @@ def test_four_frame_shot_equals_four_sequential_renders(dask_client, sequential,
 
 class _KillOnce(WorkerPlugin):
     """A worker plugin: the first worker to start executing frame 2 kills itself with
-    SIGKILL 20 ms later, in the middle of the frame (once: a marker file holds its pid)."""
+    SIGKILL as the frame starts, so that it dies holding the frame however fast frames have
+    become (a timer 20 ms later let a 120 px frame finish first), once: a marker file holds
+    its pid."""
 
     name = "test-kill-once"
 
@@ -104,7 +105,7 @@ class _KillOnce(WorkerPlugin):
             return
         os.write(fd, str(os.getpid()).encode())
         os.close(fd)
-        threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGKILL)).start()
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def test_killed_worker_mid_frame_still_gives_the_complete_sequence(dask_client, sequential,
