@@ -29,6 +29,7 @@ struct Mask {
     double cell = 0.0;          // fine cell size (mm)
     int grid = 0;               // G
     long kept = 0;              // kept fine cells
+    double image_px = 0.0;      // their image's area inside the image (pixels), an estimate
     long count() const { return kept; }
 };
 

@@ -25,6 +25,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -45,10 +46,10 @@ using Points = std::vector<std::array<double, 2>>;
 struct Values {
     int K = 0;
     long n = 0;
-    std::vector<double> v;      // [k * n + point]
+    std::unique_ptr<double[]> v;  // [k * n + point] (left unset until constraint_rows fills it)
     std::vector<double> worst;  // per point: the largest value (NaN if any is NaN)
     std::vector<int> worst_k;   // per point: its constraint
-    const double* row(int k) const { return v.data() + size_t(k) * n; }
+    const double* row(int k) const { return v.get() + size_t(k) * n; }
 };
 
 // The path's probe kernels at some points, per "eval" (a probe job and a probe of the group).
@@ -56,6 +57,7 @@ struct Probed {
     std::vector<std::vector<char>> any;   // [test][point]: some eval passes the test
     std::vector<std::vector<char>> last;  // [eval][point]: passes the last test (if asked)
     std::vector<Values> values;           // per eval: the bound test's values (if asked)
+    std::vector<float> landing;           // the first eval's sensor points x, y (if asked)
 };
 
 inline int constraint_count(const Plan& p, const Job& job) {
@@ -71,7 +73,7 @@ inline void constraint_rows(const Plan& p, const Job& job, const Packet& pk, con
                             Values& to, long at) {
     const long n = pk.size;
     int k = 0;
-    auto row = [&]() { return to.v.data() + size_t(k++) * to.n + at; };
+    auto row = [&]() { return to.v.get() + size_t(k++) * to.n + at; };
     const double hw = float(p.grid.half_w() + t.margin), hh = float(p.grid.half_h() + t.margin);
     const float* ox = pk.out[job.out_x];
     const float* oy = pk.out[job.out_y];
@@ -122,9 +124,11 @@ inline void find_worst(Values& to) {
 }
 
 // The probe kernels of `path` at pts, every point evaluated once for all the tests; with
-// `last`, the per-eval flags of the last test; with `bound`, that test's constraint values.
+// `last`, the per-eval flags of the last test; with `bound`, that test's constraint values;
+// with `landing`, where the first eval's rays land.
 inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Points& pts,
-                    const std::vector<PassTest>& tests, bool last, const PassTest* bound) {
+                    const std::vector<PassTest>& tests, bool last, const PassTest* bound,
+                    bool landing = false) {
     const Plan& p = cx.plan;
     const long n = long(pts.size());
     const size_t T = tests.size();
@@ -143,7 +147,7 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
             if (bound) {
                 values.K = constraint_count(p, job);
                 values.n = n;
-                values.v.resize(size_t(values.K) * n);
+                values.v.reset(new double[size_t(values.K) * n]);
             }
             for (long s = 0; s < n; s += p.packet) {
                 pk.size = std::min(p.packet, n - s);
@@ -166,6 +170,11 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
                     }
                 }
                 if (bound) constraint_rows(p, job, pk, *bound, values, s);
+                if (landing && out.landing.size() < size_t(2 * n))
+                    for (long r = 0; r < pk.size; ++r) {
+                        out.landing.push_back(pk.out[job.out_x][r]);
+                        out.landing.push_back(pk.out[job.out_y][r]);
+                    }
             }
             if (last) out.last.push_back(std::move(flags));
             if (bound) {
@@ -181,6 +190,7 @@ inline Probed probe(Context& cx, ThreadState& st, int path, int group, const Poi
 // only while it has not passed and needed(i) holds (checked as it joins a packet, so a pass
 // in one packet can spare points of the next); passed(i) is called at its first pass.
 // Whatever needed() spares, every point that can change the caller's result is evaluated.
+// needed(i), once false, must stay false (a point it spares is not asked again).
 template <typename Needed, typename Passed>
 inline void probe_while(Context& cx, ThreadState& st, int path, int group, const Points& pts,
                         const PassTest& t, Needed&& needed, Passed&& passed) {
@@ -198,8 +208,11 @@ inline void probe_while(Context& cx, ThreadState& st, int path, int group, const
             if (pr.group != group) continue;
             for (long i = 0; i < n;) {
                 batch.clear();
-                for (; i < n && long(batch.size()) < pk.capacity; ++i)
-                    if (!done[i] && needed(i)) batch.push_back(i);
+                for (; i < n && long(batch.size()) < pk.capacity; ++i) {
+                    if (done[i]) continue;
+                    if (needed(i)) batch.push_back(i);
+                    else done[i] = 1;
+                }
                 if (batch.empty()) break;
                 pk.size = long(batch.size());
                 for (long r = 0; r < pk.size; ++r) {
@@ -402,6 +415,60 @@ inline void clip_to_disc(Bits& k, const Mask& m, double R) {
     }
 }
 
+// For a path that is only rasterised (the raster needs the mask's roots alone), the coarse
+// cells that are surely roots: the dilation of a kept fine cell reaches a fine cell of theirs
+// that meets the domain disc (as prepass dilates and clips). A fine point whose passing could
+// only keep cells whose dilation reaches sure roots cannot change the roots.
+class SureRoots {
+public:
+    SureRoots(const Mask& m, int coarse, int fine, double R)
+        : m_(m), G0_(coarse), G1_(fine), R2_(R * R * (1.0 + 1e-9)),
+          sure_(size_t(coarse) * coarse, 0), coarse_of_(size_t(coarse) * fine + 4) {
+        // coarse_of_[i + 2]: the coarse cell of fine cell i, for i = -2 .. G + 1 (clamped)
+        for (int i = -2; i < coarse * fine + 2; ++i)
+            coarse_of_[size_t(i + 2)] = std::clamp(i, 0, coarse * fine - 1) / fine;
+    }
+    // Fine cell (x, y) is kept: its 3 x 3 neighbourhood is grown.
+    void kept(int x, int y) { mark(x - 1, y - 1, x + 2, y + 2); }
+    // Coarse cell (cx, cy) is kept whole.
+    void kept_whole(int cx, int cy) {
+        mark(cx * G1_ - 1, cy * G1_ - 1, (cx + 1) * G1_ + 1, (cy + 1) * G1_ + 1);
+    }
+    // Whether keeping the fine cells around lattice point (X, Y) could add a root: a coarse
+    // cell that their 3 x 3 neighbourhoods reach is not sure (the disc aside).
+    bool could_add(int X, int Y) const {  // (fine cells X - 2 .. X + 1, Y - 2 .. Y + 1)
+        const int x0 = coarse_of_[size_t(X)], x1 = coarse_of_[size_t(X) + 3];
+        const int y0 = coarse_of_[size_t(Y)], y1 = coarse_of_[size_t(Y) + 3];
+        for (int cy = y0; cy <= y1; ++cy)
+            for (int cx = x0; cx <= x1; ++cx)
+                if (!sure_[size_t(cy) * G0_ + cx]) return true;
+        return false;
+    }
+
+private:
+    // Marks sure each coarse cell whose part of fine cells x0..x1 - 1, y0..y1 - 1 (clipped
+    // to the grid) meets the disc.
+    void mark(int x0, int y0, int x1, int y1) {
+        const int G = G0_ * G1_;
+        x0 = std::max(x0, 0), y0 = std::max(y0, 0), x1 = std::min(x1, G), y1 = std::min(y1, G);
+        for (int cy = y0 / G1_; cy * G1_ < y1; ++cy)
+            for (int cx = x0 / G1_; cx * G1_ < x1; ++cx) {
+                char& sure = sure_[size_t(cy) * G0_ + cx];
+                if (sure) continue;
+                const int a = std::max(x0, cx * G1_), b = std::min(x1, (cx + 1) * G1_);
+                const int c = std::max(y0, cy * G1_), d = std::min(y1, (cy + 1) * G1_);
+                const double nx = std::clamp(0.0, m_.x0 + a * m_.cell, m_.x0 + b * m_.cell);
+                const double ny = std::clamp(0.0, m_.y0 + c * m_.cell, m_.y0 + d * m_.cell);
+                sure = nx * nx + ny * ny <= R2_;
+            }
+    }
+    const Mask& m_;
+    int G0_, G1_;
+    double R2_;  // the disc's radius squared, widened for rounding (never too small)
+    std::vector<char> sure_;
+    std::vector<int> coarse_of_;
+};
+
 // The fine cells of the refined coarse cells (`refined`) with a corner that passes the fine
 // test, set in `keep`: every fine lattice point evaluated once for every eval (the reference
 // for keep_passing_corners).
@@ -437,11 +504,12 @@ inline void keep_every_passing_corner(Context& cx, ThreadState& st, int path, in
 // test, set in `keep`. A corner is evaluated only while a refined cell at it is not kept yet:
 // first the corners with even lattice coordinates (one per fine cell), then those with odd
 // ones (the opposite corner), then the rest, each eval by eval; a corner shared with the
-// coarse grid (spacing hc) takes its flag (`coarse_pass`, any eval) from there.
+// coarse grid (spacing hc) takes its flag (`coarse_pass`, any eval) from there. With `roots`
+// (a path only rasterised), a corner is evaluated only while it could also add a root.
 inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int group,
                                  const Mask& m, const PassTest& test, double hc,
                                  const std::vector<char>& coarse_pass,
-                                 const std::vector<int>& refined, Bits& keep) {
+                                 const std::vector<int>& refined, Bits& keep, SureRoots* roots) {
     const Plan& p = cx.plan;
     const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1, nc = G0 + 1;
     // open[(Y + 1) * W + X + 1]: fine cell (X, Y) is refined and not kept yet (a border of
@@ -461,12 +529,13 @@ inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int gro
                 if (o) {
                     o = 0;
                     keep.set(x, y);
+                    if (roots) roots->kept(x, y);
                 }
             }
     };
     auto needed = [&](int X, int Y) {
         const char* o = open.data() + size_t(Y) * W + X;
-        return (o[0] | o[1] | o[W] | o[W + 1]) != 0;
+        return (o[0] | o[1] | o[W] | o[W + 1]) != 0 && (!roots || roots->could_add(X, Y));
     };
     std::vector<char> seen(size_t(G + 1) * (G + 1), 0);
     std::array<std::vector<std::array<int, 2>>, 3> phase;  // lattice points per phase
@@ -501,9 +570,10 @@ inline void keep_passing_corners(Context& cx, ThreadState& st, int path, int gro
 }
 
 // Fine cells kept before the dilation (G x G): the whole of each full coarse cell, and in
-// each refined coarse cell the fine cells with a passing corner.
-inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
-                                         const Mask& m, double side) {
+// each refined coarse cell the fine cells with a passing corner; into `landing`, the sensor
+// points (x, y) of the coarse grid's (G0 + 1)^2 corners at the first probe.
+inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group, const Mask& m,
+                            double side, std::vector<float>& landing) {
     const Plan& p = cx.plan;
     const int G0 = p.prepass.coarse, G1 = p.prepass.fine, G = G0 * G1;
     Bits keep(G);
@@ -513,9 +583,10 @@ inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
     for (int iy = 0; iy < nc; ++iy)
         for (int ix = 0; ix < nc; ++ix) pts.push_back({m.x0 + ix * hc, m.y0 + iy * hc});
     const PassTest fine_test{p.prepass.fine_margin_mm, 1.02};
-    const Probed coarse =
+    Probed coarse =
         probe(cx, st, path, group, pts, {{p.prepass.coarse_margin_mm, 1.5}, fine_test}, true,
-              p.prepass.exhaustive ? nullptr : &fine_test);
+              p.prepass.exhaustive ? nullptr : &fine_test, true);
+    landing = std::move(coarse.landing);
     const std::vector<char>& near = coarse.any[0];
     auto corner = [&](const std::vector<char>& f, int ix, int iy) {
         return f[iy * nc + ix] | f[iy * nc + ix + 1] | f[(iy + 1) * nc + ix] |
@@ -535,11 +606,13 @@ inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
                 }
         }
     std::vector<int> refined;  // coarse cells whose fine grid is evaluated, in order
+    SureRoots sure(m, G0, G1, p.domain_radius);
     for (int cy = 0; cy < G0; ++cy)
         for (int cxi = 0; cxi < G0; ++cxi) {
             if (full[cy * G0 + cxi]) {
                 for (int iy = 0; iy < G1; ++iy)
                     for (int ix = 0; ix < G1; ++ix) keep.set(cxi * G1 + ix, cy * G1 + iy);
+                sure.kept_whole(cxi, cy);
                 continue;
             }
             if (!refine[cy * G0 + cxi]) continue;
@@ -551,8 +624,43 @@ inline Bits kept_fine_cells(Context& cx, ThreadState& st, int path, int group,
         keep_every_passing_corner(cx, st, path, group, m, fine_test, refined, keep);
         return keep;
     }
-    keep_passing_corners(cx, st, path, group, m, fine_test, hc, coarse.any[1], refined, keep);
+    keep_passing_corners(cx, st, path, group, m, fine_test, hc, coarse.any[1], refined, keep,
+                         cx.splats[path] ? nullptr : &sure);
     return keep;
+}
+
+// The area (pixels) of the roots' sensor image inside the image, from the coarse corners'
+// landing points (kept_fine_cells): per root, its corners' quadrilateral times the share of
+// its box inside the image. An estimate of the raster's pixel work per wavelength (for the
+// units' assignment to threads).
+inline double image_area_px(const Plan& p, const std::vector<int>& roots,
+                            const std::vector<float>& at) {
+    const int nc = p.prepass.coarse + 1;
+    if (at.size() != size_t(2 * nc * nc)) return 0.0;
+    const double hw = p.grid.half_w(), hh = p.grid.half_h();
+    double area = 0.0;
+    for (size_t r = 0; r < roots.size(); r += 2) {
+        const int cxi = roots[r], cy = roots[r + 1];
+        const int k[4] = {cy * nc + cxi, cy * nc + cxi + 1, (cy + 1) * nc + cxi + 1,
+                          (cy + 1) * nc + cxi};  // around the cell
+        double x[4], y[4];
+        for (int i = 0; i < 4; ++i) {
+            x[i] = at[2 * k[i]];
+            y[i] = at[2 * k[i] + 1];
+        }
+        const double quad =
+            0.5 * std::fabs((x[2] - x[0]) * (y[3] - y[1]) - (x[3] - x[1]) * (y[2] - y[0]));
+        const double x0 = std::min({x[0], x[1], x[2], x[3]});
+        const double x1 = std::max({x[0], x[1], x[2], x[3]});
+        const double y0 = std::min({y[0], y[1], y[2], y[3]});
+        const double y1 = std::max({y[0], y[1], y[2], y[3]});
+        const double box = (x1 - x0) * (y1 - y0);
+        const double inside = std::max(0.0, std::min(x1, hw) - std::max(x0, -hw)) *
+                              std::max(0.0, std::min(y1, hh) - std::max(y0, -hh));
+        const double share = box > 0.0 ? inside / box : 0.0;
+        if (std::isfinite(quad) && std::isfinite(share)) area += quad * share;
+    }
+    return area / (p.grid.pixel_mm * p.grid.pixel_mm);
 }
 
 }  // namespace detail
@@ -565,6 +673,7 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     m.cells.clear();
     m.roots.clear();
     m.kept = 0;
+    m.image_px = 0.0;
     m.grid = G;
     const bool restricted = p.prepass.restrict_pupil && !cx.probe_jobs[path].empty();
     const detail::Square sq = restricted ? detail::passing_square(cx, st, path, group)
@@ -573,8 +682,10 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
     m.x0 = sq.x0;
     m.y0 = sq.y0;
     m.cell = sq.side / G;
-    detail::Bits keep = restricted ? detail::kept_fine_cells(cx, st, path, group, m, sq.side)
-                                   : detail::Bits(G);
+    std::vector<float> landing;
+    detail::Bits keep = restricted
+                            ? detail::kept_fine_cells(cx, st, path, group, m, sq.side, landing)
+                            : detail::Bits(G);
     if (!restricted) keep.fill();
     // dilate by one fine cell and keep the cells that meet the domain disc
     detail::Bits grown = detail::dilated(keep);
@@ -586,16 +697,16 @@ inline void prepass(Context& cx, ThreadState& st, int path, int group) {
             for (int i = 0; i < grown.words; ++i)
                 for (uint64_t b = grown.row(iy)[i]; b; b &= b - 1)
                     m.cells.insert(m.cells.end(), {64 * i + __builtin_ctzll(b), iy});
-    // the coarse cells holding a kept cell, in the order of their first kept cell
-    std::vector<char> seen(size_t(G0) * G0, 0);
-    for (int iy = 0; iy < G; ++iy)
-        for (int bx = 0; bx < G0; ++bx) {
-            char& s = seen[size_t(iy / G1) * G0 + bx];
-            if (!s && grown.any(bx * G1, bx * G1 + G1, iy)) {
-                s = 1;
-                m.roots.insert(m.roots.end(), {bx, iy / G1});
-            }
-        }
+    // the coarse cells holding a kept cell, row by row (a raster path's pre-pass may keep
+    // fewer fine cells than it could, never fewer of these)
+    for (int by = 0; by < G0; ++by)
+        for (int bx = 0; bx < G0; ++bx)
+            for (int iy = by * G1; iy < by * G1 + G1; ++iy)
+                if (grown.any(bx * G1, bx * G1 + G1, iy)) {
+                    m.roots.insert(m.roots.end(), {bx, by});
+                    break;
+                }
+    m.image_px = detail::image_area_px(p, m.roots, landing);
 }
 
 }  // namespace flaregen_render

@@ -91,6 +91,15 @@ std::vector<int> assign_units(const std::vector<Unit>& units, size_t n_round, in
     return owner;
 }
 
+// The estimated work of a raster unit over mask m at `waves` wavelengths, in pixel-wavelengths:
+// its quadtree and triangles, about as much as 250 pixels per root (fitted to the units' times
+// on a Zen 2), and its pixels, the image area the pre-pass estimates (it is 0 where the
+// pre-pass did not restrict the pupil).
+inline double raster_cost(const Mask& m, size_t waves) {
+    constexpr double kPerRoot = 250.0;
+    return double(waves) * (kPerRoot * double(m.roots.size() / 2) + m.image_px);
+}
+
 // Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved): the threads'
 // images summed in double, thread by thread (splat image, then raster image), a row at a
 // time into a plane of sums per colour (the raster images' rows add in contiguous loops).
@@ -207,7 +216,7 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
                 const Mask& m = cx.mask(path, plan.emitters[e].group);
                 if (plan.emitters[e].role != 1 && m.count() > 0)
                     units.push_back({path, plan.emitters[e].group, long(e), 0,
-                                     double(m.roots.size()) * raster_jobs[path].size()});
+                                     detail::raster_cost(m, raster_jobs[path].size())});
             }
         }
         std::vector<int> owner = detail::assign_units(units, n_splat, threads);

@@ -277,7 +277,8 @@ static void test_bad_plans_are_refused() {
 // The pruned pre-pass keeps exactly the mask of the exhaustive one (every scan and fine point
 // evaluated for every probe wavelength), off axis and stopped down, with the spot in the
 // image or cut by its edge, for both methods and two probe wavelengths; and it evaluates
-// fewer points.
+// fewer points. For a raster path the mask is its roots (the fine cells kept may be fewer:
+// a point that can only keep cells of sure roots is not evaluated).
 static void test_pruned_prepass_keeps_every_cell() {
     int cases = 0;
     for (Method method : {Method::Raster, Method::Splat})
@@ -310,8 +311,8 @@ static void test_pruned_prepass_keeps_every_cell() {
                     }
                     const Mask &a = masks[0], &b = masks[1];
                     const bool same = a.roots == b.roots && a.cells == b.cells &&
-                                      a.kept == b.kept && a.x0 == b.x0 && a.y0 == b.y0 &&
-                                      a.cell == b.cell;
+                                      (a.kept == b.kept || method == Method::Raster) &&
+                                      a.x0 == b.x0 && a.y0 == b.y0 && a.cell == b.cell;
                     CHECK(same && b.kept > 0, "radius %g d %g blades %d method %d: kept %ld of %ld",
                           radius, d, blades, int(method), a.kept, b.kept);
                     CHECK(evaluations[0] < evaluations[1],
