@@ -28,6 +28,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "fg_buffer.hpp"
 #include "fg_context.hpp"
 #include "fg_lattice.hpp"
 #include "fg_triangle.hpp"
@@ -55,9 +56,9 @@ struct WaveVertices {
     std::unique_ptr<Evaluator> ev;
     // image pixel coordinates, irradiance shape, power weight (the Lambert cosine times the
     // angle-dependent reflectance), finite outputs, constraint values (n_cons per vertex),
-    // with an iris texture n_iris (x, y) per vertex
-    std::vector<double> fx, fy, rho, cos, cons, iris;
-    std::vector<char> ok;
+    // with an iris texture n_iris (x, y) per vertex; each written as it grows
+    Buffer<double> fx, fy, rho, cos, cons, iris;
+    Buffer<char> ok;
 };
 
 class Rasteriser {
@@ -282,8 +283,8 @@ inline void Rasteriser::evaluate_pending(Context& cx, ThreadState& st, const Emi
 // contribute (outside some constraint everywhere, or off the image).
 inline bool Rasteriser::needs_split(const Context& cx, const WaveVertices& w,
                                     const detail::Cell& c, const int v[5], bool* cull) const {
-    const std::vector<double>&fx_ = w.fx, &fy_ = w.fy, &rho_ = w.rho, &cons_ = w.cons;
-    const std::vector<char>& ok_ = w.ok;
+    const Buffer<double>&fx_ = w.fx, &fy_ = w.fy, &rho_ = w.rho, &cons_ = w.cons;
+    const Buffer<char>& ok_ = w.ok;
     const RasterConfig& rc = cx.plan.raster;
     *cull = false;
     const bool deepest = c.level >= levels_;
