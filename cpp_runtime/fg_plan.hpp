@@ -1,7 +1,7 @@
 // The render plan: everything the renderer core takes, in one typed structure, and its
 // complete check. Plain C++17 (no Python): the bindings fill a Plan from the driver's typed
-// arrays, `check_plan` refuses an inconsistent one before any work starts, and every index
-// the core uses later has been checked here. Each field's range is checked by
+// arrays, `check_plan` refuses an inconsistent one before any work that could read a bad
+// value starts, and every index the core uses later has been checked here. Each field's range is checked by
 // check_plan_fields, generated from flaregen/render/plan_schema.py into fg_plan_fields.hpp
 // (with the limits kMaxStops, kMaxRims, kMaxReflections); what is not one field's range is
 // checked below, as flaregen/render/plan.py checks it, with the same messages.
@@ -168,11 +168,15 @@ inline void require(bool ok, const char* what) {
 inline bool finite(double v) { return std::isfinite(v); }
 // Whether every value lies in [0, 1] (a NaN or an infinity does not): without a branch per
 // value, so that the loop vectorises (the reflectance table has millions).
+template <typename T>
+inline bool all_in_unit(const T* begin, const T* end) {
+    bool ok = true;
+    for (const T* v = begin; v != end; ++v) ok &= (*v >= 0) & (*v <= 1);
+    return ok;
+}
 template <typename Values>
 inline bool all_in_unit(const Values& values) {
-    bool ok = true;
-    for (auto v : values) ok &= (v >= 0) & (v <= 1);
-    return ok;
+    return all_in_unit(values.data(), values.data() + values.size());
 }
 }  // namespace detail
 
@@ -183,7 +187,11 @@ struct KernelShape {
 
 // Check every field and every index of `p`; throws PlanError naming the first bad one: the
 // fields' ranges (generated), then what relates fields, in the order plan.py checks them.
-inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
+// Without `reflectance_values`, all but the range of the reflectance table's values (the
+// renderer checks those, 14 MB by default, beside its pre-pass, and if one is out of range
+// checks the whole plan again, which then names it).
+inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels,
+                       bool reflectance_values = true) {
     using detail::finite;
     using detail::require;
     check_plan_fields(p, static_cast<long long>(kernels.size()));
@@ -206,7 +214,8 @@ inline void check_plan(const Plan& p, const std::vector<KernelShape>& kernels) {
                 (p.reflect_samples >= 2 && p.reflect_samples <= 65536 &&
                  p.reflectance.size() % (2 * size_t(p.reflect_samples)) == 0),
             "reflectance must hold rows x 2 x reflect_samples values, reflect_samples 2..65536");
-    require(detail::all_in_unit(p.reflectance), "reflectance values must lie in [0, 1]");
+    require(!reflectance_values || detail::all_in_unit(p.reflectance),
+            "reflectance values must lie in [0, 1]");
     require((p.texture_w == 0 && p.texture_h == 0 && p.texture.empty()) ||
                 (p.texture_w >= 2 && p.texture_h >= 2 && p.texture_w <= 8192 &&
                  p.texture_h <= 8192 && p.texture.size() == size_t(p.texture_w) * p.texture_h),

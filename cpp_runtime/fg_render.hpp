@@ -133,7 +133,7 @@ inline void sum_layer_rows(const std::vector<ThreadState>& states, int l, int wi
 
 inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& shapes,
                            EvaluatorFactory make, const PollFn& poll) {
-    check_plan(plan, shapes);
+    check_plan(plan, shapes, false);  // the reflectance values beside the pre-pass, below
     const int threads = plan.threads;
     Context cx(plan, std::move(make));
     std::atomic<bool> cancel{false};
@@ -183,11 +183,19 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
         hold.unlock();
         for (auto& th : pool) th.join();
     };
+    // each pre-pass unit also checks a share of the reflectance table's values (it is not
+    // read before the raster phase): memory-bound, that overlaps the other thread's pre-pass
+    std::atomic<bool> table_ok{true};
+    const size_t table = plan.reflectance.size(), share = (table + n_pre - 1) / size_t(n_pre);
     run_phase(n_pre, nullptr, [&](ThreadState& st, long u) {
         const double t0 = now_ns(), k0 = st.kernel_ns;
+        const size_t a = std::min(table, size_t(u) * share), b = std::min(table, a + share);
+        if (!detail::all_in_unit(plan.reflectance.data() + a, plan.reflectance.data() + b))
+            table_ok = false;
         prepass(cx, st, int(u / groups), int(u % groups));
         st.prepass_ns += now_ns() - t0 - (st.kernel_ns - k0);
     });
+    if (!table_ok) check_plan(plan, shapes);  // (throws, naming the first bad field)
     struct Unit {
         int job, group;  // raster: job = path
         long c0, c1;     // splat: cell range (c0 < 0: sparse); raster: c0 = emitter

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "fg_render.hpp"
@@ -272,6 +273,21 @@ static void test_bad_plans_are_refused() {
         refused = true;
     }
     CHECK(refused, "a probe of an unknown group was accepted");
+    // a reflectance value out of [0, 1], at the table's end: the render (which checks the
+    // values beside its pre-pass) refuses it with check_plan's message
+    Plan r = scene(Method::Raster, 0);
+    r.reflect_samples = 2;
+    r.reflectance = {0.2, 0.6, 0.4, 0.4, 0.1, 0.1, 0.1, 1.5};
+    r.jobs[0].n_reflect = 1;
+    r.jobs[0].cos_cols[0] = 2;
+    std::string message;
+    try {
+        run(r);
+    } catch (const PlanError& e) {
+        message = e.what();
+    }
+    CHECK(message == "render plan: reflectance values must lie in [0, 1]",
+          "a reflectance value of 1.5 gave \"%s\"", message.c_str());
 }
 
 // The pruned pre-pass keeps exactly the mask of the exhaustive one (every scan and fine point
