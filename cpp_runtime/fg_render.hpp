@@ -14,10 +14,12 @@
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
+#include <cstdlib>
 #include <exception>
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <new>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -35,25 +37,32 @@ public:
     Cancelled() : std::runtime_error("render cancelled") {}
 };
 
-// A layer image, (height, width, 3) floats, left unwritten until the threads that sum it
-// write it (so that they, not one thread, first touch its pages).
+// A layer image, (height, width, 3) floats, zero from calloc: fresh pages that only the
+// threads that sum it write (so that they, not one thread, first touch them), and a row no
+// thread drew in is never written.
 class LayerImage {
 public:
-    explicit LayerImage(size_t n) : data_(new float[n]), n_(n) {}
+    explicit LayerImage(size_t n)
+        : data_(static_cast<float*>(std::calloc(std::max<size_t>(n, 1), sizeof(float)))), n_(n) {
+        if (!data_) throw std::bad_alloc();
+    }
     float* data() { return data_.get(); }
     const float* data() const { return data_.get(); }
     size_t size() const { return n_; }
-    float operator[](size_t i) const { return data_[i]; }
+    float operator[](size_t i) const { return data_.get()[i]; }
     const float* begin() const { return data_.get(); }
     const float* end() const { return data_.get() + n_; }
-    // The pixels, handed over: the caller frees them with delete[].
+    // The pixels, handed over: the caller frees them with std::free.
     float* release() {
         n_ = 0;
         return data_.release();
     }
 
 private:
-    std::unique_ptr<float[]> data_;
+    struct Free {
+        void operator()(float* p) const { std::free(p); }
+    };
+    std::unique_ptr<float, Free> data_;
     size_t n_;
 };
 
@@ -100,14 +109,36 @@ inline double raster_cost(const Mask& m, size_t waves) {
     return double(waves) * (kPerRoot * double(m.roots.size() / 2) + m.image_px);
 }
 
-// Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved): the threads'
+template <typename T>
+inline bool all_zero(const T* values, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+        if (values[i] != T(0)) return false;
+    return true;
+}
+
+// Whether every thread's row y of layer l is zero (a row no triangle or splat reached).
+inline bool zero_row(const std::vector<ThreadState>& states, int l, int width, int y) {
+    const size_t n = size_t(width);
+    for (const auto& s : states) {
+        if (!s.layers[l].empty() && !all_zero(s.layers[l].data().data() + 3 * n * y, 3 * n))
+            return false;
+        if (!s.raster_layers[l].empty())
+            for (int c = 0; c < 3; ++c)
+                if (!all_zero(s.raster_layers[l].row(c, y), n)) return false;
+    }
+    return true;
+}
+
+// Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved, zero): the threads'
 // images summed in double, thread by thread (splat image, then raster image), a row at a
-// time into a plane of sums per colour (the raster images' rows add in contiguous loops).
+// time into a plane of sums per colour (the raster images' rows add in contiguous loops); a
+// row that is zero in every thread's image is left as it is (layer values are never -0).
 inline void sum_layer_rows(const std::vector<ThreadState>& states, int l, int width, int y0,
                            int y1, float* image) {
     const size_t n = size_t(width);
     std::vector<double> sum(3 * n);  // plane c at c * n
     for (int y = y0; y < y1; ++y) {
+        if (zero_row(states, l, width, y)) continue;
         const size_t p0 = size_t(y) * n;
         std::fill(sum.begin(), sum.end(), 0.0);
         for (const auto& s : states) {

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -273,7 +274,7 @@ inline py::tuple render_py(const KernelLibrary& library,
     if (!progress.is_none()) progress(1, 1);
     py::list layers;
     for (auto& layer : out.layers) {  // handed to numpy as they are (no copy)
-        py::capsule owner(layer.data(), [](void* p) { delete[] static_cast<float*>(p); });
+        py::capsule owner(layer.data(), [](void* p) { std::free(p); });
         float* pixels = layer.release();  // (the capsule frees them now)
         layers.append(py::array_t<float>({long(plan.grid.height), long(plan.grid.width), 3L},
                                          pixels, owner));
