@@ -16,10 +16,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <cstdlib>
-#include <memory>
-#include <new>
 #include <vector>
+
+#include "fg_buffer.hpp"
 
 namespace flaregen_render {
 
@@ -88,8 +87,7 @@ public:
         // its last pixel that an aligned block of 8 may add zero to.) Zeroed by calloc: an
         // image this large comes as fresh zero pages, and the pages a layer never touches (a
         // thread's primary layer, where the light's image is a few pixels) are never written.
-        data_.reset(static_cast<float*>(std::calloc(plane_ * 3 + 16, sizeof(float))));
-        if (!data_) throw std::bad_alloc();
+        data_ = zeroed_floats(plane_ * 3 + 16);
         const size_t misaligned = reinterpret_cast<uintptr_t>(data_.get()) % 64;
         first_ = misaligned ? (64 - misaligned) / sizeof(float) : 0;
     }
@@ -104,12 +102,9 @@ public:
     }
 
 private:
-    struct Free {
-        void operator()(float* p) const { std::free(p); }
-    };
     int w_ = 0, h_ = 0;
     size_t stride_ = 0, plane_ = 0, first_ = 0;
-    std::unique_ptr<float[], Free> data_;
+    ZeroedFloats data_;
 };
 
 // A raster job's splats summed in mono over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H

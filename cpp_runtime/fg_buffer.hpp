@@ -1,7 +1,10 @@
 // Vectors whose growth leaves the new elements unset: for arrays that are written in full
-// right after they grow (a zero fill would only be overwritten). Plain C++.
+// right after they grow (a zero fill would only be overwritten); and zeroed float arrays
+// from calloc, for images: fresh zero pages, of which the pages never written cost
+// nothing. Plain C++.
 #pragma once
 
+#include <cstdlib>
 #include <memory>
 #include <new>
 #include <type_traits>
@@ -33,5 +36,17 @@ struct UnsetAllocator : std::allocator<T> {
 
 template <typename T>
 using Buffer = std::vector<T, UnsetAllocator<T>>;
+
+struct FreeDeleter {
+    void operator()(float* p) const { std::free(p); }
+};
+using ZeroedFloats = std::unique_ptr<float[], FreeDeleter>;
+
+// n zero floats (freed with std::free once released).
+inline ZeroedFloats zeroed_floats(size_t n) {
+    ZeroedFloats p(static_cast<float*>(std::calloc(n > 0 ? n : 1, sizeof(float))));
+    if (!p) throw std::bad_alloc();
+    return p;
+}
 
 }  // namespace flaregen_render

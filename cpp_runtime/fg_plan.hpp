@@ -1,10 +1,11 @@
 // The render plan: everything the renderer core takes, in one typed structure, and its
 // complete check. Plain C++17 (no Python): the bindings fill a Plan from the driver's typed
 // arrays, `check_plan` refuses an inconsistent one before any work that could read a bad
-// value starts, and every index the core uses later has been checked here. Each field's range is checked by
-// check_plan_fields, generated from flaregen/render/plan_schema.py into fg_plan_fields.hpp
-// (with the limits kMaxStops, kMaxRims, kMaxReflections); what is not one field's range is
-// checked below, as flaregen/render/plan.py checks it, with the same messages.
+// value starts, and every index the core uses later has been checked here. Each field's
+// range is checked by check_plan_fields, generated from flaregen/render/plan_schema.py into
+// fg_plan_fields.hpp (with the limits kMaxStops, kMaxRims, kMaxReflections); what is not one
+// field's range is checked below, as flaregen/render/plan.py checks it, with the same
+// messages.
 #pragma once
 
 #include <algorithm>

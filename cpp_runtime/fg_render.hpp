@@ -14,12 +14,10 @@
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
-#include <cstdlib>
 #include <exception>
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <new>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -42,14 +40,11 @@ public:
 // thread drew in is never written.
 class LayerImage {
 public:
-    explicit LayerImage(size_t n)
-        : data_(static_cast<float*>(std::calloc(std::max<size_t>(n, 1), sizeof(float)))), n_(n) {
-        if (!data_) throw std::bad_alloc();
-    }
+    explicit LayerImage(size_t n) : data_(zeroed_floats(n)), n_(n) {}
     float* data() { return data_.get(); }
     const float* data() const { return data_.get(); }
     size_t size() const { return n_; }
-    float operator[](size_t i) const { return data_.get()[i]; }
+    float operator[](size_t i) const { return data_[i]; }
     const float* begin() const { return data_.get(); }
     const float* end() const { return data_.get() + n_; }
     // The pixels, handed over: the caller frees them with std::free.
@@ -59,10 +54,7 @@ public:
     }
 
 private:
-    struct Free {
-        void operator()(float* p) const { std::free(p); }
-    };
-    std::unique_ptr<float, Free> data_;
+    ZeroedFloats data_;
     size_t n_;
 };
 

@@ -433,10 +433,18 @@ private:
     double energy(int a, int b, int c) const;
     detail::PlaneD irradiance(int a, int b, int c, double area2, double energy) const;
     bool set_up_quad(int r0, int r1, int r2, int r3);
+    // A span's pixels x0 .. x0 + n - 1 of row y (centre py): the colour planes from x0 on,
+    // the weights, and the irradiance r0 + rx px at pixel centre px.
+    struct SpanRow {
+        float *r, *g, *b;
+        const float* w;
+        int n;
+        double py, px0, r0, rx;
+    };
     void span(int y, int x0, int x1, const double* rho, int n_active, const double* active,
               const double* iris) const;
-    void span_pixels(int y, int x0, int x1, const double* rho, int n_active,
-                     const double* active, const double* iris) const;
+    void span_pixels(const SpanRow& row, int n_active, const double* active,
+                     const double* iris) const;
     const Context& cx_;
     const JobVertices& v_;
     double weight_;
@@ -759,35 +767,37 @@ inline void span_lanes(float* r, float* g, float* b, const float* w, int n, doub
 // triples.
 inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n_active,
                                  const double* active, const double* iris) const {
+    const double py = y + 0.5;
+    const SpanRow row{target_.row(0, y) + x0,  // pixel x at r[x - x0]
+                      target_.row(1, y) + x0,
+                      target_.row(2, y) + x0,
+                      target_.weights(),
+                      x1 - x0 + 1,
+                      py,
+                      x0 + 0.5,
+                      detail::mul_add(rho[1], py, rho[2]),
+                      rho[0]};
 #if defined(__AVX2__) && defined(__FMA__)
     if (v_.n_iris == 0) {
-        const double py = y + 0.5;
-        const double r0 = detail::mul_add(rho[1], py, rho[2]), rx = rho[0];
-        float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
-        float* g = target_.row(1, y) + x0;
-        float* b = target_.row(2, y) + x0;
-        const float* w = target_.weights();
-        const int n = x1 - x0 + 1;
-        const double px0 = x0 + 0.5;
-        if (n_active == 1) return detail::span_lanes<1>(r, g, b, w, n, px0, rx, r0, py, 1, active);
-        return detail::span_lanes<0>(r, g, b, w, n, px0, rx, r0, py, n_active, active);
+        const auto& s = row;
+        if (n_active == 1)
+            return detail::span_lanes<1>(s.r, s.g, s.b, s.w, s.n, s.px0, s.rx, s.r0, s.py, 1,
+                                         active);
+        return detail::span_lanes<0>(s.r, s.g, s.b, s.w, s.n, s.px0, s.rx, s.r0, s.py,
+                                     n_active, active);
     }
 #endif
-    span_pixels(y, x0, x1, rho, n_active, active, iris);
+    span_pixels(row, n_active, active, iris);
 }
 
 // TriangleRaster::span pixel by pixel (with an iris texture, or without AVX2).
-inline void TriangleRaster::span_pixels(int y, int x0, int x1, const double* rho, int n_active,
-                                        const double* active, const double* iris) const {
+inline void TriangleRaster::span_pixels(const SpanRow& row, int n_active, const double* active,
+                                        const double* iris) const {
     using detail::mul_add;
-    const double py = y + 0.5;
-    const double r0 = mul_add(rho[1], py, rho[2]), rx = rho[0];
-    float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
-    float* g = target_.row(1, y) + x0;
-    float* b = target_.row(2, y) + x0;
-    const float* w = target_.weights();
-    const int n = x1 - x0 + 1;
-    const double px0 = x0 + 0.5;
+    float *r = row.r, *g = row.g, *b = row.b;
+    const float* w = row.w;
+    const int n = row.n;
+    const double py = row.py, px0 = row.px0, r0 = row.r0, rx = row.rx;
     double c[kMaxRims + 8 * 64 + 2];  // each active distance at x = 0 of this row
     for (int k = 0; k < n_active; ++k) c[k] = mul_add(active[3 * k + 1], py, active[3 * k + 2]);
     for (int i = 0; i < n; ++i) {

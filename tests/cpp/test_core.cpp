@@ -327,7 +327,8 @@ static void test_pruned_prepass_keeps_every_cell() {
                     }
                     const Mask &a = masks[0], &b = masks[1];
                     const bool same = a.roots == b.roots && a.cells == b.cells &&
-                                      (a.kept == b.kept || method == Method::Raster) &&
+                                      (a.kept == b.kept ||
+                                       (method == Method::Raster && a.kept <= b.kept)) &&
                                       a.x0 == b.x0 && a.y0 == b.y0 && a.cell == b.cell;
                     CHECK(same && b.kept > 0, "radius %g d %g blades %d method %d: kept %ld of %ld",
                           radius, d, blades, int(method), a.kept, b.kept);
