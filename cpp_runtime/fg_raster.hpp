@@ -72,7 +72,7 @@ private:
     std::vector<uint32_t> finite_;       // per ray of the packet: every output finite
     std::vector<WaveVertices> waves_;
     std::vector<int> pending_;
-    std::vector<int> used_;              // the vertices the leaves and their fans use, in order
+    std::vector<int> used_;              // the vertices the leaves' triangles use, in order
     std::vector<char> is_used_;
     std::vector<int> ids_;               // the vertices of the packet being evaluated
     std::vector<double> cons_, cosine_, rho_;  // their constraint values, weights, densities
@@ -540,12 +540,11 @@ inline void Rasteriser::build_tree(Context& cx, ThreadState& st, const Mask& m,
     }
 }
 
-// The vertices that the leaves (their corners and centres bound the tile) and their fans
-// use: the other vertices (of culled cells, and centres of split ones) only decided the tree.
+// The vertices that the leaves' triangles use, in increasing order: the other vertices (of
+// culled cells, and the centres of split cells and of leaves drawn as two triangles) only
+// decided the tree.
 inline void Rasteriser::list_used() {
     is_used_.assign(lx_.size(), 0);
-    for (const auto& lv : leaf_verts_)
-        for (int v : lv) is_used_[v] = 1;
     for (const auto& t : triangles_)
         for (int v : t)
             if (v >= 0) is_used_[v] = 1;
@@ -580,18 +579,18 @@ inline void Rasteriser::make_triangles() {
     }
 }
 
-// Whether some pixel of the image is within 2 of the box of wave w's leaves' finite vertices
-// (a wave that does not land is not rasterised, nor are its triangles counted).
+// Whether some pixel of the image is within 2 of the box of wave w's finite vertices that
+// the triangles use (a wave that does not land is not rasterised, nor are its triangles
+// counted).
 inline bool Rasteriser::lands(const Context& cx, const WaveVertices& w) const {
     double lo_x = 1e300, hi_x = -1e300, lo_y = 1e300, hi_y = -1e300;
-    for (const auto& lv : leaf_verts_)
-        for (int v : lv)
-            if (w.ok[v]) {
-                lo_x = std::min(lo_x, w.fx[v]);
-                hi_x = std::max(hi_x, w.fx[v]);
-                lo_y = std::min(lo_y, w.fy[v]);
-                hi_y = std::max(hi_y, w.fy[v]);
-            }
+    for (int v : used_)
+        if (w.ok[v]) {
+            lo_x = std::min(lo_x, w.fx[v]);
+            hi_x = std::max(hi_x, w.fx[v]);
+            lo_y = std::min(lo_y, w.fy[v]);
+            hi_y = std::max(hi_y, w.fy[v]);
+        }
     const double W = cx.plan.grid.width, H = cx.plan.grid.height;
     return lo_x <= hi_x && lo_y <= hi_y && std::floor(lo_x) - 2.0 <= W - 1.0 &&
            std::ceil(hi_x) + 2.0 >= 0.0 && std::floor(lo_y) - 2.0 <= H - 1.0 &&

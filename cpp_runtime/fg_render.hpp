@@ -1,10 +1,11 @@
 // The renderer core: a checked Plan in, layer images and statistics out. Plain C++17, so it
 // builds and is tested without Python (tests/cpp/); the bindings add the Python face.
 //
-// Two phases, each split into units that threads take statically (a unit's thread follows
-// from the plan alone, see assign_units; thread images are summed in a fixed order), so a
-// render is deterministic for a seed and a thread count: (1) the pupil pre-pass per (path,
-// emitter group) (fg_prepass.hpp); (2) per job the splat method's sample units
+// Two phases, each split into units, so that a render is deterministic for a seed and a
+// thread count: (1) the pupil pre-pass per (path, emitter group) (fg_prepass.hpp), each
+// unit's mask its own, taken by the next free thread; (2) units that threads take
+// statically (a unit's thread follows from the plan alone, see assign_units; thread images
+// are summed in a fixed order): per job the splat method's sample units
 // (fg_splat.hpp), or per path the raster method's (path, emitter) units (fg_raster.hpp: one
 // quadtree for the path's wavelengths), as each job says. The calling thread waits and
 // calls `poll` every 50 ms with the units done; `poll` returning false cancels the render
@@ -172,17 +173,21 @@ inline RenderOutput render(const Plan& plan, const std::vector<KernelShape>& sha
     std::atomic<long> done{0}, total{n_pre};
     std::exception_ptr error;
     std::mutex error_lock;
-    // unit u runs on thread owner[u] (without owners: u % threads), in the order of u
+    // unit u runs on thread owner[u], in the order of u; without owners, units whose
+    // products do not depend on the thread (a pre-pass unit's mask) go to the next free
+    // thread in the order of u, so that a thread the system holds back delays no other
     auto run_phase = [&](long count, const std::vector<int>* owner, auto&& work) {
         std::vector<std::thread> pool;
         int running = threads;
         std::mutex lock;
         std::condition_variable finished;
+        std::atomic<long> next{0};
         for (int t = 0; t < threads; ++t)
             pool.emplace_back([&, t]() {
                 try {
-                    for (long u = 0; u < count && !cancel; ++u) {
-                        if ((owner ? (*owner)[u] : int(u % threads)) != t) continue;
+                    for (long u = owner ? 0 : next++; u < count && !cancel;
+                         u = owner ? u + 1 : next++) {
+                        if (owner && (*owner)[u] != t) continue;
                         const double t0 = now_ns();
                         work(states[t], u);
                         states[t].busy_ns += now_ns() - t0;
