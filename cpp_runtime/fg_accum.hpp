@@ -84,18 +84,30 @@ public:
         if ((stride_ / 16) % 2 == 0) stride_ += 16;
         plane_ = stride_ * h_ + 16;
         // (16 floats to align the first row on a line; a row's padding holds the lanes past
-        // its last pixel that an aligned block of 8 may add zero to.) Zeroed by calloc: an
-        // image this large comes as fresh zero pages, and the pages a layer never touches (a
-        // thread's primary layer, where the light's image is a few pixels) are never written.
-        data_ = zeroed_floats(plane_ * 3 + 16);
+        // its last pixel that an aligned block of 8 may add zero to.) Left unset: a row is
+        // zeroed, padding and all, when a writer opens it, so that a row no one draws in (most
+        // of a thread's primary layer, where the light's image is a few pixels) is neither
+        // written nor read.
+        data_ = unset_floats(plane_ * 3 + 16);
         const size_t misaligned = reinterpret_cast<uintptr_t>(data_.get()) % 64;
         first_ = misaligned ? (64 - misaligned) / sizeof(float) : 0;
+        open_.assign(size_t(std::max(h_, 0)), 0);
     }
     bool empty() const { return !data_; }
     int width() const { return w_; }
     int height() const { return h_; }
     size_t pixels() const { return size_t(w_) * h_; }
-    // Row y of channel c (width() floats).
+    // Rows y0..y1 (clipped to the image) opened for writing: zeroed, if they were not open.
+    void open_rows(int y0, int y1) {
+        for (int y = std::max(y0, 0); y <= std::min(y1, h_ - 1); ++y)
+            if (!open_[size_t(y)]) {
+                open_[size_t(y)] = 1;
+                for (int c = 0; c < 3; ++c) std::fill_n(row(c, y), stride_, 0.0f);
+            }
+    }
+    // Whether row y was opened (a row that was not is zero, and unset).
+    bool open(int y) const { return open_[size_t(y)] != 0; }
+    // Row y of channel c (width() floats), once opened.
     float* row(int c, int y) { return data_.get() + first_ + c * plane_ + y * stride_; }
     const float* row(int c, int y) const {
         return data_.get() + first_ + c * plane_ + y * stride_;
@@ -104,7 +116,8 @@ public:
 private:
     int w_ = 0, h_ = 0;
     size_t stride_ = 0, plane_ = 0, first_ = 0;
-    ZeroedFloats data_;
+    FloatArray data_;
+    std::vector<char> open_;
 };
 
 // A raster job's splats summed in mono over pixels [x0, x0 + w) x [y0, y0 + h) of a W x H
@@ -157,6 +170,7 @@ public:
         for (int y = 0; y < h_; ++y) {
             const int lo = lo_[y], n = hi_[y] - lo + 1;
             if (n <= 0) continue;
+            layer.open_rows(y0_ + y, y0_ + y);
             float* __restrict t = data_.data() + size_t(y) * w_ + lo;
             float* __restrict r = layer.row(0, y0_ + y) + x0_ + lo;
             float* __restrict g = layer.row(1, y0_ + y) + x0_ + lo;
@@ -197,6 +211,8 @@ public:
           w_{float(c[0]), float(c[1]), float(c[2])} {}
     int width() const { return layer_->width(); }
     int height() const { return layer_->height(); }
+    // Rows y0..y1 opened for writing (see PlanarImage::open_rows): before a row is written.
+    void open_rows(int y0, int y1) { layer_->open_rows(y0, y1); }
     float* row(int c, int y) { return layer_->row(c, y); }
     const float* weights() const { return w_; }
     // A bilinear splat of energy v at (fx, fy), as MonoTile::splat, once folded.

@@ -1,7 +1,6 @@
 // Vectors whose growth leaves the new elements unset: for arrays that are written in full
-// right after they grow (a zero fill would only be overwritten); and zeroed float arrays
-// from calloc, for images: fresh zero pages, of which the pages never written cost
-// nothing. Plain C++.
+// right after they grow (a zero fill would only be overwritten); and unset float arrays
+// from malloc, for images whose owners write every part they later read. Plain C++.
 #pragma once
 
 #include <cstdlib>
@@ -40,11 +39,11 @@ using Buffer = std::vector<T, UnsetAllocator<T>>;
 struct FreeDeleter {
     void operator()(float* p) const { std::free(p); }
 };
-using ZeroedFloats = std::unique_ptr<float[], FreeDeleter>;
+using FloatArray = std::unique_ptr<float[], FreeDeleter>;
 
-// n zero floats (freed with std::free once released).
-inline ZeroedFloats zeroed_floats(size_t n) {
-    ZeroedFloats p(static_cast<float*>(std::calloc(n > 0 ? n : 1, sizeof(float))));
+// n unset floats (freed with std::free once released).
+inline FloatArray unset_floats(size_t n) {
+    FloatArray p(static_cast<float*>(std::malloc((n > 0 ? n : 1) * sizeof(float))));
     if (!p) throw std::bad_alloc();
     return p;
 }

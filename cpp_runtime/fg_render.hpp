@@ -36,12 +36,11 @@ public:
     Cancelled() : std::runtime_error("render cancelled") {}
 };
 
-// A layer image, (height, width, 3) floats, zero from calloc: fresh pages that only the
-// threads that sum it write (so that they, not one thread, first touch them), and a row no
-// thread drew in is never written.
+// A layer image, (height, width, 3) floats, unset until the threads that sum it write every
+// row (so that they, not one thread, first touch its pages).
 class LayerImage {
 public:
-    explicit LayerImage(size_t n) : data_(zeroed_floats(n)), n_(n) {}
+    explicit LayerImage(size_t n) : data_(unset_floats(n)), n_(n) {}
     float* data() { return data_.get(); }
     const float* data() const { return data_.get(); }
     size_t size() const { return n_; }
@@ -55,7 +54,7 @@ public:
     }
 
 private:
-    ZeroedFloats data_;
+    FloatArray data_;
     size_t n_;
 };
 
@@ -115,24 +114,26 @@ inline bool zero_row(const std::vector<ThreadState>& states, int l, int width, i
     for (const auto& s : states) {
         if (!s.layers[l].empty() && !all_zero(s.layers[l].data().data() + 3 * n * y, 3 * n))
             return false;
-        if (!s.raster_layers[l].empty())
-            for (int c = 0; c < 3; ++c)
-                if (!all_zero(s.raster_layers[l].row(c, y), n)) return false;
+        if (!s.raster_layers[l].empty() && s.raster_layers[l].open(y)) return false;
     }
     return true;
 }
 
-// Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved, zero): the threads'
+// Rows y0..y1 - 1 of layer l into `image` ((height, width, 3) interleaved): the threads'
 // images summed in double, thread by thread (splat image, then raster image), a row at a
 // time into a plane of sums per colour (the raster images' rows add in contiguous loops); a
-// row that is zero in every thread's image is left as it is (layer values are never -0).
+// row that is zero in every thread's image is written as zeros (layer values are never -0).
 inline void sum_layer_rows(const std::vector<ThreadState>& states, int l, int width, int y0,
                            int y1, float* image) {
     const size_t n = size_t(width);
     std::vector<double> sum(3 * n);  // plane c at c * n
     for (int y = y0; y < y1; ++y) {
-        if (zero_row(states, l, width, y)) continue;
         const size_t p0 = size_t(y) * n;
+        float* out = image + 3 * p0;
+        if (zero_row(states, l, width, y)) {
+            std::fill_n(out, 3 * n, 0.0f);
+            continue;
+        }
         std::fill(sum.begin(), sum.end(), 0.0);
         for (const auto& s : states) {
             if (!s.layers[l].empty()) {
@@ -140,14 +141,13 @@ inline void sum_layer_rows(const std::vector<ThreadState>& states, int l, int wi
                 for (int c = 0; c < 3; ++c)
                     for (size_t i = 0; i < n; ++i) sum[c * n + i] += src[3 * i + c];
             }
-            if (!s.raster_layers[l].empty())
+            if (!s.raster_layers[l].empty() && s.raster_layers[l].open(y))
                 for (int c = 0; c < 3; ++c) {
                     const float* __restrict src = s.raster_layers[l].row(c, y);
                     double* __restrict dst = sum.data() + c * n;
                     for (size_t i = 0; i < n; ++i) dst[i] += src[i];
                 }
         }
-        float* out = image + 3 * p0;
         for (size_t i = 0; i < n; ++i)
             for (int c = 0; c < 3; ++c) out[3 * i + c] = float(sum[c * n + i]);
     }

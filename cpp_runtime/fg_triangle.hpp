@@ -552,6 +552,7 @@ inline void TriangleRaster::operator()(int a, int b, int c) {
     const int x_hi = int(std::min(W - 1.0, std::ceil(xmax - 0.5)));
     const detail::RowSpans spans(edges, 3, x_lo, x_hi, y0, y1);
     const detail::OutsideCut cut(active, n_active, rho, x_lo, x_hi, y0, y1);
+    target_.open_rows(y0, y1);
     long pixels = 0;
     const bool plain = n_active == 0 && v.n_iris == 0;  // inside every constraint
     constexpr int kRows = 32;  // rows whose spans are found together
@@ -691,6 +692,7 @@ inline bool TriangleRaster::set_up_quad(int r0, int r1, int r2, int r3) {
     quad.rho2 = irradiance(q[0], q[2], q[3], area2_2, ccw ? e_023 : e_012);
     quad.y0 = y0;
     quad.y1 = y1;
+    target_.open_rows(y0, y1);
     return true;
 }
 
