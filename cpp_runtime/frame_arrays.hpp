@@ -135,20 +135,22 @@ inline void place_burst_py(py::array image, py::array burst, float gain, double 
     const long top0 = long(fy) - sh / 2, rows = std::max(0L, std::min(h, top0 + sh + 1) -
                                                              std::max(0L, top0));
     py::gil_scoped_release release;
-    // threads take bands of the image's rows, each adding the four offsets in order
+    // threads take bands of the image's rows; each row takes the four offsets in order while
+    // it is in cache (every pixel gets its four sums in the order of the numpy form)
     split_range(size_t(rows), threads, [&](size_t band_begin, size_t band_end) {
         const long band0 = std::max(0L, top0) + long(band_begin);
         const long band1 = std::max(0L, top0) + long(band_end);
         std::vector<double> row(size_t(3 * sw));
-        for (int dy = 0; dy < 2; ++dy) {
-            for (int dx = 0; dx < 2; ++dx) {
-                const double weight = (dx ? ax : 1.0 - ax) * (dy ? ay : 1.0 - ay);
-                if (weight == 0.0) continue;
-                const long top = long(fy) + dy - sh / 2, left = long(fx) + dx - sw / 2;
-                const long r0 = std::max(band0, top), r1 = std::min(band1, top + sh);
-                const long c0 = std::max(0L, left), c1 = std::min(w, left + sw);
-                const long n = 3 * (c1 - c0);
-                for (long r = r0; r < r1; ++r) {
+        for (long r = band0; r < band1; ++r) {
+            for (int dy = 0; dy < 2; ++dy) {
+                const long top = long(fy) + dy - sh / 2;
+                if (r < top || r >= top + sh) continue;
+                for (int dx = 0; dx < 2; ++dx) {
+                    const double weight = (dx ? ax : 1.0 - ax) * (dy ? ay : 1.0 - ay);
+                    if (weight == 0.0) continue;
+                    const long left = long(fx) + dx - sw / 2;
+                    const long c0 = std::max(0L, left), c1 = std::min(w, left + sw);
+                    const long n = 3 * (c1 - c0);
                     const float* s = src + 3 * ((r - top) * sw + (c0 - left));
                     float* d = dst + 3 * (r * w + c0);
                     for (long j = 0; j < n; ++j) row[size_t(j)] = weight * double(s[j] * gain);
