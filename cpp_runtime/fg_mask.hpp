@@ -48,8 +48,12 @@ public:
     }
 
     // Constraint values of rays 0..n-1 of a packet (outputs `out` of the job's kernel, inputs
-    // `in`), ray r's from c[r * stride] on, in mm for the blades (n . s - apothem * radius) and
-    // in mm^2 for circles (|s|^2 - radius^2): one constraint at a time over the rays.
+    // `in`), ray r's from c[r * stride] on, in mm: n . s - apothem * radius for the blades,
+    // |s| - radius for circles. (|s|^2 - radius^2, as the squares would give it, is convex
+    // across its edge: interpolated linearly over a cell, it puts every point near the edge
+    // too far outside, so a round stop lost 0.19 % of its light in the energy test; |s| is
+    // linear across the edge and bends only along it, as the edge itself does.) One
+    // constraint at a time over the rays.
     void constraints(const Job& job, const float* const* in, const float* const* out, long n,
                      double* c, int stride) const {
         int k = 0;
@@ -57,7 +61,7 @@ public:
             if (normals_.empty()) {
                 for (long r = 0; r < n; ++r) {
                     const double x = sx[r], y = sy[r];
-                    c[r * stride + k] = x * x + y * y - radius * radius;
+                    c[r * stride + k] = std::sqrt(x * x + y * y) - radius;
                 }
                 ++k;
                 return;
@@ -76,11 +80,15 @@ public:
         } else if (!normals_.empty()) {
             iris(in[0], in[1], iris_.stop_radius);
         }
-        for (int m = 0; m < job.n_rims; ++m, ++k)
-            for (long r = 0; r < n; ++r) c[r * stride + k] = out[job.rim_cols[m]][r] - job.rim_r2[m];
+        for (int m = 0; m < job.n_rims; ++m, ++k) {  // (the kernel gives the rim's r^2)
+            const float* r2 = out[job.rim_cols[m]];
+            const double radius = std::sqrt(std::max(job.rim_r2[m], 0.0));
+            for (long r = 0; r < n; ++r)
+                c[r * stride + k] = std::sqrt(std::max(double(r2[r]), 0.0)) - radius;
+        }
         for (long r = 0; r < n; ++r) {
             const double x = in[0][r], y = in[1][r];
-            c[r * stride + k] = x * x + y * y - domain_ * domain_;
+            c[r * stride + k] = std::sqrt(x * x + y * y) - domain_;
         }
     }
 

@@ -117,3 +117,17 @@ def test_ghosts_keep_their_whole_iris_shape_off_axis(lens):
     assert edge.max() / edge.min() == pytest.approx(1 / math.cos(math.pi / 6), abs=0.04)
     harmonics = np.abs(np.fft.rfft(edge)) / edge.mean()
     assert harmonics[6] > 3 * max(harmonics[1], harmonics[2], harmonics[3])
+
+
+@pytest.mark.parametrize("ghost, fstop, light",
+                         [(None, 8.0, LIGHT), ((8, 6), 11.0, PointLight(0.0, 0.0))],
+                         ids=["primary-f8-off-axis", "ghost-8-6-f11-on-axis"])
+def test_the_raster_keeps_the_light_at_a_round_stop(lens, ghost, fstop, light):
+    """With the exact tracer (no kernel error), the raster's energy through a round stop
+    against a finer brute force (side 2000: within about 1e-4 of its limit): the chords of
+    the stop circle lose under 0.25 % (0.17 % and 0.15 % here; 0.34 % each while the
+    stop's constraint was |s|^2 - r^2, convex across its edge)."""
+    result = render_scene(lens, light, fstop=fstop, ghosts=BRIGHT, exact=True, **OPTIONS)
+    got = float(result.layers[_layer(ghost)].sum())
+    expected = reference_power(lens, ghost, fstop, light, WIDTH, HEIGHT, side=2000)
+    assert got == pytest.approx(expected, rel=2.5e-3)

@@ -123,10 +123,12 @@ static RenderOutput run(const Plan& p) {
 static void test_energy_both_methods() {
     // the stop (radius 5) inside the domain disc (radius 6): (5/6)^2 of the power passes,
     // and the defocused disc (radius 5 * 0.04 mm = 0.2 mm = 2 px) lies inside the image
+    // (the raster's round stop lost 0.19 % of it while its constraint was |s|^2 - r^2; the
+    // chords of the stop circle still lose 0.09 %)
     const double expected = 25.0 / 36.0;
     for (Method m : {Method::Raster, Method::Splat}) {
         const double got = total(run(scene(m, 0)));
-        CHECK(std::fabs(got / expected - 1.0) < (m == Method::Raster ? 2e-3 : 1e-2),
+        CHECK(std::fabs(got / expected - 1.0) < (m == Method::Raster ? 1.2e-3 : 1e-2),
               "method %d energy %.6f expected %.6f", int(m), got, expected);
     }
     // a hexagonal stop passes its area: 6 r^2 tan(pi/6) (apothem r = 5 cos(pi/6))
