@@ -59,20 +59,17 @@ public:
         int k = 0;
         auto iris = [&](const float* sx, const float* sy, double radius) {
             if (normals_.empty()) {
-                for (long r = 0; r < n; ++r) {
+                put(c, stride, k++, n, [&](long r) {
                     const double x = sx[r], y = sy[r];
-                    c[r * stride + k] = std::sqrt(x * x + y * y) - radius;
-                }
-                ++k;
+                    return std::sqrt(x * x + y * y) - radius;
+                });
                 return;
             }
-            for (const auto& nv : normals_) {
-                for (long r = 0; r < n; ++r) {
+            for (const auto& nv : normals_)
+                put(c, stride, k++, n, [&](long r) {
                     const double x = sx[r], y = sy[r];
-                    c[r * stride + k] = nv[0] * x + nv[1] * y - apothem_ * radius;
-                }
-                ++k;
-            }
+                    return nv[0] * x + nv[1] * y - apothem_ * radius;
+                });
         };
         if (iris_.has_stop) {
             for (int s = 0; s < job.n_stops; ++s)
@@ -80,16 +77,18 @@ public:
         } else if (!normals_.empty()) {
             iris(in[0], in[1], iris_.stop_radius);
         }
-        for (int m = 0; m < job.n_rims; ++m, ++k) {  // (the kernel gives the rim's r^2)
+        // the kernel gives a rim's r^2, whose fit may dip below 0 near the axis (far inside
+        // the rim, where |r^2| serves as well, and its root vectorises)
+        for (int m = 0; m < job.n_rims; ++m) {
             const float* r2 = out[job.rim_cols[m]];
             const double radius = std::sqrt(std::max(job.rim_r2[m], 0.0));
-            for (long r = 0; r < n; ++r)
-                c[r * stride + k] = std::sqrt(std::max(double(r2[r]), 0.0)) - radius;
+            put(c, stride, k++, n,
+                [&](long r) { return std::sqrt(std::fabs(double(r2[r]))) - radius; });
         }
-        for (long r = 0; r < n; ++r) {
+        put(c, stride, k, n, [&](long r) {
             const double x = in[0][r], y = in[1][r];
-            c[r * stride + k] = std::sqrt(x * x + y * y) - domain_;
-        }
+            return std::sqrt(x * x + y * y) - domain_;
+        });
     }
 
     // pass[r] = 1 for a ray that lands on the sensor (bounds widened by margin, mm), passes
@@ -182,6 +181,18 @@ public:
     double apothem() const { return apothem_; }
 
 private:
+    // c[r * stride + k] = value(r) for rays r < n: computed in contiguous blocks, so that the
+    // loops vectorise (square roots four at a time), then put in place.
+    template <typename Value>
+    static void put(double* c, int stride, int k, long n, const Value& value) {
+        constexpr long kBlock = 64;
+        double block[kBlock];
+        for (long r0 = 0; r0 < n; r0 += kBlock) {
+            const long m = std::min(kBlock, n - r0);
+            for (long i = 0; i < m; ++i) block[i] = value(r0 + i);
+            for (long i = 0; i < m; ++i) c[(r0 + i) * stride + k] = block[i];
+        }
+    }
     SensorGrid grid_;
     Iris iris_;
     double domain_;
