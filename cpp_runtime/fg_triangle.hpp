@@ -769,27 +769,22 @@ inline void span_lanes(float* r, float* g, float* b, const float* w, int n, doub
 // triples.
 inline void TriangleRaster::span(int y, int x0, int x1, const double* rho, int n_active,
                                  const double* active, const double* iris) const {
-    const double py = y + 0.5;
-    const SpanRow row{target_.row(0, y) + x0,  // pixel x at r[x - x0]
-                      target_.row(1, y) + x0,
-                      target_.row(2, y) + x0,
-                      target_.weights(),
-                      x1 - x0 + 1,
-                      py,
-                      x0 + 0.5,
-                      detail::mul_add(rho[1], py, rho[2]),
-                      rho[0]};
+    const double py = y + 0.5, px0 = x0 + 0.5, r0 = detail::mul_add(rho[1], py, rho[2]);
+    float* r = target_.row(0, y) + x0;  // pixel x at r[x - x0]
+    float* g = target_.row(1, y) + x0;
+    float* b = target_.row(2, y) + x0;
+    const int n = x1 - x0 + 1;
 #if defined(__AVX2__) && defined(__FMA__)
+    // (the row's values passed as they are: a SpanRow built here in memory stalled this path)
     if (v_.n_iris == 0) {
-        const auto& s = row;
         if (n_active == 1)
-            return detail::span_lanes<1>(s.r, s.g, s.b, s.w, s.n, s.px0, s.rx, s.r0, s.py, 1,
+            return detail::span_lanes<1>(r, g, b, target_.weights(), n, px0, rho[0], r0, py, 1,
                                          active);
-        return detail::span_lanes<0>(s.r, s.g, s.b, s.w, s.n, s.px0, s.rx, s.r0, s.py,
+        return detail::span_lanes<0>(r, g, b, target_.weights(), n, px0, rho[0], r0, py,
                                      n_active, active);
     }
 #endif
-    span_pixels(row, n_active, active, iris);
+    span_pixels({r, g, b, target_.weights(), n, py, px0, r0, rho[0]}, n_active, active, iris);
 }
 
 // TriangleRaster::span pixel by pixel (with an iris texture, or without AVX2).
