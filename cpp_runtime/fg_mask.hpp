@@ -77,13 +77,16 @@ public:
         } else if (!normals_.empty()) {
             iris(in[0], in[1], iris_.stop_radius);
         }
-        // the kernel gives a rim's r^2, whose fit may dip below 0 near the axis (far inside
-        // the rim, where |r^2| serves as well, and its root vectorises)
+        // the kernel gives a rim's r^2, whose fit may dip below 0 near the axis: there it is
+        // 0, inside (as pass_mask's r^2 <= rim r^2 has it; |r^2| could exceed the rim's),
+        // as (q + |q|) / 2, which is max(q, 0) exactly and vectorises where std::max did not
         for (int m = 0; m < job.n_rims; ++m) {
             const float* r2 = out[job.rim_cols[m]];
             const double radius = std::sqrt(std::max(job.rim_r2[m], 0.0));
-            put(c, stride, k++, n,
-                [&](long r) { return std::sqrt(std::fabs(double(r2[r]))) - radius; });
+            put(c, stride, k++, n, [&](long r) {
+                const double q = r2[r];
+                return std::sqrt(0.5 * (q + std::fabs(q))) - radius;
+            });
         }
         put(c, stride, k, n, [&](long r) {
             const double x = in[0][r], y = in[1][r];

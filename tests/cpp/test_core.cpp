@@ -255,6 +255,38 @@ static void test_emitter_roles_pick_the_method() {
     }
 }
 
+// The thin lens with a rim whose fitted r^2 is x^2 + y^2 - 24: it dips below 0, and below
+// minus the rim's r^2 (16), near the axis, as a fit can; the rim is then at radius sqrt(40),
+// outside the stop (radius 5), and cuts nothing.
+class DippedRim : public Evaluator {
+public:
+    void eval(float* const* in, float* const* out, long n) override {
+        lens_.eval(in, out, n);
+        for (long r = 0; r < n; ++r)
+            out[10][r] = float(double(in[0][r]) * in[0][r] + double(in[1][r]) * in[1][r] - 24.0);
+    }
+
+private:
+    ThinLens lens_{50.0, 2.0};
+};
+
+static void test_a_rim_fit_below_zero_cuts_nothing() {
+    // (with |r^2| under its root, the rays within sqrt(24 - 16) of the axis came out outside
+    // the rim: a hole that took 32 % of the light)
+    for (Method m : {Method::Raster, Method::Splat}) {
+        Plan p = scene(m, 0);
+        p.jobs[0].n_outputs = 11;
+        p.jobs[0].n_rims = 1;
+        p.jobs[0].rim_cols[0] = 10;
+        p.jobs[0].rim_r2[0] = 16.0;
+        EvaluatorFactory make = [](const Job&) { return std::make_unique<DippedRim>(); };
+        const double got = total(render(p, {{4, 11}}, make, nullptr)), base = 25.0 / 36.0;
+        CHECK(std::fabs(got / base - 1.0) < (m == Method::Raster ? 1.2e-3 : 1e-2),
+              "method %d with a rim fit below zero: energy %.6f expected %.6f", int(m), got,
+              base);
+    }
+}
+
 static void test_bad_plans_are_refused() {
     Plan p = scene(Method::Raster, 0);
     p.jobs[0].stop_cols[1] = 99;
@@ -352,6 +384,7 @@ int main() {
     test_bad_plans_are_refused();
     test_reflectance_and_texture_weight_the_power();
     test_emitter_roles_pick_the_method();
+    test_a_rim_fit_below_zero_cuts_nothing();
     test_pruned_prepass_keeps_every_cell();
     std::printf("%s: %d failure(s)\n", failures ? "FAILED" : "ok", failures);
     return failures ? 1 : 0;
