@@ -127,7 +127,8 @@ def test_the_raster_keeps_the_light_at_a_round_stop(lens, ghost, fstop, light):
     against a finer brute force (side 2000: within about 1e-4 of its limit): the chords of
     the stop circle lose under 0.25 % (0.17 % and 0.15 % here; 0.34 % each while the
     stop's constraint was |s|^2 - r^2, convex across its edge)."""
-    result = render_scene(lens, light, fstop=fstop, ghosts=BRIGHT, exact=True, **OPTIONS)
+    only = () if ghost is None else (ghost,)  # (the primary path is always rendered)
+    result = render_scene(lens, light, fstop=fstop, ghosts=only, exact=True, **OPTIONS)
     got = float(result.layers[_layer(ghost)].sum())
     expected = reference_power(lens, ghost, fstop, light, WIDTH, HEIGHT, side=2000)
     assert got == pytest.approx(expected, rel=2.5e-3)
